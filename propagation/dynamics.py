@@ -1,0 +1,193 @@
+"""Rigid-body dynamics: Euler's equations, quaternion kinematics and the conserved quantities.
+
+Seed 000, section 1 ("Rotational dynamics", "Quaternion kinematics"); conventions in
+CONVENTIONS.md ("Rigid body"). Everything is in SI units and in body components unless a
+``_N`` suffix says inertial. Quaternions are ``q_BN = [x, y, z, w]`` (scalar last).
+
+Shapes: ``inertia_B`` is ``(3, 3)``; states broadcast over leading dimensions, ``omega_B``
+``(..., 3)``, ``q`` ``(..., 4)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .quaternion import quat_conjugate, quat_multiply, quat_rotate
+
+__all__ = [
+    "TorqueFunction",
+    "angular_momentum_B",
+    "angular_momentum_N",
+    "euler_rhs",
+    "inertial_torque",
+    "kinetic_energy",
+    "percent_variation",
+    "principal_axes",
+    "quat_rate",
+    "state_rhs",
+    "validate_inertia",
+    "validate_vector",
+]
+
+#: A torque model: ``torque(t, q_BN (4,), omega_B (3,)) -> torque_B (3,)`` [N m].
+TorqueFunction = Callable[[float, NDArray[np.float64], NDArray[np.float64]], ArrayLike]
+
+
+def validate_vector(v: ArrayLike, *, name: str, size: int = 3) -> NDArray[np.float64]:
+    """Return ``v`` as a finite float vector ``(size,)``; ``ValueError`` naming ``name``."""
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a list of {size} numbers") from exc
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have {size} components; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite; got {arr.tolist()}")
+    return arr
+
+
+def validate_inertia(
+    inertia: ArrayLike, *, name: str = "inertia_B", rtol: float = 1e-9
+) -> NDArray[np.float64]:
+    """Check and return a physical inertia tensor ``(3, 3)`` [kg m^2] about the centre of mass.
+
+    Accepts a full symmetric 3x3 tensor (products of inertia allowed) or, for convenience, the
+    three principal moments ``(3,)`` (returned as a diagonal tensor). Rules, each with its own
+    ``ValueError`` naming ``name``: finite numbers; symmetric within ``rtol`` of its scale;
+    positive definite; principal moments obey the triangle inequalities ``I1 + I2 >= I3`` (and
+    cyclic), allowing ``rtol`` relative slack so a flat plate (``I1 + I2 = I3``) is accepted.
+    """
+    try:
+        arr = np.asarray(inertia, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a 3x3 matrix or 3 principal moments of numbers") from exc
+    if arr.shape == (3,):
+        arr = np.diag(arr)
+    if arr.shape != (3, 3):
+        raise ValueError(f"{name} must be a 3x3 matrix or 3 principal moments; got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    scale = float(np.max(np.abs(arr)))
+    if scale == 0.0:
+        raise ValueError(f"{name} is zero; moments of inertia must be positive")
+    asym = float(np.max(np.abs(arr - arr.T)))
+    if asym > rtol * scale:
+        raise ValueError(
+            f"{name} must be symmetric (I12 = I21, ...); largest asymmetry is {asym:.3g} kg m^2"
+        )
+    arr = 0.5 * (arr + arr.T)
+    moments = np.linalg.eigvalsh(arr)
+    if moments[0] <= 0.0:
+        raise ValueError(
+            f"{name} must be positive definite; its principal moments are "
+            f"{np.array2string(moments, precision=6)} kg m^2"
+        )
+    i1, i2, i3 = moments  # ascending, so I1 + I2 >= I3 is the only binding inequality
+    if i1 + i2 < i3 * (1.0 - rtol):
+        raise ValueError(
+            f"{name} violates the triangle inequality I1 + I2 >= I3 of a physical body: "
+            f"principal moments {i1:.6g} + {i2:.6g} < {i3:.6g} kg m^2"
+        )
+    return arr
+
+
+def principal_axes(inertia_B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Principal moments ``(3,)`` ascending and axes ``(3, 3)`` of a symmetric inertia tensor.
+
+    ``axes[:, k]`` is the k-th principal axis in body components and ``axes`` is a proper
+    rotation (det +1), so ``inertia_B = axes @ diag(moments) @ axes.T`` and principal-frame
+    components are ``v_P = axes.T @ v_B``.
+    """
+    moments, axes = np.linalg.eigh(np.asarray(inertia_B, dtype=float))
+    if np.linalg.det(axes) < 0.0:
+        axes = axes.copy()
+        axes[:, 2] = -axes[:, 2]
+    return moments, axes
+
+
+def euler_rhs(
+    omega_B: ArrayLike, inertia_B: ArrayLike, torque_B: ArrayLike = 0.0
+) -> NDArray[np.float64]:
+    """Euler's equations ``omega_dot = I^-1 (M - omega x (I omega))``, ``(..., 3)`` [rad/s^2].
+
+    Seed 000, section 1 "Rotational dynamics"; ``inertia_B`` ``(3, 3)`` may be a full tensor.
+    """
+    omega = np.asarray(omega_B, dtype=float)
+    inertia = np.asarray(inertia_B, dtype=float)
+    h = omega @ inertia.T
+    rhs = np.asarray(torque_B, dtype=float) - np.cross(omega, h)
+    return np.linalg.solve(inertia, rhs[..., None])[..., 0]
+
+
+def quat_rate(q: ArrayLike, omega_B: ArrayLike) -> NDArray[np.float64]:
+    """Quaternion kinematics ``q_dot = 1/2 q ⊗ [omega_B, 0] = 1/2 L(q) [omega_B, 0]``, ``(..., 4)``.
+
+    Seed 000, section 1 "Quaternion kinematics".
+    """
+    omega = np.asarray(omega_B, dtype=float)
+    pure = np.concatenate([omega, np.zeros(omega.shape[:-1] + (1,))], axis=-1)
+    return 0.5 * quat_multiply(q, pure)
+
+
+def state_rhs(
+    t: float,
+    x: NDArray[np.float64],
+    inertia_B: NDArray[np.float64],
+    torque: TorqueFunction | NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Right-hand side of the 7-state ``x = [q (4), omega_B (3)]`` (seed 000, section 1).
+
+    ``torque`` is ``None`` (torque-free), a constant body vector ``(3,)`` or a
+    :data:`TorqueFunction`. This straightforward numpy form is the reference right-hand side of
+    the ``"scipy-rk45"`` method and of the benchmark baseline.
+    """
+    q = x[:4]
+    omega = x[4:]
+    if torque is None:
+        m = 0.0
+    elif callable(torque):
+        m = np.asarray(torque(t, q, omega), dtype=float)
+    else:
+        m = torque
+    return np.concatenate([quat_rate(q, omega), euler_rhs(omega, inertia_B, m)])
+
+
+def inertial_torque(torque_N: ArrayLike) -> TorqueFunction:
+    """A torque fixed in the inertial frame, as a :data:`TorqueFunction` returning body components.
+
+    ``torque_B = C(q) torque_N = R(q)^T torque_N`` with ``q = q_BN``.
+    """
+    m_N = validate_vector(torque_N, name="torque_N")
+
+    def torque(t: float, q: NDArray[np.float64], omega_B: NDArray[np.float64]) -> NDArray:
+        return quat_rotate(quat_conjugate(q), m_N)
+
+    return torque
+
+
+def angular_momentum_B(omega_B: ArrayLike, inertia_B: ArrayLike) -> NDArray[np.float64]:
+    """Body-frame angular momentum ``h_B = I omega_B`` [N m s], ``(..., 3)``."""
+    return np.asarray(omega_B, dtype=float) @ np.asarray(inertia_B, dtype=float).T
+
+
+def angular_momentum_N(q: ArrayLike, omega_B: ArrayLike, inertia_B: ArrayLike) -> NDArray:
+    """Inertial angular momentum ``h_N = R(q) I omega_B`` [N m s], ``(..., 3)``."""
+    return quat_rotate(q, angular_momentum_B(omega_B, inertia_B))
+
+
+def kinetic_energy(omega_B: ArrayLike, inertia_B: ArrayLike) -> NDArray[np.float64]:
+    """Rotational kinetic energy ``T = 1/2 omega^T I omega`` [J], ``(...)``."""
+    omega = np.asarray(omega_B, dtype=float)
+    return 0.5 * np.sum(omega * angular_momentum_B(omega, inertia_B), axis=-1)
+
+
+def percent_variation(x: ArrayLike) -> float:
+    """Seed 000's conservation figure ``(max x - min x) / max x * 100`` [%] of a series ``(N,)``."""
+    arr = np.asarray(x, dtype=float)
+    top = float(np.max(arr))
+    if top == 0.0:
+        return 0.0
+    return float((top - np.min(arr)) / top * 100.0)

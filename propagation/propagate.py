@@ -1,0 +1,337 @@
+"""The keyword-form propagator and the contract every propagation method implements.
+
+:func:`propagate` validates its inputs, builds a :class:`Problem`, hands it to the chosen
+method's ``run`` function, and wraps the :class:`MethodResult` into a
+:class:`~propagation.trajectory.Trajectory` with seed 000's diagnostics.
+
+Method contract (one module per method)::
+
+    def run(problem: Problem, *, <method keywords with documented defaults>) -> MethodResult
+
+``MethodResult.q`` is the method's raw quaternion output (its deviation from unit norm is
+reported as ``max_quat_norm_error``); normalisation and sign continuity happen here, once.
+A method that cannot represent a problem raises :class:`MethodNotApplicable` with a message
+that says why.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .dynamics import TorqueFunction, validate_inertia, validate_vector
+from .quaternion import quat_continuous, quat_normalize
+from .trajectory import Trajectory, build_diagnostics
+
+__all__ = [
+    "METHODS",
+    "MAX_SAMPLES",
+    "MethodNotApplicable",
+    "MethodResult",
+    "Problem",
+    "initial_quaternion",
+    "propagate",
+    "time_grid",
+]
+
+#: name -> "module:function" of each method's ``run``; imported on first use.
+METHODS: Mapping[str, str] = {
+    "rk45": "propagation.rk45:run",
+    "scipy-rk45": "propagation.rk45:run_scipy",
+    "slewing": "propagation.slewing:run",
+    "standard": "propagation.standard:run",
+    "exact": "propagation.exact:run",
+}
+
+#: Largest number of output samples accepted (a guard against a mistyped step in a GUI).
+MAX_SAMPLES = 2_000_000
+
+
+class MethodNotApplicable(ValueError):
+    """The chosen method cannot represent this problem (e.g. ``"exact"`` with a torque)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A validated initial-value problem for the attitude state ``[q_BN, omega_B]``.
+
+    t : (N,) output times [s], strictly increasing; the initial state is at ``t[0]``.
+    q0 : (4,) unit ``q_BN`` at ``t[0]``, scalar last.
+    omega0_B : (3,) body rates at ``t[0]`` [rad/s].
+    inertia_B : (3, 3) symmetric positive-definite inertia [kg m^2].
+    torque_B : ``None`` (torque-free), a constant body vector (3,) [N m], or a
+        :data:`~propagation.dynamics.TorqueFunction` ``torque(t, q, omega_B) -> (3,)``.
+    """
+
+    t: NDArray[np.float64]
+    q0: NDArray[np.float64]
+    omega0_B: NDArray[np.float64]
+    inertia_B: NDArray[np.float64]
+    torque_B: NDArray[np.float64] | TorqueFunction | None = None
+
+    @property
+    def torque_free(self) -> bool:
+        """True when no torque acts (``None`` or an all-zero constant vector)."""
+        if self.torque_B is None:
+            return True
+        if callable(self.torque_B):
+            return False
+        return not np.any(self.torque_B)
+
+
+@dataclass(eq=False)
+class MethodResult:
+    """What a method's ``run`` returns: raw samples at ``problem.t`` and its counters.
+
+    q : (N, 4) raw quaternions (not necessarily unit norm or sign-continuous).
+    omega_B : (N, 3) body rates [rad/s].
+    n_steps : accepted integration steps (or closed-form evaluations / sub-intervals).
+    n_fev : right-hand-side evaluations (0 for closed forms).
+    notes : human-readable remarks, e.g. "triaxial body: sub-interval recipe, 4000 intervals".
+    extra : further method-specific diagnostics (numbers or strings).
+    """
+
+    q: NDArray[np.float64]
+    omega_B: NDArray[np.float64]
+    n_steps: int = 0
+    n_fev: int = 0
+    notes: list[str] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def time_grid(
+    *,
+    t: ArrayLike | None = None,
+    duration: float | None = None,
+    step: float | None = None,
+    t0: float = 0.0,
+) -> NDArray[np.float64]:
+    """Output times ``(N,)``: either ``t`` itself or ``t0, t0+step, ...`` up to ``t0+duration``.
+
+    With ``duration`` and ``step`` the last sample is exactly ``t0 + duration`` (appended if
+    ``duration`` is not a multiple of ``step``). ``ValueError`` names the rule broken: times
+    finite and strictly increasing with at least two samples; ``duration > 0``; ``step > 0`` and
+    ``step <= duration``; at most :data:`MAX_SAMPLES` samples.
+    """
+    if t is not None:
+        if duration is not None or step is not None:
+            raise ValueError("give either t or duration and step, not both")
+        grid = np.asarray(t, dtype=float)
+        if grid.ndim != 1 or grid.shape[0] < 2:
+            raise ValueError("t must be a 1-D array of at least two output times")
+        if not np.all(np.isfinite(grid)):
+            raise ValueError("t must be finite")
+        if np.any(np.diff(grid) <= 0.0):
+            raise ValueError("t must be strictly increasing")
+        if grid.shape[0] > MAX_SAMPLES:
+            raise ValueError(f"t has {grid.shape[0]} samples; at most {MAX_SAMPLES} are allowed")
+        return grid
+    if duration is None or step is None:
+        raise ValueError("give the output times t, or both duration and step")
+    duration = float(duration)
+    step = float(step)
+    if not np.isfinite(duration) or duration <= 0.0:
+        raise ValueError(f"duration must be a positive number of seconds; got {duration}")
+    if not np.isfinite(step) or step <= 0.0:
+        raise ValueError(f"step must be a positive number of seconds; got {step}")
+    if step > duration:
+        raise ValueError(f"step ({step} s) must not exceed duration ({duration} s)")
+    n = int(np.floor(duration / step * (1.0 + 1e-12)))
+    if n + 2 > MAX_SAMPLES:
+        raise ValueError(
+            f"duration/step gives {n + 1} samples; at most {MAX_SAMPLES} are allowed "
+            "(increase step or shorten duration)"
+        )
+    grid = t0 + step * np.arange(n + 1, dtype=float)
+    if duration - n * step > 1e-9 * max(step, 1.0):
+        grid = np.append(grid, t0 + duration)
+    else:
+        grid[-1] = t0 + duration
+    return grid
+
+
+def initial_quaternion(
+    *,
+    q0: ArrayLike | None = None,
+    dcm0: ArrayLike | None = None,
+    euler0: ArrayLike | None = None,
+    euler_sequence: str = "123",
+    euler_degrees: bool = True,
+    sensor_to_body: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """The initial ``q_BN`` (4,) from exactly one of a quaternion, a DCM or Euler angles.
+
+    ``q0`` is ``[x, y, z, w]``; ``dcm0`` an inertial-to-frame DCM; ``euler0`` angles of
+    ``euler_sequence`` (degrees unless ``euler_degrees=False``). If ``sensor_to_body`` (the DCM
+    ``C_sensor->body`` of seed 000 section 3, mapping sensor components to body components) is
+    given, the attitude given is that of the sensor frame S, and the body attitude is
+    ``dcm_BN = C_sensor->body @ dcm_SN``. With none of the three, the identity attitude.
+    """
+    from .conversions import dcm_to_quat, euler_to_dcm, quat_to_dcm, validate_dcm
+
+    given = [name for name, v in (("q0", q0), ("dcm0", dcm0), ("euler0", euler0)) if v is not None]
+    if len(given) > 1:
+        raise ValueError(f"give one initial attitude, not several: {', '.join(given)}")
+    if q0 is not None:
+        q = quat_normalize(validate_vector(q0, name="q0", size=4), name="q0")
+    elif dcm0 is not None:
+        q = dcm_to_quat(validate_dcm(dcm0, name="dcm0"))
+    elif euler0 is not None:
+        angles = validate_vector(euler0, name="euler0")
+        q = dcm_to_quat(euler_to_dcm(angles, sequence=euler_sequence, degrees=euler_degrees))
+    else:
+        q = np.array([0.0, 0.0, 0.0, 1.0])
+    if sensor_to_body is not None:
+        c_bs = validate_dcm(sensor_to_body, name="sensor_to_body")
+        q = dcm_to_quat(c_bs @ quat_to_dcm(q))
+    return q
+
+
+def _normalise_torque(torque_B: Any) -> NDArray[np.float64] | TorqueFunction | None:
+    if torque_B is None or callable(torque_B):
+        return torque_B
+    m = validate_vector(torque_B, name="torque_B")
+    return None if not np.any(m) else m
+
+
+def _resolve(method: str) -> Callable[..., MethodResult]:
+    if method not in METHODS:
+        raise ValueError(f"unknown method '{method}'; choose one of: {', '.join(METHODS)}")
+    module_name, func_name = METHODS[method].split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name == module_name:
+            raise ValueError(f"method '{method}' is not available in this build") from exc
+        raise
+    return getattr(module, func_name)
+
+
+def propagate(
+    *,
+    inertia_B: ArrayLike,
+    omega0_B: ArrayLike,
+    q0: ArrayLike | None = None,
+    dcm0: ArrayLike | None = None,
+    euler0: ArrayLike | None = None,
+    euler_sequence: str = "123",
+    euler_degrees: bool = True,
+    sensor_to_body: ArrayLike | None = None,
+    torque_B: ArrayLike | TorqueFunction | None = None,
+    t: ArrayLike | None = None,
+    duration: float | None = None,
+    step: float | None = None,
+    method: str = "rk45",
+    rtol: float | None = None,
+    atol: float | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> Trajectory:
+    """Propagate a rigid body's attitude and rates (seed 000, sections 1 and 3).
+
+    Parameters
+    ----------
+    inertia_B : (3, 3) inertia tensor [kg m^2] in body axes (products of inertia allowed), or
+        (3,) principal moments; must be physical (:func:`~propagation.dynamics.validate_inertia`).
+    omega0_B : (3,) initial body rates [rad/s].
+    q0, dcm0, euler0 : the initial attitude, one of them (see :func:`initial_quaternion`).
+    euler_sequence, euler_degrees : how ``euler0`` is to be read (CONVENTIONS.md).
+    sensor_to_body : optional (3, 3) ``C_sensor->body``; the given attitude is then the sensor's.
+    torque_B : ``None``, a constant (3,) body torque [N m], or ``torque(t, q, omega_B) -> (3,)``.
+    t, duration, step : output times, see :func:`time_grid`.
+    method : one of :data:`METHODS`: ``"rk45"`` (compiled Dormand-Prince 5(4)), ``"scipy-rk45"``
+        (reference, scipy's ``solve_ivp``), ``"slewing"`` (Patera), ``"standard"`` (Patera's
+        comparison method), ``"exact"`` (torque-free closed form).
+    rtol, atol : integrator tolerances; ``None`` uses the method's documented defaults.
+    options : further method keywords (see each method's ``run``).
+
+    Returns
+    -------
+    Trajectory with unit, sign-continuous ``q`` and the diagnostics of seed 000.
+    """
+    inertia = validate_inertia(inertia_B, name="inertia_B")
+    omega0 = validate_vector(omega0_B, name="omega0_B")
+    q_init = initial_quaternion(
+        q0=q0,
+        dcm0=dcm0,
+        euler0=euler0,
+        euler_sequence=euler_sequence,
+        euler_degrees=euler_degrees,
+        sensor_to_body=sensor_to_body,
+    )
+    grid = time_grid(t=t, duration=duration, step=step)
+    problem = Problem(grid, q_init, omega0, inertia, _normalise_torque(torque_B))
+    return run_problem(problem, method=method, rtol=rtol, atol=atol, options=options)
+
+
+def run_problem(
+    problem: Problem,
+    *,
+    method: str = "rk45",
+    rtol: float | None = None,
+    atol: float | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> Trajectory:
+    """Run ``method`` on an already validated :class:`Problem` and build the :class:`Trajectory`."""
+    kwargs: dict[str, Any] = dict(options or {})
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if value is not None:
+            value = float(value)
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name} must be a positive number; got {value}")
+            kwargs[name] = value
+    run = _resolve(method)
+    start = time.perf_counter()
+    try:
+        result = run(problem, **kwargs)
+    except TypeError as exc:
+        # An option the method does not take: say so plainly instead of a Python signature error.
+        if "unexpected keyword argument" in str(exc):
+            raise ValueError(f"method '{method}' does not accept that option: {exc}") from exc
+        raise
+    wall = time.perf_counter() - start
+    q_raw = np.asarray(result.q, dtype=float)
+    omega = np.asarray(result.omega_B, dtype=float)
+    n = problem.t.shape[0]
+    if q_raw.shape != (n, 4) or omega.shape != (n, 3):
+        raise RuntimeError(f"method '{method}' returned shapes {q_raw.shape}, {omega.shape}")
+    if not (np.all(np.isfinite(q_raw)) and np.all(np.isfinite(omega))):
+        raise ValueError(
+            f"method '{method}' produced non-finite values (the motion diverged); "
+            "check the torque, rates and tolerances"
+        )
+    q_unit = quat_continuous(quat_normalize(q_raw), problem.q0)
+    torque_series = _torque_series(problem, q_unit, omega)
+    extra = {
+        "n_steps": int(result.n_steps),
+        "n_fev": int(result.n_fev),
+        "wall_time_s": wall,
+        "method": method,
+        "notes": list(result.notes),
+        **result.extra,
+    }
+    diag = build_diagnostics(problem.t, q_raw, omega, problem.inertia_B, q_unit, extra)
+    return Trajectory(
+        t=problem.t,
+        q=q_unit,
+        omega_B=omega,
+        inertia_B=problem.inertia_B,
+        method=method,
+        diagnostics=diag,
+        torque_B=torque_series,
+    )
+
+
+def _torque_series(problem: Problem, q: NDArray, omega: NDArray) -> NDArray[np.float64]:
+    n = problem.t.shape[0]
+    if problem.torque_B is None:
+        return np.zeros((n, 3))
+    if callable(problem.torque_B):
+        f = problem.torque_B
+        return np.array([f(ti, qi, wi) for ti, qi, wi in zip(problem.t, q, omega, strict=True)])
+    return np.broadcast_to(problem.torque_B, (n, 3)).copy()

@@ -1,0 +1,214 @@
+"""The result of a propagation: time series of attitude and rates, and derived quantities.
+
+Conventions (CONVENTIONS.md): ``q`` is ``q_BN = [x, y, z, w]``, unit norm and sign-continuous;
+``dcm_BN = C(q)`` maps inertial components to body components; ``omega_B``, ``h_B`` are body
+components; ``h_N = R(q) h_B`` inertial components. SI units throughout; Euler angles come out
+in degrees by default, as in seed 000.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .dynamics import angular_momentum_B, kinetic_energy, percent_variation
+from .io import atomic_path, atomic_write
+from .quaternion import quat_rotate
+
+__all__ = ["CSV_COLUMNS", "Trajectory"]
+
+#: Columns of :meth:`Trajectory.to_csv`, in order (Euler angles of the chosen sequence).
+CSV_COLUMNS = (
+    "t",
+    "qx",
+    "qy",
+    "qz",
+    "qw",
+    "wx",
+    "wy",
+    "wz",
+    "phi_deg",
+    "theta_deg",
+    "psi_deg",
+    "hx",
+    "hy",
+    "hz",
+    "T",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A propagated attitude history sampled at the times ``t``.
+
+    Attributes
+    ----------
+    t : (N,) seconds, increasing.
+    q : (N, 4) ``q_BN`` scalar last, unit norm, sign-continuous (``q[i] · q[i-1] >= 0``).
+    omega_B : (N, 3) body rates [rad/s] in body components.
+    inertia_B : (3, 3) inertia tensor [kg m^2] used.
+    method : the propagator's name (``"rk45"``, ``"exact"``, ...).
+    diagnostics : read-only mapping of figures: ``percent_variation_T`` and
+        ``percent_variation_h`` (seed 000, section 3), ``max_quat_norm_error`` (largest
+        ``| |q| - 1 |`` of the raw propagator output before normalisation),
+        ``h_N_drift`` (largest ``|h_N - h_N[0]| / |h_N[0]|``), ``n_steps``, ``n_fev``,
+        ``wall_time_s``, ``n_samples``, and ``notes`` (what the method did, e.g. a fallback).
+    torque_B : (N, 3) applied body torque at the samples [N m], zeros when torque-free.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    omega_B: NDArray[np.float64]
+    inertia_B: NDArray[np.float64]
+    method: str
+    diagnostics: Mapping[str, Any] = field(default_factory=dict)
+    torque_B: NDArray[np.float64] | None = None
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @cached_property
+    def dcm_BN(self) -> NDArray[np.float64]:
+        """(N, 3, 3) direction cosine matrices ``C(q)``, inertial to body."""
+        from .conversions import quat_to_dcm
+
+        return quat_to_dcm(self.q)
+
+    @cached_property
+    def h_B(self) -> NDArray[np.float64]:
+        """(N, 3) angular momentum in body components ``I omega_B`` [N m s]."""
+        return angular_momentum_B(self.omega_B, self.inertia_B)
+
+    @cached_property
+    def h_N(self) -> NDArray[np.float64]:
+        """(N, 3) angular momentum in inertial components ``R(q) h_B`` [N m s]."""
+        return quat_rotate(self.q, self.h_B)
+
+    @cached_property
+    def h_norm(self) -> NDArray[np.float64]:
+        """(N,) ``|h|`` [N m s]."""
+        return np.linalg.norm(self.h_B, axis=-1)
+
+    @cached_property
+    def T(self) -> NDArray[np.float64]:  # noqa: N802 - the physics symbol
+        """(N,) kinetic energy ``1/2 omega^T I omega`` [J]."""
+        return kinetic_energy(self.omega_B, self.inertia_B)
+
+    def euler(
+        self, sequence: str = "123", *, degrees: bool = True, unwrap: bool = False
+    ) -> NDArray[np.float64]:
+        """(N, 3) Euler angles of ``dcm_BN`` for ``sequence`` (CONVENTIONS.md), wrapped or not.
+
+        Wrapped angles have the ranges of :func:`propagation.conversions.dcm_to_euler`;
+        ``unwrap=True`` removes the 360-degree jumps so a steadily turning angle grows without
+        bound, as in seed 000 Fig. 5.
+        """
+        from .conversions import dcm_to_euler, unwrap_euler
+
+        angles = dcm_to_euler(self.dcm_BN, sequence=sequence, degrees=degrees)
+        return unwrap_euler(angles, degrees=degrees) if unwrap else angles
+
+    def relative_variation(self) -> dict[str, NDArray[np.float64]]:
+        """(N,) series ``T/T0 - 1`` and ``|h|/|h0| - 1``, for the live conservation plots."""
+        return {"T": self.T / self.T[0] - 1.0, "h": self.h_norm / self.h_norm[0] - 1.0}
+
+    def columns(self, sequence: str = "123", *, unwrap: bool = False) -> dict[str, NDArray]:
+        """The CSV table as a mapping column name -> (N,) array, in :data:`CSV_COLUMNS` order."""
+        euler = self.euler(sequence, degrees=True, unwrap=unwrap)
+        data = [self.t, *self.q.T, *self.omega_B.T, *euler.T, *self.h_B.T, self.T]
+        return dict(zip(CSV_COLUMNS, data, strict=True))
+
+    def to_csv(
+        self, path: str | os.PathLike[str], *, sequence: str = "123", unwrap: bool = False
+    ) -> Path:
+        """Write the table of :data:`CSV_COLUMNS` (header row, SI units, angles in degrees).
+
+        The file is written atomically: on error no partial file is left.
+        """
+        cols = self.columns(sequence, unwrap=unwrap)
+        table = np.column_stack(list(cols.values()))
+
+        def write(fh) -> None:
+            writer = csv.writer(fh)
+            writer.writerow(cols.keys())
+            for row in table:
+                writer.writerow([repr(float(v)) for v in row])
+
+        return atomic_write(path, write)
+
+    def to_csv_text(self, *, sequence: str = "123", unwrap: bool = False) -> str:
+        """The same table as :meth:`to_csv`, as a string (for browser downloads)."""
+        import io
+
+        cols = self.columns(sequence, unwrap=unwrap)
+        buf = io.StringIO()
+        writer = csv.writer(buf)
+        writer.writerow(cols.keys())
+        for row in np.column_stack(list(cols.values())):
+            writer.writerow([repr(float(v)) for v in row])
+        return buf.getvalue()
+
+    def to_npz(self, path: str | os.PathLike[str]) -> Path:
+        """Write every array (and the diagnostics' numbers) to a compressed ``.npz``, atomically."""
+        arrays: dict[str, Any] = {
+            "t": self.t,
+            "q": self.q,
+            "omega_B": self.omega_B,
+            "dcm_BN": self.dcm_BN,
+            "h_B": self.h_B,
+            "h_N": self.h_N,
+            "T": self.T,
+            "euler_123_deg": self.euler("123"),
+            "inertia_B": self.inertia_B,
+            "method": np.array(self.method),
+        }
+        for key, value in self.diagnostics.items():
+            if isinstance(value, int | float | np.floating | np.integer):
+                arrays[f"diag_{key}"] = np.array(value)
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, **arrays)
+        return Path(path)
+
+    def save(self, path: str | os.PathLike[str], **kwargs: Any) -> Path:
+        """Write ``.csv`` or ``.npz`` by the file's suffix; ``ValueError`` for any other suffix."""
+        suffix = Path(path).suffix.lower()
+        if suffix == ".csv":
+            return self.to_csv(path, **kwargs)
+        if suffix == ".npz":
+            return self.to_npz(path)
+        raise ValueError(f"output file must end in .csv or .npz; got '{Path(path).name}'")
+
+
+def build_diagnostics(
+    traj_t: NDArray[np.float64],
+    q_raw: NDArray[np.float64],
+    omega_B: NDArray[np.float64],
+    inertia_B: NDArray[np.float64],
+    q_unit: NDArray[np.float64],
+    extra: Mapping[str, Any],
+) -> dict[str, Any]:
+    """The diagnostics mapping of :class:`Trajectory` (seed 000's conservation figures and more)."""
+    T = kinetic_energy(omega_B, inertia_B)
+    h_B = angular_momentum_B(omega_B, inertia_B)
+    h_norm = np.linalg.norm(h_B, axis=-1)
+    h_N = quat_rotate(q_unit, h_B)
+    h0 = float(np.linalg.norm(h_N[0]))
+    drift = float(np.max(np.linalg.norm(h_N - h_N[0], axis=-1)) / h0) if h0 > 0 else 0.0
+    diag: dict[str, Any] = {
+        "percent_variation_T": percent_variation(T),
+        "percent_variation_h": percent_variation(h_norm),
+        "max_quat_norm_error": float(np.max(np.abs(np.linalg.norm(q_raw, axis=-1) - 1.0))),
+        "h_N_drift": drift,
+        "n_samples": int(traj_t.shape[0]),
+    }
+    diag.update(extra)
+    return diag

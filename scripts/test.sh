@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Set up (venv, package, test tools, chromium) and run the whole test suite: lint, format, pytest.
+# Extra arguments go to pytest, e.g. `bash scripts/test.sh -k conversions`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh test
+.venv/bin/ruff check .
+.venv/bin/ruff format --check .
+exec .venv/bin/python -m pytest "$@"

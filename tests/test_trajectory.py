@@ -1,0 +1,75 @@
+"""Trajectory outputs: derived quantities against their definitions, atomic CSV/NPZ files."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from propagation.io import atomic_write
+from propagation.trajectory import CSV_COLUMNS, Trajectory
+
+INERTIA = np.diag([2.0, 3.0, 4.0])
+
+
+def make_traj(n: int = 20) -> Trajectory:
+    t = np.linspace(0.0, 1.9, n)
+    q = Rotation.from_rotvec(np.outer(t, [0.1, 0.5, -0.2])).as_quat()
+    omega = np.tile([0.1, 0.5, -0.2], (n, 1))
+    return Trajectory(t=t, q=q, omega_B=omega, inertia_B=INERTIA, method="test")
+
+
+def test_cross_scipy_derived_quantities():
+    tr = make_traj()
+    np.testing.assert_allclose(tr.dcm_BN, Rotation.from_quat(tr.q).as_matrix().transpose(0, 2, 1))
+    np.testing.assert_allclose(tr.h_B, tr.omega_B @ INERTIA)
+    np.testing.assert_allclose(tr.h_N, Rotation.from_quat(tr.q).apply(tr.h_B), atol=1e-14)
+    np.testing.assert_allclose(
+        tr.T, 0.5 * np.einsum("ni,ij,nj->n", tr.omega_B, INERTIA, tr.omega_B)
+    )
+    np.testing.assert_allclose(
+        tr.euler("123"),
+        Rotation.from_quat(tr.q).as_euler("XYZ", degrees=True),
+        atol=1e-9,
+    )
+
+
+def test_invariant_csv_header_and_values(tmp_path):
+    tr = make_traj()
+    path = tr.to_csv(tmp_path / "out.csv")
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    data = np.array(rows[1:], dtype=float)
+    np.testing.assert_array_equal(data[:, 0], tr.t)
+    np.testing.assert_array_equal(data[:, 1:5], tr.q)
+    assert tr.to_csv_text().splitlines()[0] == ",".join(CSV_COLUMNS)
+
+
+def test_invariant_npz_contents(tmp_path):
+    tr = make_traj()
+    path = tr.save(tmp_path / "out.npz")
+    with np.load(path) as npz:
+        for key in ("t", "q", "omega_B", "dcm_BN", "h_B", "h_N", "T"):
+            np.testing.assert_array_equal(npz[key], getattr(tr, key))
+
+
+def test_atomic_write_leaves_nothing_on_error(tmp_path):
+    target = tmp_path / "x.csv"
+    target.write_text("old")
+
+    def boom(fh):
+        fh.write("partial")
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        atomic_write(target, boom)
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.csv"]
+
+
+def test_invalid_output_suffix(tmp_path):
+    with pytest.raises(ValueError, match=".csv or .npz"):
+        make_traj().save(tmp_path / "out.txt")
