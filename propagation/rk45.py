@@ -1,0 +1,564 @@
+"""Methods ``"rk45"`` (compiled Dormand-Prince 5(4)) and ``"scipy-rk45"`` (scipy reference).
+
+Both integrate the 7-state ``x = [q_BN (4), omega_B (3)]`` of seed 000, section 1:
+
+* Euler's equations ("Rotational dynamics"), full 3x3 inertia allowed:
+  ``omega_dot = I^-1 (M - omega x (I omega))``;
+* quaternion kinematics ("Quaternion kinematics"): ``q_dot = 1/2 L(q) [omega_B, 0]``,
+  i.e. ``v_dot = 1/2 (w omega + v x omega)``, ``w_dot = -1/2 v . omega``;
+
+with the explicit Runge-Kutta method RK45 chosen by the seed ("Numerical integration in
+Python"). Quaternions are scalar last, Hamilton product (CONVENTIONS.md).
+
+``"rk45"`` is a numba (``@njit(cache=True)``) re-implementation of scipy's ``RK45`` class: the
+same Dormand-Prince tableau, the same error norm (RMS of ``err / (atol + rtol max(|y|,
+|y_new|))``), the same controller (safety 0.9, factors clipped to [0.2, 10], no growth right
+after a rejection), the same initial step selection (Hairer, Norsett & Wanner, II.4), and the
+same 4th-order dense output (Shampine's ``P`` matrix, scipy's ``RkDenseOutput``) used to
+sample the problem's times inside the kernel. It therefore takes the same steps as
+``solve_ivp(method="RK45")`` and agrees with ``"scipy-rk45"`` to rounding error (see
+tests/test_rk45.py). The quaternion is not renormalised inside the integrator: its norm drift
+is the integrator's own error and is reported by the dispatcher as ``max_quat_norm_error``.
+
+Default tolerances ``rtol = 1e-12`` (:data:`DEFAULT_RTOL`) and ``atol = 1e-12``
+(:data:`DEFAULT_ATOL`). Why: on the seed torque-free scenario (full inertia tensor, 1000 s,
+0.1 s output) they beat seed 000's conservation figures (section 3: 1.72e-8 % for ``T``,
+6.74e-9 % for ``|h|``) by ~90x, i.e. the required 10x with a further ~9x margin; one decade
+looser is not enough. Measured (the samples come from the dense output, so the figures include
+interpolation error; the errors scale linearly with the tolerance):
+
+=========================  ==========  ==========  ==========  ===============
+figure                     seed 000    1e-10       1e-11       1e-12 (default)
+=========================  ==========  ==========  ==========  ===============
+percent variation ``T``    1.72e-8 %   1.96e-8 %   1.95e-9 %   1.94e-10 %
+percent variation ``|h|``  6.74e-9 %   7.32e-9 %   7.30e-10 %  7.25e-11 %
+``h_N`` drift (relative)   --          1.6e-10     1.5e-11     1.5e-12
+max ``| |q| - 1 |``        --          1.2e-8      1.2e-9      1.2e-10
+accepted steps             --          3 734       5 923       9 391
+=========================  ==========  ==========  ==========  ===============
+
+(``rtol = atol``; no rejected steps; ``n_fev = 2 + 6 * steps``.) On an axisymmetric body the
+attitude error against the closed-form solution over 1000 s is 4e-12 rad (symmetry axis along
+body z) and 3e-11 rad (tilted symmetry axis) at the defaults, 1.5e-9 and 1.8e-9 rad at 1e-10
+(tests/test_rk45.py).
+
+Speed (2-core shared machine, benchmarks/bench_propagators.py, 1000 s with 10 001 samples,
+after the first call): 3.2 ms torque-free, 4.2 ms constant torque (9 391 / 13 616 steps), versus
+8.2 s / 11.2 s for ``solve_ivp(method="RK45")`` with the numpy right-hand side
+:func:`~propagation.dynamics.state_rhs` at the same tolerances and the same steps: about 2 600x.
+The dispatcher's normalisation and diagnostics add ~2.5 ms. The first call in a fresh
+environment compiles the kernel (about 2.2 s); the machine code is cached in
+``propagation/__pycache__`` (numba ``cache=True``, works with the editable install), so the
+first call of a later process takes about 0.2 s (cache load).
+
+Torque: ``None`` or a constant body vector runs in the compiled kernel. A callable
+``torque(t, q, omega_B)`` cannot run inside numba, so ``"rk45"`` then falls back to scipy's
+``RK45`` (the very algorithm the kernel copies, so the result is the same method) through
+``solve_ivp`` with a lean numpy right-hand side that uses the precomputed inverse inertia;
+that path is not compiled (measured: 100 s of the seed constant-torque case, 983 steps, in
+155 ms against 825 ms for ``"scipy-rk45"`` and 0.4 ms for the compiled constant-torque kernel;
+same steps as the kernel), and says so in ``MethodResult.notes``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+from scipy.integrate import RK45, solve_ivp
+
+from .dynamics import state_rhs
+from .propagate import MethodResult, Problem
+
+__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "run", "run_scipy"]
+
+#: Default relative tolerance of ``"rk45"`` and ``"scipy-rk45"`` (module docstring: why).
+DEFAULT_RTOL = 1e-12
+#: Default absolute tolerance (state components are O(1) quaternion and O(0.1-1) rad/s).
+DEFAULT_ATOL = 1e-12
+
+# scipy refuses rtol below 100 machine epsilons (it warns and clips); we refuse it outright.
+_RTOL_MIN = 100.0 * np.finfo(float).eps
+
+# Step-size controller constants of scipy.integrate._ivp.rk.
+_SAFETY = 0.9
+_MIN_FACTOR = 0.2
+_MAX_FACTOR = 10.0
+_ERROR_EXPONENT = -1.0 / 5.0  # -1 / (error estimator order 4 + 1)
+
+# Dormand-Prince 5(4) tableau (Dormand & Prince 1980), as in scipy's RK45.
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0],
+        [1 / 5, 0.0, 0.0, 0.0, 0.0],
+        [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
+        [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+    ]
+)
+_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+# Dense output: Shampine (1986) quartic with the optimum c6, scipy's RK45.P (7 stages x 4).
+_P = np.array(
+    [
+        [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+        [0.0, 0.0, 0.0, 0.0],
+        [
+            0.0,
+            131558114200 / 32700410799,
+            -68118460800 / 10900136933,
+            87487479700 / 32700410799,
+        ],
+        [
+            0.0,
+            -1754552775 / 470086768,
+            14199869525 / 1410260304,
+            -10690763975 / 1880347072,
+        ],
+        [
+            0.0,
+            127303824393 / 49829197408,
+            -318862633887 / 49829197408,
+            701980252875 / 199316789632,
+        ],
+        [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+        [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
+    ]
+)
+for _arr in (_C, _A, _B, _E, _P):
+    _arr.flags.writeable = False  # constants, frozen into the compiled kernel
+del _arr
+
+_N_STATE = 7
+# Kernel status codes.
+_OK = 0
+_TOO_SMALL_STEP = 1
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled kernel
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
+    """x_dot of seed 000 section 1 into ``out`` (7,): q_dot = 1/2 q ⊗ [w, 0], Euler's equations."""
+    qx, qy, qz, qw = y[0], y[1], y[2], y[3]
+    wx, wy, wz = y[4], y[5], y[6]
+    out[0] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    out[1] = 0.5 * (qw * wy + qz * wx - qx * wz)
+    out[2] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    out[3] = -0.5 * (qx * wx + qy * wy + qz * wz)
+    hx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
+    hy = inertia[1, 0] * wx + inertia[1, 1] * wy + inertia[1, 2] * wz
+    hz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
+    rx = torque[0] - (wy * hz - wz * hy)
+    ry = torque[1] - (wz * hx - wx * hz)
+    rz = torque[2] - (wx * hy - wy * hx)
+    out[4] = inv_inertia[0, 0] * rx + inv_inertia[0, 1] * ry + inv_inertia[0, 2] * rz
+    out[5] = inv_inertia[1, 0] * rx + inv_inertia[1, 1] * ry + inv_inertia[1, 2] * rz
+    out[6] = inv_inertia[2, 0] * rx + inv_inertia[2, 1] * ry + inv_inertia[2, 2] * rz
+
+
+@njit(cache=True)
+def _rms_norm(x):  # pragma: no cover - compiled
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] * x[i]
+    return math.sqrt(s) / math.sqrt(x.shape[0])
+
+
+@njit(cache=True)
+def _select_initial_step(
+    t0, y0, f0, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
+):  # pragma: no cover - compiled
+    """scipy.integrate._ivp.common.select_initial_step for a 4th-order error estimator."""
+    n = y0.shape[0]
+    interval = abs(t_bound - t0)
+    tmp = np.empty(n)
+    for i in range(n):
+        tmp[i] = y0[i] / (atol + abs(y0[i]) * rtol)
+    d0 = _rms_norm(tmp)
+    for i in range(n):
+        tmp[i] = f0[i] / (atol + abs(y0[i]) * rtol)
+    d1 = _rms_norm(tmp)
+    if d0 < 1e-5 or d1 < 1e-5:
+        h0 = 1e-6
+    else:
+        h0 = 0.01 * d0 / d1
+    h0 = min(h0, interval)
+    y1 = np.empty(n)
+    for i in range(n):
+        y1[i] = y0[i] + h0 * f0[i]
+    f1 = np.empty(n)
+    _rhs(y1, inertia, inv_inertia, torque, f1)
+    for i in range(n):
+        tmp[i] = (f1[i] - f0[i]) / (atol + abs(y0[i]) * rtol)
+    d2 = _rms_norm(tmp) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 5.0)
+    return min(100.0 * h0, h1, interval, max_step)
+
+
+@njit(cache=True)
+def _dopri45(
+    t_eval, y0, inertia, inv_inertia, torque, rtol, atol, max_step, first_step, out
+):  # pragma: no cover - compiled
+    """Integrate from ``t_eval[0]`` to ``t_eval[-1]``, writing dense output rows into ``out``.
+
+    A transcription of scipy's ``RK45._step_impl`` + ``RkDenseOutput`` + ``solve_ivp``'s
+    ``t_eval`` loop. ``first_step <= 0`` selects the initial step automatically. Returns
+    ``(status, n_steps, n_rejected, n_fev)``.
+    """
+    n = y0.shape[0]
+    n_out = t_eval.shape[0]
+    t = t_eval[0]
+    t_bound = t_eval[n_out - 1]
+    y = y0.copy()
+    y_new = np.empty(n)
+    y_stage = np.empty(n)
+    f = np.empty(n)
+    k = np.empty((7, n))  # stages K[0..5] and K[6] = f(t_new, y_new)
+    q_dense = np.empty((n, 4))
+    err = np.empty(n)
+
+    _rhs(y, inertia, inv_inertia, torque, f)
+    n_fev = 1
+    if first_step > 0.0:
+        h_abs = first_step
+    else:
+        h_abs = _select_initial_step(
+            t, y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
+        )
+        n_fev += 1
+
+    n_steps = 0
+    n_rejected = 0
+    i_out = 0
+    while True:
+        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs > max_step:
+            h_abs = max_step
+        elif h_abs < min_step:
+            h_abs = min_step
+
+        accepted = False
+        rejected = False
+        t_new = t
+        h = 0.0
+        while not accepted:
+            if h_abs < min_step:
+                return _TOO_SMALL_STEP, n_steps, n_rejected, n_fev
+            h = h_abs
+            t_new = t + h
+            if t_new - t_bound > 0.0:
+                t_new = t_bound
+            h = t_new - t
+            h_abs = abs(h)
+
+            # Runge-Kutta stages (scipy's rk_step: dy = (K[:s]^T a[:s]) h).
+            for j in range(n):
+                k[0, j] = f[j]
+            for s in range(1, 6):
+                for j in range(n):
+                    acc = 0.0
+                    for m in range(s):
+                        acc += k[m, j] * _A[s, m]
+                    y_stage[j] = y[j] + acc * h
+                _rhs(y_stage, inertia, inv_inertia, torque, k[s])
+            for j in range(n):
+                acc = 0.0
+                for m in range(6):
+                    acc += k[m, j] * _B[m]
+                y_new[j] = y[j] + h * acc
+            _rhs(y_new, inertia, inv_inertia, torque, k[6])
+            n_fev += 6
+
+            # Error estimate (K^T E) h scaled by atol + rtol max(|y|, |y_new|), RMS norm.
+            for j in range(n):
+                acc = 0.0
+                for m in range(7):
+                    acc += k[m, j] * _E[m]
+                scale = atol + max(abs(y[j]), abs(y_new[j])) * rtol
+                err[j] = acc * h / scale
+            error_norm = _rms_norm(err)
+
+            if error_norm < 1.0:
+                if error_norm == 0.0:
+                    factor = _MAX_FACTOR
+                else:
+                    factor = min(_MAX_FACTOR, _SAFETY * error_norm**_ERROR_EXPONENT)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+            else:
+                if math.isfinite(error_norm):
+                    h_abs *= max(_MIN_FACTOR, _SAFETY * error_norm**_ERROR_EXPONENT)
+                else:  # NaN/inf state: shrink as scipy does (max(0.2, nan) is 0.2 there)
+                    h_abs *= _MIN_FACTOR
+                rejected = True
+                n_rejected += 1
+        n_steps += 1
+
+        # Dense output on [t, t_new] for every pending sample <= t_new (solve_ivp's
+        # searchsorted(side="right")): y = y_old + h Q p(x), Q = K^T P, p = [x, x^2, x^3, x^4].
+        if i_out < n_out and t_eval[i_out] <= t_new:
+            for j in range(n):
+                for c in range(4):
+                    acc = 0.0
+                    for m in range(7):
+                        acc += k[m, j] * _P[m, c]
+                    q_dense[j, c] = acc
+            while i_out < n_out and t_eval[i_out] <= t_new:
+                x = (t_eval[i_out] - t) / h
+                p1 = x
+                p2 = p1 * x
+                p3 = p2 * x
+                p4 = p3 * x
+                for j in range(n):
+                    out[i_out, j] = (
+                        h
+                        * (
+                            q_dense[j, 0] * p1
+                            + q_dense[j, 1] * p2
+                            + q_dense[j, 2] * p3
+                            + q_dense[j, 3] * p4
+                        )
+                        + y[j]
+                    )
+                i_out += 1
+
+        t = t_new
+        for j in range(n):
+            y[j] = y_new[j]
+            f[j] = k[6, j]
+        if t - t_bound >= 0.0:
+            return _OK, n_steps, n_rejected, n_fev
+
+
+# --------------------------------------------------------------------------------------------
+# Python side
+# --------------------------------------------------------------------------------------------
+
+
+def _check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float, float, float]:
+    rtol = float(rtol)
+    atol = float(atol)
+    max_step = float(max_step)
+    if not np.isfinite(rtol) or rtol < _RTOL_MIN:
+        raise ValueError(f"rtol must be a finite number >= {_RTOL_MIN:.3g} (100 eps); got {rtol}")
+    if not np.isfinite(atol) or atol <= 0.0:
+        raise ValueError(f"atol must be a positive finite number; got {atol}")
+    if np.isnan(max_step) or max_step <= 0.0:
+        raise ValueError(f"max_step must be a positive number of seconds (or inf); got {max_step}")
+    return rtol, atol, max_step
+
+
+def _initial_state(problem: Problem) -> NDArray[np.float64]:
+    return np.ascontiguousarray(np.concatenate([problem.q0, problem.omega0_B]), dtype=np.float64)
+
+
+def run(
+    problem: Problem,
+    *,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    max_step: float = np.inf,
+    first_step: float | None = None,
+) -> MethodResult:
+    """Method ``"rk45"``: compiled Dormand-Prince 5(4) with scipy's step control (module doc).
+
+    Parameters
+    ----------
+    problem : the validated :class:`~propagation.propagate.Problem`; samples at ``problem.t``.
+    rtol : relative tolerance, ``>= 100 eps`` (default :data:`DEFAULT_RTOL` = 1e-12).
+    atol : absolute tolerance, ``> 0`` (default :data:`DEFAULT_ATOL` = 1e-12).
+    max_step : largest step [s], ``> 0`` (default ``inf``: the controller alone decides).
+    first_step : initial step [s] in ``(0, t[-1] - t[0]]``; ``None`` selects it as scipy does.
+
+    Returns
+    -------
+    MethodResult with raw (not renormalised) ``q`` (N, 4), ``omega_B`` (N, 3), accepted steps
+    ``n_steps``, right-hand-side evaluations ``n_fev`` and ``extra["n_rejected"]``.
+    """
+    rtol, atol, max_step = _check_tolerances(rtol, atol, max_step)
+    t = np.ascontiguousarray(problem.t, dtype=np.float64)
+    span = float(t[-1] - t[0])
+    if first_step is None:
+        h0 = 0.0
+    else:
+        h0 = float(first_step)
+        if not np.isfinite(h0) or h0 <= 0.0 or h0 > span:
+            raise ValueError(
+                f"first_step must be a positive number of seconds no larger than the time span "
+                f"({span} s); got {first_step}"
+            )
+    if callable(problem.torque_B):
+        return _run_callable(problem, rtol=rtol, atol=atol, max_step=max_step, first_step=h0)
+
+    inertia = np.ascontiguousarray(problem.inertia_B, dtype=np.float64)
+    inv_inertia = np.ascontiguousarray(np.linalg.inv(inertia))
+    torque = (
+        np.zeros(3) if problem.torque_B is None else np.asarray(problem.torque_B, dtype=np.float64)
+    )
+    torque = np.ascontiguousarray(torque)
+    y0 = _initial_state(problem)
+    out = np.empty((t.shape[0], _N_STATE))
+    status, n_steps, n_rejected, n_fev = _dopri45(
+        t, y0, inertia, inv_inertia, torque, rtol, atol, max_step, h0, out
+    )
+    if status != _OK:
+        raise ValueError(
+            f"rk45 failed after {n_steps} steps: the required step size fell below the spacing "
+            "of floating-point times (the motion diverged, or rtol/atol are too tight)"
+        )
+    return MethodResult(
+        q=out[:, :4].copy(),
+        omega_B=out[:, 4:].copy(),
+        n_steps=int(n_steps),
+        n_fev=int(n_fev),
+        notes=["compiled Dormand-Prince 5(4) kernel (numba), scipy RK45 step control"],
+        extra={"rtol": rtol, "atol": atol, "n_rejected": int(n_rejected), "backend": "numba"},
+    )
+
+
+class _CountingRK45(RK45):
+    """scipy's RK45, unchanged, that also counts accepted and rejected steps."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.n_accepted = 0
+        self.n_attempted = 0
+
+    def _step_impl(self):  # type: ignore[override]
+        nfev = self.nfev
+        success, message = super()._step_impl()
+        self.n_attempted += (self.nfev - nfev) // 6  # 6 evaluations per attempted step
+        if success:
+            self.n_accepted += 1
+        return success, message
+
+
+def _solve_scipy(
+    problem: Problem,
+    fun: Any,
+    *,
+    rtol: float,
+    atol: float,
+    max_step: float,
+    first_step: float | None = None,
+) -> tuple[Any, _CountingRK45]:
+    t = problem.t
+    holder: dict[str, _CountingRK45] = {}
+
+    class _Solver(_CountingRK45):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            holder["solver"] = self
+
+    options: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
+    if first_step:
+        options["first_step"] = first_step
+    sol = solve_ivp(
+        fun,
+        (float(t[0]), float(t[-1])),
+        _initial_state(problem),
+        method=_Solver,
+        t_eval=t,
+        **options,
+    )
+    if sol.status != 0:
+        raise ValueError(f"scipy RK45 failed: {sol.message}")
+    return sol, holder["solver"]
+
+
+def _run_callable(
+    problem: Problem, *, rtol: float, atol: float, max_step: float, first_step: float
+) -> MethodResult:
+    """Callable torque: scipy's RK45 (same algorithm as the kernel) with a lean numpy RHS."""
+    inertia = np.asarray(problem.inertia_B, dtype=float)
+    inv_inertia = np.linalg.inv(inertia)
+    torque_fn = problem.torque_B
+
+    def fun(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        qx, qy, qz, qw, wx, wy, wz = x.tolist()
+        m = np.asarray(torque_fn(t, x[:4], x[4:]), dtype=float)
+        hx, hy, hz = (inertia @ x[4:]).tolist()
+        r = m - np.array([wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx])
+        wdot = inv_inertia @ r
+        return np.array(
+            [
+                0.5 * (qw * wx + qy * wz - qz * wy),
+                0.5 * (qw * wy + qz * wx - qx * wz),
+                0.5 * (qw * wz + qx * wy - qy * wx),
+                -0.5 * (qx * wx + qy * wy + qz * wz),
+                wdot[0],
+                wdot[1],
+                wdot[2],
+            ]
+        )
+
+    sol, solver = _solve_scipy(
+        problem, fun, rtol=rtol, atol=atol, max_step=max_step, first_step=first_step or None
+    )
+    return MethodResult(
+        q=sol.y[:4].T.copy(),
+        omega_B=sol.y[4:].T.copy(),
+        n_steps=solver.n_accepted,
+        n_fev=int(sol.nfev),
+        notes=[
+            "callable torque: scipy RK45 (the kernel's algorithm) stepping in Python with a "
+            "lean numpy right-hand side; not compiled, about as slow as scipy-rk45"
+        ],
+        extra={
+            "rtol": rtol,
+            "atol": atol,
+            "n_rejected": solver.n_attempted - solver.n_accepted,
+            "backend": "scipy-python",
+        },
+    )
+
+
+def run_scipy(
+    problem: Problem,
+    *,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    max_step: float = np.inf,
+) -> MethodResult:
+    """Method ``"scipy-rk45"``: ``solve_ivp(method="RK45", t_eval=problem.t)``, reference RHS.
+
+    The right-hand side is :func:`propagation.dynamics.state_rhs` (straightforward numpy);
+    constant and callable torques are both supported. ``rtol``, ``atol``, ``max_step`` as in
+    :func:`run` (same defaults). The solver is scipy's ``RK45`` class itself, subclassed only to
+    count accepted steps for ``n_steps``.
+    """
+    rtol, atol, max_step = _check_tolerances(rtol, atol, max_step)
+    inertia = np.asarray(problem.inertia_B, dtype=float)
+    torque = problem.torque_B
+
+    def fun(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return state_rhs(t, x, inertia, torque)
+
+    sol, solver = _solve_scipy(problem, fun, rtol=rtol, atol=atol, max_step=max_step)
+    return MethodResult(
+        q=sol.y[:4].T.copy(),
+        omega_B=sol.y[4:].T.copy(),
+        n_steps=solver.n_accepted,
+        n_fev=int(sol.nfev),
+        notes=["scipy.integrate.solve_ivp(method='RK45') with the numpy reference RHS"],
+        extra={
+            "rtol": rtol,
+            "atol": atol,
+            "n_rejected": solver.n_attempted - solver.n_accepted,
+            "backend": "scipy",
+        },
+    )
