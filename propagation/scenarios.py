@@ -1,0 +1,1118 @@
+"""Scenario files: a rigid body, its initial state and a propagation request, in TOML.
+
+A scenario is everything :func:`propagation.propagate.propagate` needs, written down in a
+file a person can read and edit (or picked from the presets shipped in
+``propagation/presets/``). Loading validates every key and reports *every* problem found, each
+naming its key, in one :class:`ScenarioError`.
+
+Conventions (CONVENTIONS.md): quaternions ``q_BN = [x, y, z, w]`` (scalar last, Hamilton);
+``dcm`` is ``dcm_BN`` (inertial to body components); Euler angles follow
+``C = Rk(a3) Rj(a2) Ri(a1)`` for sequence ``"ijk"`` and are given in degrees (``euler_deg``);
+rates are body rates in rad/s (``rates``) or deg/s (``rates_deg_s``); SI units otherwise.
+
+Schema (every key below; anything else is reported as an unknown key)::
+
+    name = "..."                 # optional, defaults to the file stem / preset name
+    description = "..."          # optional
+    [body]                       # exactly one of inertia / principal_moments
+    inertia = [[I11, I12, I13], [I12, I22, I23], [I13, I23, I33]]   # kg m^2, body axes
+    principal_moments = [I1, I2, I3]                                # kg m^2
+    principal_axes_euler_deg = [a1, a2, a3]  # optional, with principal_moments: attitude of
+    principal_axes_sequence = "123"          #   the principal frame P relative to B (dcm_PB)
+    [initial]                    # exactly one of quaternion / dcm / euler_deg
+    quaternion = [x, y, z, w]    # q_BN, scalar last (unit norm within 1e-2; normalised)
+    dcm = [[...], [...], [...]]  # dcm_BN, orthonormal within 1e-6
+    euler_deg = [a1, a2, a3]     # degrees, sequence below
+    euler_sequence = "123"       # only with euler_deg; any of the 12 sequences
+    sensor_to_body = [[...], [...], [...]]   # optional C_sensor->body (seed 000, section 3)
+    rates = [wx, wy, wz]         # rad/s, body frame; or rates_deg_s = [...] (deg/s)
+                                 #   (optional with [kinematics]: the profile's omega_B(0))
+    [torque]
+    body = [Mx, My, Mz]          # N m, constant, body frame (omit for torque-free)
+    [propagation]
+    method = "rk45"              # a key of propagation.propagate.METHODS (default "rk45")
+    duration = 1000.0            # s, > 0
+    step = 0.1                   # output interval, s, 0 < step <= duration
+    rtol = 1e-12                 # optional; omitted = the method's documented default
+    atol = 1e-12                 # optional
+    [propagation.options]        # optional keywords of the method's run()
+    [kinematics]                 # optional: a prescribed rate history omega_B(t)
+    profile = "..."              # validated by propagation.rate_profiles.profile_from_mapping
+
+With ``sensor_to_body`` the attitude given is that of a sensor frame S, and the body attitude
+is ``dcm_BN = C_sensor->body @ dcm_SN`` (seed 000, section 3,
+:func:`propagation.propagate.initial_quaternion`). With ``[kinematics]`` the rates are
+prescribed rather than integrated from Euler's equations (``rate_profiles.propagate_prescribed``
+follows them with the scenario's method): ``initial.rates`` may be omitted and is then the
+profile's ``omega_B(0)`` (given rates must agree with it), ``[torque]`` is refused, and the
+profile's keys, the body (e.g. an axisymmetric profile needs an axisymmetric body), the method
+and its options are checked at load time by ``propagation.rate_profiles``.
+
+Shipped presets (``propagation/presets/*.toml``, each commented with its physics and sources):
+``seed_torque_free`` (the default, seed 000 section 3), ``seed_constant_torque`` (section 4),
+``dzhanibekov``, ``axisymmetric_spinner``, ``patera_table2_case3`` (seed 001 Table 2) and
+``pure_coning`` (seed 001 section 5, eqs. 49-51).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import importlib
+import math
+import os
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .dynamics import validate_inertia
+from .propagate import (
+    METHODS,
+    MethodNotApplicable,
+    Problem,
+    initial_quaternion,
+    propagate,
+    time_grid,
+)
+from .trajectory import Trajectory
+
+__all__ = [
+    "DEFAULT_PRESET",
+    "InitialAttitude",
+    "Scenario",
+    "ScenarioError",
+    "list_presets",
+    "load_scenario",
+    "load_scenario_text",
+    "preset_text",
+    "propagate_scenario",
+]
+
+#: The app's default scenario: seed 000's torque-free case.
+DEFAULT_PRESET = "seed_torque_free"
+
+#: An initial quaternion whose norm differs from 1 by more than this is refused (a typo, or a
+#: scalar-first quaternion with a scale); within it the quaternion is normalised.
+QUATERNION_NORM_TOL = 1e-2
+
+_PRESET_PACKAGE = "propagation.presets"
+_PRESET_NAME = re.compile(r"^[A-Za-z0-9_]+$")
+
+# Allowed keys of each table (``None``: a table whose contents are checked elsewhere).
+_SCHEMA: dict[str, Any] = {
+    "name": "value",
+    "description": "value",
+    "body": {"inertia", "principal_moments", "principal_axes_euler_deg", "principal_axes_sequence"},
+    "initial": {
+        "quaternion",
+        "dcm",
+        "euler_deg",
+        "euler_sequence",
+        "sensor_to_body",
+        "rates",
+        "rates_deg_s",
+    },
+    "torque": {"body"},
+    "propagation": {"method", "duration", "step", "rtol", "atol", "options"},
+    "kinematics": None,
+}
+
+# Scenario field -> the TOML key a problem with it is reported under.
+_FIELD_KEYS = {
+    "name": "name",
+    "description": "description",
+    "inertia_B": "body.inertia",
+    "q0": "initial.quaternion",
+    "initial_attitude": "initial",
+    "omega0_B": "initial.rates",
+    "torque_B": "torque.body",
+    "method": "propagation.method",
+    "duration": "propagation.duration",
+    "step": "propagation.step",
+    "rtol": "propagation.rtol",
+    "atol": "propagation.atol",
+    "options": "propagation.options",
+    "kinematics": "kinematics",
+    "source": "source",
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used, with every problem found.
+
+    ``problems`` is a list of strings, each starting with the key it concerns, e.g.
+    ``"body.inertia: must be positive definite; ..."`` or
+    ``"propagation.step: must be > 0, got -1"``. ``source`` names the file or preset.
+    """
+
+    def __init__(self, problems: list[str], source: str | None = None) -> None:
+        self.problems = list(problems)
+        self.source = source
+        where = f" {source}" if source else ""
+        n = len(self.problems)
+        head = f"invalid scenario{where} ({n} problem{'s' if n != 1 else ''}):"
+        super().__init__("\n  ".join([head, *self.problems]))
+
+
+# --------------------------------------------------------------------------------------------
+# Value checkers: each appends "key: rule, got value" to ``problems`` and returns None on error.
+# --------------------------------------------------------------------------------------------
+
+
+def _show(value: Any) -> str:
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _type_name(value: Any) -> str:
+    return {str: "a string", bool: "a boolean", dict: "a table", list: "a list"}.get(
+        type(value), type(value).__name__
+    )
+
+
+def _rekey(message: str, key: str) -> str:
+    """``"key must be ..."`` (a ValueError from a lower layer) -> ``"key: must be ..."``."""
+    if message.startswith(key):
+        rest = message[len(key) :]
+        if rest[:1] in (".", "["):  # already names a sub-key, e.g. "kinematics.theta_deg: ..."
+            return message
+        rest = rest.removeprefix("()").lstrip()  # validate_dcm writes "name()" for one matrix
+        if rest.startswith(":"):
+            rest = rest[1:].lstrip()
+        return f"{key}: {rest}"
+    return f"{key}: {message}"
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(
+        x, bool | np.bool_
+    )
+
+
+def _numeric_array(value: Any) -> NDArray[np.float64] | None:
+    """``value`` as a float array if it is a (nested) list/array of numbers only, else None."""
+    if isinstance(value, np.ndarray):
+        return value.astype(float) if value.dtype.kind in "iuf" else None
+    if _is_number(value):
+        return np.asarray(float(value))
+    if isinstance(value, list | tuple):
+        parts = [_numeric_array(v) for v in value]
+        if any(p is None for p in parts):
+            return None
+        try:
+            return np.array(parts, dtype=float)
+        except ValueError:  # ragged nesting
+            return None
+    return None
+
+
+def _number(value: Any, key: str, problems: list[str], *, positive: bool = False) -> float | None:
+    if not _is_number(value):
+        problems.append(f"{key}: must be a number, got {_type_name(value)} {_show(value)}")
+        return None
+    x = float(value)
+    if not math.isfinite(x):
+        problems.append(f"{key}: must be finite, got {_show(value)}")
+        return None
+    if positive and x <= 0.0:
+        problems.append(f"{key}: must be > 0, got {_show(value)}")
+        return None
+    return x
+
+
+def _array(
+    value: Any, key: str, shape: tuple[int, ...], problems: list[str]
+) -> NDArray[np.float64] | None:
+    what = f"a list of {shape[0]} numbers" if len(shape) == 1 else "a 3x3 matrix (3 lists of 3)"
+    arr = _numeric_array(value)
+    if arr is None:
+        problems.append(f"{key}: must be {what}, got {_type_name(value)} {_show(value)}")
+        return None
+    if arr.shape != shape:
+        problems.append(f"{key}: must be {what}, got shape {arr.shape}: {_show(value)}")
+        return None
+    if not np.all(np.isfinite(arr)):
+        problems.append(f"{key}: must be finite numbers, got {_show(value)}")
+        return None
+    return arr
+
+
+def _string(value: Any, key: str, problems: list[str]) -> str | None:
+    if not isinstance(value, str):
+        problems.append(f"{key}: must be a string, got {_type_name(value)} {_show(value)}")
+        return None
+    return value
+
+
+def _sequence(value: Any, key: str, problems: list[str]) -> str | None:
+    from .conversions import EULER_SEQUENCES
+
+    if _is_number(value):
+        problems.append(f'{key}: must be a string such as "123" (in quotes), got {_show(value)}')
+        return None
+    seq = _string(value, key, problems)
+    if seq is not None and seq not in EULER_SEQUENCES:
+        problems.append(
+            f"{key}: unknown Euler sequence {seq!r}; valid: {', '.join(EULER_SEQUENCES)}"
+        )
+        return None
+    return seq
+
+
+def _inertia(value: NDArray[np.float64], key: str, problems: list[str]) -> NDArray | None:
+    try:
+        return validate_inertia(value, name=key)
+    except ValueError as exc:
+        problems.append(_rekey(str(exc), key))
+        return None
+
+
+def _rotation(value: Any, key: str, problems: list[str]) -> NDArray[np.float64] | None:
+    from .conversions import validate_dcm
+
+    arr = _array(value, key, (3, 3), problems)
+    if arr is None:
+        return None
+    try:
+        return validate_dcm(arr, name=key)
+    except ValueError as exc:
+        problems.append(_rekey(str(exc), key))
+        return None
+
+
+def _non_finite_paths(value: Any, key: str) -> list[str]:
+    """Keys of the NaN/inf numbers nested in a free-form table (options, kinematics)."""
+    if isinstance(value, Mapping):
+        return [p for k, v in value.items() for p in _non_finite_paths(v, f"{key}.{k}")]
+    if isinstance(value, list | tuple):
+        return [p for i, v in enumerate(value) for p in _non_finite_paths(v, f"{key}[{i}]")]
+    if isinstance(value, float) and not math.isfinite(value):
+        return [f"{key}: must be finite, got {value!r}"]
+    return []
+
+
+def _plain(value: Any) -> Any:
+    """A deep copy of a free-form table with numpy scalars/arrays turned into Python values."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _check_options(value: Any, problems: list[str]) -> dict[str, Any] | None:
+    key = "propagation.options"
+    if not isinstance(value, Mapping):
+        problems.append(f"{key}: must be a table of method keywords, got {_type_name(value)}")
+        return None
+    bad = _non_finite_paths(value, key)
+    problems.extend(bad)
+    return None if bad else _plain(value)
+
+
+def _check_kinematics(
+    value: Any,
+    problems: list[str],
+    *,
+    inertia: NDArray[np.float64] | None = None,
+    method: Any = None,
+    options: Any = None,
+) -> tuple[dict[str, Any] | None, Any]:
+    """Check ``[kinematics]``; return ``(mapping, profile)`` (``profile`` None if unavailable).
+
+    The table needs a string ``profile``; its other keys are checked by
+    ``propagation.rate_profiles.profile_from_mapping`` when that module is available, and then
+    also the body (``inertia``: e.g. an axisymmetric profile needs an axisymmetric body), the
+    method and its options (``rate_profiles.PRESCRIBED_METHODS``).
+    """
+    key = "kinematics"
+    if not isinstance(value, Mapping):
+        problems.append(f"{key}: must be a table ([kinematics] with a profile key)")
+        return None, None
+    n_before = len(problems)
+    if "profile" not in value:
+        problems.append(f"{key}.profile: required (the name of a prescribed rate profile)")
+    else:
+        _string(value["profile"], f"{key}.profile", problems)
+    problems.extend(_non_finite_paths(value, key))
+    if len(problems) > n_before:
+        return None, None
+    mapping = _plain(value)
+    rate_profiles = _rate_profiles()
+    build = getattr(rate_profiles, "profile_from_mapping", None)
+    if build is None:
+        return mapping, None
+    try:
+        profile = build(dict(mapping), where=key)
+        if inertia is not None and hasattr(profile, "with_inertia"):
+            profile = profile.with_inertia(inertia)
+    except (ValueError, TypeError) as exc:
+        problems.append(_rekey(str(exc), key))
+        return None, None
+    allowed = getattr(rate_profiles, "PRESCRIBED_METHODS", None)
+    if allowed is not None and isinstance(method, str) and method in METHODS:
+        if method not in allowed:
+            problems.append(
+                f"propagation.method: {method!r} cannot follow a prescribed rate history "
+                f"([kinematics]); choose one of: {', '.join(allowed)}"
+            )
+        elif isinstance(options, Mapping):
+            for name in sorted(set(options) - set(allowed[method])):
+                problems.append(
+                    f"propagation.options.{name}: not an option of method {method!r} for a "
+                    f"prescribed rate history (accepted: {', '.join(sorted(allowed[method]))})"
+                )
+    return mapping, profile
+
+
+def _profile_rates(profile: Any) -> NDArray[np.float64] | None:
+    """The profile's ``omega_B`` (3,) at the epoch ``t = 0`` [rad/s], if it can say."""
+    omega_fn = getattr(profile, "omega_B", None)
+    if not callable(omega_fn):
+        return None
+    w = np.asarray(omega_fn(np.array([0.0])), dtype=float).reshape(-1)
+    return w if w.shape == (3,) and np.all(np.isfinite(w)) else None
+
+
+def _rate_profiles() -> Any:
+    """The module ``propagation.rate_profiles``, or None if this build does not have it."""
+    try:
+        return importlib.import_module("propagation.rate_profiles")
+    except ModuleNotFoundError as exc:
+        if exc.name == "propagation.rate_profiles":
+            return None
+        raise
+
+
+# --------------------------------------------------------------------------------------------
+# The initial attitude as given, and the scenario
+# --------------------------------------------------------------------------------------------
+
+
+def _tuplify(arr: Any) -> Any:
+    a = np.asarray(arr, dtype=float)
+    return tuple(float(x) for x in a) if a.ndim == 1 else tuple(_tuplify(r) for r in a)
+
+
+@dataclass(frozen=True)
+class InitialAttitude:
+    """The initial attitude exactly as the file gave it, kept so a scenario file round-trips.
+
+    kind : ``"quaternion"`` (values ``[x, y, z, w]`` of ``q_BN``), ``"dcm"`` (values the 3x3
+        ``dcm_BN``) or ``"euler"`` (values ``[a1, a2, a3]`` in degrees of ``euler_sequence``).
+    sensor_to_body : optional 3x3 ``C_sensor->body``; the attitude given is then the sensor
+        frame's (seed 000, section 3).
+    Values are stored as (nested) tuples of floats.
+    """
+
+    kind: str
+    values: tuple
+    euler_sequence: str = "123"
+    sensor_to_body: tuple | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("quaternion", "dcm", "euler"):
+            raise ScenarioError([f"initial: unknown attitude kind {self.kind!r}"])
+        try:
+            object.__setattr__(self, "values", _tuplify(self.values))
+            if self.sensor_to_body is not None:
+                object.__setattr__(self, "sensor_to_body", _tuplify(self.sensor_to_body))
+        except (TypeError, ValueError):
+            raise ScenarioError([f"initial: the {self.kind} values must be numbers"]) from None
+
+    @classmethod
+    def from_quaternion(cls, q: ArrayLike) -> InitialAttitude:
+        """The spec of a plain ``q_BN`` (what :meth:`Scenario.replace` uses for a new ``q0``)."""
+        return cls("quaternion", _tuplify(q))
+
+    def quaternion(self) -> NDArray[np.float64]:
+        """The body attitude ``q_BN`` (4,) this spec describes (``ScenarioError`` if invalid)."""
+        problems: list[str] = []
+        q = self._check(problems)
+        if q is None:
+            raise ScenarioError(problems)
+        return q
+
+    def _check(self, problems: list[str]) -> NDArray[np.float64] | None:
+        n_before = len(problems)
+        q0 = dcm0 = euler0 = c_bs = None
+        if self.kind == "quaternion":
+            q0 = _array(list(self.values), "initial.quaternion", (4,), problems)
+            if q0 is not None:
+                norm = float(np.linalg.norm(q0))
+                if abs(norm - 1.0) > QUATERNION_NORM_TOL:
+                    problems.append(
+                        f"initial.quaternion: must be a unit quaternion [x, y, z, w] (scalar "
+                        f"last), got norm {norm:.6g}"
+                    )
+        elif self.kind == "dcm":
+            dcm0 = _rotation([list(r) for r in self.values], "initial.dcm", problems)
+        else:
+            euler0 = _array(list(self.values), "initial.euler_deg", (3,), problems)
+            _sequence(self.euler_sequence, "initial.euler_sequence", problems)
+        if self.sensor_to_body is not None:
+            c_bs = _rotation(
+                [list(r) for r in self.sensor_to_body], "initial.sensor_to_body", problems
+            )
+        if len(problems) > n_before:
+            return None
+        try:
+            return initial_quaternion(
+                q0=q0,
+                dcm0=dcm0,
+                euler0=euler0,
+                euler_sequence=self.euler_sequence,
+                euler_degrees=True,
+                sensor_to_body=c_bs,
+            )
+        except ValueError as exc:
+            problems.append(_rekey(str(exc), "initial"))
+            return None
+
+    def to_table(self) -> dict[str, Any]:
+        """The ``[initial]`` keys of this spec (without the rates)."""
+        key = {"quaternion": "quaternion", "dcm": "dcm", "euler": "euler_deg"}[self.kind]
+        table: dict[str, Any] = {key: _plain(self.values)}
+        if self.kind == "euler":
+            table["euler_sequence"] = self.euler_sequence
+        if self.sensor_to_body is not None:
+            table["sensor_to_body"] = _plain(self.sensor_to_body)
+        return table
+
+
+def _readonly(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    out = np.array(arr, dtype=float, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Scenario:
+    """A validated scenario (build it with :func:`load_scenario` or :meth:`replace`).
+
+    name, description : labels.
+    inertia_B : (3, 3) physical inertia tensor [kg m^2], body axes (read-only array).
+    q0 : (4,) unit initial ``q_BN``, scalar last, already converted from the file's attitude
+        (including ``sensor_to_body``). Omit it to derive it from ``initial_attitude``.
+    initial_attitude : :class:`InitialAttitude`, the attitude as given (omit it to store ``q0``
+        as a plain quaternion).
+    omega0_B : (3,) initial body rates [rad/s]. Required without ``kinematics``; with it,
+        the profile's ``omega_B(0)`` (omit it to have it filled in; a given value must agree).
+    torque_B : (3,) constant body torque [N m], or ``None`` (torque-free).
+    method : a key of :data:`propagation.propagate.METHODS`.
+    duration, step : output span and interval [s].
+    rtol, atol : tolerances, ``None`` = the method's default.
+    options : further keywords of the method's ``run`` (``[propagation.options]``).
+    kinematics : ``None``, or the ``[kinematics]`` table of a prescribed rate history.
+    source : where it came from: a file path, ``"preset:NAME"`` or ``"<string>"``.
+
+    Construction validates everything (``ScenarioError`` listing every problem). Equality
+    compares content field by field and ignores ``source``.
+    """
+
+    name: str
+    description: str = ""
+    inertia_B: NDArray[np.float64]
+    q0: NDArray[np.float64] | None = None
+    initial_attitude: InitialAttitude | None = None
+    omega0_B: NDArray[np.float64] | None = None
+    torque_B: NDArray[np.float64] | None = None
+    method: str = "rk45"
+    duration: float
+    step: float
+    rtol: float | None = None
+    atol: float | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    kinematics: dict[str, Any] | None = None
+    source: str = "<string>"
+
+    def __post_init__(self) -> None:
+        problems: list[str] = []
+        values = _validate_fields(self, problems)
+        if problems:
+            raise ScenarioError(problems, self.source)
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        for f in dataclasses.fields(self):
+            if f.name == "source":
+                continue
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with ``changes`` applied and re-validated (``ScenarioError`` if invalid).
+
+        A new ``q0`` without a new ``initial_attitude`` is stored as a plain quaternion; a new
+        ``initial_attitude`` without ``q0`` recomputes ``q0``. For a ``[kinematics]`` scenario
+        ``omega0_B`` is re-derived from the profile unless given.
+        """
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise ScenarioError(
+                [
+                    f"{k}: not a scenario field (fields: {', '.join(sorted(names))})"
+                    for k in unknown
+                ],
+                self.source,
+            )
+        if changes.get("kinematics", self.kinematics) is not None and "omega0_B" not in changes:
+            changes["omega0_B"] = None  # prescribed: re-derived from the (new) profile and body
+        if "q0" in changes and "initial_attitude" not in changes:
+            changes["initial_attitude"] = None
+        elif "initial_attitude" in changes and "q0" not in changes:
+            changes["q0"] = None
+        return dataclasses.replace(self, **changes)
+
+    def time_grid(self) -> NDArray[np.float64]:
+        """(N,) output times ``0, step, ..., duration`` [s] (:func:`propagate.time_grid`)."""
+        return time_grid(duration=self.duration, step=self.step)
+
+    def to_problem(self) -> Problem:
+        """The :class:`~propagation.propagate.Problem` of this scenario (Euler's equations).
+
+        For a ``[kinematics]`` scenario the prescribed profile is not part of the Problem; use
+        :func:`propagate_scenario`.
+        """
+        torque = None if self.torque_B is None or not np.any(self.torque_B) else self.torque_B
+        return Problem(
+            self.time_grid(),
+            np.array(self.q0),
+            np.array(self.omega0_B),
+            np.array(self.inertia_B),
+            None if torque is None else np.array(torque),
+        )
+
+    def to_toml(self) -> str:
+        """The scenario as TOML text that :func:`load_scenario_text` reads back to an equal one.
+
+        The inertia is written as ``principal_moments`` when the tensor is diagonal, else as the
+        full matrix; rates in rad/s; the initial attitude as it was given.
+        """
+        import tomli_w
+
+        doc: dict[str, Any] = {"name": self.name}
+        if self.description:
+            doc["description"] = self.description
+        inertia = np.asarray(self.inertia_B)
+        if np.count_nonzero(inertia - np.diag(np.diag(inertia))) == 0:
+            doc["body"] = {"principal_moments": [float(x) for x in np.diag(inertia)]}
+        else:
+            doc["body"] = {"inertia": inertia.tolist()}
+        initial = self.initial_attitude.to_table()  # type: ignore[union-attr]
+        if self.kinematics is None:  # prescribed rates come from the profile
+            initial["rates"] = [float(x) for x in self.omega0_B]  # type: ignore[union-attr]
+        doc["initial"] = initial
+        if self.torque_B is not None:
+            doc["torque"] = {"body": [float(x) for x in self.torque_B]}
+        prop: dict[str, Any] = {
+            "method": self.method,
+            "duration": float(self.duration),
+            "step": float(self.step),
+        }
+        for name in ("rtol", "atol"):
+            if getattr(self, name) is not None:
+                prop[name] = float(getattr(self, name))
+        if self.options:
+            prop["options"] = _plain(self.options)
+        doc["propagation"] = prop
+        if self.kinematics is not None:
+            doc["kinematics"] = _plain(self.kinematics)
+        header = (
+            f"# Attitude Lab scenario {self.name!r} (TOML; schema in propagation/scenarios.py)\n"
+        )
+        return header + tomli_w.dumps(doc)
+
+
+def _check_run(
+    *,
+    method: Any,
+    duration: Any,
+    step: Any,
+    rtol: Any,
+    atol: Any,
+    options: Any,
+    problems: list[str],
+    missing_ok: bool = False,
+) -> dict[str, Any]:
+    """Checks of the [propagation] values; returns the normalised ones.
+
+    ``missing_ok``: a ``None`` duration/step was already reported as missing by the loader.
+    """
+    out: dict[str, Any] = {}
+    m = _string(method, "propagation.method", problems)
+    if m is not None and m not in METHODS:
+        problems.append(
+            f"propagation.method: unknown method {m!r}; choose one of: {', '.join(METHODS)}"
+        )
+    d = s = None
+    if not (missing_ok and duration is None):
+        d = _number(duration, "propagation.duration", problems, positive=True)
+    if not (missing_ok and step is None):
+        s = _number(step, "propagation.step", problems, positive=True)
+    if d is not None and s is not None:
+        if s > d:
+            problems.append(f"propagation.step: must be <= duration ({d:g} s), got {s:g}")
+        else:
+            try:
+                time_grid(duration=d, step=s)
+            except ValueError as exc:
+                problems.append(_rekey(str(exc), "propagation.step"))
+    if d is not None:
+        out["duration"] = d
+    if s is not None:
+        out["step"] = s
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if value is not None:
+            x = _number(value, f"propagation.{name}", problems, positive=True)
+            if x is not None:
+                out[name] = x
+    opts = _check_options(options, problems)
+    if opts is not None:
+        out["options"] = opts
+    return out
+
+
+def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
+    """Check every field of a Scenario being constructed; return the normalised values."""
+    out: dict[str, Any] = {}
+    key = _FIELD_KEYS
+    name = _string(s.name, key["name"], problems)
+    if name is not None and not name.strip():
+        problems.append("name: must not be empty")
+    _string(s.description, key["description"], problems)
+    _string(s.source, key["source"], problems)
+
+    raw = _numeric_array(s.inertia_B)
+    if raw is not None and raw.shape == (3,):  # principal moments given for convenience
+        raw = np.diag(raw)
+    inertia = _array(s.inertia_B if raw is None else raw, key["inertia_B"], (3, 3), problems)
+    if inertia is not None:
+        inertia = _inertia(inertia, key["inertia_B"], problems)
+    if inertia is not None:
+        out["inertia_B"] = _readonly(inertia)
+
+    spec = s.initial_attitude
+    if spec is not None and not isinstance(spec, InitialAttitude):
+        problems.append(f"initial: must be an InitialAttitude, got {_type_name(spec)}")
+    elif spec is None:
+        q = _array(s.q0, key["q0"], (4,), problems) if s.q0 is not None else None
+        if s.q0 is None:
+            problems.append("initial: give q0 or initial_attitude")
+        elif q is not None:
+            spec = InitialAttitude.from_quaternion(q)
+            out["initial_attitude"] = spec
+    if isinstance(spec, InitialAttitude):
+        q_spec = spec._check(problems)
+        if q_spec is not None:
+            if s.q0 is not None and s.initial_attitude is not None:
+                q_given = _array(s.q0, key["q0"], (4,), problems)
+                if q_given is not None and abs(abs(float(q_given @ q_spec)) - 1.0) > 1e-9:
+                    problems.append("initial: q0 does not match the initial attitude given")
+            out["q0"] = _readonly(q_spec)
+
+    omega = None
+    if s.omega0_B is not None:
+        omega = _array(s.omega0_B, key["omega0_B"], (3,), problems)
+    if s.torque_B is not None:
+        torque = _array(s.torque_B, key["torque_B"], (3,), problems)
+        if torque is not None:
+            out["torque_B"] = _readonly(torque)
+    out.update(
+        _check_run(
+            method=s.method,
+            duration=s.duration,
+            step=s.step,
+            rtol=s.rtol,
+            atol=s.atol,
+            options=s.options,
+            problems=problems,
+        )
+    )
+    kinematics, omega = _check_motion(
+        s.kinematics,
+        omega,
+        rates_given=s.omega0_B is not None,
+        torque_given=s.torque_B is not None,
+        inertia=inertia,
+        method=s.method,
+        options=s.options,
+        problems=problems,
+    )
+    if kinematics is not None:
+        out["kinematics"] = kinematics
+    if omega is not None:
+        out["omega0_B"] = _readonly(omega)
+    return out
+
+
+def _check_motion(
+    kinematics: Any,
+    omega: NDArray[np.float64] | None,
+    *,
+    rates_given: bool,
+    torque_given: bool,
+    inertia: NDArray[np.float64] | None,
+    method: Any,
+    options: Any,
+    problems: list[str],
+) -> tuple[dict[str, Any] | None, NDArray[np.float64] | None]:
+    """Rates versus ``[kinematics]``: returns ``(kinematics mapping, omega0_B)``.
+
+    Without kinematics the rates are required. With kinematics they are the profile's
+    ``omega_B(0)``: omitted rates are filled in from it (zeros if the profile cannot say),
+    given rates must agree with it, and a torque is refused (the rates are not integrated).
+    """
+    if kinematics is None:
+        if not rates_given:
+            problems.append("initial.rates: required (body rates [wx, wy, wz] in rad/s)")
+        return None, omega
+    mapping, profile = _check_kinematics(
+        kinematics, problems, inertia=inertia, method=method, options=options
+    )
+    if torque_given:
+        problems.append(
+            "torque.body: not used with [kinematics] (the rates are prescribed, not "
+            "integrated from Euler's equations); remove one of them"
+        )
+    w_profile = None if profile is None else _profile_rates(profile)
+    if not rates_given:
+        return mapping, np.zeros(3) if w_profile is None and mapping is not None else w_profile
+    if omega is not None and w_profile is not None:
+        scale = max(1.0, float(np.linalg.norm(w_profile)))
+        if float(np.max(np.abs(omega - w_profile))) > 1e-9 * scale:
+            problems.append(
+                "initial.rates: must match the [kinematics] profile's omega_B(0) = "
+                f"{np.array2string(w_profile, precision=9)} rad/s (or be omitted)"
+            )
+    return mapping, omega
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------
+
+
+def _unknown_keys(table: Mapping[str, Any], allowed: set[str], prefix: str) -> list[str]:
+    out = []
+    for k in table:
+        if k not in allowed:
+            close = difflib.get_close_matches(k, sorted(allowed), n=1)
+            hint = f" (did you mean '{prefix}{close[0]}'?)" if close else ""
+            out.append(f"{prefix}{k}: unknown key{hint}; allowed: {', '.join(sorted(allowed))}")
+    return out
+
+
+def _table(doc: Mapping[str, Any], name: str, problems: list[str]) -> dict[str, Any]:
+    value = doc.get(name, {})
+    if not isinstance(value, Mapping):
+        problems.append(
+            f"{name}: must be a table ([{name}]), got {_type_name(value)} {_show(value)}"
+        )
+        return {}
+    allowed = _SCHEMA[name]
+    if allowed is not None:
+        problems.extend(_unknown_keys(value, allowed, f"{name}."))
+    return dict(value)
+
+
+def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
+    """Validate a parsed TOML document and build the Scenario (``ScenarioError`` otherwise)."""
+    problems: list[str] = []
+    problems.extend(_unknown_keys(doc, set(_SCHEMA), ""))
+    body = _table(doc, "body", problems)
+    initial = _table(doc, "initial", problems)
+    torque = _table(doc, "torque", problems)
+    prop = _table(doc, "propagation", problems)
+    kinematics = doc.get("kinematics")
+    for name in ("body", "initial", "propagation"):
+        if name not in doc:
+            problems.append(f"{name}: missing table [{name}]")
+
+    name = _string(doc.get("name", default_name), "name", problems)
+    description = _string(doc.get("description", ""), "description", problems)
+
+    # [body]: exactly one of inertia / principal_moments.
+    inertia = None
+    given = [k for k in ("inertia", "principal_moments") if k in body]
+    if "body" in doc and len(given) != 1:
+        which = "both" if given else "neither"
+        problems.append(
+            f"body: give exactly one of body.inertia (3x3) or body.principal_moments (3), "
+            f"got {which}"
+        )
+    if "inertia" in body:
+        inertia = _array(body["inertia"], "body.inertia", (3, 3), problems)
+        if inertia is not None:
+            inertia = _inertia(inertia, "body.inertia", problems)
+    if "principal_moments" in body:
+        moments = _array(body["principal_moments"], "body.principal_moments", (3,), problems)
+        if moments is not None:
+            inertia = _inertia(np.diag(moments), "body.principal_moments", problems)
+    has_axes = "principal_axes_euler_deg" in body or "principal_axes_sequence" in body
+    if has_axes and "principal_moments" not in body:
+        problems.append(
+            "body.principal_axes_euler_deg: only used with body.principal_moments "
+            "(an inertia matrix already contains its axes)"
+        )
+    elif has_axes:
+        angles = _array(
+            body.get("principal_axes_euler_deg", [0.0, 0.0, 0.0]),
+            "body.principal_axes_euler_deg",
+            (3,),
+            problems,
+        )
+        seq = _sequence(
+            body.get("principal_axes_sequence", "123"), "body.principal_axes_sequence", problems
+        )
+        if angles is not None and seq is not None and inertia is not None:
+            from .conversions import euler_to_dcm
+
+            dcm_PB = euler_to_dcm(angles, sequence=seq, degrees=True)  # v_P = dcm_PB v_B
+            inertia = dcm_PB.T @ inertia @ dcm_PB
+            inertia = 0.5 * (inertia + inertia.T)
+
+    # [initial]: exactly one attitude, optional sensor_to_body, rates.
+    spec = None
+    kinds = [k for k in ("quaternion", "dcm", "euler_deg") if k in initial]
+    if "initial" in doc and len(kinds) != 1:
+        which = ", ".join(f"initial.{k}" for k in kinds) if kinds else "none"
+        problems.append(
+            "initial: give exactly one of initial.quaternion, initial.dcm or initial.euler_deg, "
+            f"got {which}"
+        )
+    if "euler_sequence" in initial and "euler_deg" not in initial:
+        problems.append("initial.euler_sequence: only used with initial.euler_deg")
+    n_before = len(problems)
+    values: Any = None
+    kind = None
+    if len(kinds) == 1:
+        kind = kinds[0]
+        shape = {"quaternion": (4,), "dcm": (3, 3), "euler_deg": (3,)}[kind]
+        values = _array(initial[kind], f"initial.{kind}", shape, problems)
+    sequence = "123"
+    if "euler_sequence" in initial and "euler_deg" in initial:
+        sequence = _sequence(initial["euler_sequence"], "initial.euler_sequence", problems)
+    c_bs = None
+    if "sensor_to_body" in initial:
+        c_bs = _array(initial["sensor_to_body"], "initial.sensor_to_body", (3, 3), problems)
+    if values is not None and len(problems) == n_before:
+        spec = InitialAttitude(
+            "euler" if kind == "euler_deg" else kind,  # type: ignore[arg-type]
+            values,
+            euler_sequence=sequence or "123",
+            sensor_to_body=c_bs,
+        )
+        if spec._check(problems) is None:
+            spec = None
+
+    omega = None
+    rates_given = "rates" in initial or "rates_deg_s" in initial
+    if "rates" in initial and "rates_deg_s" in initial:
+        problems.append("initial: give initial.rates (rad/s) or initial.rates_deg_s, not both")
+    elif "rates" in initial:
+        omega = _array(initial["rates"], "initial.rates", (3,), problems)
+    elif "rates_deg_s" in initial:
+        omega = _array(initial["rates_deg_s"], "initial.rates_deg_s", (3,), problems)
+        omega = None if omega is None else np.deg2rad(omega)
+
+    torque_B = None
+    if "body" in torque:
+        torque_B = _array(torque["body"], "torque.body", (3,), problems)
+
+    # [propagation]
+    method = prop.get("method", "rk45")
+    duration = prop.get("duration")
+    step = prop.get("step")
+    if "propagation" in doc:
+        for k, v in (("duration", duration), ("step", step)):
+            if v is None:
+                problems.append(f"propagation.{k}: required (seconds)")
+
+    if problems:
+        # Run the field checks that do not depend on a broken value, so every problem shows.
+        extra: list[str] = []
+        _check_run(
+            method=method,
+            duration=duration,
+            step=step,
+            rtol=prop.get("rtol"),
+            atol=prop.get("atol"),
+            options=prop.get("options", {}),
+            problems=extra,
+            missing_ok=True,
+        )
+        if "initial" in doc:
+            _check_motion(
+                kinematics,
+                omega,
+                rates_given=rates_given,
+                torque_given="body" in torque,
+                inertia=inertia,
+                method=method,
+                options=prop.get("options", {}),
+                problems=extra,
+            )
+        problems.extend(p for p in extra if p not in problems)
+        raise ScenarioError(problems, source)
+    try:
+        return Scenario(
+            name=name,  # type: ignore[arg-type]
+            description=description,  # type: ignore[arg-type]
+            inertia_B=inertia,  # type: ignore[arg-type]
+            initial_attitude=spec,
+            omega0_B=omega if rates_given else None,
+            torque_B=torque_B,
+            method=method,
+            duration=duration,  # type: ignore[arg-type]
+            step=step,  # type: ignore[arg-type]
+            rtol=prop.get("rtol"),
+            atol=prop.get("atol"),
+            options=prop.get("options", {}),
+            kinematics=kinematics,
+            source=source,
+        )
+    except ScenarioError as exc:
+        raise ScenarioError(exc.problems, source) from None
+
+
+def load_scenario_text(text: str, *, source: str = "<string>", name: str | None = None) -> Scenario:
+    """Parse and validate scenario TOML ``text`` (e.g. an uploaded file's contents).
+
+    ``name`` is the default for a file without a ``name`` key (else the stem of ``source``, or
+    ``"scenario"``). Raises :class:`ScenarioError` listing every problem.
+    """
+    if not isinstance(text, str):
+        raise ScenarioError([f"file: expected TOML text, got {_type_name(text)}"], source)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"toml: not valid TOML: {exc}"], source) from None
+    if name is None:
+        stem = Path(source).stem if not source.startswith("<") else ""
+        name = stem.removeprefix("preset:") or "scenario"
+    return _parse(doc, source, name)
+
+
+def preset_text(name: str) -> str:
+    """The TOML text of preset ``name`` (``ScenarioError`` for an unknown preset)."""
+    names = [n for n, _ in list_presets()]
+    if not isinstance(name, str) or not _PRESET_NAME.match(name) or name not in names:
+        raise ScenarioError(
+            [f"preset: unknown preset {name!r}; available: {', '.join(names)}"], f"preset:{name}"
+        )
+    return resources.files(_PRESET_PACKAGE).joinpath(f"{name}.toml").read_text(encoding="utf-8")
+
+
+def load_scenario(path_or_preset: str | os.PathLike[str]) -> Scenario:
+    """Load a scenario from a ``.toml`` file or by preset name (see :func:`list_presets`).
+
+    An existing file wins; an argument that looks like a path (a ``.toml`` suffix or a
+    directory separator) but does not exist is a missing-file error; anything else is looked
+    up as a preset. Raises :class:`ScenarioError` (a ``ValueError``) listing every problem.
+    """
+    text_arg = os.fspath(path_or_preset)
+    path = Path(text_arg)
+    looks_like_path = path.suffix.lower() == ".toml" or os.sep in text_arg or "/" in text_arg
+    if path.is_file() or looks_like_path or isinstance(path_or_preset, os.PathLike):
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ScenarioError([f"file: cannot read {text_arg}: {reason}"], text_arg) from None
+        return load_scenario_text(text, source=text_arg, name=path.stem)
+    source = f"preset:{text_arg}"
+    return load_scenario_text(preset_text(text_arg), source=source, name=text_arg)
+
+
+def list_presets() -> list[tuple[str, str]]:
+    """``[(name, description), ...]`` of the presets shipped in ``propagation/presets/``.
+
+    The default preset (:data:`DEFAULT_PRESET`) comes first, the rest alphabetically.
+    """
+    root = resources.files(_PRESET_PACKAGE)
+    out = []
+    for entry in root.iterdir():
+        if entry.name.endswith(".toml") and _PRESET_NAME.match(entry.name[:-5]):
+            try:
+                doc = tomllib.loads(entry.read_text(encoding="utf-8"))
+                description = str(doc.get("description", ""))
+            except tomllib.TOMLDecodeError:
+                description = "(unreadable preset file)"
+            out.append((entry.name[:-5], description))
+    out.sort(key=lambda item: (item[0] != DEFAULT_PRESET, item[0]))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Propagation
+# --------------------------------------------------------------------------------------------
+
+
+def propagate_scenario(scenario: Scenario, **overrides: Any) -> Trajectory:
+    """Propagate ``scenario`` (with field ``overrides``, e.g. ``duration=10.0``, re-validated).
+
+    Without ``[kinematics]``: Euler's equations and quaternion kinematics (seed 000, section 1)
+    through :func:`propagation.propagate.propagate` with the scenario's method and tolerances.
+    With ``[kinematics]``: the prescribed rate history of
+    ``propagation.rate_profiles.profile_from_mapping`` through
+    ``propagation.rate_profiles.propagate_prescribed`` (Patera's experiments, seed 001); given
+    tolerances are passed in ``options`` there. Raises ``ValueError`` (:class:`ScenarioError`
+    for a bad override, :class:`~propagation.propagate.MethodNotApplicable` when the method
+    cannot do the scenario).
+    """
+    s = scenario.replace(**overrides) if overrides else scenario
+    if s.kinematics is None:
+        return propagate(
+            inertia_B=s.inertia_B,
+            omega0_B=s.omega0_B,
+            q0=s.q0,
+            torque_B=s.torque_B,
+            duration=s.duration,
+            step=s.step,
+            method=s.method,
+            rtol=s.rtol,
+            atol=s.atol,
+            options=s.options,
+        )
+    rate_profiles = _rate_profiles()
+    if rate_profiles is None:
+        raise MethodNotApplicable(
+            "this scenario prescribes its rates ([kinematics]) but propagation.rate_profiles "
+            "is not available in this build"
+        )
+    profile = rate_profiles.profile_from_mapping(dict(s.kinematics), where="kinematics")
+    options = dict(s.options)
+    for name in ("rtol", "atol"):
+        if getattr(s, name) is not None:
+            options[name] = getattr(s, name)
+    return rate_profiles.propagate_prescribed(
+        profile,
+        t=s.time_grid(),
+        q0=np.array(s.q0),
+        inertia_B=np.array(s.inertia_B),
+        method=s.method,
+        options=options,
+    )

@@ -1,0 +1,533 @@
+"""The ``attitude`` command: outputs, exit codes and messages, conversions against scipy.
+
+Oracles: the definitions of the CSV columns (h = I omega, T = 1/2 omega.I omega, unit q),
+scipy ``Rotation`` for every attitude conversion (CONVENTIONS.md: ``dcm_BN = R(q)^T``, sequence
+``"ijk"`` = scipy intrinsic ``"IJK"``), and the file system for "no file left behind".
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+from scipy.spatial.transform import Rotation
+
+from propagation.propagate import METHODS, MethodNotApplicable
+from propagation.scenarios import DEFAULT_PRESET, list_presets, load_scenario
+from propagation.trajectory import CSV_COLUMNS
+from viewer import cli
+from viewer.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+SCIPY_SEQ = {str(i): "XYZ"[i - 1] for i in (1, 2, 3)}
+
+
+def _scipy_seq(sequence: str) -> str:
+    return "".join(SCIPY_SEQ[c] for c in sequence)
+
+
+def _run(argv, capsys):
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _skip_if_method_missing(method: str) -> None:
+    module = METHODS[method].split(":")[0]
+    if importlib.util.find_spec(module) is None:
+        pytest.skip(f"method {method!r} needs {module}, which is not in this build yet")
+
+
+def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def _write_scenario(path: Path, **changes) -> Path:
+    doc = {
+        "name": "tmp",
+        "body": {"inertia": SEED_INERTIA.tolist()},
+        "initial": {"quaternion": [0.0, 0.0, 0.0, 1.0], "rates": [0.02, 0.35, -0.03]},
+        "propagation": {"method": "rk45", "duration": 2.0, "step": 0.1},
+    }
+    for table, values in changes.items():
+        doc.setdefault(table, {}).update(values)
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    return path
+
+
+# ------------------------------------------------------------------------------------------
+# attitude propagate: outputs
+# ------------------------------------------------------------------------------------------
+
+
+def test_invariant_propagate_csv_header_and_columns(tmp_path, capsys):
+    _skip_if_method_missing("rk45")
+    out = tmp_path / "seed.csv"
+    rc, stdout, err = _run(
+        ["propagate", DEFAULT_PRESET, "--duration", 5, "--step", 0.5, "--out", out], capsys
+    )
+    assert rc == 0, err
+    header, data = _read_csv(out)
+    assert header == list(CSV_COLUMNS)
+    col = {name: data[:, i] for i, name in enumerate(header)}
+    np.testing.assert_allclose(col["t"], np.arange(11) * 0.5, atol=1e-12)
+    q = data[:, 1:5]
+    w = data[:, 5:8]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(data[:, 11:14], w @ SEED_INERTIA.T, rtol=1e-12)  # h = I w
+    np.testing.assert_allclose(col["T"], 0.5 * np.sum(w * (w @ SEED_INERTIA.T), axis=1))
+    euler = Rotation.from_quat(q).as_euler("XYZ", degrees=True)  # sequence "123"
+    np.testing.assert_allclose(data[:, 8:11], euler, atol=1e-8)
+    np.testing.assert_allclose(w[0], [0.02, 0.35, -0.03])
+    for label in (
+        "percent variation T",
+        "percent variation |h|",
+        "max quaternion norm error",
+        "h_N drift",
+        "steps",
+        "function evaluations",
+        "wall time",
+        f"wrote: {out}",
+    ):
+        assert label in stdout
+    assert os.listdir(tmp_path) == ["seed.csv"]  # no temporary file left over
+
+
+def test_cross_scipy_propagate_csv_other_sequence_and_unwrap(tmp_path, capsys):
+    _skip_if_method_missing("rk45")
+    wrapped, unwrapped = tmp_path / "w.csv", tmp_path / "u.csv"
+    base = ["propagate", DEFAULT_PRESET, "--duration", 60, "--step", 0.5]
+    assert _run([*base, "--euler-sequence", "321", "--out", wrapped], capsys)[0] == 0
+    assert _run([*base, "--euler-sequence", "321", "--unwrap", "--out", unwrapped], capsys)[0] == 0
+    _, a = _read_csv(wrapped)
+    _, b = _read_csv(unwrapped)
+    expected = Rotation.from_quat(a[:, 1:5]).as_euler("ZYX", degrees=True)
+    np.testing.assert_allclose(a[:, 8:11], expected, atol=1e-8)
+    assert np.max(np.abs(np.diff(b[:, 8:11], axis=0))) < 180.0  # continuous
+    assert np.ptp(b[:, 8:11], axis=0).max() > 360.0  # the seed's accumulating angle
+    np.testing.assert_allclose(np.mod(b[:, 8:11] - a[:, 8:11] + 180.0, 360.0), 180.0, atol=1e-9)
+
+
+def test_invariant_propagate_npz_keys(tmp_path, capsys):
+    _skip_if_method_missing("rk45")
+    out = tmp_path / "run.npz"
+    rc, _, err = _run(["propagate", "seed_constant_torque", "--duration", 3, "--out", out], capsys)
+    assert rc == 0, err
+    with np.load(out) as z:
+        keys = set(z.files)
+        assert {"t", "q", "omega_B", "dcm_BN", "h_B", "h_N", "T", "inertia_B"} <= keys
+        assert {"diag_percent_variation_T", "diag_percent_variation_h"} <= keys
+        assert z["q"].shape == (31, 4) and z["t"][-1] == 3.0
+        np.testing.assert_array_equal(z["inertia_B"], SEED_INERTIA)
+        np.testing.assert_allclose(
+            z["dcm_BN"], np.swapaxes(Rotation.from_quat(z["q"]).as_matrix(), 1, 2), atol=1e-12
+        )
+    assert os.listdir(tmp_path) == ["run.npz"]
+
+
+@pytest.mark.parametrize("name", [n for n, _ in list_presets()])
+def test_invariant_every_preset_propagates_from_the_command_line(name, tmp_path, capsys):
+    s = load_scenario(name)
+    _skip_if_method_missing(s.method)
+    if s.kinematics is not None and importlib.util.find_spec("propagation.rate_profiles") is None:
+        pytest.skip("prescribed-rate presets need propagation.rate_profiles, not in this build yet")
+    out = tmp_path / "p.csv"
+    step = min(s.step, 0.05)
+    rc, _, err = _run(["propagate", name, "--duration", 0.5, "--step", step, "--out", out], capsys)
+    assert rc == 0, err
+    header, data = _read_csv(out)
+    assert header == list(CSV_COLUMNS) and data.shape[0] == round(0.5 / step) + 1
+
+
+# ------------------------------------------------------------------------------------------
+# attitude propagate: every class of user error -> one message, status 2, no file
+# ------------------------------------------------------------------------------------------
+
+
+TRIANGLE = np.diag([1.0, 1.0, 5.0]).tolist()  # I1 + I2 < I3: no physical body
+NAN_RATES = [0.1, float("nan"), 0.0]
+
+
+def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
+    out = tmp_path / "out.csv"
+    bad = tmp_path / "inputs"
+    bad.mkdir()
+    syntax = bad / "syntax.toml"
+    syntax.write_text("[body\n", encoding="utf-8")
+    return [
+        ("missing file", [bad / "nope.toml", "--out", out], "file: cannot read"),
+        ("TOML syntax", [syntax, "--out", out], "toml: not valid TOML"),
+        (
+            "typo key",
+            [_write_scenario(bad / "typo.toml", body={"inertai": 1.0}), "--out", out],
+            "body.inertai: unknown key",
+        ),
+        (
+            "unphysical inertia",
+            [
+                _write_scenario(
+                    bad / "tri.toml", body={"inertia": np.diag([1.0, 1.0, 5.0]).tolist()}
+                ),
+                "--out",
+                out,
+            ],
+            "body.inertia: violates the triangle inequality",
+        ),
+        (
+            "zero duration in file",
+            [_write_scenario(bad / "zero.toml", propagation={"duration": 0.0}), "--out", out],
+            "propagation.duration: must be > 0",
+        ),
+        ("zero duration option", [DEFAULT_PRESET, "--duration", 0, "--out", out], "--duration"),
+        (
+            "non-finite",
+            [
+                _write_scenario(bad / "nan.toml", initial={"rates": [0.1, float("nan"), 0.0]}),
+                "--out",
+                out,
+            ],
+            "initial.rates: must be finite",
+        ),
+        ("unknown preset", ["no_such_preset", "--out", out], "unknown preset 'no_such_preset'"),
+        ("bad suffix", [DEFAULT_PRESET, "--out", tmp_path / "out.txt"], "must end in .csv or .npz"),
+        (
+            "missing output dir",
+            [DEFAULT_PRESET, "--out", tmp_path / "no" / "out.csv"],
+            "does not exist",
+        ),
+        ("output is a directory", [DEFAULT_PRESET, "--out", bad / "x.csv"], None),
+        ("unknown method", [DEFAULT_PRESET, "--method", "rk4", "--out", out], "--method"),
+        (
+            "step above duration",
+            [DEFAULT_PRESET, "--duration", 1, "--step", 2, "--out", out],
+            "propagation.step: must be <= duration",
+        ),
+    ]
+
+
+@pytest.mark.parametrize("case", range(13))
+def test_invalid_propagate_one_message_status_2_no_file(case, tmp_path, capsys):
+    cases = _error_cases(tmp_path)
+    name, args, expected = cases[case]
+    if name == "output is a directory":
+        (tmp_path / "inputs" / "x.csv").mkdir()
+        expected = "is a directory"
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    rc, stdout, err = _run(["propagate", *args], capsys)
+    assert rc == 2, (name, err)
+    assert err.startswith("attitude: error: ") and err.count("attitude: error:") == 1, err
+    assert expected in err, (name, err)
+    assert "Traceback" not in err and stdout == ""
+    after = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    assert after == before, f"{name}: files changed: {set(after) ^ set(before)}"
+
+
+def test_invalid_every_scenario_problem_on_its_own_line(tmp_path, capsys):
+    path = _write_scenario(
+        tmp_path / "many.toml",
+        body={"inertia": np.diag([1.0, 1.0, 5.0]).tolist()},
+        initial={"rates": [0.1, "x", 0.3]},
+        propagation={"method": "rk4", "duration": -1.0, "step": float("inf")},
+    )
+    rc, _, err = _run(["propagate", path, "--out", tmp_path / "x.csv"], capsys)
+    assert rc == 2
+    lines = err.rstrip("\n").splitlines()
+    assert lines[0].startswith("attitude: error: invalid scenario") and "(5 problems)" in lines[0]
+    keys = [line.strip().split(":")[0] for line in lines[1:]]
+    assert keys == [
+        "body.inertia",
+        "initial.rates",
+        "propagation.method",
+        "propagation.duration",
+        "propagation.step",
+    ]
+
+
+def test_invalid_method_not_applicable_is_a_user_error(tmp_path, capsys, monkeypatch):
+    def refuse(scenario, **overrides):
+        raise MethodNotApplicable("method 'exact' needs a torque-free body; this one has a torque")
+
+    monkeypatch.setattr("propagation.scenarios.propagate_scenario", refuse)
+    out = tmp_path / "x.csv"
+    rc, _, err = _run(["propagate", "seed_constant_torque", "--out", out], capsys)
+    assert rc == 2
+    assert (
+        err == "attitude: error: method 'exact' needs a torque-free body; this one has a torque\n"
+    )
+    assert not out.exists() and os.listdir(tmp_path) == []
+
+
+def test_invalid_exact_method_with_torque(tmp_path, capsys):
+    _skip_if_method_missing("exact")
+    rc, _, err = _run(
+        ["propagate", "seed_constant_torque", "--method", "exact", "--out", tmp_path / "x.csv"],
+        capsys,
+    )
+    assert rc == 2 and err.startswith("attitude: error: ") and "Traceback" not in err
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root can write anywhere")
+def test_invalid_unwritable_output_directory(tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        rc, _, err = _run(["propagate", DEFAULT_PRESET, "--out", locked / "x.csv"], capsys)
+    finally:
+        locked.chmod(0o700)
+    assert rc == 2 and "not writable" in err and os.listdir(locked) == []
+
+
+# ------------------------------------------------------------------------------------------
+# attitude presets / attitude convert
+# ------------------------------------------------------------------------------------------
+
+
+def test_invariant_presets_lists_every_preset(capsys):
+    rc, out, _ = _run(["presets"], capsys)
+    assert rc == 0
+    lines = out.splitlines()
+    presets = list_presets()
+    assert len(lines) == len(presets)
+    for line, (name, description) in zip(lines, presets, strict=True):
+        assert line.startswith(name) and description in line
+    assert lines[0].startswith(DEFAULT_PRESET) and lines[0].endswith("(default)")
+
+
+def _convert(argv, capsys) -> dict:
+    rc, out, err = _run(["convert", *argv, "--json"], capsys)
+    assert rc == 0, err
+    return json.loads(out)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cross_scipy_convert_quaternion(seed, capsys):
+    rot = Rotation.random(random_state=seed)
+    q = rot.as_quat()
+    got = _convert(["--quaternion", *q, "--to-sequence", "321"], capsys)
+    assert abs(abs(np.dot(got["quaternion"], q)) - 1.0) < 1e-12
+    np.testing.assert_allclose(got["dcm"], rot.as_matrix().T, atol=1e-12)
+    np.testing.assert_allclose(got["euler"], rot.as_euler("ZYX", degrees=True), atol=1e-9)
+    assert (got["euler_sequence"], got["euler_unit"]) == ("321", "deg")
+
+
+@pytest.mark.parametrize("sequence", ["123", "313", "231", "121"])
+def test_cross_scipy_convert_euler_and_dcm_round_trip(sequence, capsys):
+    angles = [25.0, 70.0, -130.0]
+    rot = Rotation.from_euler(_scipy_seq(sequence), angles, degrees=True)
+    got = _convert(["--euler", *angles, "--sequence", sequence], capsys)
+    np.testing.assert_allclose(got["dcm"], rot.as_matrix().T, atol=1e-12)
+    np.testing.assert_allclose(got["euler"], angles, atol=1e-9)  # same sequence back
+    # DCM in (row by row) -> quaternion and Euler angles out, back to the start.
+    back = _convert(["--dcm", *np.ravel(got["dcm"]), "--to-sequence", sequence], capsys)
+    assert abs(abs(np.dot(back["quaternion"], rot.as_quat())) - 1.0) < 1e-12
+    np.testing.assert_allclose(back["euler"], angles, atol=1e-9)
+    rad = _convert(["--euler", *np.radians(angles), "--sequence", sequence, "--radians"], capsys)
+    np.testing.assert_allclose(rad["euler"], np.radians(angles), atol=1e-12)
+    assert rad["euler_unit"] == "rad"
+
+
+def test_invariant_convert_text_output(capsys):
+    rc, out, _ = _run(["convert", "--euler", "0", "0", "90"], capsys)
+    assert rc == 0
+    assert "quaternion q_BN [x, y, z, w]: [0.000000000000, 0.000000000000, 0.707106781187" in out
+    assert "dcm_BN" in out and "Euler angles, sequence 123 [deg]: 0.0000000000" in out
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["--quaternion", "0", "0", "0", "2"], "must be a unit quaternion"),
+        (["--quaternion", "0", "0", "0", "nan"], "finite"),
+        (["--dcm", "1", "0.2", "0", "0", "1", "0", "0", "0", "1"], "not orthonormal"),
+        (["--dcm", "1", "0", "0", "0", "1", "0", "0", "0", "-1"], "improper rotation"),
+        (["--euler", "1", "2", "3", "--sequence", "124"], "--sequence 124"),
+        (["--euler", "1", "2", "3", "--to-sequence", "12"], "--to-sequence 12"),
+        (["--euler", "1", "2"], "expected 3 arguments"),
+        (["--euler", "1", "2", "3", "--quaternion", "0", "0", "0", "1"], "not allowed with"),
+    ],
+)
+def test_invalid_convert_inputs(argv, expected, capsys):
+    rc, out, err = _run(["convert", *argv], capsys)
+    assert rc == 2 and out == ""
+    assert err.startswith("attitude: error: ") and expected in err and "Traceback" not in err
+
+
+# ------------------------------------------------------------------------------------------
+# attitude view / attitude screenshot (viewer modules replaced by stand-ins)
+# ------------------------------------------------------------------------------------------
+
+
+class _PortInUse(OSError):
+    pass
+
+
+def _fake_app(monkeypatch, behaviour):
+    calls = []
+    app = types.ModuleType("viewer.app")
+    app.PortInUseError = _PortInUse
+
+    def serve(scenario, *, host="127.0.0.1", port=8080):
+        calls.append((scenario, host, port))
+        behaviour()
+
+    app.serve = serve
+    monkeypatch.setitem(sys.modules, "viewer.app", app)
+    return calls
+
+
+def test_invariant_view_serves_default_scenario(monkeypatch, capsys):
+    calls = _fake_app(monkeypatch, lambda: None)
+    rc, _, err = _run(["view"], capsys)
+    assert rc == 0, err
+    ((scenario, host, port),) = calls
+    assert scenario.name == DEFAULT_PRESET and (host, port) == ("127.0.0.1", 8080)
+    rc, _, _ = _run(["view", "dzhanibekov", "--host", "0.0.0.0", "--port", "9000"], capsys)
+    assert rc == 0 and calls[1][0].name == "dzhanibekov" and calls[1][1:] == ("0.0.0.0", 9000)
+
+
+def test_invariant_view_ctrl_c_exits_cleanly(monkeypatch, capsys):
+    def interrupt():
+        raise KeyboardInterrupt
+
+    _fake_app(monkeypatch, interrupt)
+    assert _run(["view"], capsys)[0] == 0
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [_PortInUse("port 8080 is already in use"), OSError(errno.EADDRINUSE, "Address in use")],
+)
+def test_invalid_view_busy_port(exc, monkeypatch, capsys):
+    def busy():
+        raise exc
+
+    _fake_app(monkeypatch, busy)
+    rc, _, err = _run(["view", "--port", "8080"], capsys)
+    assert rc == 2 and err.startswith("attitude: error: cannot serve on 127.0.0.1:8080")
+    assert "in use" in err and err.count("\n") == 1
+
+
+def test_invalid_view_bad_scenario_and_port(monkeypatch, capsys):
+    calls = _fake_app(monkeypatch, lambda: None)
+    assert _run(["view", "no_such_preset"], capsys)[0] == 2
+    assert _run(["view", "--port", "70000"], capsys)[0] == 2
+    assert calls == []
+
+
+def _fake_screenshot(monkeypatch, behaviour):
+    calls = []
+    mod = types.ModuleType("viewer.screenshot")
+
+    class BrowserNotFoundError(RuntimeError):
+        pass
+
+    mod.BrowserNotFoundError = BrowserNotFoundError
+
+    def take_screenshot(scenario, *, time, out, width, height, view):
+        calls.append((scenario.name, time, Path(out), width, height, view))
+        behaviour(BrowserNotFoundError)
+        return Path(out)
+
+    mod.take_screenshot = take_screenshot
+    monkeypatch.setitem(sys.modules, "viewer.screenshot", mod)
+    return calls
+
+
+def test_invariant_screenshot_passes_its_arguments(tmp_path, monkeypatch, capsys):
+    calls = _fake_screenshot(monkeypatch, lambda cls: None)
+    out = tmp_path / "shot.png"
+    argv = ["screenshot", "dzhanibekov", "--time", 12.5, "--out", out, "--view", "momentum"]
+    rc, stdout, err = _run([*argv, "--width", 640, "--height", 480], capsys)
+    assert rc == 0, err
+    assert calls == [("dzhanibekov", 12.5, out, 640, 480, "momentum")]
+    assert f"wrote: {out}" in stdout
+
+
+def test_invalid_screenshot_errors(tmp_path, monkeypatch, capsys):
+    def no_browser(cls):
+        raise cls("Chromium is not installed: run 'playwright install chromium'")
+
+    calls = _fake_screenshot(monkeypatch, no_browser)
+    out = tmp_path / "shot.png"
+    rc, _, err = _run(["screenshot", DEFAULT_PRESET, "--time", 1, "--out", out], capsys)
+    assert rc == 2 and "Chromium is not installed" in err and err.count("\n") == 1
+    n = len(calls)
+    for argv, expected in (
+        (["--time", 1, "--out", tmp_path / "shot.jpg"], "must end in .png"),
+        (["--time", 5000, "--out", out], "--time 5000: must be within"),
+        (["--time", "nan", "--out", out], "--time nan"),
+    ):
+        rc, _, err = _run(["screenshot", DEFAULT_PRESET, *argv], capsys)
+        assert rc == 2 and expected in err, err
+    assert len(calls) == n  # refused before the screenshot tool is called
+    assert os.listdir(tmp_path) == []
+
+
+# ------------------------------------------------------------------------------------------
+# The installed entry point, in a fresh process
+# ------------------------------------------------------------------------------------------
+
+
+def _entry_point() -> list[str]:
+    exe = Path(sys.executable).with_name("attitude")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "viewer.cli"]
+
+
+def test_invariant_entry_point_subprocess(tmp_path):
+    done = subprocess.run(
+        [*_entry_point(), "presets"], capture_output=True, text=True, cwd=tmp_path, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert DEFAULT_PRESET in done.stdout
+    done = subprocess.run(
+        [*_entry_point(), "propagate", "no_such_preset", "--out", "x.csv"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert done.stderr.startswith("attitude: error: ") and "Traceback" not in done.stderr
+    assert os.listdir(tmp_path) == []
+    done = subprocess.run(
+        [sys.executable, "-m", "viewer.cli", "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and "usage: attitude" in done.stdout
+
+
+def test_invariant_propagate_does_not_import_the_viewer(tmp_path):
+    _skip_if_method_missing("rk45")
+    out = str(tmp_path / "a.csv")
+    code = (
+        "import sys\n"
+        "from viewer.cli import main\n"
+        f"rc = main(['propagate', 'seed_torque_free', '--duration', '1', '--out', {out!r}])\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in HEAVY or m in VIEWER)\n"
+        "print(rc, heavy)\n"
+    )
+    code = code.replace("HEAVY", "('viser', 'trimesh', 'playwright')")
+    code = code.replace("VIEWER", "('viewer.app', 'viewer.screenshot')")
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "0 []"
+
+
+def test_invariant_cli_module_has_no_heavy_imports():
+    assert not hasattr(cli, "viser") and not hasattr(cli, "app")

@@ -1,0 +1,439 @@
+"""The ``attitude`` command: propagate scenarios, convert attitudes, run the viewer.
+
+Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
+
+    attitude propagate SCENARIO_OR_PRESET --out FILE.csv|FILE.npz [--method M]
+              [--duration S] [--step S] [--rtol R] [--atol A] [--euler-sequence 123] [--unwrap]
+    attitude presets
+    attitude convert (--quaternion X Y Z W | --dcm C11 C12 ... C33 | --euler A1 A2 A3)
+              [--sequence 123] [--to-sequence 321] [--radians] [--json]
+    attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080]
+    attitude screenshot SCENARIO_OR_PRESET --time T --out shot.png [--width W] [--height H]
+              [--view spacecraft|momentum|both]
+
+Conventions (CONVENTIONS.md): quaternions ``q_BN = [x, y, z, w]`` scalar last; the DCM is
+``dcm_BN`` (inertial to body components), given row by row; Euler sequence ``"ijk"`` means
+``C = Rk(a3) Rj(a2) Ri(a1)``, angles in degrees unless ``--radians``.
+
+Every user error (unreadable or invalid scenario, unknown preset, bad output path, a method
+that cannot do the scenario, a busy port, no browser) prints one message starting with
+``attitude: error:`` to stderr and exits with status 2; output files are written atomically.
+The viewer and the screenshot tool are imported only by their subcommands, so
+``attitude propagate`` never loads viser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_USAGE = 2  # argparse's own status for bad arguments; used for every user error
+
+
+class CLIError(Exception):
+    """A user error: printed as ``attitude: error: <message>``, exit status 2."""
+
+
+def _error_text(exc: BaseException) -> str:
+    from propagation.scenarios import ScenarioError
+
+    if isinstance(exc, ScenarioError):
+        n = len(exc.problems)
+        where = f" {exc.source}" if exc.source else ""
+        head = f"invalid scenario{where} ({n} problem{'s' if n != 1 else ''}):"
+        return "\n".join([head, *(f"  {p}" for p in exc.problems)])
+    return str(exc)
+
+
+def _load(spec: str) -> Any:
+    from propagation.scenarios import load_scenario
+
+    return load_scenario(spec)
+
+
+def _check_output(path_text: str, suffixes: tuple[str, ...], option: str) -> Path:
+    """Refuse a bad output path before any work is done: suffix, directory, writability."""
+    path = Path(path_text)
+    if path.suffix.lower() not in suffixes:
+        raise CLIError(f"{option} {path_text}: the file name must end in {' or '.join(suffixes)}")
+    if path.is_dir():
+        raise CLIError(f"{option} {path_text}: is a directory, not a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.exists():
+        raise CLIError(f"{option} {path_text}: the directory {parent} does not exist")
+    if not parent.is_dir():
+        raise CLIError(f"{option} {path_text}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CLIError(f"{option} {path_text}: the directory {parent} is not writable")
+    return path
+
+
+def _check_sequence(sequence: str, option: str) -> str:
+    from propagation.conversions import EULER_SEQUENCES
+
+    if sequence not in EULER_SEQUENCES:
+        raise CLIError(
+            f"{option} {sequence}: unknown Euler sequence; valid: {', '.join(EULER_SEQUENCES)}"
+        )
+    return sequence
+
+
+# --------------------------------------------------------------------------------------------
+# attitude propagate
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt(x: Any) -> str:
+    return f"{x:.6g}" if isinstance(x, float) else str(x)
+
+
+def _cmd_propagate(args: argparse.Namespace) -> int:
+    from propagation.scenarios import propagate_scenario
+
+    out = _check_output(args.out, (".csv", ".npz"), "--out")
+    sequence = _check_sequence(args.euler_sequence, "--euler-sequence")
+    scenario = _load(args.scenario)
+    overrides = {
+        name: getattr(args, name)
+        for name in ("method", "duration", "step", "rtol", "atol")
+        if getattr(args, name) is not None
+    }
+    if overrides:
+        scenario = scenario.replace(**overrides)
+    traj = propagate_scenario(scenario)
+    if out.suffix.lower() == ".csv":
+        traj.to_csv(out, sequence=sequence, unwrap=args.unwrap)
+    else:
+        traj.to_npz(out)
+
+    d = traj.diagnostics
+    lines = [
+        f"scenario: {scenario.name} ({scenario.source})",
+        f"method: {traj.method}; {len(traj)} samples, t = 0 .. {scenario.duration:g} s "
+        f"every {scenario.step:g} s",
+        f"percent variation T: {_fmt(d.get('percent_variation_T'))} %",
+        f"percent variation |h|: {_fmt(d.get('percent_variation_h'))} %",
+        f"max quaternion norm error: {_fmt(d.get('max_quat_norm_error'))}",
+        f"h_N drift (relative): {_fmt(d.get('h_N_drift'))}",
+        f"steps: {d.get('n_steps')}, function evaluations: {d.get('n_fev')}, "
+        f"wall time: {_fmt(d.get('wall_time_s'))} s",
+    ]
+    notes = d.get("notes") or []
+    lines += [f"note: {n}" for n in notes]
+    lines.append(f"wrote: {out}")
+    print("\n".join(lines))
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# attitude presets
+# --------------------------------------------------------------------------------------------
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    from propagation.scenarios import DEFAULT_PRESET, list_presets
+
+    presets = list_presets()
+    width = max((len(n) for n, _ in presets), default=0)
+    for name, description in presets:
+        mark = " (default)" if name == DEFAULT_PRESET else ""
+        print(f"{name:<{width}}  {description}{mark}")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# attitude convert
+# --------------------------------------------------------------------------------------------
+
+
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from propagation.conversions import dcm_to_euler, dcm_to_quat, quat_to_dcm, validate_dcm
+    from propagation.propagate import initial_quaternion
+    from propagation.scenarios import QUATERNION_NORM_TOL
+
+    in_seq = _check_sequence(args.sequence, "--sequence")
+    out_seq = _check_sequence(args.to_sequence or args.sequence, "--to-sequence")
+    degrees = not args.radians
+    unit = "rad" if args.radians else "deg"
+    values = args.quaternion or args.dcm or args.euler
+    if not all(math.isfinite(v) for v in values):
+        raise CLIError(f"the input must be finite numbers, got {values}")
+    if args.quaternion is not None:
+        norm = math.sqrt(sum(v * v for v in args.quaternion))
+        if abs(norm - 1.0) > QUATERNION_NORM_TOL:
+            raise CLIError(
+                "--quaternion: must be a unit quaternion x y z w (scalar last), "
+                f"got norm {norm:.6g}"
+            )
+        q = initial_quaternion(q0=args.quaternion)
+    elif args.dcm is not None:
+        q = dcm_to_quat(validate_dcm(np.reshape(args.dcm, (3, 3)), name="--dcm"))
+    else:
+        q = initial_quaternion(euler0=args.euler, euler_sequence=in_seq, euler_degrees=degrees)
+    dcm = quat_to_dcm(q)
+    euler = dcm_to_euler(dcm, sequence=out_seq, degrees=degrees)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "quaternion": q.tolist(),
+                    "dcm": dcm.tolist(),
+                    "euler": euler.tolist(),
+                    "euler_sequence": out_seq,
+                    "euler_unit": unit,
+                }
+            )
+        )
+        return EXIT_OK
+    rows = "\n".join("  [" + ", ".join(f"{v: .12f}" for v in row) + "]" for row in dcm)
+    print(
+        "quaternion q_BN [x, y, z, w]: ["
+        + ", ".join(f"{v:.12f}" for v in q)
+        + "]\n"
+        + "dcm_BN (inertial to body components):\n"
+        + rows
+        + f"\nEuler angles, sequence {out_seq} [{unit}]: "
+        + ", ".join(f"{v:.10f}" for v in euler)
+    )
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# attitude view / attitude screenshot (viewer modules imported lazily)
+# --------------------------------------------------------------------------------------------
+
+
+def _import_optional(module: str, what: str) -> Any:
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and (exc.name == module or module.startswith(exc.name + ".")):
+            raise CLIError(f"{what} is not available in this build ({module} is missing)") from exc
+        raise CLIError(
+            f"{what} needs the Python package '{exc.name}', which is not installed"
+        ) from exc
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from propagation.scenarios import DEFAULT_PRESET
+
+    scenario = _load(args.scenario or DEFAULT_PRESET)
+    app = _import_optional("viewer.app", "the viewer")
+    busy = getattr(app, "PortInUseError", OSError)
+    try:
+        app.serve(scenario, host=args.host, port=args.port)
+    except KeyboardInterrupt:
+        return EXIT_OK
+    except (busy, OSError) as exc:
+        detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        own_message = busy is not OSError and isinstance(exc, busy)  # viewer.app's says it all
+        hint = ""
+        if not own_message and getattr(exc, "errno", None) == errno.EADDRINUSE:
+            hint = " (the port is in use: is another viewer running? choose another --port)"
+        raise CLIError(f"cannot serve on {args.host}:{args.port}: {detail}{hint}") from exc
+    return EXIT_OK
+
+
+def _cmd_screenshot(args: argparse.Namespace) -> int:
+    out = _check_output(args.out, (".png",), "--out")
+    scenario = _load(args.scenario)
+    if not (math.isfinite(args.time) and 0.0 <= args.time <= scenario.duration):
+        raise CLIError(
+            f"--time {args.time:g}: must be within the scenario's 0 .. {scenario.duration:g} s"
+        )
+    shot = _import_optional("viewer.screenshot", "the screenshot tool")
+    try:
+        path = shot.take_screenshot(
+            scenario,
+            time=args.time,
+            out=out,
+            width=args.width,
+            height=args.height,
+            view=args.view,
+        )
+    except (RuntimeError, OSError) as exc:
+        raise CLIError(f"screenshot failed: {exc}") from exc
+    print(f"wrote: {path}")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# Parser and entry point
+# --------------------------------------------------------------------------------------------
+
+
+def _positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return x
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be 0 .. 65535, got {port}")
+    return port
+
+
+def _pixels(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 16 <= n <= 4096:
+        raise argparse.ArgumentTypeError(f"must be 16 .. 4096 pixels, got {n}")
+    return n
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the command's one-line error format (``attitude: error: ...``, exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"attitude: error: {message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``attitude`` parser: subcommands propagate, presets, convert, view, screenshot."""
+    from propagation.propagate import METHODS
+
+    parser = _Parser(
+        prog="attitude",
+        description="Spacecraft attitude propagation and a browser-based rigid-body rotation lab.",
+        epilog="Quaternions are q_BN = [x, y, z, w] (scalar last); DCMs map inertial to body "
+        "components; SI units, angles in degrees unless stated.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    scenario_help = "a scenario .toml file or a preset name (see 'attitude presets')"
+
+    p = sub.add_parser(
+        "propagate",
+        help="propagate a scenario and write its time series (.csv or .npz)",
+        description="Propagate a scenario and write t, q, omega, Euler angles, h and T to a "
+        ".csv table or every array to a .npz archive, then print the diagnostics.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
+    p.add_argument("--out", required=True, metavar="FILE", help="output file, .csv or .npz")
+    p.add_argument("--method", choices=list(METHODS), help="override the scenario's method")
+    p.add_argument("--duration", type=_positive_float, metavar="S", help="override duration [s]")
+    p.add_argument("--step", type=_positive_float, metavar="S", help="override output step [s]")
+    p.add_argument("--rtol", type=_positive_float, metavar="R", help="override rtol")
+    p.add_argument("--atol", type=_positive_float, metavar="A", help="override atol")
+    p.add_argument(
+        "--euler-sequence",
+        default="123",
+        metavar="SEQ",
+        help="Euler sequence of the CSV's phi/theta/psi columns (default 123)",
+    )
+    p.add_argument(
+        "--unwrap", action="store_true", help="unwrap the CSV's Euler angles (no 360 deg jumps)"
+    )
+    p.set_defaults(func=_cmd_propagate)
+
+    p = sub.add_parser("presets", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_presets)
+
+    p = sub.add_parser(
+        "convert",
+        help="convert an attitude between quaternion, DCM and Euler angles",
+        description="Print the quaternion q_BN, the DCM dcm_BN and the Euler angles of one "
+        "attitude given as a quaternion, a DCM (9 numbers, row by row) or Euler angles.",
+    )
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--quaternion", nargs=4, type=float, metavar=("X", "Y", "Z", "W"))
+    g.add_argument("--dcm", nargs=9, type=float, metavar="C", help="dcm_BN row by row")
+    g.add_argument("--euler", nargs=3, type=float, metavar=("A1", "A2", "A3"))
+    p.add_argument("--sequence", default="123", help="Euler sequence of --euler (default 123)")
+    p.add_argument(
+        "--to-sequence", help="Euler sequence of the output angles (default: --sequence)"
+    )
+    p.add_argument("--radians", action="store_true", help="Euler angles in radians, not degrees")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_convert)
+
+    p = sub.add_parser(
+        "view",
+        help="open the interactive viewer in the browser",
+        description="Serve the interactive viewer (press Ctrl-C to stop). By default it "
+        "listens on 127.0.0.1 (this computer only); use --host 0.0.0.0 to share it on your "
+        "network.",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO_OR_PRESET",
+        help=scenario_help + " (default: seed_torque_free)",
+    )
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to listen on (default 127.0.0.1; 0.0.0.0 shares on your network)",
+    )
+    p.add_argument("--port", type=_port, default=8080, help="port (default 8080)")
+    p.set_defaults(func=_cmd_view)
+
+    p = sub.add_parser(
+        "screenshot",
+        help="render the viewer at one time to a PNG (headless browser)",
+    )
+    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
+    p.add_argument("--time", type=float, required=True, metavar="T", help="time [s]")
+    p.add_argument("--out", required=True, metavar="FILE", help="output .png")
+    p.add_argument("--width", type=_pixels, default=1280, help="pixels (default 1280)")
+    p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
+    p.add_argument(
+        "--view",
+        choices=["spacecraft", "momentum", "both"],
+        default="both",
+        help="which scene to capture (default both)",
+    )
+    p.set_defaults(func=_cmd_screenshot)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``attitude`` command with ``argv`` (default ``sys.argv[1:]``); return the status."""
+    from propagation.propagate import MethodNotApplicable
+    from propagation.scenarios import ScenarioError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, already printed by argparse)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        return args.func(args)
+    except (CLIError, ScenarioError, MethodNotApplicable) as exc:
+        message = _error_text(exc)
+    except ValueError as exc:  # the project's rule: bad input raises ValueError naming it
+        message = str(exc)
+    except OSError as exc:  # e.g. the output disappeared or filled up while writing
+        where = f" {exc.filename}" if exc.filename else ""
+        message = f"cannot write{where}: {exc.strerror or exc}"
+    print(f"attitude: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
