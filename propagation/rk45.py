@@ -145,7 +145,7 @@ _TOO_SMALL_STEP = 1
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
     """x_dot of seed 000 section 1 into ``out`` (7,): q_dot = 1/2 q ⊗ [w, 0], Euler's equations."""
     qx, qy, qz, qw = y[0], y[1], y[2], y[3]
@@ -165,7 +165,7 @@ def _rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
     out[6] = inv_inertia[2, 0] * rx + inv_inertia[2, 1] * ry + inv_inertia[2, 2] * rz
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rms_norm(x):  # pragma: no cover - compiled
     s = 0.0
     for i in range(x.shape[0]):
@@ -173,7 +173,7 @@ def _rms_norm(x):  # pragma: no cover - compiled
     return math.sqrt(s) / math.sqrt(x.shape[0])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _select_initial_step(
     t0, y0, f0, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
 ):  # pragma: no cover - compiled
@@ -207,7 +207,7 @@ def _select_initial_step(
     return min(100.0 * h0, h1, interval, max_step)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _dopri45(
     t_eval, y0, inertia, inv_inertia, torque, rtol, atol, max_step, first_step, out
 ):  # pragma: no cover - compiled

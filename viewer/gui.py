@@ -1,0 +1,223 @@
+"""The GUI panel of one browser tab: every control, built with ``client.gui`` (per-tab state).
+
+:class:`GuiHandles` holds the handles; :func:`build_gui` creates them with the stable labels
+listed in :data:`LABELS` (browser tests find controls by these texts). Units are in the
+labels: rates in deg/s, angles in deg, inertia in kg m^2, torque in N m, times in s.
+Callbacks are wired by :mod:`viewer.session`; this module only lays the panel out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from propagation.conversions import EULER_SEQUENCES
+
+from .plots import PLOTS
+from .scene import CAMERA_FRAMES, ELEMENTS, VIEWS
+
+__all__ = ["LABELS", "GuiHandles", "build_gui"]
+
+#: Stable labels of the key controls (the browser tests' contract).
+LABELS = {
+    "preset": "Preset",
+    "upload": "Load scenario file",
+    "save": "Save scenario (TOML)",
+    "moments": ("I1 [kg m^2]", "I2 [kg m^2]", "I3 [kg m^2]"),
+    "axes": ("Axes a1 [deg]", "Axes a2 [deg]", "Axes a3 [deg]"),
+    "mesh_mass": "Mesh mass [kg]",
+    "mesh_inertia": "Inertia from mesh",
+    "rates": ("ωx [deg/s]", "ωy [deg/s]", "ωz [deg/s]"),
+    "attitude_input": "Attitude input",
+    "euler_sequence": "Euler sequence",
+    "euler": ("Euler a1 [deg]", "Euler a2 [deg]", "Euler a3 [deg]"),
+    "quat": ("qx", "qy", "qz", "qw"),
+    "torque": ("Mx [N m]", "My [N m]", "Mz [N m]"),
+    "method": "Method",
+    "rtol": "rtol",
+    "atol": "atol",
+    "duration": "Duration [s]",
+    "step": "Output step [s]",
+    "play": "Play",
+    "pause": "Pause",
+    "speed": "Speed factor [x]",
+    "time": "Time [s]",
+    "loop": "Loop",
+    "view": "View",
+    "camera_frame": "Camera frame",
+    "unwrap": "Unwrap Euler angles",
+    "screenshot": "Screenshot (PNG)",
+    "csv": "Download trajectory (CSV)",
+    "toml": "Download scenario (TOML)",
+}
+
+
+@dataclass
+class GuiHandles:
+    """Handles of one tab's controls (viser ``Gui*Handle`` objects)."""
+
+    status: Any
+    progress: Any
+    play: Any
+    speed: Any
+    time: Any
+    loop: Any
+    time_readout: Any
+    view: Any
+    camera_frame: Any
+    preset: Any
+    upload: Any
+    save: Any
+    moments: tuple[Any, Any, Any]
+    axes: tuple[Any, Any, Any]
+    tensor_readout: Any
+    mesh_mass: Any
+    mesh_inertia: Any
+    rates: tuple[Any, Any, Any]
+    attitude_input: Any
+    euler_sequence: Any
+    euler: tuple[Any, Any, Any]
+    quat: tuple[Any, Any, Any, Any]
+    attitude_note: Any
+    torque: tuple[Any, Any, Any]
+    method: Any
+    rtol: Any
+    atol: Any
+    duration: Any
+    step: Any
+    display: dict[str, Any]
+    plot_toggles: dict[str, Any]
+    unwrap: Any
+    plots: dict[str, Any]
+    diagnostics: Any
+    screenshot: Any
+    csv: Any
+    toml: Any
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _slider(gui: Any, label: str, lo: float, hi: float, value: float, step: float) -> Any:
+    value = min(max(value, lo), hi)
+    return gui.add_slider(label, min=lo, max=hi, step=step, initial_value=value)
+
+
+def build_gui(
+    gui: Any,
+    *,
+    presets: list[str],
+    methods: list[str],
+    preset: str | None,
+    uplot: Any,
+) -> GuiHandles:
+    """Lay out the panel on ``gui`` (a client's ``GuiApi``); values are filled by the session.
+
+    ``uplot`` is a callable ``(gui, spec) -> handle`` that adds one plot (see
+    :mod:`viewer.session`), so this module stays free of plot data.
+    """
+    gui.set_panel_label("Attitude Lab")
+    status = gui.add_markdown("Starting…")
+    progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+    with gui.add_folder("Playback"):
+        play = gui.add_button(LABELS["pause"], icon="player-pause")
+        speed = gui.add_slider(LABELS["speed"], min=0.1, max=100.0, step=0.1, initial_value=5.0)
+        time = gui.add_slider(LABELS["time"], min=0.0, max=1.0, step=0.01, initial_value=0.0)
+        loop = gui.add_checkbox(LABELS["loop"], True)
+        time_readout = gui.add_markdown("t = 0 s")
+    with gui.add_folder("View"):
+        view = gui.add_dropdown(LABELS["view"], VIEWS, initial_value="both")
+        camera_frame = gui.add_dropdown(
+            LABELS["camera_frame"], CAMERA_FRAMES, initial_value="inertial"
+        )
+    with gui.add_folder("Scenario"):
+        options = presets if preset is None or preset in presets else [preset, *presets]
+        preset_h = gui.add_dropdown(
+            LABELS["preset"], options, initial_value=preset if preset in options else options[0]
+        )
+        upload = gui.add_upload_button(LABELS["upload"], icon="upload", mime_type=".toml,text/*")
+        save = gui.add_button(LABELS["save"], icon="download")
+    with gui.add_folder("Inertia"):
+        moments = tuple(
+            gui.add_slider(lbl, min=0.0, max=1.0, step=0.001, initial_value=0.5)
+            for lbl in LABELS["moments"]
+        )
+        axes = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["axes"])
+        tensor_readout = gui.add_markdown("")
+        mesh_mass = gui.add_number(LABELS["mesh_mass"], 500.0, min=0.0, step=1.0)
+        mesh_inertia = gui.add_button(LABELS["mesh_inertia"], icon="cube")
+    with gui.add_folder("Initial state"):
+        rates = tuple(_slider(gui, lbl, -30.0, 30.0, 0.0, 0.01) for lbl in LABELS["rates"])
+        attitude_input = gui.add_dropdown(
+            LABELS["attitude_input"], ("Euler angles", "Quaternion"), initial_value="Euler angles"
+        )
+        euler_sequence = gui.add_dropdown(
+            LABELS["euler_sequence"], EULER_SEQUENCES, initial_value="123"
+        )
+        euler = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["euler"])
+        quat = tuple(
+            gui.add_number(lbl, 0.0 if lbl != "qw" else 1.0, step=1e-4, visible=False)
+            for lbl in LABELS["quat"]
+        )
+        attitude_note = gui.add_markdown("")
+    with gui.add_folder("Torque"):
+        torque = tuple(gui.add_number(lbl, 0.0, step=0.01) for lbl in LABELS["torque"])
+    with gui.add_folder("Integrator"):
+        method = gui.add_dropdown(LABELS["method"], methods, initial_value=methods[0])
+        rtol = gui.add_text(LABELS["rtol"], "")
+        atol = gui.add_text(LABELS["atol"], "")
+        duration = gui.add_number(LABELS["duration"], 100.0, min=0.0, step=1.0)
+        step = gui.add_number(LABELS["step"], 0.1, min=0.0, step=0.001)
+    with gui.add_folder("Display", expand_by_default=False):
+        display = {key: gui.add_checkbox(label, True) for key, label in ELEMENTS.items()}
+    with gui.add_folder("Plots"):
+        default_on = {"omega", "h", "conservation"}
+        plot_toggles = {
+            spec.key: gui.add_checkbox(f"Show {spec.title}", spec.key in default_on)
+            for spec in PLOTS
+        }
+        unwrap = gui.add_checkbox(LABELS["unwrap"], True)
+        plots = {spec.key: uplot(gui, spec) for spec in PLOTS}
+    with gui.add_folder("Diagnostics"):
+        diagnostics = gui.add_markdown("")
+    with gui.add_folder("Export"):
+        screenshot = gui.add_button(LABELS["screenshot"], icon="camera")
+        csv = gui.add_button(LABELS["csv"], icon="table")
+        toml = gui.add_button(LABELS["toml"], icon="file-text")
+    return GuiHandles(
+        status=status,
+        progress=progress,
+        play=play,
+        speed=speed,
+        time=time,
+        loop=loop,
+        time_readout=time_readout,
+        view=view,
+        camera_frame=camera_frame,
+        preset=preset_h,
+        upload=upload,
+        save=save,
+        moments=moments,  # type: ignore[arg-type]
+        axes=axes,  # type: ignore[arg-type]
+        tensor_readout=tensor_readout,
+        mesh_mass=mesh_mass,
+        mesh_inertia=mesh_inertia,
+        rates=rates,  # type: ignore[arg-type]
+        attitude_input=attitude_input,
+        euler_sequence=euler_sequence,
+        euler=euler,  # type: ignore[arg-type]
+        quat=quat,  # type: ignore[arg-type]
+        attitude_note=attitude_note,
+        torque=torque,  # type: ignore[arg-type]
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        duration=duration,
+        step=step,
+        display=display,
+        plot_toggles=plot_toggles,
+        unwrap=unwrap,
+        plots=plots,
+        diagnostics=diagnostics,
+        screenshot=screenshot,
+        csv=csv,
+        toml=toml,
+    )
