@@ -73,3 +73,14 @@ def test_atomic_write_leaves_nothing_on_error(tmp_path):
 def test_invalid_output_suffix(tmp_path):
     with pytest.raises(ValueError, match=".csv or .npz"):
         make_traj().save(tmp_path / "out.txt")
+
+
+def test_atomic_write_gives_ordinary_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        path = atomic_write(tmp_path / "p.csv", lambda fh: fh.write("x"))
+    finally:
+        os.umask(umask)
+    assert (path.stat().st_mode & 0o777) == 0o644
