@@ -101,6 +101,26 @@ def scenarios(duration: float, step: float) -> dict[str, dict[str, Any]]:
     }
 
 
+#: What each scenario's attitude error is measured against (independent where physics allows).
+REFERENCES = {
+    "torque-free": "exact (Jacobi elliptic closed form)",
+    "axisymmetric": "textbook axisymmetric closed form written in this script",
+    "const-torque": "rk45 at rtol 3e-14, atol 1e-16 (no closed form exists)",
+    "callable-100s": "rk45 at rtol 3e-14, atol 1e-16 (no closed form exists)",
+}
+
+
+def reference_attitude(scen: str, kwargs: dict[str, Any], t: np.ndarray) -> tuple[np.ndarray, str]:
+    """The reference q_BN (N, 4) at ``t`` for ``scen`` and its description (see REFERENCES)."""
+    if scen == "axisymmetric":
+        q0 = np.asarray(SEED_Q0) / np.linalg.norm(SEED_Q0)
+        return axisymmetric_exact(t, q0, np.asarray(AXI_OMEGA0)), REFERENCES[scen]
+    if scen == "torque-free":
+        return propagate(method="exact", **kwargs).q, REFERENCES[scen]
+    ref = propagate(method="rk45", rtol=3e-14, atol=1e-16, **kwargs)
+    return ref.q, REFERENCES[scen]
+
+
 def _run(kwargs: dict[str, Any], method: str, opts: dict[str, float]) -> tuple[Any, float]:
     start = time.perf_counter()
     traj = propagate(method=method, **kwargs, **opts)
@@ -193,7 +213,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     head = (
         f"{'scenario':<13} {'method':<11} {'runs':>4} {'best ms':>9} {'median ms':>9} "
         f"{'total ms':>9} {'x scipy':>8} {'steps':>7} {'fev':>7} {'pv T %':>9} {'pv |h| %':>9} "
-        f"{'h_N drift':>9} {'|q|-1':>8} {'att err rad':>11}"
+        f"{'h_N drift':>9} {'|q|-1':>8} {'att err rad':>11} {'t/rk45':>7} {'us/smp':>7}"
     )
     print(head)
     print("-" * len(head))
@@ -205,7 +225,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
             f"{r['scenario']:<13} {r['method']:<11} {r['runs']:>4d} {r['best_ms']:>9.2f} "
             f"{r['median_ms']:>9.2f} {r['total_best_ms']:>9.2f} {_fmt(r['speedup'], '>8.0f')} "
             f"{r['n_steps']:>7d} {r['n_fev']:>7d} {r['pv_T']:>9.2e} {r['pv_h']:>9.2e} "
-            f"{r['h_N_drift']:>9.1e} {r['norm_err']:>8.0e} {_fmt(r['att_err'], '>11.2e')}"
+            f"{r['h_N_drift']:>9.1e} {r['norm_err']:>8.0e} {_fmt(r['att_err'], '>11.2e')} "
+            f"{_fmt(r['x_rk45'], '>7.2f')} {_fmt(r['us_per_sample'], '>7.2f')}"
         )
 
 
@@ -256,27 +277,26 @@ def main(argv: list[str] | None = None) -> int:
     for scen, kwargs in scenarios(duration, 0.1).items():
         results = {m: time_method(kwargs, m, tol, repeats, budget_s=2.0) for m in methods}
         base = results[BASELINE]
-        q_exact = None
-        if scen == "axisymmetric":
-            t = np.asarray(next(r["traj"].t for r in results.values() if r["status"] == "ok"))
-            q0 = np.asarray(SEED_Q0) / np.linalg.norm(SEED_Q0)
-            q_exact = axisymmetric_exact(t, q0, np.asarray(AXI_OMEGA0))
+        fast = results.get("rk45", {"status": "n/a"})
+        t = np.asarray(next(r["traj"].t for r in results.values() if r["status"] == "ok"))
+        q_ref, ref_name = reference_attitude(scen, kwargs, t)
         for m in methods:
             r = dict(results[m], scenario=scen, method=m)
             if r["status"] == "ok":
                 r["speedup"] = base["best_ms"] / r["best_ms"] if base["status"] == "ok" else None
+                r["x_rk45"] = r["best_ms"] / fast["best_ms"] if fast["status"] == "ok" else None
+                r["us_per_sample"] = r["best_ms"] * 1e3 / t.shape[0]
                 traj = r.pop("traj")
-                r["att_err"] = (
-                    float(np.max(rotation_angle_between(traj.q, q_exact)))
-                    if q_exact is not None
-                    else None
-                )
+                r["att_err"] = float(np.max(rotation_angle_between(traj.q, q_ref)))
+                r["reference"] = ref_name
             rows.append(r)
     print_table(rows)
     print(
-        "# x scipy = best method ms of scipy-rk45 (solve_ivp RK45, numpy RHS) / best method ms; "
-        "pv = seed 000 percent variation (seed: T 1.72e-8 %, |h| 6.74e-9 %); att err = max "
-        "attitude error vs the closed form (axisymmetric case)"
+        "# x scipy = best ms of scipy-rk45 (solve_ivp RK45, numpy RHS) / best ms of the method; "
+        "t/rk45 = best ms of the method / best ms of rk45 (both in this run); us/smp = best "
+        "microseconds per output sample; pv = seed 000 percent variation (seed: T 1.72e-8 %, "
+        "|h| 6.74e-9 %); att err = max attitude error [rad] vs the reference: "
+        + "; ".join(f"{k}: {v}" for k, v in REFERENCES.items())
     )
 
     if args.json is not None:
