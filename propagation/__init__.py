@@ -27,6 +27,7 @@ __all__ = [
     "Trajectory",
     "list_presets",
     "load_scenario",
+    "load_scenario_text",
     "propagate",
     "propagate_scenario",
     "run_problem",
@@ -37,6 +38,7 @@ _SCENARIO_NAMES = {
     "ScenarioError",
     "list_presets",
     "load_scenario",
+    "load_scenario_text",
     "propagate_scenario",
 }
 

@@ -110,7 +110,13 @@ from scipy.special import elliprf, elliprj
 
 from .dynamics import principal_axes, validate_inertia, validate_vector
 from .propagate import MethodNotApplicable, MethodResult, Problem
-from .quaternion import quat_conjugate, quat_multiply, quat_normalize
+from .quaternion import (
+    quat_conjugate,
+    quat_from_axis_angle,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+)
 
 __all__ = [
     "DEFAULT_AXISYM_RTOL",
@@ -418,11 +424,6 @@ def _constant_rate(q0: NDArray, omega_B: NDArray, tau: NDArray) -> NDArray[np.fl
     return quat_multiply(q0, step)
 
 
-def _axis_angle_quat(axis: NDArray, angle: NDArray) -> NDArray[np.float64]:
-    half = 0.5 * angle
-    return np.concatenate([np.sin(half)[:, None] * axis, np.cos(half)[:, None]], -1)
-
-
 def _axisymmetric(
     mo: _Motion, tau: NDArray, q0: NDArray, omega0: NDArray, inertia: NDArray
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -440,10 +441,10 @@ def _axisymmetric(
     h_norm = float(np.linalg.norm(h_B))
     if h_norm == 0.0:
         return np.broadcast_to(q0, (n, 4)).copy(), np.zeros((n, 3))
-    h_hat_N = quat_multiply(quat_multiply(q0, np.append(h_B / h_norm, 0.0)), quat_conjugate(q0))
+    h_hat_N = quat_rotate(q0, h_B / h_norm)
     q = quat_multiply(
-        quat_multiply(_axis_angle_quat(h_hat_N[:3], h_norm * tau / i_t), q0),
-        _axis_angle_quat(e_s, sigma * tau),
+        quat_multiply(quat_from_axis_angle(h_hat_N, h_norm * tau / i_t), q0),
+        quat_from_axis_angle(e_s, sigma * tau),
     )
     ang = -sigma * tau  # Rodrigues rotation of omega0 about e_s
     c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
@@ -548,6 +549,8 @@ def classify_motion(
 ) -> dict[str, Any]:
     """What kind of torque-free motion ``omega0_B`` starts, as a dict of strings and floats.
 
+    ``inertia_B`` (3, 3) [kg m^2] or (3,) principal moments; ``omega0_B`` (3,) body rates [rad/s].
+
     ``regime``: ``"spherical"`` (three equal moments), ``"axisymmetric-oblate"`` (``I1 = I2``,
     symmetry axis = major axis), ``"axisymmetric-prolate"`` (``I2 = I3``), ``"pure-spin"``
     (rates along one principal axis of a triaxial body), ``"major-axis"`` (``h^2 > 2 T I2``),
@@ -602,6 +605,8 @@ def omega_period(
 ) -> float:
     """Period [s] of ``omega_B(t)``: the least ``P > 0`` with ``omega_B(t + P) = omega_B(t)``.
 
+    ``inertia_B`` (3, 3) [kg m^2] or (3,) principal moments; ``omega0_B`` (3,) body rates [rad/s].
+
     Triaxial body off the separatrix: ``P = 4 K(m) / lambda`` (Landau & Lifshitz §37, with
     ``lambda`` and ``m`` of the family, module docstring); in ``P`` the polhode is traced once
     and the body makes two Dzhanibekov flips (see :func:`flip_period`). Axisymmetric body:
@@ -617,6 +622,8 @@ def flip_period(
     inertia_B: ArrayLike, omega0_B: ArrayLike, *, axisym_rtol: float = DEFAULT_AXISYM_RTOL
 ) -> float:
     """Time [s] between two successive Dzhanibekov flips: ``2 K(m) / lambda = omega_period / 2``.
+
+    ``inertia_B`` (3, 3) [kg m^2] or (3,) principal moments; ``omega0_B`` (3,) body rates [rad/s].
 
     A flip is a sign change of the intermediate-axis rate ``w2 = a2 sn u`` (zeros at
     ``u = 0, 2K, 4K, ...``); the body flips over and back once per :func:`omega_period`. For a

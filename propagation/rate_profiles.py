@@ -45,6 +45,7 @@ from .propagate import time_grid
 from .quaternion import quat_conjugate, quat_continuous, quat_multiply, quat_normalize
 from .slewing import (
     AXISYM_RTOL,
+    RTOL_MIN,
     _to_frame,
     axisymmetric_transformation,
     coning_transformation,
@@ -659,6 +660,8 @@ def _positive_option(options: Mapping[str, Any], key: str, default: float) -> fl
         raise ValueError(f"options.{key}: must be a positive number; got {value!r}") from exc
     if math.isnan(x) or x <= 0.0 or (math.isinf(x) and key != "max_step"):
         raise ValueError(f"options.{key}: must be a positive number; got {value!r}")
+    if key == "rtol" and x < RTOL_MIN:  # scipy would warn and silently clip it
+        raise ValueError(f"options.rtol: must be >= {RTOL_MIN:.3g} (100 eps); got {value!r}")
     return x
 
 

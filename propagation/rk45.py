@@ -349,10 +349,18 @@ def _dopri45(
 # --------------------------------------------------------------------------------------------
 
 
+def _as_float(value: Any, name: str) -> float:
+    """``float(value)``, or a ``ValueError`` naming the option (a string, None, a list...)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number; got {value!r}") from None
+
+
 def _check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float, float, float]:
-    rtol = float(rtol)
-    atol = float(atol)
-    max_step = float(max_step)
+    rtol = _as_float(rtol, "rtol")
+    atol = _as_float(atol, "atol")
+    max_step = _as_float(max_step, "max_step")
     if not np.isfinite(rtol) or rtol < _RTOL_MIN:
         raise ValueError(f"rtol must be a finite number >= {_RTOL_MIN:.3g} (100 eps); got {rtol}")
     if not np.isfinite(atol) or atol <= 0.0:
@@ -395,7 +403,7 @@ def run(
     if first_step is None:
         h0 = 0.0
     else:
-        h0 = float(first_step)
+        h0 = _as_float(first_step, "first_step")
         if not np.isfinite(h0) or h0 <= 0.0 or h0 > span:
             raise ValueError(
                 f"first_step must be a positive number of seconds no larger than the time span "

@@ -155,6 +155,8 @@ AXISYM_RTOL = 1e-12
 SUBSTEPS_PER_SAMPLE = 8
 #: Default tolerances of the DOP853 rate history (Euler's equations).
 RATE_RTOL = 1e-12
+#: Smallest rtol scipy's integrators honour (100 machine epsilons; they clip below it).
+RTOL_MIN = 100.0 * np.finfo(float).eps
 
 _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 _Z = np.array([0.0, 0.0, 1.0])
@@ -293,6 +295,7 @@ def cone_epsilon(theta: ArrayLike, kappa: ArrayLike) -> NDArray[np.float64]:
     ``kappa > 0``). ``epsilon = atan2(omega sin(theta), alpha + omega cos(theta))``, in
     ``[0, pi]`` (the paper's ``tan^-1`` fails when ``alpha + omega cos(theta) < 0``). It stays
     constant while ``alpha`` is proportional to ``omega``, the condition of exactness.
+    ``theta`` [rad] and ``kappa`` [-] are scalars or arrays (broadcast); same shape returned.
     """
     theta = np.asarray(theta, dtype=float)
     return np.arctan2(np.sin(theta), np.asarray(kappa, dtype=float) + np.cos(theta))
@@ -303,7 +306,7 @@ def cone_rate_ratio(theta: ArrayLike, kappa: ArrayLike, *, form: str = "norm") -
 
     ``form="norm"``: ``|kappa k + omega_hat| = sqrt(sin^2 theta + (kappa + cos theta)^2)``;
     ``form="17"``: the paper's ``kappa cos(epsilon) + cos(theta - epsilon)`` (equal to the
-    first; tested).
+    first; tested). ``theta`` [rad], ``kappa`` [-]: scalars or arrays (broadcast).
     """
     theta = np.asarray(theta, dtype=float)
     kappa = np.asarray(kappa, dtype=float)
@@ -830,8 +833,9 @@ def rate_history(
     ``omega_fn(times (M,)) -> (M, 3)`` and ``info = {"n_steps", "n_fev", "note"}``.
     """
     rtol = float(rtol)
-    if not np.isfinite(rtol) or rtol <= 0.0:
-        raise ValueError(f"rtol must be a positive number; got {rtol}")
+    if not np.isfinite(rtol) or rtol < RTOL_MIN:
+        # scipy would warn and silently clip a smaller rtol; refuse it, as "rk45" does.
+        raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
     w0 = np.asarray(problem.omega0_B, dtype=float)
     if atol is None:
         atol = rtol * max(float(np.linalg.norm(w0)), 1e-12)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import errno
-import importlib.util
 import json
 import os
 import subprocess
@@ -22,7 +21,7 @@ import pytest
 import tomli_w
 from scipy.spatial.transform import Rotation
 
-from propagation.propagate import METHODS, MethodNotApplicable
+from propagation.propagate import MethodNotApplicable
 from propagation.scenarios import DEFAULT_PRESET, list_presets, load_scenario
 from propagation.trajectory import CSV_COLUMNS
 from viewer import cli
@@ -41,12 +40,6 @@ def _run(argv, capsys):
     rc = main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return rc, out, err
-
-
-def _skip_if_method_missing(method: str) -> None:
-    module = METHODS[method].split(":")[0]
-    if importlib.util.find_spec(module) is None:
-        pytest.skip(f"method {method!r} needs {module}, which is not in this build yet")
 
 
 def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
@@ -74,7 +67,6 @@ def _write_scenario(path: Path, **changes) -> Path:
 
 
 def test_invariant_propagate_csv_header_and_columns(tmp_path, capsys):
-    _skip_if_method_missing("rk45")
     out = tmp_path / "seed.csv"
     rc, stdout, err = _run(
         ["propagate", DEFAULT_PRESET, "--duration", 5, "--step", 0.5, "--out", out], capsys
@@ -107,7 +99,6 @@ def test_invariant_propagate_csv_header_and_columns(tmp_path, capsys):
 
 
 def test_cross_scipy_propagate_csv_other_sequence_and_unwrap(tmp_path, capsys):
-    _skip_if_method_missing("rk45")
     wrapped, unwrapped = tmp_path / "w.csv", tmp_path / "u.csv"
     base = ["propagate", DEFAULT_PRESET, "--duration", 60, "--step", 0.5]
     assert _run([*base, "--euler-sequence", "321", "--out", wrapped], capsys)[0] == 0
@@ -122,7 +113,6 @@ def test_cross_scipy_propagate_csv_other_sequence_and_unwrap(tmp_path, capsys):
 
 
 def test_invariant_propagate_npz_keys(tmp_path, capsys):
-    _skip_if_method_missing("rk45")
     out = tmp_path / "run.npz"
     rc, _, err = _run(["propagate", "seed_constant_torque", "--duration", 3, "--out", out], capsys)
     assert rc == 0, err
@@ -141,9 +131,6 @@ def test_invariant_propagate_npz_keys(tmp_path, capsys):
 @pytest.mark.parametrize("name", [n for n, _ in list_presets()])
 def test_invariant_every_preset_propagates_from_the_command_line(name, tmp_path, capsys):
     s = load_scenario(name)
-    _skip_if_method_missing(s.method)
-    if s.kinematics is not None and importlib.util.find_spec("propagation.rate_profiles") is None:
-        pytest.skip("prescribed-rate presets need propagation.rate_profiles, not in this build yet")
     out = tmp_path / "p.csv"
     step = min(s.step, 0.05)
     rc, _, err = _run(["propagate", name, "--duration", 0.5, "--step", step, "--out", out], capsys)
@@ -191,7 +178,11 @@ def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
             [_write_scenario(bad / "zero.toml", propagation={"duration": 0.0}), "--out", out],
             "propagation.duration: must be > 0",
         ),
-        ("zero duration option", [DEFAULT_PRESET, "--duration", 0, "--out", out], "--duration"),
+        (
+            "zero duration option",
+            [DEFAULT_PRESET, "--duration", 0, "--out", out],
+            "argument --duration: must be a positive finite number, got 0",
+        ),
         (
             "non-finite",
             [
@@ -209,7 +200,16 @@ def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
             "does not exist",
         ),
         ("output is a directory", [DEFAULT_PRESET, "--out", bad / "x.csv"], None),
-        ("unknown method", [DEFAULT_PRESET, "--method", "rk4", "--out", out], "--method"),
+        (
+            "output parent is a regular file",  # fails for root too, unlike a permission check
+            [DEFAULT_PRESET, "--out", syntax / "out.csv"],
+            f"--out {syntax / 'out.csv'}: {syntax} is not a directory",
+        ),
+        (
+            "unknown method",
+            [DEFAULT_PRESET, "--method", "rk4", "--out", out],
+            "argument --method: invalid choice: 'rk4'",
+        ),
         (
             "step above duration",
             [DEFAULT_PRESET, "--duration", 1, "--step", 2, "--out", out],
@@ -218,9 +218,13 @@ def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
     ]
 
 
-@pytest.mark.parametrize("case", range(13))
+N_ERROR_CASES = 14
+
+
+@pytest.mark.parametrize("case", range(N_ERROR_CASES))
 def test_invalid_propagate_one_message_status_2_no_file(case, tmp_path, capsys):
     cases = _error_cases(tmp_path)
+    assert len(cases) == N_ERROR_CASES
     name, args, expected = cases[case]
     if name == "output is a directory":
         (tmp_path / "inputs" / "x.csv").mkdir()
@@ -271,25 +275,38 @@ def test_invalid_method_not_applicable_is_a_user_error(tmp_path, capsys, monkeyp
 
 
 def test_invalid_exact_method_with_torque(tmp_path, capsys):
-    _skip_if_method_missing("exact")
     rc, _, err = _run(
         ["propagate", "seed_constant_torque", "--method", "exact", "--out", tmp_path / "x.csv"],
         capsys,
     )
-    assert rc == 2 and err.startswith("attitude: error: ") and "Traceback" not in err
+    assert rc == 2 and "Traceback" not in err
+    assert err == (
+        "attitude: error: method 'exact' is the torque-free closed form; this scenario has a "
+        "torque: use 'rk45' or 'slewing'\n"
+    )
     assert os.listdir(tmp_path) == []
 
 
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root can write anywhere")
-def test_invalid_unwritable_output_directory(tmp_path, capsys):
+def test_invalid_unwritable_output_directory(tmp_path, capsys, monkeypatch):
+    # A permission bit does not stop root (CI runs as root), so the refusal is exercised by
+    # making the writability check itself answer "no"; the parent-is-a-file and missing-
+    # directory cases of _error_cases fail for every user.
     locked = tmp_path / "locked"
     locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        rc, _, err = _run(["propagate", DEFAULT_PRESET, "--out", locked / "x.csv"], capsys)
-    finally:
-        locked.chmod(0o700)
-    assert rc == 2 and "not writable" in err and os.listdir(locked) == []
+    asked = []
+
+    def access(path, mode):
+        asked.append((Path(path), mode))
+        return False
+
+    monkeypatch.setattr(cli.os, "access", access)
+    rc, stdout, err = _run(["propagate", DEFAULT_PRESET, "--out", locked / "x.csv"], capsys)
+    assert rc == 2 and stdout == ""
+    assert err == (
+        f"attitude: error: --out {locked / 'x.csv'}: the directory {locked} is not writable\n"
+    )
+    assert asked == [(locked, os.W_OK | os.X_OK)]
+    assert os.listdir(locked) == []
 
 
 # ------------------------------------------------------------------------------------------
@@ -352,7 +369,9 @@ def test_invariant_convert_text_output(capsys):
     "argv, expected",
     [
         (["--quaternion", "0", "0", "0", "2"], "must be a unit quaternion"),
-        (["--quaternion", "0", "0", "0", "nan"], "finite"),
+        (["--quaternion", "0", "0", "0", "nan"], "--quaternion: must be finite numbers"),
+        (["--dcm", "1", "0", "0", "0", "1", "0", "0", "0", "inf"], "--dcm: must be finite"),
+        (["--euler", "1", "inf", "3"], "--euler: must be finite numbers"),
         (["--dcm", "1", "0.2", "0", "0", "1", "0", "0", "0", "1"], "not orthonormal"),
         (["--dcm", "1", "0", "0", "0", "1", "0", "0", "0", "-1"], "improper rotation"),
         (["--euler", "1", "2", "3", "--sequence", "124"], "--sequence 124"),
@@ -511,7 +530,6 @@ def test_invariant_entry_point_subprocess(tmp_path):
 
 
 def test_invariant_propagate_does_not_import_the_viewer(tmp_path):
-    _skip_if_method_missing("rk45")
     out = str(tmp_path / "a.csv")
     code = (
         "import sys\n"

@@ -447,6 +447,8 @@ def test_invariant_time_translation(name, inertia, omega0):
 
 
 def test_cross_dispatcher_propagate_exact():
+    """``propagate(method="exact")`` end to end against DOP853 (not against torque_free_state,
+    which would compare the closed form with itself)."""
     traj = propagate(
         inertia_B=SEED_INERTIA,
         omega0_B=SEED_OMEGA0,
@@ -455,10 +457,12 @@ def test_cross_dispatcher_propagate_exact():
         step=0.5,
         method="exact",
     )
-    q, w = torque_free_state(traj.t, SEED_Q0, SEED_OMEGA0, SEED_INERTIA)
+    np.testing.assert_allclose(traj.t, np.arange(201) * 0.5, rtol=0, atol=1e-12)
+    q_ref, w_ref, _ = _dop853(traj.t, quat_normalize(SEED_Q0), SEED_OMEGA0, SEED_INERTIA)
     assert traj.method == "exact"
-    np.testing.assert_allclose(traj.q, q, atol=1e-15)
-    np.testing.assert_allclose(traj.omega_B, w, atol=0)
+    assert rotation_angle_between(traj.q, q_ref).max() < 1e-11
+    assert np.abs(traj.omega_B - w_ref).max() / np.linalg.norm(SEED_OMEGA0) < 1e-12
+    np.testing.assert_allclose(traj.q[0], quat_normalize(SEED_Q0), rtol=0, atol=1e-15)
     assert traj.diagnostics["percent_variation_T"] < 1e-11
     assert traj.diagnostics["h_N_drift"] < 1e-13
     assert traj.diagnostics["n_fev"] == 0
@@ -507,13 +511,14 @@ def test_run_contract_and_ignored_tolerances():
 @pytest.mark.parametrize(
     "kwargs, field",
     [
-        (dict(axisym_rtol=-1.0), "axisym_rtol"),
-        (dict(axisym_rtol=float("nan")), "axisym_rtol"),
-        (dict(t=np.zeros((2, 2))), "t"),
-        (dict(t=[0.0, float("inf")]), "t"),
-        (dict(omega0_B=[0.1, 0.2]), "omega0_B"),
-        (dict(q0=[0.0, 0.0, 0.0, 0.0]), "q0"),
-        (dict(inertia_B=[1.0, 1.0, 3.0]), "inertia_B"),
+        # Anchored patterns naming the field and the rule (a bare "t" would match any message).
+        (dict(axisym_rtol=-1.0), r"^axisym_rtol must be a number in \[0, 0\.1\]"),
+        (dict(axisym_rtol=float("nan")), r"^axisym_rtol must be a number in \[0, 0\.1\]"),
+        (dict(t=np.zeros((2, 2))), r"^t must be a 1-D array of times"),
+        (dict(t=[0.0, float("inf")]), r"^t must be finite"),
+        (dict(omega0_B=[0.1, 0.2]), r"^omega0_B must have 3 components"),
+        (dict(q0=[0.0, 0.0, 0.0, 0.0]), r"^q0 has zero norm"),
+        (dict(inertia_B=[1.0, 1.0, 3.0]), r"^inertia_B violates the triangle inequality"),
     ],
 )
 def test_rejects_invalid_input(kwargs, field):

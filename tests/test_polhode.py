@@ -124,7 +124,8 @@ def test_invariant_energy_ellipsoid_vertices_on_surface(inertia):
     # Extent along each principal axis is the semi-axis sqrt(2 T Ii).
     _, axes = principal_frame(inertia)
     extent = np.max(np.abs(vertices @ axes), axis=0)
-    np.testing.assert_allclose(extent, np.sqrt(2 * T * MOMENTS), rtol=1e-3)
+    # The equator ring holds vertices at azimuth 0 and 90 deg: the semi-axes are vertices.
+    np.testing.assert_allclose(extent, np.sqrt(2 * T * MOMENTS), rtol=1e-14)
 
 
 def test_invariant_full_tensor_ellipsoid_is_rotated_diagonal_one():
@@ -149,7 +150,8 @@ def test_invariant_momentum_sphere_mesh():
 
 
 def test_trimesh_oracle_meshes_are_watertight_and_outward():
-    trimesh = pytest.importorskip("trimesh")
+    import trimesh  # a project dependency: a missing one must fail, not skip
+
     T = 3.0
     for vertices, faces, volume in (
         (

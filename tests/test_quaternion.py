@@ -66,7 +66,8 @@ def test_invariant_small_and_large_angles():
 
 def test_invariant_angle_between_sign_insensitive():
     q = random_quats(20)
-    np.testing.assert_allclose(qa.rotation_angle_between(q, -q), 0.0, atol=1e-7)
+    # atan2 form: exact to rounding (an arccos form would lose ~1e-8 here).
+    np.testing.assert_allclose(qa.rotation_angle_between(q, -q), 0.0, atol=1e-15)
     dq = qa.quat_from_axis_angle([0, 0, 1], 1e-6)
     np.testing.assert_allclose(
         qa.rotation_angle_between(qa.quat_multiply(q, dq), q), 1e-6, rtol=1e-6

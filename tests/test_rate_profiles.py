@@ -12,34 +12,20 @@ import math
 
 import numpy as np
 import pytest
+from oracles import PATERA_TABLE1, PATERA_TABLE2, classical_axisymmetric
 from scipy.integrate import quad, solve_ivp
 
 from propagation import rate_profiles as rp
 from propagation.quaternion import (
-    quat_from_axis_angle,
     quat_multiply,
     quat_normalize,
-    quat_rotate,
     rotation_angle_between,
 )
 
 EPS = np.finfo(float).eps
 
-# The paper's tables, typed in here independently of the module's copy.
-TABLE1 = {
-    1: (100, 60, 300, 0),
-    2: (100, 60, 300, 1),
-    3: (80, 50, 200, 1),
-    4: (60, 30, 400, 2),
-    5: (40, 20, 500, 3),
-}
-TABLE2 = {
-    1: (30, 60, 0, 0, 25, 10, 15),
-    2: (30, 60, 0, 0, 25, 10, 5),
-    3: (60, 45, 2, 1, 25, 20, 10),
-    4: (75, 75, 2, 2, 80, 10, 30),
-    5: (50, 25, 4, 0.5, 60, 30, 10),
-}
+# The paper's tables, typed in independently of the module's copy (tests/oracles.py).
+TABLE1, TABLE2 = PATERA_TABLE1, PATERA_TABLE2
 
 
 def lean_rhs(theta, w, i_t, i_s):
@@ -81,21 +67,14 @@ def test_published_module_tables_match_the_paper():
 @pytest.mark.parametrize("case", [1, 2])
 def test_published_table2_constant_rate_cases_match_classical_solution(case):
     # With w1 = w2 = 0 the profile is the torque-free motion of diag(I_T, I_T, I_S); the
-    # classical solution (derived in tests/test_slewing.py): the body precesses about h_N at
-    # |h|/I_T and spins about its axis k at (I_T - I_S)/I_T * omega_3.
+    # classical solution (tests/oracles.py): the body precesses about h_N at |h|/I_T and spins
+    # about its axis k at (I_T - I_S)/I_T * omega_3.
     theta, w0, _, _, _, i_t, i_s = TABLE2[case]
     prof = rp.table2_profile(case)
     t = np.linspace(0.0, 40.0, 401)
     q0 = quat_normalize([0.2, -0.1, 0.3, 0.9])
     omega0 = prof.omega_B(0.0)[0]
-    k = np.array([0.0, 0.0, 1.0])
-    h_b = np.diag([i_t, i_t, i_s]) @ omega0
-    h_n = quat_rotate(q0, h_b)
-    sigma = (i_t - i_s) / i_t * omega0[2]
-    classical = quat_multiply(
-        quat_multiply(quat_from_axis_angle(h_n, np.linalg.norm(h_b) / i_t * t), q0),
-        quat_from_axis_angle(k, sigma * t),
-    )
+    classical, _ = classical_axisymmetric(np.diag([i_t, i_t, i_s]), omega0, q0, t)
     q = prof.exact_quaternion(t, q0)
     assert np.max(rotation_angle_between(q, classical)) < 1e-12
     th = math.radians(theta)
@@ -196,12 +175,15 @@ def test_invariant_coning_geometry_eqs_51_53_54():
     t = np.linspace(0.0, 3.0, 7)
     omega = prof.omega_B(t)
     alpha = prof.slew_rate(t)
-    assert np.allclose(np.linalg.norm(omega, axis=-1), 2 * alpha * math.sin(eps / 2))  # eq. 51
+    tight = {"rtol": 1e-14, "atol": 1e-14}
+    np.testing.assert_allclose(
+        np.linalg.norm(omega, axis=-1), 2 * alpha * math.sin(eps / 2), **tight
+    )  # eq. 51
     cos_theta = omega[:, 2] / np.linalg.norm(omega, axis=-1)
-    assert np.allclose(np.arccos(cos_theta), math.pi / 2 - eps / 2)  # eq. 53
+    np.testing.assert_allclose(np.arccos(cos_theta), math.pi / 2 - eps / 2, **tight)  # eq. 53
     a_dir = (prof.alpha_B(t) + omega) / alpha[:, None]  # eq. 54: alpha A(t), |A| = 1, eps to -z
-    assert np.allclose(np.linalg.norm(a_dir, axis=-1), 1.0)
-    assert np.allclose(a_dir[:, 2], -math.cos(eps))
+    np.testing.assert_allclose(np.linalg.norm(a_dir, axis=-1), 1.0, **tight)
+    np.testing.assert_allclose(a_dir[:, 2], -math.cos(eps), **tight)
 
 
 def test_cross_axisymmetric_profile_from_body_moments_about_x():
@@ -302,11 +284,23 @@ def test_invariant_profile_from_mapping_custom_where():
 
 
 def test_cross_propagate_prescribed_all_methods():
+    # Oracle: DOP853 at rtol 1e-13 on Table 2 case 3's rates written out here (lean_rhs), not
+    # the profile's own closed form (which the "slewing"/"exact" paths evaluate).
+    theta, w0, w1, w2, w3, i_t, i_s = TABLE2[3]
     prof = rp.table2_profile(3)
     t = np.linspace(0.0, 1.0, 101)
     q0 = quat_normalize([0.1, 0.0, 0.2, 1.0])
     inertia = np.diag([20.0, 20.0, 10.0])
-    exact = prof.exact_quaternion(t, q0)
+    sol = solve_ivp(
+        lean_rhs(math.radians(theta), (w0, w1, w2, w3), i_t, i_s),
+        (0.0, 1.0),
+        q0,
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-14,
+        t_eval=t,
+    )
+    exact = sol.y.T
     trajs = {
         m: rp.propagate_prescribed(prof, t=t, q0=q0, inertia_B=inertia, method=m)
         for m in ("slewing", "exact", "rk45", "scipy-rk45")
@@ -318,8 +312,8 @@ def test_cross_propagate_prescribed_all_methods():
         assert np.allclose(np.linalg.norm(traj.q, axis=-1), 1.0, atol=1e-15)
         assert np.all(np.sum(traj.q[1:] * traj.q[:-1], axis=-1) >= 0.0)
         assert np.allclose(traj.omega_B, prof.omega_B(t), atol=1e-15)
-    assert np.max(rotation_angle_between(trajs["slewing"].q, exact)) < 1e-14
-    assert np.max(rotation_angle_between(trajs["exact"].q, exact)) < 1e-14
+    assert np.max(rotation_angle_between(trajs["slewing"].q, exact)) < 1e-11
+    assert np.max(rotation_angle_between(trajs["exact"].q, exact)) < 1e-11
     assert np.max(rotation_angle_between(trajs["rk45"].q, exact)) < 1e-9
     assert np.max(rotation_angle_between(trajs["scipy-rk45"].q, exact)) < 1e-7
     errors = []
@@ -361,6 +355,8 @@ def test_invariant_propagate_prescribed_completes_profile_from_body():
         ("standard", {"sample": "end"}, "sample"),
         ("rk45", {"integrator": "LSODA"}, "options.integrator"),
         ("rk45", {"rtol": 0.0}, "options.rtol"),
+        # Below 100 eps scipy would only warn and clip: refused instead.
+        ("scipy-rk45", {"rtol": 1e-20}, r"^options\.rtol: must be >= 2\.22e-14 \(100 eps\)"),
     ],
 )
 def test_invariant_propagate_prescribed_bad_input(method, options, message):

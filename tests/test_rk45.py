@@ -257,6 +257,9 @@ def test_cross_sensor_frame_initial_attitude_propagation():
         ({"max_step": 0.0}, "max_step must be"),
         ({"first_step": 5.0}, "first_step must be"),
         ({"first_step": -1.0}, "first_step must be"),
+        ({"first_step": "soon"}, "^first_step must be a number; got 'soon'"),
+        ({"rtol": "tight"}, "^rtol must be a number; got 'tight'"),
+        ({"max_step": None}, "^max_step must be a number; got None"),
     ],
 )
 def test_invalid_options_messages(opts, msg):

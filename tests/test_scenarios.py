@@ -8,21 +8,20 @@ Jacobi elliptic functions), scipy ``Rotation`` for the attitude conversions.
 from __future__ import annotations
 
 import copy
-import importlib.util
 import sys
 import types
 
 import numpy as np
 import pytest
 import tomli_w
+from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 from scipy.special import ellipk
 
-from propagation.propagate import METHODS, propagate
+from propagation.quaternion import rotation_angle_between
 from propagation.scenarios import (
     DEFAULT_PRESET,
     InitialAttitude,
-    Scenario,
     ScenarioError,
     list_presets,
     load_scenario,
@@ -64,27 +63,6 @@ def _doc(**tables) -> dict:
     return doc
 
 
-def _method_missing(method: str) -> str | None:
-    module = METHODS[method].split(":")[0]
-    if importlib.util.find_spec(module) is None:
-        return f"method {method!r} needs {module}, which is not in this build yet"
-    return None
-
-
-def _rate_profiles_missing() -> str | None:
-    if importlib.util.find_spec("propagation.rate_profiles") is None:
-        return "prescribed-rate scenarios need propagation.rate_profiles, not in this build yet"
-    return None
-
-
-def _skip_unless_runnable(s: Scenario) -> None:
-    reason = _method_missing(s.method)
-    if reason is None and s.kinematics is not None:
-        reason = _rate_profiles_missing()
-    if reason:
-        pytest.skip(reason)
-
-
 # ------------------------------------------------------------------------------------------
 # Published values: the presets carry the numbers of their sources
 # ------------------------------------------------------------------------------------------
@@ -113,7 +91,6 @@ def test_published_seed_constant_torque_preset_matches_torque_free_plus_torque()
 def test_published_seed_torque_free_conservation_beats_seed_figures():
     # Seed 000 section 3: percent variation 1.72e-8 % (T) and 6.74e-9 % (|h|) over 1000 s.
     s = load_scenario("seed_torque_free")
-    _skip_unless_runnable(s)
     d = propagate_scenario(s).diagnostics
     assert d["n_samples"] == 10001
     assert d["percent_variation_T"] < 1.72e-8
@@ -166,7 +143,6 @@ def test_invariant_preset_loads_and_round_trips_through_toml(name):
 @pytest.mark.parametrize("name", PRESETS)
 def test_invariant_preset_propagates_a_short_time(name):
     s = load_scenario(name)
-    _skip_unless_runnable(s)
     duration = 0.5
     step = min(s.step, duration / 10)
     traj = propagate_scenario(s, duration=duration, step=step)
@@ -187,7 +163,6 @@ def test_invariant_axisymmetric_spinner_keeps_30_deg_nutation():
     assert inertia[0] == inertia[1] == 10.0 and inertia[2] == 15.0
     h = s.inertia_B @ s.omega0_B
     assert np.degrees(np.arccos(h[2] / np.linalg.norm(h))) == pytest.approx(30.0, abs=1e-12)
-    _skip_unless_runnable(s)
     traj = propagate_scenario(s, duration=20.0)
     nutation = np.degrees(np.arccos(traj.h_B[:, 2] / traj.h_norm))
     np.testing.assert_allclose(nutation, 30.0, atol=1e-7)
@@ -196,7 +171,6 @@ def test_invariant_axisymmetric_spinner_keeps_30_deg_nutation():
 def test_cross_dzhanibekov_flip_interval_matches_elliptic_period():
     """Flips of w_y (intermediate axis) recur every 2 K(m) / nu (Landau & Lifshitz, sec. 37)."""
     s = load_scenario("dzhanibekov")
-    _skip_unless_runnable(s)
     i1, i2, i3 = np.diag(s.inertia_B)
     w = s.omega0_B
     two_e = float(w @ s.inertia_B @ w)
@@ -217,7 +191,6 @@ def test_cross_dzhanibekov_flip_interval_matches_elliptic_period():
 def test_invariant_seed_constant_torque_spins_up():
     # Seed 000 section 4: under the constant torque |w| grows and T, |h| are not conserved.
     s = load_scenario("seed_constant_torque")
-    _skip_unless_runnable(s)
     traj = propagate_scenario(s, duration=200.0, step=1.0)
     w = np.linalg.norm(traj.omega_B, axis=1)
     assert w[-1] > 1.1 * w[0]
@@ -228,21 +201,40 @@ def test_invariant_seed_constant_torque_spins_up():
     np.testing.assert_allclose(h_dot[1:-1], expected[1:-1], atol=2e-3)
 
 
-def test_cross_propagate_scenario_matches_keyword_propagate():
+def test_cross_dop853_propagate_scenario_carries_every_value():
+    """The preset's numbers reach the integrator: against scipy's DOP853 on the seed's equations.
+
+    The oracle is written from the values typed in here (not from the loaded scenario), so a
+    value lost or changed on the way (inertia, torque, rates, attitude, grid) shows.
+    """
     s = load_scenario("seed_constant_torque").replace(duration=5.0)
-    _skip_unless_runnable(s)
-    a = propagate_scenario(s)
-    b = propagate(
-        inertia_B=SEED_INERTIA,
-        omega0_B=[0.02, 0.35, -0.03],
-        q0=SEED_Q0,
-        torque_B=[0.0, 0.5, 0.05],
-        duration=5.0,
-        step=0.1,
+    traj = propagate_scenario(s)
+    inertia = np.array(SEED_INERTIA)
+    torque = np.array([0.0, 0.5, 0.05])
+    q0 = np.array(SEED_Q0) / np.linalg.norm(SEED_Q0)
+
+    def rhs(t, x):  # seed 000 section 1: q_dot = 1/2 q ⊗ [w, 0], I w_dot = M - w x I w
+        v, w4, om = x[:3], x[3], x[4:]
+        q_dot = np.concatenate([0.5 * (w4 * om + np.cross(v, om)), [-0.5 * v @ om]])
+        return np.concatenate(
+            [q_dot, np.linalg.solve(inertia, torque - np.cross(om, inertia @ om))]
+        )
+
+    t = np.linspace(0.0, 5.0, 51)
+    sol = solve_ivp(
+        rhs,
+        (0.0, 5.0),
+        np.concatenate([q0, [0.02, 0.35, -0.03]]),
+        method="DOP853",
+        t_eval=t,
+        rtol=1e-13,
+        atol=1e-14,
     )
-    # Same problem up to the 1-ulp renormalisation of the seed's 8-digit quaternion.
-    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a.omega_B, b.omega_B, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(traj.t, t, rtol=0, atol=1e-12)
+    q_ref = sol.y[:4].T / np.linalg.norm(sol.y[:4].T, axis=1, keepdims=True)
+    assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-10
+    np.testing.assert_allclose(traj.omega_B, sol.y[4:].T, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(traj.torque_B, np.tile(torque, (51, 1)), rtol=0, atol=0)
 
 
 def test_invariant_kinematics_scenario_calls_rate_profiles(monkeypatch):
@@ -290,9 +282,6 @@ def _patera_doc(**kinematics) -> dict:
 
 
 def test_published_kinematics_rates_come_from_the_profile():
-    reason = _rate_profiles_missing()
-    if reason:
-        pytest.skip(reason)
     # Table 2 case 3: omega(0) = w0 at theta = 60 deg to the symmetry axis z (eq. 27, phi = 0).
     s = load_scenario("patera_table2_case3")
     np.testing.assert_allclose(s.omega0_B, 45.0 * np.array([np.sin(np.pi / 3), 0.0, 0.5]))
@@ -313,9 +302,6 @@ def test_published_kinematics_rates_come_from_the_profile():
 
 
 def test_invalid_kinematics_against_body_and_method():
-    reason = _rate_profiles_missing()
-    if reason:
-        pytest.skip(reason)
     doc = _patera_doc()
     doc["body"]["principal_moments"] = [10.0, 12.0, 15.0]
     with pytest.raises(ScenarioError, match="kinematics: I_T, I_S: not given and the body is not"):
@@ -337,11 +323,6 @@ def test_invalid_kinematics_against_body_and_method():
 
 def test_cross_prescribed_torque_free_history_equals_euler_dynamics():
     """Table 2 case 1's law with w1 = w2 = 0 is the torque-free motion of its body (sec. 4)."""
-    from propagation.quaternion import rotation_angle_between
-
-    for reason in (_rate_profiles_missing(), _method_missing("slewing"), _method_missing("rk45")):
-        if reason:
-            pytest.skip(reason)
     doc = _patera_doc()
     doc["initial"]["quaternion"] = Rotation.random(random_state=8).as_quat().tolist()
     prescribed = load_scenario_text(_text(doc))

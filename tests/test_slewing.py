@@ -1,6 +1,6 @@
 """Tests of propagation.slewing (Patera, seed 001): frames and signs, Sections 2-5 and 7.
 
-Oracles: the classical torque-free axisymmetric solution (derived below) and scipy's DOP853 at
+Oracles: the classical torque-free axisymmetric solution (tests/oracles.py) and scipy's DOP853 at
 rtol 1e-13 on ``q_dot = 1/2 q ⊗ omega`` (cross); identities the paper states (invariants);
 the paper's own equations, with its errata settled numerically (published).
 """
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import classical_axisymmetric
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
@@ -64,36 +65,6 @@ def dop853_dynamics(inertia, omega0, q0, t, torque=None):
     )
     assert sol.success
     return sol.y[:4].T, sol.y[4:].T
-
-
-def classical_axisymmetric(inertia, omega0, q0, t):
-    """The textbook torque-free axisymmetric solution, independent of the slewing code.
-
-    Derivation: with symmetry axis ``k`` (unique moment ``I_S``, the other two ``I_T``) and
-    ``h_B = I omega``, let the body precess about the inertially fixed ``h_N = R(q0) h_B0`` at
-    ``w_p = |h| / I_T`` and spin relative to that about its own ``k`` at
-    ``sigma = (I_T - I_S) / I_T * omega_3`` (``omega_3 = omega · k``):
-    ``q(t) = quat(h_N, w_p t) ⊗ q0 ⊗ quat(k, sigma t)``. Its body rate is
-    ``w_p R(q)^T h_N/|h| + sigma k = R(k, sigma t)^T (h_B0 / I_T + sigma k)``, and
-    ``h_B0 / I_T + sigma k`` has the transverse part of ``omega0`` and axial part
-    ``(I_S + I_T - I_S) omega_3 / I_T = omega_3``: it is ``omega0``. So
-    ``omega_B(t) = R(k, -sigma t) omega0``, which solves Euler's equations (the transverse rate
-    turns about ``k`` at ``(I_S - I_T)/I_T omega_3``). Returns ``(q (N, 4), omega (N, 3))``.
-    """
-    moments, axes = np.linalg.eigh(inertia)
-    if abs(moments[1] - moments[0]) < abs(moments[2] - moments[1]):
-        i_t, i_s, k = moments[0], moments[2], axes[:, 2]
-    else:
-        i_t, i_s, k = moments[2], moments[0], axes[:, 0]
-    h_b = inertia @ omega0
-    h = np.linalg.norm(h_b)
-    h_n = quat_rotate(q0, h_b)
-    sigma = (i_t - i_s) / i_t * float(omega0 @ k)
-    prec = quat_from_axis_angle(h_n, h / i_t * t)
-    spin = quat_from_axis_angle(k, sigma * t)
-    q = quat_multiply(quat_multiply(prec, q0), spin)
-    omega = quat_rotate(quat_from_axis_angle(k, -sigma * t), omega0)
-    return q, omega
 
 
 def random_inertia(moments, seed):
@@ -157,15 +128,28 @@ def test_cross_frames_eq25_is_the_body_increment():
     assert np.max(rotation_angle_between(quat_multiply(q0, quat_conjugate(u)), q_dop)) > 0.1
 
 
-def test_invariant_paper_rotation_mapping():
+def test_cross_scipy_paper_rotation_mapping():
+    # Oracle: scipy's active rotation by 0.3 rad about the unit axis (scalar-last quaternion).
     axis = np.array([1.0, 2.0, -2.0])
+    active = Rotation.from_rotvec(0.3 * axis / 3.0)
     body = sl._paper_rotation(axis, 0.3)
     frame = sl._paper_rotation(axis, 0.3, reference=sl.INERTIAL_TO_BODY)
-    assert np.allclose(body, quat_from_axis_angle(axis, 0.3), atol=1e-16)
-    assert np.allclose(frame, quat_conjugate(body), atol=1e-16)
+    np.testing.assert_allclose(body, active.as_quat(), rtol=0, atol=1e-16)
+    # Frame (passive) reading: the matrix of R(n, a) is the active R(n, -a).
+    np.testing.assert_allclose(
+        Rotation.from_quat(frame).as_matrix(), active.inv().as_matrix(), rtol=0, atol=1e-15
+    )
     # Rotation-vector form (eqs. 75, 81), zero vector -> identity.
     rv = np.array([[0.1, -0.2, 0.3], [0.0, 0.0, 0.0]])
-    assert np.allclose(sl._paper_rotation(rv), quat_from_rotvec(rv), atol=1e-16)
+    np.testing.assert_allclose(
+        sl._paper_rotation(rv), Rotation.from_rotvec(rv).as_quat(), rtol=0, atol=1e-16
+    )
+    np.testing.assert_allclose(
+        sl._paper_rotation(rv, reference=sl.INERTIAL_TO_BODY),
+        Rotation.from_rotvec(-rv).as_quat(),
+        rtol=0,
+        atol=1e-16,
+    )
     with pytest.raises(ValueError, match="reference"):
         sl._paper_rotation(axis, 0.3, reference="passive")
 
@@ -529,3 +513,7 @@ def test_invariant_bad_options_raise_valueerror():
         sl.cone_transformation([1, 0, 0], [0, 0, 0], 0.1, [1.0])
     with pytest.raises(ValueError, match="rates"):
         sl.propagate_rates(42, t=t)
+    # An rtol scipy cannot honour is refused, not silently clipped with a warning.
+    for method in ("slewing", "standard"):
+        with pytest.raises(ValueError, match=r"^rtol must be a finite number >= 2\.22e-14"):
+            propagate(inertia_B=inertia, omega0_B=[1, 0.1, 0], t=t, method=method, rtol=1e-20)

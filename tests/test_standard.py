@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from oracles import PATERA_TABLE1, PATERA_TABLE2
 
 from propagation import propagate
 from propagation import rate_profiles as rp
@@ -26,22 +27,7 @@ from propagation.quaternion import (
     rotation_angle_between,
 )
 
-# Table 1 (Section 6): case: (time s, theta deg, w0 rad/s, w1 rad/s^2).
-TABLE1 = {
-    1: (100, 60, 300, 0),
-    2: (100, 60, 300, 1),
-    3: (80, 50, 200, 1),
-    4: (60, 30, 400, 2),
-    5: (40, 20, 500, 3),
-}
-# Table 2 (Section 7): case: (theta deg, w0, w1, w2, w3, I_T, I_S).
-TABLE2 = {
-    1: (30, 60, 0, 0, 25, 10, 15),
-    2: (30, 60, 0, 0, 25, 10, 5),
-    3: (60, 45, 2, 1, 25, 20, 10),
-    4: (75, 75, 2, 2, 80, 10, 30),
-    5: (50, 25, 4, 0.5, 60, 30, 10),
-}
+TABLE1, TABLE2 = PATERA_TABLE1, PATERA_TABLE2  # typed in from the paper (tests/oracles.py)
 
 
 def table2_profile(case: int) -> rp.AxisymmetricProfile:

@@ -23,7 +23,9 @@ def make_traj(n: int = 20) -> Trajectory:
 
 def test_cross_scipy_derived_quantities():
     tr = make_traj()
-    np.testing.assert_allclose(tr.dcm_BN, Rotation.from_quat(tr.q).as_matrix().transpose(0, 2, 1))
+    np.testing.assert_allclose(
+        tr.dcm_BN, Rotation.from_quat(tr.q).as_matrix().transpose(0, 2, 1), rtol=0, atol=1e-15
+    )
     np.testing.assert_allclose(tr.h_B, tr.omega_B @ INERTIA)
     np.testing.assert_allclose(tr.h_N, Rotation.from_quat(tr.q).apply(tr.h_B), atol=1e-14)
     np.testing.assert_allclose(

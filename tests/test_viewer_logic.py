@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -135,15 +134,24 @@ def test_invariant_worker_reports_errors_of_newest():
 
 
 def test_invariant_worker_never_blocks_submit():
+    # No timing assertion: all 100 submits return while the first compute is still held at a
+    # closed gate (a blocking submit could not get past the first one without the gate).
     gate = threading.Event()
-    runner = LatestOnlyRunner(lambda x: gate.wait(5.0), lambda o: None)
-    t0 = time.perf_counter()
+    starts: list[int] = []
+
+    def compute(x: int) -> int:
+        starts.append(x)
+        gate.wait(30.0)
+        return x
+
+    runner = LatestOnlyRunner(compute, lambda o: None)
     for x in range(100):
         runner.submit(x)
-    assert runner.latest_seq == 100
+    assert not gate.is_set() and runner.latest_seq == 100
+    assert len(starts) <= 1  # the other requests wait as one pending (newest) request
     gate.set()
-    assert runner.wait_idle(5.0)
-    assert time.perf_counter() - t0 < 5.0
+    assert runner.wait_idle(10.0)
+    assert starts[-1] == 99 and len(starts) <= 2  # the newest is computed, the rest dropped
 
 
 # ---- inertia as the GUI edits it -----------------------------------------------------------
@@ -171,6 +179,22 @@ def test_invariant_inertia_round_trip_and_eigen():
     np.testing.assert_allclose(np.sort(moments), principal_frame(J)[0], rtol=1e-12)
     # Small products: moments stay in body order (I1 ~ J11 ...) with small angles.
     assert np.all(np.abs(moments - np.diag(J)) < 10.0) and np.all(np.abs(angles) < 10.0)
+
+
+def test_cross_scipy_gui_principal_axes_angles_are_dcm_PB():
+    # The GUI's axes angles [deg] are "123" angles of C_PB (body -> principal components), the
+    # same convention as a scenario file's body.principal_axes_euler_deg (scipy oracle:
+    # C = Rotation.from_euler("XYZ", angles).as_matrix().T, CONVENTIONS.md).
+    moments, angles = np.array([100.0, 150.0, 200.0]), np.array([10.0, -25.0, 40.0])
+    dcm_pb = Rotation.from_euler("XYZ", angles, degrees=True).as_matrix().T
+    expected = dcm_pb.T @ np.diag(moments) @ dcm_pb
+    got = inertia_from_principal(moments, angles)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    for k in range(3):  # principal axis k in body components is row k of C_PB
+        np.testing.assert_allclose(got @ dcm_pb[k], moments[k] * dcm_pb[k], rtol=0, atol=1e-11)
+    back_moments, back_angles = principal_from_inertia(got)
+    np.testing.assert_allclose(back_moments, moments, rtol=1e-13)
+    np.testing.assert_allclose(back_angles, angles, rtol=0, atol=1e-9)
 
 
 def test_invariant_diagonal_inertia_keeps_order():

@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
+from fake_viser_client import FakeClient, wait_shown
+from scipy.spatial.transform import Rotation
 
 from propagation.conversions import quat_to_dcm
+from propagation.quaternion import rotation_angle_between
 from propagation.scenarios import load_scenario
 from viewer.app import PortInUseError, check_port_free
-from viewer.session import _tolerance, plot_data, prepare_display, scenario_with
+from viewer.gui import LABELS
+from viewer.scene import SpacecraftModel
+from viewer.session import Session, _tolerance, plot_data, prepare_display, scenario_with
 
 
 @pytest.fixture(scope="module")
@@ -35,22 +41,55 @@ def test_invariant_principal_moments_and_refusal(seed):
 def test_invariant_euler_attitude_is_body_attitude(seed):
     s = scenario_with(seed, {"euler_deg": (10.0, 20.0, 30.0), "euler_sequence": "123"})
     # CONVENTIONS.md: C = Rotation.from_euler("XYZ", angles).as_matrix().T
-    from scipy.spatial.transform import Rotation
-
     expected = Rotation.from_euler("XYZ", [10.0, 20.0, 30.0], degrees=True).as_matrix().T
     np.testing.assert_allclose(quat_to_dcm(s.q0), expected, atol=1e-12)
 
 
 def test_invariant_bad_values_refused(seed):
-    with pytest.raises(ValueError, match="zero"):
+    with pytest.raises(ValueError, match="^qx, qy, qz, qw: the quaternion is zero"):
         scenario_with(seed, {"q0": (0.0, 0.0, 0.0, 0.0)})
-    with pytest.raises(ValueError, match="step"):
+    with pytest.raises(ValueError, match=r"propagation\.step: must be > 0, got -1\.0"):
         scenario_with(seed, {"step": -1.0})
-    with pytest.raises(ValueError, match="unknown setting"):
+    with pytest.raises(ValueError, match="^unknown setting"):
         scenario_with(seed, {"colour": 1})
-    with pytest.raises(ValueError, match="rtol"):
+    with pytest.raises(ValueError, match=r"^rtol must be > 0 \(or empty"):
         _tolerance("-1", "rtol")
+    with pytest.raises(ValueError, match="^rtol must be a number such as 1e-12"):
+        _tolerance("tight", "rtol")
     assert _tolerance("", "rtol") is None and _tolerance("1e-9", "rtol") == 1e-9
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        # Non-numbers name the GUI fields (not "could not convert string to float").
+        ({"rates_deg_s": ("x", 1.0, 2.0)}, r"^ωx \[deg/s\], ωy \[deg/s\], ωz \[deg/s\] must be 3"),
+        ({"rates_deg_s": (1.0, 2.0)}, r"^ωx \[deg/s\], .* must be 3 finite numbers"),
+        ({"principal_moments": ("a", 1.0, 1.0)}, r"^I1 \[kg m\^2\], .* must be 3 finite"),
+        ({"principal_moments": (1.0, np.nan, 1.0)}, r"^I2 \[kg m\^2\] must be a finite number"),
+        ({"principal_axes_euler_deg": (np.inf, 0, 0)}, r"^Axes a1 \[deg\], .* must be 3 finite"),
+        ({"euler_deg": (1.0, None, 3.0)}, r"^Euler a1 \[deg\], .* must be 3 finite numbers"),
+        ({"euler_sequence": "999"}, r"^Euler sequence: unknown Euler sequence '999'; valid: 123"),
+        ({"q0": ("1", "0", "zero", "0")}, r"^qx, qy, qz, qw must be 4 finite numbers"),
+        ({"torque_B": [0.0, np.nan, 0.0]}, r"^Mx \[N m\], My \[N m\], Mz \[N m\] must be 3"),
+        ({"omega0_B": (1.0, np.inf, 2.0)}, r"initial\.rates: must be finite numbers"),
+        ({"duration": "long"}, r"propagation\.duration: must be a number, got a string"),
+        ({"method": "rk99"}, r"propagation\.method: unknown method 'rk99'; choose one of: rk45"),
+    ],
+)
+def test_invariant_gui_values_refused_naming_field_and_rule(seed, changes, message):
+    with pytest.raises(ValueError, match=message):
+        scenario_with(seed, changes)
+
+
+def test_cross_scipy_sequence_only_change_keeps_the_attitude(seed):
+    # Only the sequence changes: the same q_BN, expressed in the new sequence (scipy oracle:
+    # our "321" is intrinsic "ZYX" of R(q) = Rotation.from_quat(q)).
+    s = scenario_with(seed, {"euler_sequence": "321"})
+    assert rotation_angle_between(s.q0, seed.q0) < 1e-14
+    assert (s.initial_attitude.kind, s.initial_attitude.euler_sequence) == ("euler", "321")
+    expected = Rotation.from_quat(seed.q0).as_euler("ZYX", degrees=True)
+    np.testing.assert_allclose(s.initial_attitude.values, expected, rtol=0, atol=1e-9)
 
 
 def test_invariant_torque_zero_is_torque_free(seed):
@@ -84,3 +123,78 @@ def test_invariant_busy_port_raises_port_in_use():
         with pytest.raises(PortInUseError, match=f"port {port} on 127.0.0.1 is already in use"):
             check_port_free("127.0.0.1", port)
     assert issubclass(PortInUseError, OSError)
+
+
+# ---- a whole Session on an in-process fake client (tests/fake_viser_client.py) ----------------
+
+
+@pytest.fixture
+def session(seed):
+    box = trimesh.creation.box(extents=(1.2, 1.0, 1.4))
+    client = FakeClient()
+    sess = Session(client, seed.replace(duration=20.0), model=SpacecraftModel(b"", box, "box"))
+    wait_shown(sess)
+    yield sess, client.gui.by_label
+    sess.close()
+
+
+def _euler_sliders(gui):
+    return [gui[label] for label in LABELS["euler"]]
+
+
+@pytest.mark.parametrize("sequence", ["321", "313"])
+def test_cross_scipy_gui_sequence_change_keeps_the_attitude(session, sequence):
+    # Regression: the sequence dropdown used to re-read the Euler sliders (angles of the old
+    # sequence) as angles of the new one, turning the initial attitude by ~2.5 rad.
+    sess, gui = session
+    q_before = np.array(sess.scenario.q0)
+    gui[LABELS["euler_sequence"]].user_sets(sequence)
+    wait_shown(sess)
+    assert rotation_angle_between(sess.scenario.q0, q_before) < 1e-12, sess.status_text
+    # The sliders now show the same attitude in the new sequence (scipy: intrinsic, R(q)).
+    expected = Rotation.from_quat(q_before).as_euler(
+        sequence.translate(str.maketrans("123", "XYZ")), degrees=True
+    )
+    shown = [h.value for h in _euler_sliders(gui)]
+    np.testing.assert_allclose(shown, expected, rtol=0, atol=1e-9)
+    # ... and moving one of them by 0 deg leaves the attitude alone.
+    _euler_sliders(gui)[1].user_sets(shown[1])
+    wait_shown(sess)
+    assert rotation_angle_between(sess.scenario.q0, q_before) < 1e-12
+
+
+def test_cross_scipy_gui_hidden_attitude_input_is_kept_current(session):
+    # Regression: after an Euler edit the hidden quaternion fields kept the old q0, so the next
+    # quaternion edit silently undid the Euler one (and vice versa).
+    sess, gui = session
+    sliders = _euler_sliders(gui)
+    angles = [h.value for h in sliders]
+    angles[0] += 10.0
+    sliders[0].user_sets(angles[0])
+    wait_shown(sess)
+    expected = Rotation.from_euler("XYZ", angles, degrees=True).as_quat()  # "123" = intrinsic XYZ
+    assert rotation_angle_between(sess.scenario.q0, expected) < 1e-12
+    gui[LABELS["attitude_input"]].user_sets("Quaternion")
+    quat = [gui[label] for label in LABELS["quat"]]
+    assert abs(abs(np.dot([h.value for h in quat], expected)) - 1.0) < 1e-12
+    quat[3].user_sets(quat[3].value)  # retype qw unchanged
+    wait_shown(sess)
+    assert rotation_angle_between(sess.scenario.q0, expected) < 1e-12
+    # Quaternion mode: a sequence change re-expresses the (hidden) Euler sliders too.
+    gui[LABELS["euler_sequence"]].user_sets("231")
+    wait_shown(sess)
+    gui[LABELS["attitude_input"]].user_sets("Euler angles")
+    shown = [h.value for h in sliders]
+    np.testing.assert_allclose(
+        shown, Rotation.from_quat(expected).as_euler("YZX", degrees=True), rtol=0, atol=1e-9
+    )
+
+
+def test_invariant_gui_unphysical_inertia_refused_state_kept(session):
+    sess, gui = session
+    before = sess.scenario
+    generation = sess.generation
+    gui[LABELS["moments"][2]].user_sets(5000.0)  # I1 + I2 < I3 with the seed's ~1200, 1500
+    wait_shown(sess)
+    assert sess.status_text.startswith("Refused: I1 + I2 >= I3 is required for a physical body")
+    assert sess.scenario is before and sess.generation == generation

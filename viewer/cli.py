@@ -167,9 +167,13 @@ def _cmd_convert(args: argparse.Namespace) -> int:
     out_seq = _check_sequence(args.to_sequence or args.sequence, "--to-sequence")
     degrees = not args.radians
     unit = "rad" if args.radians else "deg"
-    values = args.quaternion or args.dcm or args.euler
+    option, values = next(
+        (f"--{name}", v)
+        for name, v in (("quaternion", args.quaternion), ("dcm", args.dcm), ("euler", args.euler))
+        if v is not None
+    )
     if not all(math.isfinite(v) for v in values):
-        raise CLIError(f"the input must be finite numbers, got {values}")
+        raise CLIError(f"{option}: must be finite numbers, got {values}")
     if args.quaternion is not None:
         norm = math.sqrt(sum(v * v for v in args.quaternion))
         if abs(norm - 1.0) > QUATERNION_NORM_TOL:

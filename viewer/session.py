@@ -29,7 +29,7 @@ import viser
 import viser.uplot
 from numpy.typing import NDArray
 
-from propagation.conversions import dcm_to_euler, quat_to_dcm
+from propagation.conversions import EULER_SEQUENCES, dcm_to_euler, quat_to_dcm
 from propagation.propagate import METHODS, MethodNotApplicable
 from propagation.scenarios import (
     InitialAttitude,
@@ -105,6 +105,22 @@ APPLY_KEYS = (
 # --------------------------------------------------------------------------------------------
 
 
+def _gui_vector(
+    value: Any, labels: tuple[str, ...] | list[str], *, finite: bool = True
+) -> NDArray[np.float64]:
+    """``value`` as ``len(labels)`` (finite) floats; else a ``ValueError`` naming the fields.
+
+    ``finite=False`` leaves NaN/inf to a caller that names the one offending field.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.full(0, np.nan)  # e.g. a string: refused below with the fields' names
+    if arr.shape != (len(labels),) or (finite and not np.all(np.isfinite(arr))):
+        raise ValueError(f"{', '.join(labels)} must be {len(labels)} finite numbers")
+    return arr
+
+
 def scenario_with(base: Scenario, changes: dict[str, Any]) -> Scenario:
     """``base`` with the viewer's ``changes`` (keys of :data:`APPLY_KEYS`), validated.
 
@@ -119,39 +135,37 @@ def scenario_with(base: Scenario, changes: dict[str, Any]) -> Scenario:
     fields: dict[str, Any] = {}
     if "principal_moments" in changes or "principal_axes_euler_deg" in changes:
         moments, angles = principal_from_inertia(base.inertia_B)
-        moments = changes.get("principal_moments", moments)
-        angles = changes.get("principal_axes_euler_deg", angles)
+        if "principal_moments" in changes:
+            moments = _gui_vector(changes["principal_moments"], LABELS["moments"], finite=False)
+        if "principal_axes_euler_deg" in changes:
+            angles = _gui_vector(changes["principal_axes_euler_deg"], LABELS["axes"])
         fields["inertia_B"] = inertia_from_principal(moments, angles)
     if "inertia_B" in changes:
         fields["inertia_B"] = np.asarray(changes["inertia_B"], dtype=float)
     if "rates_deg_s" in changes:
-        rates = np.asarray(changes["rates_deg_s"], dtype=float)
-        if rates.shape != (3,) or not np.all(np.isfinite(rates)):
-            raise ValueError(f"{', '.join(LABELS['rates'])} must be 3 finite numbers")
-        fields["omega0_B"] = np.radians(rates)
+        fields["omega0_B"] = np.radians(_gui_vector(changes["rates_deg_s"], LABELS["rates"]))
     if "omega0_B" in changes:
         fields["omega0_B"] = np.asarray(changes["omega0_B"], dtype=float)
     if "euler_deg" in changes or "euler_sequence" in changes:
         seq = changes.get("euler_sequence", "123")
+        if seq not in EULER_SEQUENCES:
+            raise ValueError(
+                f"{LABELS['euler_sequence']}: unknown Euler sequence {seq!r}; "
+                f"valid: {', '.join(EULER_SEQUENCES)}"
+            )
         if "euler_deg" in changes:
-            angles = np.asarray(changes["euler_deg"], dtype=float)
-        else:
+            angles = _gui_vector(changes["euler_deg"], LABELS["euler"])
+        else:  # only the sequence changes: the same attitude, re-expressed
             angles = dcm_to_euler(quat_to_dcm(base.q0), sequence=seq, degrees=True)
-        if angles.shape != (3,) or not np.all(np.isfinite(angles)):
-            raise ValueError(f"{', '.join(LABELS['euler'])} must be 3 finite numbers")
         fields["initial_attitude"] = InitialAttitude("euler", tuple(angles), euler_sequence=seq)
     if "q0" in changes:
-        q = np.asarray(changes["q0"], dtype=float)
-        if q.shape != (4,) or not np.all(np.isfinite(q)):
-            raise ValueError("qx, qy, qz, qw must be 4 finite numbers")
+        q = _gui_vector(changes["q0"], LABELS["quat"])
         norm = float(np.linalg.norm(q))
         if norm < 1e-9:
             raise ValueError("qx, qy, qz, qw: the quaternion is zero and gives no attitude")
         fields["q0"] = q / norm
     if "torque_B" in changes:
-        m = np.asarray(changes["torque_B"], dtype=float)
-        if m.shape != (3,) or not np.all(np.isfinite(m)):
-            raise ValueError(f"{', '.join(LABELS['torque'])} must be 3 finite numbers")
+        m = _gui_vector(changes["torque_B"], LABELS["torque"])
         fields["torque_B"] = m if np.any(m) else None
     for name in ("method", "duration", "step", "rtol", "atol"):
         if name in changes:
@@ -679,11 +693,7 @@ class Session:
         ):
             seq = s.initial_attitude.euler_sequence
             self._set_quiet(g.euler_sequence, seq)
-        euler = dcm_to_euler(quat_to_dcm(np.asarray(s.q0)), sequence=seq, degrees=True)
-        for h, v in zip(g.euler, euler, strict=True):
-            self._set_quiet(h, float(v))
-        for h, v in zip(g.quat, s.q0, strict=True):
-            self._set_quiet(h, float(v))
+        self._sync_attitude_controls(s, seq)
         note = ""
         if s.initial_attitude is not None and s.initial_attitude.sensor_to_body is not None:
             note = (
@@ -702,6 +712,20 @@ class Session:
         if self._preset is not None and self._preset in g.preset.options:
             self._set_quiet(g.preset, self._preset)
 
+    def _sync_attitude_controls(self, s: Scenario, seq: str | None = None) -> None:
+        """Both attitude inputs (Euler sliders in ``seq``, quaternion fields) show ``s.q0``.
+
+        Each representation is read back whole by :meth:`_record_gui`, so the hidden one must
+        never keep stale values (editing it would silently undo the other's changes).
+        """
+        g = self.gui
+        seq = g.euler_sequence.value if seq is None else seq
+        euler = dcm_to_euler(quat_to_dcm(np.asarray(s.q0)), sequence=seq, degrees=True)
+        for h, v in zip(g.euler, euler, strict=True):
+            self._set_quiet(h, float(v))
+        for h, v in zip(g.quat, s.q0, strict=True):
+            self._set_quiet(h, float(v))
+
     def _wire(self) -> None:
         """Attach callbacks: each only records the change (or flips a flag)."""
         g = self.gui
@@ -718,7 +742,9 @@ class Session:
             h.on_update(user(lambda: self._record_gui("inertia")))
         for h in g.rates:
             h.on_update(user(lambda: self._record_gui("rates")))
-        for h in (*g.euler, *g.quat, g.euler_sequence):
+        # Not the sequence dropdown: its change re-expresses the attitude (_on_sequence); read
+        # with the Euler sliders it would reinterpret their old angles in the new sequence.
+        for h in (*g.euler, *g.quat):
             h.on_update(user(lambda: self._record_gui("attitude")))
         g.euler_sequence.on_update(user(self._on_sequence))
         g.attitude_input.on_update(user(self._on_attitude_input))
@@ -757,11 +783,18 @@ class Session:
             self._push_plots(force=True)
 
     def _on_sequence(self) -> None:
+        """New Euler sequence: same attitude, its angles in that sequence (sliders and plots)."""
         self._mark_plots_dirty()
+        if self.gui.attitude_input.value != "Quaternion":
+            self.apply(euler_sequence=self.gui.euler_sequence.value)
+        else:
+            with self._lock:
+                self._sync_attitude_controls(self._draft)
 
     def _on_attitude_input(self) -> None:
         quat = self.gui.attitude_input.value == "Quaternion"
         with self._lock:
+            self._sync_attitude_controls(self._draft)  # the input shown must hold the newest q0
             for h in self.gui.quat:
                 h.visible = quat
             for h in (*self.gui.euler, self.gui.euler_sequence):

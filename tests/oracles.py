@@ -1,0 +1,61 @@
+"""Independent oracles shared by several test files (never computed by the code under test).
+
+* :data:`PATERA_TABLE1`, :data:`PATERA_TABLE2`: Patera's Tables 1 and 2 (seed 001, Sections 6
+  and 7), typed in here from the paper, independently of ``propagation.rate_profiles``' copy.
+* :func:`classical_axisymmetric`: the textbook torque-free motion of an axisymmetric body,
+  written from its derivation with the quaternion algebra (itself checked against scipy in
+  tests/test_quaternion.py) and checked against DOP853 in tests/test_slewing.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from propagation.quaternion import quat_from_axis_angle, quat_multiply, quat_rotate
+
+#: Table 1 (Section 6): case -> (time s, Theta deg, w0 rad/s, w1 rad/s^2).
+PATERA_TABLE1 = {
+    1: (100, 60, 300, 0),
+    2: (100, 60, 300, 1),
+    3: (80, 50, 200, 1),
+    4: (60, 30, 400, 2),
+    5: (40, 20, 500, 3),
+}
+#: Table 2 (Section 7, 40 s each): case -> (theta deg, w0, w1, w2, w3, I_T, I_S).
+PATERA_TABLE2 = {
+    1: (30, 60, 0, 0, 25, 10, 15),
+    2: (30, 60, 0, 0, 25, 10, 5),
+    3: (60, 45, 2, 1, 25, 20, 10),
+    4: (75, 75, 2, 2, 80, 10, 30),
+    5: (50, 25, 4, 0.5, 60, 30, 10),
+}
+
+
+def classical_axisymmetric(inertia, omega0, q0, t):
+    """The textbook torque-free axisymmetric solution, independent of the slewing code.
+
+    Derivation: with symmetry axis ``k`` (unique moment ``I_S``, the other two ``I_T``) and
+    ``h_B = I omega``, let the body precess about the inertially fixed ``h_N = R(q0) h_B0`` at
+    ``w_p = |h| / I_T`` and spin relative to that about its own ``k`` at
+    ``sigma = (I_T - I_S) / I_T * omega_3`` (``omega_3 = omega · k``):
+    ``q(t) = quat(h_N, w_p t) ⊗ q0 ⊗ quat(k, sigma t)``. Its body rate is
+    ``w_p R(q)^T h_N/|h| + sigma k = R(k, sigma t)^T (h_B0 / I_T + sigma k)``, and
+    ``h_B0 / I_T + sigma k`` has the transverse part of ``omega0`` and axial part
+    ``(I_S + I_T - I_S) omega_3 / I_T = omega_3``: it is ``omega0``. So
+    ``omega_B(t) = R(k, -sigma t) omega0``, which solves Euler's equations (the transverse rate
+    turns about ``k`` at ``(I_S - I_T)/I_T omega_3``). Returns ``(q (N, 4), omega (N, 3))``.
+    """
+    moments, axes = np.linalg.eigh(inertia)
+    if abs(moments[1] - moments[0]) < abs(moments[2] - moments[1]):
+        i_t, i_s, k = moments[0], moments[2], axes[:, 2]
+    else:
+        i_t, i_s, k = moments[2], moments[0], axes[:, 0]
+    h_b = inertia @ omega0
+    h = np.linalg.norm(h_b)
+    h_n = quat_rotate(q0, h_b)
+    sigma = (i_t - i_s) / i_t * float(omega0 @ k)
+    prec = quat_from_axis_angle(h_n, h / i_t * t)
+    spin = quat_from_axis_angle(k, sigma * t)
+    q = quat_multiply(quat_multiply(prec, q0), spin)
+    omega = quat_rotate(quat_from_axis_angle(k, -sigma * t), omega0)
+    return q, omega
