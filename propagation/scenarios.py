@@ -646,6 +646,32 @@ class Scenario:
         return header + tomli_w.dumps(doc)
 
 
+def _check_method_options(method: str, options: Mapping[str, Any], problems: list[str]) -> None:
+    """Report ``[propagation.options]`` keys that the method's ``run`` does not take."""
+    import inspect
+
+    from .propagate import _resolve
+
+    try:
+        run = _resolve(method)
+    except ValueError:
+        return  # an unavailable method is reported where it is run
+    params = inspect.signature(run).parameters.values()
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return
+    # Tolerances have their own keys in [propagation]; steer them there.
+    allowed = sorted(p.name for p in params if p.kind is p.KEYWORD_ONLY and p.name not in TOLS)
+    for name in sorted(set(options) - set(allowed)):
+        problems.append(
+            f"propagation.options.{name}: not an option of method {method!r}; "
+            f"its options are: {', '.join(allowed) or 'none'}"
+            + (" (set rtol/atol in [propagation] itself)" if name in TOLS else "")
+        )
+
+
+TOLS = ("rtol", "atol")
+
+
 def _check_run(
     *,
     method: Any,
@@ -751,6 +777,8 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
             problems=problems,
         )
     )
+    if s.kinematics is None and out.get("options") and s.method in METHODS:
+        _check_method_options(s.method, out["options"], problems)
     kinematics, omega = _check_motion(
         s.kinematics,
         omega,

@@ -737,3 +737,27 @@ def test_invariant_problem_and_time_grid():
     assert p.t.shape == (21,) and p.t[-1] == 2.0
     np.testing.assert_array_equal(p.torque_B, [0.0, 0.5, 0.05])
     assert load_scenario("seed_torque_free").to_problem().torque_free
+
+
+def test_invalid_method_option_named_at_load_time():
+    text = """
+[body]
+principal_moments = [1.0, 2.0, 2.5]
+[initial]
+quaternion = [0.0, 0.0, 0.0, 1.0]
+rates = [0.1, 0.2, 0.3]
+[propagation]
+method = "standard"
+duration = 1.0
+step = 0.1
+[propagation.options]
+frequency_hz = 500.0
+substeps = 3
+rtol = 1e-9
+"""
+    with pytest.raises(ScenarioError) as info:
+        load_scenario_text(text)
+    msg = str(info.value)
+    assert "propagation.options.substeps: not an option of method 'standard'" in msg
+    assert "propagation.options.rtol: not an option" in msg and "[propagation] itself" in msg
+    assert "frequency_hz" not in [p.split(":")[0].rsplit(".", 1)[-1] for p in info.value.problems]
