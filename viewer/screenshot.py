@@ -1,0 +1,216 @@
+"""Headless screenshots of the app: the real WebGL frame rendered by Chromium, saved as PNG.
+
+:func:`take_screenshot` starts a :class:`viewer.app.ViewerApp` on a free 127.0.0.1 port, opens
+the app in headless Chromium (Playwright, :mod:`viewer.browser`), waits for the browser's
+session and its scene, sets the view and the time, and asks the browser for a render of its
+canvas (``ClientHandle.get_render``: three.js draws the frame with the session's camera, without
+the GUI panel). Everything it started is stopped again, also on error. The ``attitude
+screenshot`` command calls it.
+"""
+
+from __future__ import annotations
+
+import os
+import time as _time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from propagation.io import atomic_path
+
+from .browser import launch_browser, require_chromium, start_playwright
+
+if TYPE_CHECKING:
+    from propagation.scenarios import Scenario
+
+__all__ = ["VIEWS", "flatten_rgba", "render_to_png", "take_screenshot"]
+
+VIEWS = ("spacecraft", "momentum", "both")
+MAX_SIDE = 4096  # px; Chromium's headless canvas and SwiftShader get slow/unstable beyond this
+_HOST = "127.0.0.1"
+
+
+def _resolve_scenario(scenario: Any) -> Scenario:
+    from propagation.scenarios import Scenario, load_scenario
+
+    if scenario is None:
+        from propagation.scenarios import DEFAULT_PRESET
+
+        return load_scenario(DEFAULT_PRESET)
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str | os.PathLike):
+        return load_scenario(scenario)
+    raise ValueError(
+        f"scenario must be a Scenario, a preset name or a TOML path; got {type(scenario).__name__}"
+    )
+
+
+def _scenario_duration(scenario: Scenario) -> float:
+    return float(scenario.duration)
+
+
+def _validate(
+    scenario: Scenario,
+    *,
+    time: float,
+    out: str | os.PathLike[str],
+    width: int,
+    height: int,
+    view: str,
+    timeout: float,
+) -> Path:
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            raise ValueError(f"{name} must be an integer number of pixels; got {value!r}")
+        if not 0 < value <= MAX_SIDE:
+            raise ValueError(f"{name} must be in 1..{MAX_SIDE} px; got {value}")
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {', '.join(VIEWS)}; got {view!r}")
+    try:
+        t = float(time)
+    except (TypeError, ValueError):
+        raise ValueError(f"time must be a number of seconds; got {time!r}") from None
+    duration = _scenario_duration(scenario)
+    if not (np.isfinite(t) and 0.0 <= t <= duration):
+        raise ValueError(f"time must be within [0, duration] = [0, {duration:g}] s; got {time!r}")
+    try:
+        timeout_s = float(timeout)
+    except (TypeError, ValueError):
+        raise ValueError(f"timeout must be a positive number of seconds; got {timeout!r}") from None
+    if not (np.isfinite(timeout_s) and timeout_s > 0):
+        raise ValueError(f"timeout must be a positive number of seconds; got {timeout!r}")
+    path = Path(out)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"out must be a .png file; got {str(path)!r}")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"out: output directory does not exist: {str(parent)!r}")
+    return path
+
+
+def render_to_png(image: np.ndarray, out: str | os.PathLike[str]) -> Path:
+    """Write an ``(H, W, 3|4)`` uint8 frame to ``out`` as PNG, atomically.
+
+    An RGBA frame (viser's PNG transport leaves the background transparent) is composited over
+    white, the page's background, so the file shows what the browser shows.
+    """
+    import imageio.v3 as iio
+
+    frame = np.asarray(image)
+    if frame.ndim != 3 or frame.shape[2] not in (3, 4):
+        raise ValueError(f"image must have shape (H, W, 3|4); got {frame.shape}")
+    frame = flatten_rgba(frame)
+    with atomic_path(out) as tmp:
+        iio.imwrite(tmp, frame, extension=".png")
+    return Path(out)
+
+
+def flatten_rgba(
+    frame: np.ndarray, background: tuple[int, int, int] = (255, 255, 255)
+) -> np.ndarray:
+    """``(H, W, 3)`` uint8 RGB of an RGB or RGBA frame, alpha-composited over ``background``."""
+    frame = np.asarray(frame)
+    if frame.shape[-1] == 3:
+        return frame.astype(np.uint8, copy=False)
+    rgb = frame[..., :3].astype(np.float64)
+    alpha = frame[..., 3:4].astype(np.float64) / 255.0
+    # The PNG transport carries straight (not premultiplied) alpha: checked against the JPEG
+    # transport of the same frame, which the browser composites over the white page.
+    out = rgb * alpha + np.asarray(background, dtype=np.float64) * (1.0 - alpha)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def _remaining(deadline: float, what: str) -> float:
+    left = deadline - _time.monotonic()
+    if left <= 0:
+        raise TimeoutError(f"screenshot timed out before {what}")
+    return left
+
+
+def take_screenshot(
+    scenario: Scenario | str | os.PathLike[str] | None,
+    *,
+    time: float,
+    out: str | os.PathLike[str],
+    width: int = 1280,
+    height: int = 720,
+    view: str = "both",
+    timeout: float = 60.0,
+) -> Path:
+    """Render ``scenario`` at ``time`` [s] in headless Chromium and write a PNG to ``out``.
+
+    ``scenario``: a :class:`~propagation.scenarios.Scenario`, a preset name or a TOML path
+    (``None``: the default preset). ``view``: ``"spacecraft"``, ``"momentum"`` or ``"both"``.
+    ``width`` x ``height`` is both the browser viewport and the rendered frame [px]. ``timeout``
+    bounds the whole capture [s] (``TimeoutError`` beyond it).
+
+    Raises ``ValueError`` (naming the field) before starting anything if ``time`` is outside
+    ``[0, duration]``, a size is not a positive integer, the view is unknown, ``out`` is not a
+    ``.png`` or its directory does not exist; :class:`~viewer.browser.BrowserNotFoundError` if
+    Chromium or Playwright is missing. Returns the written path.
+    """
+    scn = _resolve_scenario(scenario)
+    path = _validate(
+        scn, time=time, out=out, width=width, height=height, view=view, timeout=timeout
+    )
+    require_chromium()  # fail before starting a server when there is no browser
+    deadline = _time.monotonic() + float(timeout)
+    image = _capture(
+        scn, time=float(time), width=width, height=height, view=view, deadline=deadline
+    )
+    return render_to_png(image, path)
+
+
+def _start_app(scenario: Scenario) -> Any:
+    from .app import ViewerApp
+
+    # Port 0: the OS picks a free port at bind time (no probe-then-bind race); app.port is it.
+    app = ViewerApp(scenario, host=_HOST, port=0)
+    app.start()
+    return app
+
+
+def _capture(
+    scenario: Scenario, *, time: float, width: int, height: int, view: str, deadline: float
+) -> np.ndarray:
+    app = _start_app(scenario)
+    playwright = browser = None
+    try:
+        playwright = start_playwright()
+        browser = launch_browser(playwright)
+        page = browser.new_page(viewport={"width": width, "height": height})
+        page.goto(app.url, timeout=_remaining(deadline, "the page loaded") * 1000.0)
+        session = app.wait_for_session(timeout=_remaining(deadline, "the browser connected"))
+        session.wait_ready(timeout=_remaining(deadline, "the scene was ready"))
+        session.set_view(view)
+        session.set_time(time)
+        # get_render flushes pending scene messages before its request, and the browser
+        # answers in order; a first (discarded) frame makes sure the pose, the view's camera
+        # and any shader compilation are done before the frame we keep.
+        session.client.get_render(
+            height=height, width=width, timeout=_remaining(deadline, "the first frame")
+        )
+        return session.client.get_render(
+            height=height,
+            width=width,
+            transport_format="png",
+            timeout=_remaining(deadline, "the frame was rendered"),
+        )
+    finally:
+        if browser is not None:
+            try:
+                browser.close()
+            except Exception:  # noqa: BLE001 - best-effort cleanup; the server must still stop
+                pass
+        if playwright is not None:
+            try:
+                playwright.stop()
+            except Exception:  # noqa: BLE001
+                pass
+        # Let viser handle the tab's disconnect before its server (and thread pool) stops.
+        drain = _time.monotonic() + 5.0
+        while app.sessions and _time.monotonic() < drain:
+            _time.sleep(0.05)
+        app.stop()
