@@ -277,10 +277,8 @@ def main(argv: list[str] | None = None) -> int:
         freqs,
         fig6,
         "Fig. 6 (Table 2): axisymmetric vehicle, analytic eq. 37 vs standard eqs. 81-82",
-        lambda r: (
-            "Case {}: theta {:g}, w {:g}+{:g}t+{:g}sin({:g}t), I_T {:g}, I_S {:g}".format(
-                r["case"], *r["params"]
-            )
+        lambda r: "Case {}: theta {:g}, w {:g}+{:g}t+{:g}sin({:g}t), I_T {:g}, I_S {:g}".format(
+            r["case"], *r["params"]
         ),
     )
     text = _text_table(t1, t2, freqs, timings, verify)

@@ -198,3 +198,18 @@ def test_invariant_gui_unphysical_inertia_refused_state_kept(session):
     wait_shown(sess)
     assert sess.status_text.startswith("Refused: I1 + I2 >= I3 is required for a physical body")
     assert sess.scenario is before and sess.generation == generation
+
+
+def test_invariant_play_pause_and_visibility_api(session):
+    session, _ = session
+    session.set_playing(True)
+    assert session.playing and session.gui.play.label == LABELS["pause"]
+    session.set_time(3.0)  # scrubbing pauses
+    assert not session.playing and session.gui.play.label == LABELS["play"]
+    session.set_visible("sphere", False)
+    assert session.gui.display["sphere"].value is False
+    assert session.scene.sphere.visible is False
+    session.set_visible("sphere", True)
+    assert session.scene.sphere.visible is True
+    with pytest.raises(ValueError, match="scene element must be one of"):
+        session.set_visible("teapot", True)

@@ -54,8 +54,10 @@ log = logging.getLogger(__name__)
 VIEWS = ("both", "spacecraft", "momentum")
 CAMERA_FRAMES = ("inertial", "body", "momentum")
 
-SPACECRAFT_CENTER = np.array([0.0, -4.2, 0.0])
-MOMENTUM_CENTER = np.array([0.0, 4.2, 0.0])
+# The momentum view sits on the -y side so the default cameras see it from +y: the presets spin
+# mostly about body +y, and a polhode on the far side of two translucent surfaces reads as grey.
+SPACECRAFT_CENTER = np.array([0.0, 4.2, 0.0])
+MOMENTUM_CENTER = np.array([0.0, -4.2, 0.0])
 #: Radius [scene m] that the largest of |h0| and the ellipsoid's semi-axes is drawn at.
 MOMENTUM_RADIUS = 2.6
 #: Length [scene m] of the omega and h arrows at their largest magnitude over the run.
@@ -213,11 +215,11 @@ def display_rotation(
 def camera_pose(view: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Camera ``(position, look_at)`` [scene m] framing ``view`` (one of :data:`VIEWS`)."""
     if view == "both":
-        return np.array([10.5, 1.5, 4.2]), np.array([0.0, -0.2, -0.3])
+        return np.array([9.8, 3.6, 4.4]), np.array([0.0, -0.4, -0.3])
     if view == "spacecraft":
         return SPACECRAFT_CENTER + np.array([6.5, -3.0, 3.0]), SPACECRAFT_CENTER.copy()
     if view == "momentum":
-        return MOMENTUM_CENTER + np.array([5.6, -2.6, 2.6]), MOMENTUM_CENTER.copy()
+        return MOMENTUM_CENTER + np.array([3.6, 5.2, 2.6]), MOMENTUM_CENTER.copy()
     raise ValueError(f"view must be one of {', '.join(VIEWS)}; got {view!r}")
 
 

@@ -59,6 +59,7 @@ from .plots import (
 )
 from .scene import (
     CAMERA_FRAMES,
+    ELEMENTS,
     VIEWS,
     DisplayGeometry,
     SceneHandles,
@@ -417,7 +418,21 @@ class Session:
 
     @property
     def playing(self) -> bool:
+        """True while the animation runs (real time x the speed factor)."""
         return self.clock.playing
+
+    def set_playing(self, playing: bool) -> None:
+        """Start or pause the animation, as the Play/Pause button does."""
+        with self._lock:
+            self._set_playing(bool(playing))
+
+    def set_visible(self, key: str, visible: bool) -> None:
+        """Show or hide one scene element (a key of ``viewer.scene.ELEMENTS``) and its checkbox."""
+        if key not in ELEMENTS:
+            raise ValueError(f"scene element must be one of {', '.join(ELEMENTS)}; got {key!r}")
+        with self._lock:
+            self.scene.set_visible(key, bool(visible))
+            self._set_quiet(self.gui.display[key], bool(visible))
 
     def close(self) -> None:
         """Stop computing for this tab (called when the browser disconnects)."""
