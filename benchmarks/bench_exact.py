@@ -37,7 +37,12 @@ if str(ROOT) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(ROOT))
 
 from propagation import propagate  # noqa: E402
-from propagation.dynamics import angular_momentum_B, kinetic_energy, state_rhs  # noqa: E402
+from propagation.dynamics import (  # noqa: E402
+    angular_momentum_B,
+    fast_state_rhs,
+    kinetic_energy,
+    state_rhs,
+)
 from propagation.exact import classify_motion, torque_free_state  # noqa: E402
 from propagation.quaternion import quat_normalize, quat_rotate, rotation_angle_between  # noqa: E402
 
@@ -54,34 +59,8 @@ def near_separatrix_omega(one_minus_m: float) -> np.ndarray:
     )
 
 
-def scalar_rhs(inertia: np.ndarray):
-    """``dynamics.state_rhs`` (torque-free) in scalar float arithmetic."""
-    (a, b, c), (d, e, f), (g, h, i) = np.linalg.inv(inertia).tolist()
-    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = np.asarray(inertia, float).tolist()
-
-    def rhs(t: float, y: np.ndarray) -> np.ndarray:
-        x, yy, z, w, p, q, r = y.tolist()
-        h1 = j11 * p + j12 * q + j13 * r
-        h2 = j21 * p + j22 * q + j23 * r
-        h3 = j31 * p + j32 * q + j33 * r
-        m1, m2, m3 = r * h2 - q * h3, p * h3 - r * h1, q * h1 - p * h2
-        return np.array(
-            [
-                0.5 * (w * p + yy * r - z * q),
-                0.5 * (w * q + z * p - x * r),
-                0.5 * (w * r + x * q - yy * p),
-                -0.5 * (x * p + yy * q + z * r),
-                a * m1 + b * m2 + c * m3,
-                d * m1 + e * m2 + f * m3,
-                g * m1 + h * m2 + i * m3,
-            ]
-        )
-
-    return rhs
-
-
 def dop853(t, q0, omega0, inertia, use_state_rhs: bool):
-    fun, args = (state_rhs, (inertia,)) if use_state_rhs else (scalar_rhs(inertia), ())
+    fun, args = (state_rhs, (inertia,)) if use_state_rhs else (fast_state_rhs(inertia), ())
     start = time.perf_counter()
     sol = solve_ivp(
         fun,

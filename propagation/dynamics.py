@@ -22,6 +22,7 @@ __all__ = [
     "angular_momentum_B",
     "angular_momentum_N",
     "euler_rhs",
+    "fast_state_rhs",
     "inertial_torque",
     "kinetic_energy",
     "percent_variation",
@@ -153,6 +154,49 @@ def state_rhs(
     else:
         m = torque
     return np.concatenate([quat_rate(q, omega), euler_rhs(omega, inertia_B, m)])
+
+
+def fast_state_rhs(
+    inertia_B: ArrayLike, torque_B: TorqueFunction | ArrayLike | None = None
+) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
+    """``f(t, x)`` equal to :func:`state_rhs` for one 7-state ``x = [q (4), omega_B (3)]``.
+
+    The same equations (seed 000, section 1) in scalar float arithmetic with ``I^-1`` computed
+    once: several times less overhead per call than the broadcasting form, which dominates a
+    tight-tolerance ``solve_ivp``. ``torque_B`` as in :func:`state_rhs`.
+    """
+    inertia = np.asarray(inertia_B, dtype=float)
+    (a, b, c), (d, e, f), (g, h, i) = np.linalg.inv(inertia).tolist()
+    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = inertia.tolist()
+    torque_fn = torque_B if callable(torque_B) else None
+    m_const = (
+        (0.0, 0.0, 0.0) if torque_B is None or torque_fn else tuple(np.asarray(torque_B, float))
+    )
+
+    def rhs(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        qx, qy, qz, qw, p, q, r = x.tolist()
+        if torque_fn is None:
+            m1, m2, m3 = m_const
+        else:
+            m1, m2, m3 = np.asarray(torque_fn(t, x[:4], x[4:]), dtype=float).tolist()
+        h1 = j11 * p + j12 * q + j13 * r
+        h2 = j21 * p + j22 * q + j23 * r
+        h3 = j31 * p + j32 * q + j33 * r
+        # M - omega x h
+        r1, r2, r3 = m1 - (q * h3 - r * h2), m2 - (r * h1 - p * h3), m3 - (p * h2 - q * h1)
+        return np.array(
+            [
+                0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r),
+                0.5 * (qw * r + qx * q - qy * p),
+                -0.5 * (qx * p + qy * q + qz * r),
+                a * r1 + b * r2 + c * r3,
+                d * r1 + e * r2 + f * r3,
+                g * r1 + h * r2 + i * r3,
+            ]
+        )
+
+    return rhs
 
 
 def inertial_torque(torque_N: ArrayLike) -> TorqueFunction:

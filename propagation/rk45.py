@@ -70,7 +70,7 @@ from numba import njit
 from numpy.typing import NDArray
 from scipy.integrate import RK45, solve_ivp
 
-from .dynamics import state_rhs
+from .dynamics import fast_state_rhs, state_rhs
 from .propagate import MethodResult, Problem
 
 __all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "run", "run_scipy"]
@@ -492,27 +492,7 @@ def _run_callable(
     problem: Problem, *, rtol: float, atol: float, max_step: float, first_step: float
 ) -> MethodResult:
     """Callable torque: scipy's RK45 (same algorithm as the kernel) with a lean numpy RHS."""
-    inertia = np.asarray(problem.inertia_B, dtype=float)
-    inv_inertia = np.linalg.inv(inertia)
-    torque_fn = problem.torque_B
-
-    def fun(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        qx, qy, qz, qw, wx, wy, wz = x.tolist()
-        m = np.asarray(torque_fn(t, x[:4], x[4:]), dtype=float)
-        hx, hy, hz = (inertia @ x[4:]).tolist()
-        r = m - np.array([wy * hz - wz * hy, wz * hx - wx * hz, wx * hy - wy * hx])
-        wdot = inv_inertia @ r
-        return np.array(
-            [
-                0.5 * (qw * wx + qy * wz - qz * wy),
-                0.5 * (qw * wy + qz * wx - qx * wz),
-                0.5 * (qw * wz + qx * wy - qy * wx),
-                -0.5 * (qx * wx + qy * wy + qz * wz),
-                wdot[0],
-                wdot[1],
-                wdot[2],
-            ]
-        )
+    fun = fast_state_rhs(problem.inertia_B, problem.torque_B)
 
     sol, solver = _solve_scipy(
         problem, fun, rtol=rtol, atol=atol, max_step=max_step, first_step=first_step or None
@@ -524,7 +504,7 @@ def _run_callable(
         n_fev=int(sol.nfev),
         notes=[
             "callable torque: scipy RK45 (the kernel's algorithm) stepping in Python with a "
-            "lean numpy right-hand side; not compiled, about as slow as scipy-rk45"
+            "lean numpy right-hand side (dynamics.fast_state_rhs); not compiled"
         ],
         extra={
             "rtol": rtol,

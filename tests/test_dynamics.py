@@ -79,3 +79,17 @@ def test_invalid_inertia_messages(inertia, msg):
 
 def test_flat_plate_inertia_accepted():
     dyn.validate_inertia([1.0, 2.0, 3.0])  # I1 + I2 = I3 exactly: a thin plate is physical
+
+
+@pytest.mark.parametrize("torque", [None, [0.3, -0.1, 0.2], "callable"])
+def test_cross_fast_state_rhs_equals_state_rhs(torque):
+    if torque == "callable":
+        torque = dyn.inertial_torque([0.5, 0.0, -0.2])
+    rng = np.random.default_rng(7)
+    f = dyn.fast_state_rhs(SEED_INERTIA, torque)
+    m = torque if torque is None or callable(torque) else np.array(torque)
+    for _ in range(20):
+        x = np.concatenate([Rotation.random(random_state=rng).as_quat(), rng.normal(size=3)])
+        np.testing.assert_allclose(
+            f(1.5, x), dyn.state_rhs(1.5, x, SEED_INERTIA, m), rtol=1e-13, atol=1e-15
+        )
