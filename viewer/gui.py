@@ -143,6 +143,7 @@ def build_gui(
         axes = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["axes"])
         tensor_readout = gui.add_markdown("")
         mesh_mass = gui.add_number(LABELS["mesh_mass"], 500.0, min=0.0, step=1.0)
+        mesh_mass.precision = 3
         mesh_inertia = gui.add_button(LABELS["mesh_inertia"], icon="cube")
     with gui.add_folder("Initial state"):
         rates = tuple(_slider(gui, lbl, -30.0, 30.0, 0.0, 0.01) for lbl in LABELS["rates"])
@@ -160,11 +161,15 @@ def build_gui(
         attitude_note = gui.add_markdown("")
     with gui.add_folder("Torque"):
         torque = tuple(gui.add_number(lbl, 0.0, step=0.01) for lbl in LABELS["torque"])
+        for box in torque:
+            box.precision = 6  # step 0.01 alone would show a 0.001 N m torque as "0.00"
     with gui.add_folder("Integrator"):
         method = gui.add_dropdown(LABELS["method"], methods, initial_value=methods[0])
         rtol = gui.add_text(LABELS["rtol"], "")
         atol = gui.add_text(LABELS["atol"], "")
         duration = gui.add_number(LABELS["duration"], 100.0, min=0.0, step=1.0)
+        # viser derives the decimals shown (and typeable) from step=1: 12.5 s would read "13".
+        duration.precision = 3
         step = gui.add_number(LABELS["step"], 0.1, min=0.0, step=0.001)
     with gui.add_folder("Display", expand_by_default=False):
         display = {key: gui.add_checkbox(label, True) for key, label in ELEMENTS.items()}

@@ -1,0 +1,204 @@
+"""Real-browser tests of the Export and Scenario buttons and of the progress indicator.
+
+viser delivers ``client.send_file_download`` (``save_immediately=False``) as a notification
+holding an ``<a download=NAME href=blob:...>`` link; the tests click the GUI button, then that
+link inside ``page.expect_download()``, and read the file Chromium saved. Uploads go through
+the upload button's hidden ``<input type=file>`` (the file chooser it opens, or
+``set_input_files`` on it).
+
+Oracles: the server's session (``session.trajectory``, ``session.scenario``, generation) for
+what a file must contain; physics for the CSV rows (``h = I omega``, ``T = omega . I omega / 2``,
+unit quaternions); the PNG format (magic bytes, decoded size, pixel variance); what the DOM
+shows (refusal message, progress bar, status line).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+import pytest
+from browser_helpers import VIEWPORT, control_input, non_background_fraction, wait_until
+from imageio.v3 import imread
+
+from propagation.scenarios import load_scenario, load_scenario_text, preset_text
+from viewer.gui import LABELS
+
+CSV_HEADER = "t,qx,qy,qz,qw,wx,wy,wz,phi_deg,theta_deg,psi_deg,hx,hy,hz,T".split(",")
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _download(page, button_label: str, filename: str, *, timeout: float = 60.0) -> bytes:
+    """Click the GUI button ``button_label``; return the bytes of the file ``filename`` it sends.
+
+    The file arrives as a notification with a blob link; a user clicks it to save the file.
+    """
+    ms = timeout * 1000.0
+    link = page.locator(f'a[download="{filename}"]')
+    before = link.count()
+    page.get_by_role("button", name=button_label, exact=True).click(timeout=ms)
+    wait_until(lambda: link.count() > before, timeout=timeout, what=f"download link {filename}")
+    with page.expect_download(timeout=ms) as info:
+        link.last.click(timeout=ms)
+    download = info.value
+    assert download.suggested_filename == filename
+    with open(download.path(), "rb") as fh:
+        return fh.read()
+
+
+def _ready_tab(tab):
+    tab.session.wait_ready(timeout=60)
+    return tab.session, tab.page
+
+
+def _panel_progress_bars(page):
+    """Progress bars of the GUI panel (not those of the file-transfer notifications)."""
+    # The bar's root (full width): its role=progressbar section is 0 px wide at value 0,
+    # which Playwright counts as hidden.
+    return page.locator(
+        "xpath=//*[contains(@class, 'mantine-Progress-root')]"
+        "[not(ancestor::*[contains(@class, 'mantine-Notification')])]"
+    )
+
+
+# ---- downloads ------------------------------------------------------------------------------
+
+
+def test_invariant_csv_download_holds_the_sessions_trajectory(tab):
+    session, page = _ready_tab(tab)
+    traj, scenario = session.trajectory, session.scenario
+    data = _download(page, LABELS["csv"], f"{scenario.name}_trajectory.csv")
+    rows = list(csv.reader(io.StringIO(data.decode("utf-8"))))
+    assert rows[0] == CSV_HEADER
+    table = np.array(rows[1:], dtype=float)
+    assert table.shape == (len(traj), len(CSV_HEADER))
+    col = {name: table[:, i] for i, name in enumerate(CSV_HEADER)}
+
+    # Rows equal the session's trajectory (repr floats: exact round trip).
+    seq, unwrap = session.gui.euler_sequence.value, bool(session.gui.unwrap.value)
+    euler = traj.euler(seq, degrees=True, unwrap=unwrap)
+    expected = np.column_stack([traj.t, traj.q, traj.omega_B, euler, traj.h_B, traj.T])
+    np.testing.assert_array_equal(table, expected)
+
+    # Physics of the rows themselves, with the scenario's inertia (seed 000: h_B = I omega_B,
+    # T = omega . I omega / 2, |q| = 1).
+    inertia = np.asarray(scenario.inertia_B)
+    q = table[:, 1:5]
+    omega = table[:, 5:8]
+    h = table[:, 11:14]
+    h_ref = omega @ inertia.T
+    scale = float(np.max(np.linalg.norm(h_ref, axis=-1)))
+    np.testing.assert_allclose(h, h_ref, rtol=0.0, atol=1e-12 * scale)
+    t_ref = 0.5 * np.einsum("ni,ni->n", omega, h_ref)
+    np.testing.assert_allclose(col["T"], t_ref, rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-9)
+    np.testing.assert_allclose(col["t"], scenario.time_grid(), rtol=0.0, atol=1e-12)
+
+
+def test_invariant_toml_download_reloads_to_the_sessions_scenario(tab):
+    session, page = _ready_tab(tab)
+    scenario = session.scenario
+    data = _download(page, LABELS["toml"], f"{scenario.name}.toml")
+    loaded = load_scenario_text(data.decode("utf-8"), source="download.toml")
+    assert loaded == scenario
+    # Field by field too, so a failure names the field.
+    for name in ("name", "method", "duration", "step", "rtol", "atol", "options"):
+        assert getattr(loaded, name) == getattr(scenario, name), name
+    for name in ("inertia_B", "q0", "omega0_B"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(scenario, name), err_msg=name)
+    assert (loaded.torque_B is None) == (scenario.torque_B is None)
+
+
+def test_invariant_screenshot_download_is_a_non_blank_png(tab):
+    session, page = _ready_tab(tab)
+    data = _download(page, LABELS["screenshot"], f"{session.scenario.name}.png", timeout=90.0)
+    assert data[:8] == PNG_MAGIC
+    assert len(data) > 10_000, len(data)  # 1280 x 720 of a rendered scene, not an empty frame
+    image = imread(data, extension=".png")
+    assert image.shape[:2] == (VIEWPORT["height"], VIEWPORT["width"]), image.shape
+    assert image.shape[2] in (3, 4)
+    rgb = image[..., :3].astype(float)
+    assert float(rgb.std()) > 5.0, "screenshot is (nearly) uniform"
+    assert non_background_fraction(image) > 0.01, "screenshot is (nearly) blank"
+
+
+# ---- upload ---------------------------------------------------------------------------------
+
+
+def test_invariant_uploading_a_scenario_file_replaces_the_scenario(tab):
+    session, page = _ready_tab(tab)
+    original = preset_text("dzhanibekov")
+    text = original.replace("duration = 60.0", "duration = 12.5")
+    assert text != original
+    expected = load_scenario_text(text, source="racket.toml")
+    assert session.scenario != expected
+    generation = session.generation
+    # As a user does: the button opens the file chooser of its hidden input.
+    with page.expect_file_chooser(timeout=30_000) as chooser:
+        page.get_by_role("button", name=LABELS["upload"], exact=True).click()
+    chooser.value.set_files(
+        files=[{"name": "racket.toml", "mimeType": "text/plain", "buffer": text.encode()}]
+    )
+    wait_until(lambda: session.generation > generation, timeout=60, what="uploaded scenario")
+    session.wait_ready(timeout=60)
+    assert session.scenario == expected
+    assert session.scenario.duration == 12.5
+    assert session.trajectory.t[-1] == pytest.approx(12.5)
+    assert float(control_input(page, LABELS["duration"]).input_value()) == pytest.approx(12.5)
+
+
+def test_invariant_uploading_an_invalid_file_is_refused_visibly(tab):
+    session, page = _ready_tab(tab)
+    scenario, generation, trajectory = session.scenario, session.generation, session.trajectory
+    text = preset_text("dzhanibekov").replace(
+        "principal_moments = [1.0, 2.0, 3.0]", "principal_moments = [1.0, 2.0, 5.0]"
+    )
+    assert "[1.0, 2.0, 5.0]" in text  # I3 > I1 + I2: no physical body
+    # The hidden <input type=file> of the upload button, set directly.
+    file_input = page.locator("input[type='file'][id^='file_upload_']")
+    assert file_input.count() == 1
+    file_input.set_input_files(
+        files=[{"name": "bad.toml", "mimeType": "text/plain", "buffer": text.encode()}]
+    )
+    message = page.get_by_text("cannot load bad.toml", exact=False).filter(visible=True).first
+    message.wait_for(timeout=30_000)
+    assert page.get_by_text("triangle inequality", exact=False).filter(visible=True).count() >= 1
+    assert "Refused" in session.status_text and "triangle inequality" in session.status_text
+    session.wait_ready(timeout=30)
+    assert session.generation == generation
+    assert session.trajectory is trajectory
+    assert session.scenario == scenario
+
+
+# ---- a long propagation ---------------------------------------------------------------------
+
+
+def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab):
+    session, page = _ready_tab(tab)
+    # The dzhanibekov body spins at 2 rad/s: scipy's pure-Python RK45 takes many small steps.
+    session.load_scenario(load_scenario("dzhanibekov"), preset="dzhanibekov")
+    session.wait_ready(timeout=60)
+    generation = session.generation
+    dropped = session._runner.dropped  # the runner's count of superseded results
+    bars = _panel_progress_bars(page)
+    assert bars.count() == 0
+    # Over 120 s: seconds of compute (observed ~6 s), >> the 150 ms before the bar shows.
+    session.apply(method="scipy-rk45", duration=120.0)
+    bars.first.wait_for(state="visible", timeout=30_000)
+    page.get_by_text("Computing…", exact=True).filter(visible=True).first.wait_for(timeout=30_000)
+    # While it computes, the app takes a newer change and the page shows it in the controls.
+    session.apply(method="rk45", duration=9.0)
+    wait_until(
+        lambda: float(control_input(page, LABELS["duration"]).input_value()) == 9.0,
+        timeout=30,
+        what="duration 9 shown in the page",
+    )
+    session.wait_ready(timeout=120)
+    assert session.generation == generation + 1  # the stale scipy run was never shown
+    assert session._runner.dropped == dropped + 1
+    assert session.scenario.method == "rk45" and session.scenario.duration == 9.0
+    assert session.trajectory.t[-1] == pytest.approx(9.0)
+    assert session.status_text.startswith("Ready")
+    page.get_by_text("Ready:", exact=False).filter(visible=True).first.wait_for(timeout=30_000)
+    wait_until(lambda: bars.count() == 0, timeout=30, what="progress bar hidden")
