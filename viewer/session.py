@@ -421,6 +421,11 @@ class Session:
         """True while the animation runs (real time x the speed factor)."""
         return self.clock.playing
 
+    @property
+    def dropped_results(self) -> int:
+        """How many computed results were discarded because newer settings had arrived."""
+        return self._runner.dropped
+
     def set_playing(self, playing: bool) -> None:
         """Start or pause the animation, as the Play/Pause button does."""
         with self._lock:

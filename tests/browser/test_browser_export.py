@@ -180,7 +180,7 @@ def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab):
     session.load_scenario(load_scenario("dzhanibekov"), preset="dzhanibekov")
     session.wait_ready(timeout=60)
     generation = session.generation
-    dropped = session._runner.dropped  # the runner's count of superseded results
+    dropped = session.dropped_results
     bars = _panel_progress_bars(page)
     assert bars.count() == 0
     # Over 120 s: seconds of compute (observed ~6 s), >> the 150 ms before the bar shows.
@@ -196,7 +196,7 @@ def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab):
     )
     session.wait_ready(timeout=120)
     assert session.generation == generation + 1  # the stale scipy run was never shown
-    assert session._runner.dropped == dropped + 1
+    assert session.dropped_results == dropped + 1
     assert session.scenario.method == "rk45" and session.scenario.duration == 9.0
     assert session.trajectory.t[-1] == pytest.approx(9.0)
     assert session.status_text.startswith("Ready")
