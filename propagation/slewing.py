@@ -104,7 +104,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from .dynamics import principal_axes, state_rhs
+from .dynamics import fast_state_rhs, principal_axes
 from .propagate import MethodResult, Problem
 from .quaternion import (
     quat_from_axis_angle,
@@ -848,7 +848,7 @@ def rate_history(
     if callable(torque):
         x0 = np.concatenate([problem.q0, w0])
         sol = solve_ivp(
-            lambda tt, x: state_rhs(tt, x, inertia, torque),
+            fast_state_rhs(inertia, torque),
             (t0, t1),
             x0,
             method="DOP853",

@@ -565,7 +565,7 @@ class Session:
             if g.time.max != t1 or g.time.min != t0:
                 g.time.min, g.time.max = t0, t1
                 g.time.step = max((t1 - t0) / 2000.0, 1e-6)
-            self._push_plots(force=True)
+            self._push_plots()
             self._show_time(force=True)
             g.diagnostics.content = format_diagnostics(traj, p.compute_s)
             g.progress.visible = False
@@ -626,10 +626,10 @@ class Session:
                 )
             if force or now - self._last_cursor >= CURSOR_INTERVAL_S:
                 self._last_cursor = now
-                self._push_plots(force=False)
+                self._push_plots()
         self.pose_updates += 1
 
-    def _push_plots(self, *, force: bool) -> None:
+    def _push_plots(self) -> None:
         p = self._prepared
         if p is None:
             return
@@ -651,7 +651,7 @@ class Session:
         self._prepared = Prepared(
             p.scenario, p.trajectory, p.geometry, x, ys, p.compute_s, seq, unwrap
         )
-        self._push_plots(force=True)
+        self._push_plots()
         self._ready.notify_all()
 
     # ---- GUI plumbing ----------------------------------------------------------------------
@@ -800,7 +800,7 @@ class Session:
     def _on_plot_toggle(self) -> None:
         with self._lock:
             self._apply_plot_visibility()
-            self._push_plots(force=True)
+            self._push_plots()
 
     def _on_sequence(self) -> None:
         """New Euler sequence: same attitude, its angles in that sequence (sliders and plots)."""
