@@ -5,8 +5,8 @@ uses 100 s scenarios).
 
 Scenarios, 1000 s sampled every 0.1 s (10001 samples):
 
-* ``seed``: seed 000 section 3 torque-free case (full inertia tensor with products of inertia,
-  ``omega0_B = [0.02, 0.35, -0.03]``, the seed ``q0``);
+* ``seed``: Vincenzi sec. 3 torque-free case (full inertia tensor with products of inertia,
+  ``omega0_B = [0.02, 0.35, -0.03]``, Vincenzi's ``q0``);
 * ``near-separatrix``: ``diag(1, 2, 3)`` in the major-axis family with ``1 - m = 1e-6`` (a
   Dzhanibekov flip every 57 s). DOP853 loses ~1/sqrt(1-m) = 1e3 of accuracy at each pass by the
   intermediate axis, so here the "error vs DOP853" column is mostly DOP853's own error (a 32-digit

@@ -1,10 +1,10 @@
-"""Speed and accuracy of the propagation methods on seed 000's scenarios, in one table.
+"""Speed and accuracy of the propagation methods on Vincenzi's scenarios, in one table.
 
 Run: ``.venv/bin/python benchmarks/bench_propagators.py [--quick] [--json out.json]``.
 
 Scenarios (1000 s sampled every 0.1 s; ``--quick``: 100 s):
 
-* ``torque-free``: seed 000 section 3 (full inertia tensor, dominant y rate, seed q0);
+* ``torque-free``: Vincenzi sec. 3 (full inertia tensor, dominant y rate, Vincenzi's q0);
 * ``const-torque``: the same with ``torque_B = [0, 0.5, 0.05] N m`` (section 4);
 * ``axisymmetric``: a symmetric body (I_T = 1200, I_S = 1500 kg m^2 about body z), where the
   textbook closed form gives the exact attitude, so each method's attitude error is measured;
@@ -294,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         "# x scipy = best ms of scipy-rk45 (solve_ivp RK45, numpy RHS) / best ms of the method; "
         "t/rk45 = best ms of the method / best ms of rk45 (both in this run); us/smp = best "
-        "microseconds per output sample; pv = seed 000 percent variation (seed: T 1.72e-8 %, "
+        "microseconds per output sample; pv = Vincenzi's percent variation (Vincenzi: T 1.72e-8 %, "
         "|h| 6.74e-9 %); att err = max attitude error [rad] vs the reference: "
         + "; ".join(f"{k}: {v}" for k, v in REFERENCES.items())
     )

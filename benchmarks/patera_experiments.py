@@ -1,4 +1,4 @@
-"""Patera's numerical experiments (seed 001, Sections 6 and 7): Figs. 5 and 6, and timings.
+"""Patera's numerical experiments (Sections 6 and 7): Figs. 5 and 6, and timings.
 
 Run: ``.venv/bin/python benchmarks/patera_experiments.py [--outdir DIR] [--quick] [--verify]``.
 
@@ -196,7 +196,7 @@ def _plot(rows: list[dict[str, Any]], freqs: list[float], path: Path, title: str
 
 
 def _text_table(t1, t2, freqs, timings, verify) -> str:
-    lines = ["Patera (seed 001): final difference [rad] between the slewing method and the"]
+    lines = ["Patera: final difference [rad] between the slewing method and the"]
     lines.append("standard product of increments (rates sampled at step start), per frequency.")
     head = "case  " + "".join(f"{f:>12g} Hz" for f in freqs) + "   midpoint@" + f"{freqs[0]:g}"
     for name, rows, key in (

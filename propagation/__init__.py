@@ -1,6 +1,6 @@
 """Attitude Lab's numerical core: pure numpy/scipy, no viewer dependencies.
 
-Conventions (CONVENTIONS.md): quaternions ``q_BN = [x, y, z, w]`` (scalar last, Hamilton
+Conventions (docs/conventions.md): quaternions ``q_BN = [x, y, z, w]`` (scalar last, Hamilton
 product), ``R(q)`` maps body to inertial components, ``dcm_BN = C(q) = R(q)^T`` maps inertial to
 body components; SI units inside, degrees only where a name says ``_deg``.
 

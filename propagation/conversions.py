@@ -1,6 +1,6 @@
 """Attitude conversions between quaternions, direction cosine matrices and Euler angles.
 
-Seed 000, section 2 ("Attitude conversion tool"); conventions fixed in CONVENTIONS.md:
+Vincenzi sec. 2 ("Attitude conversion tool"); conventions fixed in docs/conventions.md:
 
 * quaternion ``q_BN = [x, y, z, w]``, scalar last, Hamilton product (see
   :mod:`propagation.quaternion`); its active rotation ``R(q)`` maps body components to
@@ -16,7 +16,7 @@ Seed 000, section 2 ("Attitude conversion tool"); conventions fixed in CONVENTIO
 
   This is scipy's intrinsic ``Rotation.from_euler("IJK", angles).as_matrix().T``. For
   ``"123"`` the angles are ``(phi, theta, psi)`` (roll, pitch, yaw) and ``C`` is the matrix
-  printed in seed 000, "Euler Angles to Direction Cosine Matrix".
+  printed in Vincenzi sec. 2, "Euler Angles to Direction Cosine Matrix".
 
 All functions are pure numpy, vectorised over leading dimensions (quaternions ``(..., 4)``,
 matrices ``(..., 3, 3)``, angle triples ``(..., 3)``) and never modify their inputs. Invalid
@@ -78,7 +78,7 @@ _DEFAULT_TOL = 1e-6
 def quat_to_dcm(q: ArrayLike) -> NDArray[np.float64]:
     """DCM ``C(q) = dcm_BN`` of quaternion(s) ``q_BN``, ``(..., 4) -> (..., 3, 3)``.
 
-    Seed 000, section 2, "Quaternion to Direction Cosine Matrix", with ``q = [q1, q2, q3, q4]``
+    Vincenzi sec. 2, "Quaternion to Direction Cosine Matrix", with ``q = [q1, q2, q3, q4]``
     = ``[x, y, z, w]``::
 
         C = [[q1²-q2²-q3²+q4²,  2(q1q2+q3q4),      2(q1q3-q2q4)    ],
@@ -175,7 +175,7 @@ def dcm_to_quat(
 ) -> NDArray[np.float64]:
     """Quaternion(s) ``q_BN = [x, y, z, w]`` of DCM(s) ``C = dcm_BN``, ``(..., 3, 3) -> (..., 4)``.
 
-    Seed 000, section 2, "Direction Cosine Matrix (DCM) to Quaternion": if ``trace C > 0``,
+    Vincenzi sec. 2, "Direction Cosine Matrix (DCM) to Quaternion": if ``trace C > 0``,
     ``q4 = 1/2 sqrt(1 + trace C)`` and ``q1 = (C23 - C32) / (4 q4)``,
     ``q2 = (C31 - C13) / (4 q4)``, ``q3 = (C12 - C21) / (4 q4)``; otherwise the component of
     the largest diagonal element ``Cii`` is computed first (e.g. ``q1 = 1/2 sqrt(1 + C11 - C22
@@ -208,7 +208,7 @@ def dcm_to_quat(
     pivot = 0.5 * np.sqrt(np.take_along_axis(four_sq, branch[..., None], -1)[..., 0])
     denom = 4.0 * pivot
 
-    # Products 4 qa qb from C (seed formulas), then divide by 4 q_pivot.
+    # Products 4 qa qb from C (Vincenzi's formulas), then divide by 4 q_pivot.
     xy, xz, yz = c12 + c21, c13 + c31, c23 + c32
     xw, yw, zw = c23 - c32, c31 - c13, c12 - c21
     candidates = {
@@ -285,7 +285,7 @@ def euler_to_dcm(
     frame rotations (module docstring): first about body axis ``i`` by ``a1``, then about the
     new ``j`` by ``a2``, then about the new ``k`` by ``a3``. Equals scipy's
     ``Rotation.from_euler("IJK", angles).as_matrix().T`` (intrinsic, uppercase). For ``"123"``
-    this is the matrix of seed 000, section 2, "Euler Angles to Direction Cosine Matrix", with
+    this is the matrix of Vincenzi sec. 2, "Euler Angles to Direction Cosine Matrix", with
     ``(phi, theta, psi) = (a1, a2, a3)``.
 
     ``angles`` are in degrees unless ``degrees=False``; any value is accepted (no range
@@ -317,7 +317,7 @@ def dcm_to_euler(
     * proper Euler (``"121"``, ``"131"``, ``"212"``, ``"232"``, ``"313"``, ``"323"``):
       ``a1, a3`` in (-180, 180], ``a2`` in [0, 180].
 
-    For ``"123"`` this is seed 000, section 2, "DCM to Euler Angles", with CONVENTIONS.md errata:
+    For ``"123"`` this is Vincenzi sec. 2, "DCM to Euler Angles", with docs/conventions.md errata:
     ``theta = asin(C31)``, ``phi = atan2(-C32, C33)``, ``psi = atan2(-C21, C11)``. For accuracy
     the implementation uses ``a2 = atan2(C31, hypot(C32, C33))`` (exact near ±90 deg where
     ``asin`` loses half the digits) and takes ``a3`` from the combination ``a1 ± a3``, which
@@ -327,7 +327,7 @@ def dcm_to_euler(
     Gimbal lock (Tait-Bryan ``a2 = ±90``, proper Euler ``a2 = 0`` or ``180``) is declared when
     the middle angle is within :data:`GIMBAL_LOCK_THRESHOLD` (1e-12 rad) of the singular value,
     i.e. when ``C`` no longer separates ``a1`` from ``a3`` beyond rounding. There only
-    ``a1 + a3`` or ``a1 - a3`` is defined; as in the seed, ``a3 = 0`` and ``a1`` takes the whole
+    ``a1 + a3`` or ``a1 - a3`` is defined; as in Vincenzi, ``a3 = 0`` and ``a1`` takes the whole
     rotation. For ``"123"`` that is the errata-corrected ``phi = atan2(C12, -C13)`` at
     ``theta = +90`` and ``phi = atan2(-C12, C13)`` at ``theta = -90`` (computed as
     ``atan2(C12 + C23, C22 - C13)`` and ``atan2(C23 - C12, C22 + C13)``, which equal them at
@@ -397,7 +397,7 @@ def euler_to_quat(
 ) -> NDArray[np.float64]:
     """Quaternion(s) ``q_BN`` of Euler angles, ``(..., 3) -> (..., 4)``: Euler -> DCM -> quaternion.
 
-    Seed 000, section 2, "Composite Conversions": :func:`euler_to_dcm` then
+    Vincenzi sec. 2, "Composite Conversions": :func:`euler_to_dcm` then
     :func:`dcm_to_quat`, so a series ``(N, 3)`` comes back sign-continuous along axis 0.
     """
     return dcm_to_quat(euler_to_dcm(angles, sequence=sequence, degrees=degrees))
@@ -406,7 +406,7 @@ def euler_to_quat(
 def quat_to_euler(q: ArrayLike, sequence: str = "123", degrees: bool = True) -> NDArray[np.float64]:
     """Euler angles of quaternion(s) ``q_BN``, ``(..., 4) -> (..., 3)``: quaternion -> DCM -> Euler.
 
-    Seed 000, section 2, "Composite Conversions": :func:`quat_to_dcm` (which normalises ``q``
+    Vincenzi sec. 2, "Composite Conversions": :func:`quat_to_dcm` (which normalises ``q``
     and refuses zero or non-finite ones) then :func:`dcm_to_euler`, with its ranges and
     gimbal-lock rule.
     """
@@ -418,7 +418,7 @@ def unwrap_euler(angles: ArrayLike, degrees: bool = True, axis: int = 0) -> NDAr
 
     Removes the full-turn jumps (360 deg, or 2 pi rad with ``degrees=False``) that the wrapped
     ranges of :func:`dcm_to_euler` introduce, along ``axis`` (time, default 0): a steadily
-    turning angle then grows without bound, as in seed 000, Fig. 5. Jumps are detected when
+    turning angle then grows without bound, as in Vincenzi Fig. 5. Jumps are detected when
     consecutive samples differ by more than half a turn, so the series must be sampled finer
     than that. It cannot remove the half-turn jumps a trajectory makes through gimbal lock
     (where the wrapped representation itself changes branch).

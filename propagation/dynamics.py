@@ -1,7 +1,7 @@
 """Rigid-body dynamics: Euler's equations, quaternion kinematics and the conserved quantities.
 
-Seed 000, section 1 ("Rotational dynamics", "Quaternion kinematics"); conventions in
-CONVENTIONS.md ("Rigid body"). Everything is in SI units and in body components unless a
+Vincenzi sec. 1 ("Rotational dynamics", "Quaternion kinematics"); conventions in
+docs/conventions.md ("Rigid body"). Everything is in SI units and in body components unless a
 ``_N`` suffix says inertial. Quaternions are ``q_BN = [x, y, z, w]`` (scalar last).
 
 Shapes: ``inertia_B`` is ``(3, 3)``; states broadcast over leading dimensions, ``omega_B``
@@ -19,6 +19,8 @@ from .quaternion import quat_conjugate, quat_multiply, quat_rotate
 
 __all__ = [
     "TorqueFunction",
+    "TorqueFunctionError",
+    "call_torque",
     "angular_momentum_B",
     "angular_momentum_N",
     "euler_rhs",
@@ -35,6 +37,32 @@ __all__ = [
 
 #: A torque model: ``torque(t, q_BN (4,), omega_B (3,)) -> torque_B (3,)`` [N m].
 TorqueFunction = Callable[[float, NDArray[np.float64], NDArray[np.float64]], ArrayLike]
+
+
+class TorqueFunctionError(ValueError):
+    """A user torque callable raised, or returned something other than 3 finite numbers.
+
+    The message says so and at which time; the callable's own exception is ``__cause__``.
+    """
+
+
+def call_torque(
+    torque: TorqueFunction, t: float, q: NDArray[np.float64], omega_B: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``torque(t, q, omega_B)`` as a (3,) float array; :class:`TorqueFunctionError` if it
+    raises (the original exception chained as the cause) or returns a wrong shape."""
+    try:
+        m = np.asarray(torque(t, q, omega_B), dtype=float)
+    except Exception as exc:  # any error of user code: name it and keep it as the cause
+        raise TorqueFunctionError(
+            f"the torque callable raised at t = {float(t):.6g} s: {type(exc).__name__}: {exc}"
+        ) from exc
+    if m.shape != (3,):
+        raise TorqueFunctionError(
+            f"the torque callable returned shape {m.shape} at t = {float(t):.6g} s; "
+            "it must return 3 numbers (N m, body frame)"
+        )
+    return m
 
 
 def validate_vector(v: ArrayLike, *, name: str, size: int = 3) -> NDArray[np.float64]:
@@ -114,7 +142,7 @@ def euler_rhs(
 ) -> NDArray[np.float64]:
     """Euler's equations ``omega_dot = I^-1 (M - omega x (I omega))``, ``(..., 3)`` [rad/s^2].
 
-    Seed 000, section 1 "Rotational dynamics"; ``inertia_B`` ``(3, 3)`` may be a full tensor.
+    Vincenzi sec. 1 "Rotational dynamics"; ``inertia_B`` ``(3, 3)`` may be a full tensor.
     """
     omega = np.asarray(omega_B, dtype=float)
     inertia = np.asarray(inertia_B, dtype=float)
@@ -126,7 +154,7 @@ def euler_rhs(
 def quat_rate(q: ArrayLike, omega_B: ArrayLike) -> NDArray[np.float64]:
     """Quaternion kinematics ``q_dot = 1/2 q ⊗ [omega_B, 0] = 1/2 L(q) [omega_B, 0]``, ``(..., 4)``.
 
-    Seed 000, section 1 "Quaternion kinematics".
+    Vincenzi sec. 1 "Quaternion kinematics".
     """
     omega = np.asarray(omega_B, dtype=float)
     pure = np.concatenate([omega, np.zeros(omega.shape[:-1] + (1,))], axis=-1)
@@ -139,7 +167,7 @@ def state_rhs(
     inertia_B: NDArray[np.float64],
     torque: TorqueFunction | NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Right-hand side of the 7-state ``x = [q (4), omega_B (3)]`` (seed 000, section 1).
+    """Right-hand side of the 7-state ``x = [q (4), omega_B (3)]`` (Vincenzi sec. 1).
 
     ``torque`` is ``None`` (torque-free), a constant body vector ``(3,)`` or a
     :data:`TorqueFunction`. This straightforward numpy form is the reference right-hand side of
@@ -150,7 +178,7 @@ def state_rhs(
     if torque is None:
         m = 0.0
     elif callable(torque):
-        m = np.asarray(torque(t, q, omega), dtype=float)
+        m = call_torque(torque, t, q, omega)
     else:
         m = torque
     return np.concatenate([quat_rate(q, omega), euler_rhs(omega, inertia_B, m)])
@@ -161,7 +189,7 @@ def fast_state_rhs(
 ) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
     """``f(t, x)`` equal to :func:`state_rhs` for one 7-state ``x = [q (4), omega_B (3)]``.
 
-    The same equations (seed 000, section 1) in scalar float arithmetic with ``I^-1`` computed
+    The same equations (Vincenzi sec. 1) in scalar float arithmetic with ``I^-1`` computed
     once: several times less overhead per call than the broadcasting form, which dominates a
     tight-tolerance ``solve_ivp``. ``torque_B`` as in :func:`state_rhs`.
     """
@@ -178,7 +206,7 @@ def fast_state_rhs(
         if torque_fn is None:
             m1, m2, m3 = m_const
         else:
-            m1, m2, m3 = np.asarray(torque_fn(t, x[:4], x[4:]), dtype=float).tolist()
+            m1, m2, m3 = call_torque(torque_fn, t, x[:4], x[4:]).tolist()
         h1 = j11 * p + j12 * q + j13 * r
         h2 = j21 * p + j22 * q + j23 * r
         h3 = j31 * p + j32 * q + j33 * r
@@ -229,7 +257,7 @@ def kinetic_energy(omega_B: ArrayLike, inertia_B: ArrayLike) -> NDArray[np.float
 
 
 def percent_variation(x: ArrayLike) -> float:
-    """Seed 000's conservation figure ``(max x - min x) / max x * 100`` [%] of a series ``(N,)``."""
+    """Vincenzi's conservation figure ``(max x - min x) / max x * 100`` [%] of a series ``(N,)``."""
     arr = np.asarray(x, dtype=float)
     top = float(np.max(arr))
     if top == 0.0:

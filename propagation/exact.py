@@ -1,10 +1,10 @@
 """Method ``"exact"``: torque-free rigid-body motion in closed form (Jacobi elliptic functions).
 
-Conventions (CONVENTIONS.md): ``q = q_BN = [x, y, z, w]`` scalar last, Hamilton product,
+Conventions (docs/conventions.md): ``q = q_BN = [x, y, z, w]`` scalar last, Hamilton product,
 ``R(q)`` maps body to inertial components (``v_N = R(q) v_B``); ``omega_B`` body rates in body
-components; SI units. The equations solved are seed 000 section 1 ("Rotational dynamics" with
+components; SI units. The equations solved are Vincenzi sec. 1 ("Rotational dynamics" with
 ``M = 0``, "Quaternion kinematics" ``q_dot = 1/2 q ⊗ [omega_B, 0]``); their invariants are the
-conserved ``T`` and ``|h|`` of seed 000 section 3 and the constant ``h_N``.
+conserved ``T`` and ``|h|`` of Vincenzi sec. 3 and the constant ``h_N``.
 
 Formulation
 -----------
@@ -109,6 +109,7 @@ from scipy.spatial.transform import Rotation
 from scipy.special import elliprf, elliprj
 
 from .dynamics import principal_axes, validate_inertia, validate_vector
+from .limits import CancelToken, check_cancel, check_max_steps, resolve_max_steps
 from .propagate import MethodNotApplicable, MethodResult, Problem
 from .quaternion import (
     quat_conjugate,
@@ -455,6 +456,9 @@ def _axisymmetric(
 #: Samples per evaluation chunk: the ~40 temporaries of a chunk stay in cache (2-6x faster
 #: at 1e6 samples than one pass over the whole array).
 _CHUNK = 16384
+#: Samples per cancel check in :func:`run` (a multiple of ``_CHUNK``: the same evaluation
+#: chunks as one pass; ~40 ms of work).
+_RUN_CHUNK = 4 * _CHUNK
 
 
 def _triaxial(
@@ -640,19 +644,31 @@ def run(
     axisym_rtol: float = DEFAULT_AXISYM_RTOL,
     rtol: float | None = None,
     atol: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> MethodResult:
     """The ``"exact"`` method (contract of :mod:`propagation.propagate`): closed form, no steps.
 
     ``axisym_rtol``: see :func:`torque_free_state`. ``rtol``/``atol`` are accepted so a caller
     that passes tolerances to every method need not special-case this one; they are ignored (a
-    closed form has no tolerance) and a note says so. Raises :class:`MethodNotApplicable` when
-    the problem has a torque.
+    closed form has no tolerance) and a note says so. ``max_steps`` bounds the closed-form
+    evaluations (one per sample; ``None``: :data:`~propagation.limits.DEFAULT_MAX_STEPS`);
+    ``cancel`` is checked between chunks of :data:`_RUN_CHUNK` samples (~40 ms). Raises
+    :class:`MethodNotApplicable` when the problem has a torque.
     """
     if not problem.torque_free:
         raise MethodNotApplicable(_NOT_APPLICABLE)
+    limit = resolve_max_steps(max_steps)
+    check_max_steps("exact", "closed-form evaluations (one per sample)", problem.t.shape[0], limit)
+    check_cancel(cancel)
     mo = _analyse(problem.inertia_B, problem.omega0_B, axisym_rtol)
     tau = problem.t - problem.t[0]
-    q, omega = _evaluate(mo, tau, problem.q0, problem.omega0_B, problem.inertia_B)
+    q = np.empty((tau.shape[0], 4))
+    omega = np.empty((tau.shape[0], 3))
+    for start in range(0, tau.shape[0], _RUN_CHUNK):
+        check_cancel(cancel)
+        sl = slice(start, start + _RUN_CHUNK)
+        q[sl], omega[sl] = _evaluate(mo, tau[sl], problem.q0, problem.omega0_B, problem.inertia_B)
     info = _summary(mo)
     notes = [f"closed form, regime {info['regime']}"]
     if mo.regime in ("major", "minor", "separatrix"):

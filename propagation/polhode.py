@@ -1,6 +1,6 @@
 """Momentum-space geometry of torque-free motion: energy ellipsoid, momentum sphere, polhodes.
 
-Seed 000, section 3 ("Angular velocity vector propagation", Fig. 3); CONVENTIONS.md, "Rigid
+Vincenzi sec. 3 ("Angular velocity vector propagation", Fig. 3); docs/conventions.md, "Rigid
 body". In principal axes ``P`` (moments ``I1 <= I2 <= I3``) the body angular momentum
 ``h = I omega`` lies on
 
@@ -8,7 +8,7 @@ body". In principal axes ``P`` (moments ``I1 <= I2 <= I3``) the body angular mom
   (semi-axes ``sqrt(2 T Ii)``), equivalently ``h^T I^-1 h = 2 T`` in any axes, and
 * the momentum sphere ``|h| = |h0|``;
 
-their intersection is the polhode traced by ``h_B``. As the seed prescribes, the geometry is
+their intersection is the polhode traced by ``h_B``. As Vincenzi prescribes, the geometry is
 built in principal axes and rotated back to body axes: every array returned here holds body
 components ``h_B`` [N m s], ``h_B = axes @ h_P`` with ``axes`` from :func:`principal_frame`.
 
@@ -99,7 +99,7 @@ def energy_ellipsoid_mesh(
     """Triangle mesh of the kinetic-energy ellipsoid of energy ``T`` [J] in momentum space.
 
     Built in principal axes with semi-axes ``sqrt(2 T Ii)`` [N m s] along the principal axes
-    (seed 000, section 3), then rotated to body axes: every vertex ``h_B`` satisfies
+    (Vincenzi sec. 3), then rotated to body axes: every vertex ``h_B`` satisfies
     ``h_B^T inertia_B^-1 h_B = 2 T``. Returns ``vertices (V, 3)`` with
     ``V = 2 + (n_lat - 1) n_lon`` and ``faces (F, 3)`` (int64 vertex indices,
     ``F = 2 n_lon (n_lat - 1)``), closed and outward-wound. ``n_lat`` is the number of
@@ -159,7 +159,7 @@ def polhode_curve(inertia_B: ArrayLike, h_B0: ArrayLike, n: int = 512) -> NDArra
     """The closed polhode through ``h_B0``: ``(n, 3)`` body components ``h_B`` [N m s].
 
     The intersection of the energy ellipsoid ``h^T I^-1 h = h_B0^T I^-1 h_B0`` with the sphere
-    ``|h| = |h_B0|`` (seed 000, section 3), parametrised analytically in principal axes and
+    ``|h| = |h_B0|`` (Vincenzi sec. 3), parametrised analytically in principal axes and
     rotated to body axes. With ``D = |h|^2 / (2 T)`` (``I1 <= D <= I3``):
 
     * ``D > I2``: the loop around the major axis (I3) on the side of ``h_B0``;

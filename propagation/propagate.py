@@ -2,11 +2,17 @@
 
 :func:`propagate` validates its inputs, builds a :class:`Problem`, hands it to the chosen
 method's ``run`` function, and wraps the :class:`MethodResult` into a
-:class:`~propagation.trajectory.Trajectory` with seed 000's diagnostics.
+:class:`~propagation.trajectory.Trajectory` with Vincenzi's diagnostics.
 
 Method contract (one module per method)::
 
-    def run(problem: Problem, *, <method keywords with documented defaults>) -> MethodResult
+    def run(problem: Problem, *, <method keywords with documented defaults>,
+            max_steps: int | None = None, cancel: CancelToken | None = None) -> MethodResult
+
+``max_steps`` is the method's work limit (``None``: its default, :mod:`propagation.limits`);
+exceeding it raises :class:`~propagation.limits.WorkLimitExceeded`. ``cancel`` is checked at
+least every ~0.1 s; once set the method raises :class:`~propagation.limits.PropagationCancelled`.
+Neither returns partial output.
 
 ``MethodResult.q`` is the method's raw quaternion output (its deviation from unit norm is
 reported as ``max_quat_norm_error``); normalisation and sign continuity happen here, once.
@@ -17,6 +23,8 @@ that says why.
 from __future__ import annotations
 
 import importlib
+import inspect
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -25,17 +33,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .dynamics import TorqueFunction, validate_inertia, validate_vector
+from .dynamics import TorqueFunction, call_torque, validate_inertia, validate_vector
+from .limits import CancelToken, check_cancel, resolve_max_steps
 from .quaternion import quat_continuous, quat_normalize
 from .trajectory import Trajectory, build_diagnostics
 
 __all__ = [
+    "MAX_MAGNITUDE",
     "METHODS",
     "MAX_SAMPLES",
+    "MIN_TOLERANCE",
     "MethodNotApplicable",
     "MethodResult",
     "Problem",
     "initial_quaternion",
+    "magnitude_problems",
     "propagate",
     "time_grid",
 ]
@@ -134,6 +146,9 @@ def time_grid(
         return grid
     if duration is None or step is None:
         raise ValueError("give the output times t, or both duration and step")
+    for name, value in (("duration", duration), ("step", step)):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise ValueError(f"{name} must be a number of seconds; got {value!r}")
     duration = float(duration)
     step = float(step)
     if not np.isfinite(duration) or duration <= 0.0:
@@ -142,7 +157,16 @@ def time_grid(
         raise ValueError(f"step must be a positive number of seconds; got {step}")
     if step > duration:
         raise ValueError(f"step ({step} s) must not exceed duration ({duration} s)")
-    n = int(np.floor(duration / step * (1.0 + 1e-12)))
+    ratio = duration / step  # may be inf (1e308 / 1e-3, or a step of 5e-324): no int() yet
+    if not ratio * (1.0 + 1e-12) + 2.0 <= MAX_SAMPLES:
+        shown = f"{math.floor(ratio) + 1}" if ratio < 1e15 else f"more than {ratio:.3g}"
+        if math.isinf(ratio):
+            shown = f"more than 1e308 (duration {duration:g} s / step {step:g} s)"
+        raise ValueError(
+            f"duration/step gives {shown} samples; at most {MAX_SAMPLES} are allowed "
+            "(increase step or shorten duration)"
+        )
+    n = int(np.floor(ratio * (1.0 + 1e-12)))
     if n + 2 > MAX_SAMPLES:
         raise ValueError(
             f"duration/step gives {n + 1} samples; at most {MAX_SAMPLES} are allowed "
@@ -169,7 +193,7 @@ def initial_quaternion(
 
     ``q0`` is ``[x, y, z, w]``; ``dcm0`` an inertial-to-frame DCM; ``euler0`` angles of
     ``euler_sequence`` (degrees unless ``euler_degrees=False``). If ``sensor_to_body`` (the DCM
-    ``C_sensor->body`` of seed 000 section 3, mapping sensor components to body components) is
+    ``C_sensor->body`` of Vincenzi sec. 3, mapping sensor components to body components) is
     given, the attitude given is that of the sensor frame S, and the body attitude is
     ``dcm_BN = C_sensor->body @ dcm_SN``. With none of the three, the identity attitude.
     """
@@ -179,7 +203,14 @@ def initial_quaternion(
     if len(given) > 1:
         raise ValueError(f"give one initial attitude, not several: {', '.join(given)}")
     if q0 is not None:
-        q = quat_normalize(validate_vector(q0, name="q0", size=4), name="q0")
+        q_raw = validate_vector(q0, name="q0", size=4)
+        big = float(np.max(np.abs(q_raw)))
+        if big > MAX_MAGNITUDE:
+            raise ValueError(
+                f"q0 components are too large (largest {big:.3g}): their norm overflows a "
+                "float; give a unit quaternion [x, y, z, w]"
+            )
+        q = quat_normalize(q_raw, name="q0")
     elif dcm0 is not None:
         q = dcm_to_quat(validate_dcm(dcm0, name="dcm0"))
     elif euler0 is not None:
@@ -191,6 +222,56 @@ def initial_quaternion(
         c_bs = validate_dcm(sensor_to_body, name="sensor_to_body")
         q = dcm_to_quat(c_bs @ quat_to_dcm(q))
     return q
+
+
+#: Largest magnitude of a quaternion component, and of the angular momentum |I omega| [N m s]
+#: (initially, and at the end under a constant torque): squares of larger numbers overflow a
+#: float, and the integrators' and closed forms' arithmetic with them.
+MAX_MAGNITUDE = 1e150
+
+
+def magnitude_problems(
+    inertia_B: NDArray[np.float64],
+    omega0_B: NDArray[np.float64],
+    torque_B: Any,
+    duration: float,
+) -> list[tuple[str, str]]:
+    """``(field, message)`` pairs for rates or torques too large for float arithmetic.
+
+    inertia_B (3, 3) [kg m^2], omega0_B (3,) [rad/s], torque_B ``None``, (3,) [N m] or a
+    callable (not checked), duration [s]. Rule: the angular momentum ``|I omega|`` must stay
+    below :data:`MAX_MAGNITUDE` (1e150 N m s) initially and, under a constant torque, at the
+    end (``|omega0| + |M| / I_min * duration``); beyond it ``|h|^2`` and ``2 T`` overflow.
+    Field names are ``"omega0_B"`` and ``"torque_B"``.
+    """
+    out: list[tuple[str, str]] = []
+    with np.errstate(over="ignore", invalid="ignore"):
+        moments = np.linalg.eigvalsh(inertia_B)
+        i_min, i_max = float(moments[0]), float(moments[-1])
+        w = float(np.max(np.abs(omega0_B))) * math.sqrt(3.0)
+        if w * i_max > MAX_MAGNITUDE:
+            out.append(
+                (
+                    "omega0_B",
+                    f"rates of up to {float(np.max(np.abs(omega0_B))):.3g} rad/s are too large: "
+                    f"the angular momentum |I omega| would be ~{w * i_max:.3g} N m s, above "
+                    f"{MAX_MAGNITUDE:.0e} (its square overflows a float)",
+                )
+            )
+        elif torque_B is not None and not callable(torque_B):
+            m = float(np.max(np.abs(torque_B))) * math.sqrt(3.0)
+            w_end = w + m / i_min * float(duration)
+            if w_end * i_max > MAX_MAGNITUDE:
+                out.append(
+                    (
+                        "torque_B",
+                        f"a torque of {float(np.max(np.abs(torque_B))):.3g} N m over "
+                        f"{float(duration):.6g} s is too large: it would spin the body up to "
+                        f"~{w_end:.3g} rad/s, an angular momentum above {MAX_MAGNITUDE:.0e} "
+                        "N m s (its square overflows a float)",
+                    )
+                )
+    return out
 
 
 def _normalise_torque(torque_B: Any) -> NDArray[np.float64] | TorqueFunction | None:
@@ -231,8 +312,10 @@ def propagate(
     rtol: float | None = None,
     atol: float | None = None,
     options: Mapping[str, Any] | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> Trajectory:
-    """Propagate a rigid body's attitude and rates (seed 000, sections 1 and 3).
+    """Propagate a rigid body's attitude and rates (Vincenzi secs. 1 and 3).
 
     Parameters
     ----------
@@ -240,7 +323,7 @@ def propagate(
         (3,) principal moments; must be physical (:func:`~propagation.dynamics.validate_inertia`).
     omega0_B : (3,) initial body rates [rad/s].
     q0, dcm0, euler0 : the initial attitude, one of them (see :func:`initial_quaternion`).
-    euler_sequence, euler_degrees : how ``euler0`` is to be read (CONVENTIONS.md).
+    euler_sequence, euler_degrees : how ``euler0`` is to be read (docs/conventions.md).
     sensor_to_body : optional (3, 3) ``C_sensor->body``; the given attitude is then the sensor's.
     torque_B : ``None``, a constant (3,) body torque [N m], or ``torque(t, q, omega_B) -> (3,)``.
     t, duration, step : output times, see :func:`time_grid`.
@@ -249,10 +332,19 @@ def propagate(
         comparison method), ``"exact"`` (torque-free closed form).
     rtol, atol : integrator tolerances; ``None`` uses the method's documented defaults.
     options : further method keywords (see each method's ``run``).
+    max_steps : the work limit (integrator steps, increments or evaluations); ``None`` uses
+        the method's default (:data:`propagation.limits.DEFAULT_MAX_STEPS`, about 4 s of
+        ``rk45`` on a laptop; :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON` where scipy
+        steps in Python). Exceeding it raises :class:`~propagation.limits.WorkLimitExceeded`
+        (a ``ValueError``); :func:`propagation.limits.estimate_work` predicts it beforehand.
+    cancel : optional token with ``is_set()`` (e.g. :class:`threading.Event`); once set, the
+        propagation stops within about 0.1 s with
+        :class:`~propagation.limits.PropagationCancelled`.
 
     Returns
     -------
-    Trajectory with unit, sign-continuous ``q`` and the diagnostics of seed 000.
+    Trajectory with unit, sign-continuous ``q`` and Vincenzi's diagnostics. A cancelled or
+    limited propagation raises and returns nothing partial.
     """
     inertia = validate_inertia(inertia_B, name="inertia_B")
     omega0 = validate_vector(omega0_B, name="omega0_B")
@@ -265,8 +357,76 @@ def propagate(
         sensor_to_body=sensor_to_body,
     )
     grid = time_grid(t=t, duration=duration, step=step)
-    problem = Problem(grid, q_init, omega0, inertia, _normalise_torque(torque_B))
-    return run_problem(problem, method=method, rtol=rtol, atol=atol, options=options)
+    torque = _normalise_torque(torque_B)
+    for name, message in magnitude_problems(inertia, omega0, torque, grid[-1] - grid[0]):
+        raise ValueError(f"{name}: {message}")
+    problem = Problem(grid, q_init, omega0, inertia, torque)
+    return run_problem(
+        problem,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        options=options,
+        max_steps=max_steps,
+        cancel=cancel,
+    )
+
+
+#: Smallest rtol/atol accepted by :func:`run_problem` (scaled errors of 1/atol squared must fit
+#: in a float).
+MIN_TOLERANCE = 1e-100
+
+#: :func:`run_problem` refuses before starting when the work estimate exceeds the step limit by
+#: this factor (the estimate over-estimates at most ~30x, so such a run could never finish).
+_PREFLIGHT_FACTOR = 50.0
+
+
+def _preflight(
+    problem: Problem, method: str, kwargs: Mapping[str, Any], max_steps: int | None
+) -> None:
+    """Refuse at once a Dormand-Prince run whose estimated work is hopelessly over its limit."""
+    if method not in ("rk45", "scipy-rk45"):
+        return
+    from .limits import (
+        DEFAULT_MAX_STEPS,
+        DEFAULT_MAX_STEPS_PYTHON,
+        WorkLimitExceeded,
+        estimate_work,
+        limit_message,
+    )
+
+    python = method == "scipy-rk45" or callable(problem.torque_B)
+    default = DEFAULT_MAX_STEPS_PYTHON if python else DEFAULT_MAX_STEPS
+    limit = resolve_max_steps(max_steps, default=default)
+    n = problem.t.shape[0]
+    span = float(problem.t[-1] - problem.t[0])
+    try:
+        est = estimate_work(
+            inertia_B=problem.inertia_B,
+            omega0_B=problem.omega0_B,
+            torque_B=problem.torque_B,
+            duration=span,
+            step=span / max(n - 1, 1),
+            method=method,
+            rtol=kwargs.get("rtol"),
+            atol=kwargs.get("atol"),
+            options={k: v for k, v in kwargs.items() if k == "max_step"},
+        )
+    except (TypeError, ValueError):
+        return  # a bad option: the method itself says what is wrong
+    if est.steps > _PREFLIGHT_FACTOR * limit:
+        raise WorkLimitExceeded(
+            limit_message(method, limit, f"estimated ~{est.steps:.2g} steps before starting")
+        )
+
+
+def _accepts(func: Callable[..., Any], name: str) -> bool:
+    """True when ``func`` takes keyword ``name`` (explicitly or through ``**kwargs``)."""
+    try:
+        params = inspect.signature(func).parameters
+    except (TypeError, ValueError):
+        return False
+    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
 
 
 def run_problem(
@@ -276,9 +436,28 @@ def run_problem(
     rtol: float | None = None,
     atol: float | None = None,
     options: Mapping[str, Any] | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> Trajectory:
-    """Run ``method`` on an already validated :class:`Problem` and build the :class:`Trajectory`."""
+    """Run ``method`` on an already validated :class:`Problem` and build the :class:`Trajectory`.
+
+    ``max_steps`` and ``cancel`` as in :func:`propagate` (passed to the method's ``run``).
+    """
     kwargs: dict[str, Any] = dict(options or {})
+    for name in ("max_steps", "cancel"):
+        if name in kwargs:
+            raise ValueError(f"options.{name}: give {name} as a keyword, not in options")
+    if max_steps is not None:
+        resolve_max_steps(max_steps)  # validate here, whatever the method's default is
+    for name in ("rtol", "atol"):
+        value = kwargs.get(name) if name in kwargs else (rtol if name == "rtol" else atol)
+        if isinstance(value, int | float) and 0.0 < value < MIN_TOLERANCE:
+            raise ValueError(
+                f"{name} must be at least {MIN_TOLERANCE:g} (a smaller tolerance overflows the "
+                f"integrators' error norms); got {value:g}"
+            )
+    check_cancel(cancel)
+    _preflight(problem, method, kwargs, max_steps)
     for name, value in (("rtol", rtol), ("atol", atol)):
         if value is not None:
             value = float(value)
@@ -286,6 +465,9 @@ def run_problem(
                 raise ValueError(f"{name} must be a positive number; got {value}")
             kwargs[name] = value
     run = _resolve(method)
+    for name, value in (("max_steps", max_steps), ("cancel", cancel)):
+        if value is not None and _accepts(run, name):
+            kwargs[name] = value
     start = time.perf_counter()
     try:
         result = run(problem, **kwargs)
@@ -295,6 +477,7 @@ def run_problem(
             raise ValueError(f"method '{method}' does not accept that option: {exc}") from exc
         raise
     wall = time.perf_counter() - start
+    check_cancel(cancel)  # also for a method that could not be interrupted
     q_raw = np.asarray(result.q, dtype=float)
     omega = np.asarray(result.omega_B, dtype=float)
     n = problem.t.shape[0]
@@ -333,5 +516,7 @@ def _torque_series(problem: Problem, q: NDArray, omega: NDArray) -> NDArray[np.f
         return np.zeros((n, 3))
     if callable(problem.torque_B):
         f = problem.torque_B
-        return np.array([f(ti, qi, wi) for ti, qi, wi in zip(problem.t, q, omega, strict=True)])
+        return np.array(
+            [call_torque(f, ti, qi, wi) for ti, qi, wi in zip(problem.t, q, omega, strict=True)]
+        )
     return np.broadcast_to(problem.torque_B, (n, 3)).copy()

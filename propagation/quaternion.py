@@ -1,12 +1,12 @@
-"""Quaternion algebra in the project's convention (CONVENTIONS.md, seed 000 section 1).
+"""Quaternion algebra in the project's convention (docs/conventions.md, Vincenzi sec. 1).
 
 Convention, stated once for every function in this module:
 
 * order ``q = [x, y, z, w]``, scalar last;
-* Hamilton product, ``q ⊗ r = L(q) r`` with the 4x4 left-product matrix ``L(q)`` of seed 000;
+* Hamilton product, ``q ⊗ r = L(q) r`` with the 4x4 left-product matrix ``L(q)`` of Vincenzi sec. 1;
 * a unit ``q_BN`` is the attitude of the body frame B relative to the inertial frame N; its
-  active rotation ``R(q)`` maps body components to inertial ones, ``v_N = R(q) v_B``, and the
-  seed's direction cosine matrix is ``dcm_BN = C(q) = R(q)^T``;
+  active rotation ``R(q)`` maps body components to inertial ones, ``v_N = R(q) v_B``, and
+  Vincenzi's direction cosine matrix is ``dcm_BN = C(q) = R(q)^T``;
 * kinematics ``q_dot = 1/2 q ⊗ [omega_B, 0]``.
 
 All functions are vectorised over leading dimensions: quaternions ``(..., 4)``, vectors
@@ -74,7 +74,7 @@ def quat_conjugate(q: ArrayLike) -> NDArray[np.float64]:
 def quat_multiply(q: ArrayLike, r: ArrayLike) -> NDArray[np.float64]:
     """Hamilton product ``q ⊗ r`` of scalar-last quaternions, shapes broadcast ``(..., 4)``.
 
-    Equals ``L(q) @ r`` with ``L`` from :func:`left_matrix` (seed 000, section 1). With the
+    Equals ``L(q) @ r`` with ``L`` from :func:`left_matrix` (Vincenzi sec. 1). With the
     active convention, ``R(q ⊗ r) = R(q) R(r)``: ``r`` is applied first.
     """
     q = np.asarray(q, dtype=float)
@@ -87,9 +87,9 @@ def quat_multiply(q: ArrayLike, r: ArrayLike) -> NDArray[np.float64]:
 
 
 def left_matrix(q: ArrayLike) -> NDArray[np.float64]:
-    """The seed's 4x4 left-product matrix ``L(q)`` with ``q ⊗ r = L(q) r``, shape ``(..., 4, 4)``.
+    """Vincenzi's 4x4 left-product matrix ``L(q)`` with ``q ⊗ r = L(q) r``, shape ``(..., 4, 4)``.
 
-    Seed 000, section 1::
+    Vincenzi sec. 1::
 
         L(q) = [[ w, -z,  y,  x],
                 [ z,  w, -x,  y],
@@ -185,7 +185,7 @@ def rotation_angle_between(q1: ArrayLike, q2: ArrayLike) -> NDArray[np.float64]:
 
 
 def quat_continuous(q: ArrayLike, q_prev: ArrayLike | None = None) -> NDArray[np.float64]:
-    """Sign-continuous copy of a series ``(N, 4)`` (or a single ``(4,)``), seed 000 section 2.
+    """Sign-continuous copy of a series ``(N, 4)`` (or a single ``(4,)``), Vincenzi sec. 2.
 
     Flips ``q[i]`` when ``q[i] · q[i-1] < 0`` along axis 0, so consecutive samples of a
     trajectory never jump between the two covers. ``q_prev`` (shape ``(4,)``), if given, is the

@@ -1,4 +1,4 @@
-"""Prescribed body-rate histories of Patera's experiments (seed 001), with exact attitudes.
+"""Prescribed body-rate histories of Patera's experiments, with exact attitudes.
 
 A profile is a frozen dataclass giving ``omega_B(t)`` ``(N,) -> (N, 3)`` [rad/s] in closed form,
 the closed-form integrals ``lambda = ∫|omega| dt``, ``Omega = ∫ alpha dt`` and
@@ -41,6 +41,15 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from .dynamics import angular_momentum_B, quat_rate, validate_inertia
+from .limits import (
+    DEFAULT_MAX_STEPS_PYTHON,
+    CancelToken,
+    WorkLimitExceeded,
+    check_cancel,
+    check_max_steps,
+    limit_message,
+    resolve_max_steps,
+)
 from .propagate import time_grid
 from .quaternion import quat_conjugate, quat_continuous, quat_multiply, quat_normalize
 from .slewing import (
@@ -635,10 +644,35 @@ def _integrate_kinematics(
     rtol: float,
     atol: float,
     max_step: float,
+    method: str = "rk45",
+    max_steps: int = DEFAULT_MAX_STEPS_PYTHON,
+    cancel: CancelToken | None = None,
 ) -> tuple[NDArray[np.float64], int, int]:
-    """``q_dot = 1/2 q ⊗ [omega(t), 0]`` by scipy ``solve_ivp`` at ``t_eval = t``."""
+    """``q_dot = 1/2 q ⊗ [omega(t), 0]`` by scipy ``solve_ivp`` at ``t_eval = t``.
+
+    The right-hand side checks ``cancel`` at every call and counts the evaluations: beyond
+    ``max_steps`` steps (evaluations / stages per step) it raises ``WorkLimitExceeded``.
+    """
+    stages = 12 if integrator == "DOP853" else 6
+    max_fev = max_steps * stages
+    counter = [0]
+
+    def rhs(tt: float, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        counter[0] += 1
+        if counter[0] > max_fev:
+            raise WorkLimitExceeded(
+                limit_message(
+                    method,
+                    max_steps,
+                    f"{counter[0] // stages} {integrator} kinematics steps reached at "
+                    f"t = {tt:.6g} s of {float(t[-1]):.6g} s",
+                )
+            )
+        check_cancel(cancel)
+        return quat_rate(q, profile.omega_B(tt)[0])
+
     sol = solve_ivp(
-        lambda tt, q: quat_rate(q, profile.omega_B(tt)[0]),
+        rhs,
         (float(t[0]), float(t[-1])),
         q0,
         method=integrator,
@@ -650,6 +684,34 @@ def _integrate_kinematics(
     if not sol.success:
         raise ValueError(f"kinematics integration failed: {sol.message}")
     return sol.y.T, int(sol.t.shape[0]), int(sol.nfev)
+
+
+#: Samples per cancel check of the closed forms (~20-40 ms of work).
+_CLOSED_FORM_CHUNK = 65_536
+
+
+def _closed_form_chunked(
+    profile: Any,
+    grid: NDArray[np.float64],
+    q_init: NDArray[np.float64],
+    kwargs: dict[str, Any],
+    cancel: CancelToken | None,
+) -> NDArray[np.float64]:
+    """``profile.exact_quaternion(grid, q_init)`` in chunks, checking ``cancel`` between them.
+
+    ``exact_quaternion`` is ``q0 ⊗ U(t0)^-1 ⊗ U(t)``; ``U(t0)`` is taken once from the first
+    time, so the chunks compose exactly as one pass.
+    """
+    if grid.shape[0] <= _CLOSED_FORM_CHUNK:
+        return profile.exact_quaternion(grid, q_init, **kwargs)
+    u0 = profile.transformation(grid[:1], **kwargs)[0]
+    lead = quat_multiply(q_init, quat_conjugate(u0))
+    q = np.empty((grid.shape[0], 4))
+    for start in range(0, grid.shape[0], _CLOSED_FORM_CHUNK):
+        check_cancel(cancel)
+        sl = slice(start, start + _CLOSED_FORM_CHUNK)
+        q[sl] = quat_multiply(lead, profile.transformation(grid[sl], **kwargs))
+    return q
 
 
 def _positive_option(options: Mapping[str, Any], key: str, default: float) -> float:
@@ -673,6 +735,8 @@ def propagate_prescribed(
     inertia_B: ArrayLike,
     method: str = "slewing",
     options: Mapping[str, Any] | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> Trajectory:
     """Attitude under a prescribed rate history, as a :class:`~propagation.trajectory.Trajectory`.
 
@@ -691,6 +755,12 @@ def propagate_prescribed(
       default; ``"scipy-rk45"``: scipy's RK45 (Dormand-Prince 5(4)), rtol 1e-10, atol 1e-12
       [``rtol``, ``atol``, ``integrator`` ("DOP853" or "RK45"), ``max_step`` s]. (The compiled
       ``rk45`` method integrates Euler's equations, which a prescribed history does not use.)
+
+    ``max_steps``: work limit (closed forms: samples, ``None`` = 20 million; ``"standard"``:
+    increments, 20 million; integrators: steps, ``None`` = 200 000, see
+    :mod:`propagation.limits`), raising ``WorkLimitExceeded``. ``cancel``: a token with
+    ``is_set()``, checked between chunks (closed forms: 65 536 samples; ``"standard"``: its
+    batches; integrators: every right-hand-side call); raises ``PropagationCancelled``.
 
     ``rtol``/``atol`` are accepted and ignored by the closed forms and ``"standard"``.
     ``omega_B`` is the profile's; ``torque_B`` is the torque ``I omega_dot + omega x I omega``
@@ -722,15 +792,26 @@ def propagate_prescribed(
         "torque-free motion of this body; torque_B is the torque that would realise the rates",
     ]
     n_steps, n_fev = grid.shape[0], 0
+    check_cancel(cancel)
     start = time.perf_counter()
     if method in ("slewing", "exact"):
         kwargs = {"form": opts["form"]} if "form" in opts else {}
-        q_raw = profile.exact_quaternion(grid, q_init, **kwargs)
+        limit = resolve_max_steps(max_steps)
+        check_max_steps(method, "closed-form evaluations (one per sample)", n_steps, limit)
+        q_raw = _closed_form_chunked(profile, grid, q_init, kwargs, cancel)
         notes.append(f"{method}: closed form of the slewing method, exact to round-off")
     elif method == "standard":
         f = _positive_option(opts, "frequency_hz", DEFAULT_FREQUENCY_HZ)
         sample = opts.get("sample", "start")
-        q_raw = increment_product(profile.omega_B, t=grid, q0=q_init, frequency_hz=f, sample=sample)
+        q_raw = increment_product(
+            profile.omega_B,
+            t=grid,
+            q0=q_init,
+            frequency_hz=f,
+            sample=sample,
+            max_steps=resolve_max_steps(max_steps),
+            cancel=cancel,
+        )
         notes.append(
             f"standard: Euler-vector increments at {f:g} Hz, rates at the {sample} of each "
             "step (Patera eqs. 81-82)"
@@ -746,13 +827,23 @@ def propagate_prescribed(
         atol = _positive_option(opts, "atol", atol_d)
         max_step = _positive_option(opts, "max_step", math.inf)
         q_raw, n_steps, n_fev = _integrate_kinematics(
-            profile, grid, q_init, integrator=integrator, rtol=rtol, atol=atol, max_step=max_step
+            profile,
+            grid,
+            q_init,
+            integrator=integrator,
+            rtol=rtol,
+            atol=atol,
+            max_step=max_step,
+            method=method,
+            max_steps=resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON),
+            cancel=cancel,
         )
         notes.append(
             f"{method}: q_dot = 1/2 q ⊗ omega(t) integrated by scipy {integrator} at "
             f"rtol {rtol:g}, atol {atol:g}"
         )
     wall = time.perf_counter() - start
+    check_cancel(cancel)
     omega = profile.omega_B(grid)
     h = angular_momentum_B(omega, inertia)
     torque = angular_momentum_B(profile.omega_dot_B(grid), inertia) + np.cross(omega, h)

@@ -1,14 +1,14 @@
 """Methods ``"rk45"`` (compiled Dormand-Prince 5(4)) and ``"scipy-rk45"`` (scipy reference).
 
-Both integrate the 7-state ``x = [q_BN (4), omega_B (3)]`` of seed 000, section 1:
+Both integrate the 7-state ``x = [q_BN (4), omega_B (3)]`` of Vincenzi sec. 1:
 
 * Euler's equations ("Rotational dynamics"), full 3x3 inertia allowed:
   ``omega_dot = I^-1 (M - omega x (I omega))``;
 * quaternion kinematics ("Quaternion kinematics"): ``q_dot = 1/2 L(q) [omega_B, 0]``,
   i.e. ``v_dot = 1/2 (w omega + v x omega)``, ``w_dot = -1/2 v . omega``;
 
-with the explicit Runge-Kutta method RK45 chosen by the seed ("Numerical integration in
-Python"). Quaternions are scalar last, Hamilton product (CONVENTIONS.md).
+with the explicit Runge-Kutta method RK45 chosen by Vincenzi ("Numerical integration in
+Python"). Quaternions are scalar last, Hamilton product (docs/conventions.md).
 
 ``"rk45"`` is a numba (``@njit(cache=True)``) re-implementation of scipy's ``RK45`` class: the
 same Dormand-Prince tableau, the same error norm (RMS of ``err / (atol + rtol max(|y|,
@@ -20,27 +20,45 @@ sample the problem's times inside the kernel. It therefore takes the same steps 
 tests/test_rk45.py). The quaternion is not renormalised inside the integrator: its norm drift
 is the integrator's own error and is reported by the dispatcher as ``max_quat_norm_error``.
 
-Default tolerances ``rtol = 1e-12`` (:data:`DEFAULT_RTOL`) and ``atol = 1e-12``
-(:data:`DEFAULT_ATOL`). Why: on the seed torque-free scenario (full inertia tensor, 1000 s,
-0.1 s output) they beat seed 000's conservation figures (section 3: 1.72e-8 % for ``T``,
-6.74e-9 % for ``|h|``) by ~90x, i.e. the required 10x with a further ~9x margin; one decade
-looser is not enough. Measured (the samples come from the dense output, so the figures include
-interpolation error; the errors scale linearly with the tolerance):
+Default tolerances ``rtol = 3e-14`` (:data:`DEFAULT_RTOL`) and ``atol = 3e-15``
+(:data:`DEFAULT_ATOL`). Why: every torque-free body over 1000 s must beat Vincenzi's
+conservation figures (sec. 3: 1.72e-8 % for ``T``, 6.74e-9 % for ``|h|``) by at least 10x and
+stay within 1e-8 rad of ``"exact"``. The error of Dormand-Prince here is a steady drift of
+``T`` and ``|h|``, linear in the tolerance and in time, and it depends on the body: at the old
+``rtol = atol = 1e-12`` Vincenzi's torque-free case beat the figures ~90x but random triaxial
+bodies down to 0.1x (worst: slender bodies, ``I1 << I2 ~ I3``, at 0.1-1 rad/s; up to 1.5e-8
+rad of attitude error). Two changes fix it: ``rtol`` 33x tighter (close to the 100 eps
+floor), and ``atol = rtol / 10``, so that a rate component of 0.01-1 rad/s is controlled
+relatively, like a quaternion component (with ``atol = rtol`` a rate of 0.2 rad/s is held to
+only ``6 rtol`` of itself). On the 200 random bodies of ``tests/test_tolerance_family.py``
+(triangle inequality, random attitudes and axes, 0.01-1 rad/s, 1000 s) the worst case beats
+the figures 18x (``|h|``; ``T`` 45x) with at most 7.2e-10 rad of attitude error; on the same
+family ``rtol = atol = 3e-14`` gives only 4.7x, ``rtol = 1e-13, atol = 1e-15`` 9.2x,
+``rtol = 5e-14, atol = 5e-16`` 18.3x at more steps. The percent variations are computed
+from the dense-output samples by :func:`propagation.trajectory.build_diagnostics` (through
+:func:`propagation.dynamics.percent_variation`), so they include interpolation error.
+Preset ``seed_torque_free`` (Vincenzi sec. 3; 1000 s, 0.1 s output):
 
-=========================  ==========  ==========  ==========  ===============
-figure                     seed 000    1e-10       1e-11       1e-12 (default)
-=========================  ==========  ==========  ==========  ===============
-percent variation ``T``    1.72e-8 %   1.96e-8 %   1.95e-9 %   1.94e-10 %
-percent variation ``|h|``  6.74e-9 %   7.32e-9 %   7.30e-10 %  7.25e-11 %
-``h_N`` drift (relative)   --          1.6e-10     1.5e-11     1.5e-12
-max ``| |q| - 1 |``        --          1.2e-8      1.2e-9      1.2e-10
-accepted steps             --          3 734       5 923       9 391
-=========================  ==========  ==========  ==========  ===============
+=========================  ==========  ==========  ==========  ==========  ===============
+figure                     Vincenzi    1e-10       1e-11       1e-12       3e-14, 3e-15
+                                                                           (default)
+=========================  ==========  ==========  ==========  ==========  ===============
+percent variation ``T``    1.72e-8 %   1.96e-8 %   1.95e-9 %   1.94e-10 %  3.5e-12 %
+percent variation ``|h|``  6.74e-9 %   7.32e-9 %   7.30e-10 %  7.25e-11 %  1.6e-12 %
+``h_N`` drift (relative)   --          1.6e-10     1.5e-11     1.5e-12     3.5e-14
+max ``| |q| - 1 |``        --          1.2e-8      1.2e-9      1.2e-10     9.8e-13
+accepted steps             --          3 734       5 923       9 391       25 010
+=========================  ==========  ==========  ==========  ==========  ===============
 
-(``rtol = atol``; no rejected steps; ``n_fev = 2 + 6 * steps``.) On an axisymmetric body the
-attitude error against the closed-form solution over 1000 s is 4e-12 rad (symmetry axis along
-body z) and 3e-11 rad (tilted symmetry axis) at the defaults, 1.5e-9 and 1.8e-9 rad at 1e-10
-(tests/test_rk45.py).
+(Columns 1e-10 to 1e-12 with ``rtol = atol``; no rejected steps; ``n_fev = 2 + 6 * steps``.
+At the defaults the two percent variations are near the round-off level of 25 000 steps:
+changing ``q0`` in its last bits moves them by up to 2x.) The tighter default costs 2.66x the
+steps of 1e-12 on ``seed_torque_free``; through ``propagate``, whose post-processing does not
+change, 1.6-2.1x the time on the shared 2-core machine (benchmarks/bench_slewing.py prints
+both ratios).
+On an axisymmetric body the attitude error against the closed-form solution
+over 1000 s was 4e-12 rad (symmetry axis along body z) and 3e-11 rad (tilted symmetry axis)
+at 1e-12, 1.5e-9 and 1.8e-9 rad at 1e-10 (tests/test_rk45.py).
 
 Speed (2-core shared machine, benchmarks/bench_propagators.py, 1000 s with 10 001 samples,
 after the first call): 3.2 ms torque-free, 4.2 ms constant torque (9 391 / 13 616 steps), versus
@@ -55,7 +73,7 @@ Torque: ``None`` or a constant body vector runs in the compiled kernel. A callab
 ``torque(t, q, omega_B)`` cannot run inside numba, so ``"rk45"`` then falls back to scipy's
 ``RK45`` (the very algorithm the kernel copies, so the result is the same method) through
 ``solve_ivp`` with a lean numpy right-hand side that uses the precomputed inverse inertia;
-that path is not compiled (measured: 100 s of the seed constant-torque case, 983 steps, in
+that path is not compiled (measured: 100 s of Vincenzi's constant-torque case, 983 steps, in
 155 ms against 825 ms for ``"scipy-rk45"`` and 0.4 ms for the compiled constant-torque kernel;
 same steps as the kernel), and says so in ``MethodResult.notes``.
 """
@@ -71,14 +89,23 @@ from numpy.typing import NDArray
 from scipy.integrate import RK45, solve_ivp
 
 from .dynamics import fast_state_rhs, state_rhs
+from .limits import (
+    DEFAULT_MAX_STEPS_PYTHON,
+    CancelToken,
+    WorkLimitExceeded,
+    check_cancel,
+    limit_message,
+    resolve_max_steps,
+)
 from .propagate import MethodResult, Problem
 
 __all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "run", "run_scipy"]
 
 #: Default relative tolerance of ``"rk45"`` and ``"scipy-rk45"`` (module docstring: why).
-DEFAULT_RTOL = 1e-12
-#: Default absolute tolerance (state components are O(1) quaternion and O(0.1-1) rad/s).
-DEFAULT_ATOL = 1e-12
+DEFAULT_RTOL = 3e-14
+#: Default absolute tolerance: ``rtol / 10``, so rates of 0.01-1 rad/s are controlled
+#: relatively, like the O(1) quaternion components (module docstring: why).
+DEFAULT_ATOL = 3e-15
 
 # scipy refuses rtol below 100 machine epsilons (it warns and clips); we refuse it outright.
 _RTOL_MIN = 100.0 * np.finfo(float).eps
@@ -147,7 +174,7 @@ _TOO_SMALL_STEP = 1
 
 @njit(cache=True, nogil=True)
 def _rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
-    """x_dot of seed 000 section 1 into ``out`` (7,): q_dot = 1/2 q ⊗ [w, 0], Euler's equations."""
+    """x_dot of Vincenzi sec. 1 into ``out`` (7,): q_dot = 1/2 q ⊗ [w, 0], Euler's equations."""
     qx, qy, qz, qw = y[0], y[1], y[2], y[3]
     wx, wy, wz = y[4], y[5], y[6]
     out[0] = 0.5 * (qw * wx + qy * wz - qz * wy)
@@ -207,42 +234,117 @@ def _select_initial_step(
     return min(100.0 * h0, h1, interval, max_step)
 
 
+# Persistent kernel state between chunks: fstate = [t, h_abs, t_new, h];
+# istate = [n_steps, n_rejected, n_fev, i_out, phase]. Phase 0: not started; 1: between
+# steps; 2: a step is done and its dense output is being written (y still the old state).
+_F_T, _F_H_ABS, _F_T_NEW, _F_H = 0, 1, 2, 3
+_I_STEPS, _I_REJECTED, _I_FEV, _I_OUT, _I_PHASE = 0, 1, 2, 3, 4
+_MORE = 2  # status: the chunk's work is done, call again
+_LIMIT = 3  # status: max_steps reached
+# Work units (one per step attempt, one per dense-output sample) per kernel call: ~10-30 ms,
+# so a cancel token checked between calls stops the run well within 0.1 s.
+_CHUNK_WORK = 65_536
+
+
 @njit(cache=True, nogil=True)
-def _dopri45(
-    t_eval, y0, inertia, inv_inertia, torque, rtol, atol, max_step, first_step, out
+def _dopri45_chunk(
+    t_eval,
+    inertia,
+    inv_inertia,
+    torque,
+    rtol,
+    atol,
+    max_step,
+    first_step,
+    y,
+    y_new,
+    f,
+    k,
+    q_dense,
+    fstate,
+    istate,
+    max_work,
+    max_steps,
+    out,
 ):  # pragma: no cover - compiled
-    """Integrate from ``t_eval[0]`` to ``t_eval[-1]``, writing dense output rows into ``out``.
+    """Advance the integration by at most ``max_work`` work units, resumably.
 
     A transcription of scipy's ``RK45._step_impl`` + ``RkDenseOutput`` + ``solve_ivp``'s
-    ``t_eval`` loop. ``first_step <= 0`` selects the initial step automatically. Returns
-    ``(status, n_steps, n_rejected, n_fev)``.
+    ``t_eval`` loop, cut into chunks: all state lives in the arrays ``y`` (7,), ``y_new``
+    (7,), ``f`` (7,), ``k`` (7, 7), ``q_dense`` (7, 4), ``fstate`` (4,), ``istate`` (5,), so a
+    sequence of calls performs exactly the floating-point operations of one uninterrupted
+    run. ``first_step <= 0`` selects the initial step automatically. Attempted steps
+    (accepted + rejected) beyond ``max_steps`` stop with ``_LIMIT``. Returns a status code.
     """
-    n = y0.shape[0]
+    n = y.shape[0]
     n_out = t_eval.shape[0]
-    t = t_eval[0]
     t_bound = t_eval[n_out - 1]
-    y = y0.copy()
-    y_new = np.empty(n)
     y_stage = np.empty(n)
-    f = np.empty(n)
-    k = np.empty((7, n))  # stages K[0..5] and K[6] = f(t_new, y_new)
-    q_dense = np.empty((n, 4))
     err = np.empty(n)
+    work = 0
 
-    _rhs(y, inertia, inv_inertia, torque, f)
-    n_fev = 1
-    if first_step > 0.0:
-        h_abs = first_step
-    else:
-        h_abs = _select_initial_step(
-            t, y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
-        )
-        n_fev += 1
+    if istate[_I_PHASE] == 0:
+        fstate[_F_T] = t_eval[0]
+        _rhs(y, inertia, inv_inertia, torque, f)
+        istate[_I_FEV] = 1
+        if first_step > 0.0:
+            fstate[_F_H_ABS] = first_step
+        else:
+            fstate[_F_H_ABS] = _select_initial_step(
+                fstate[_F_T], y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
+            )
+            istate[_I_FEV] += 1
+        istate[_I_PHASE] = 1
 
-    n_steps = 0
-    n_rejected = 0
-    i_out = 0
+    t = fstate[_F_T]
+    h_abs = fstate[_F_H_ABS]
+    t_new = fstate[_F_T_NEW]
+    h = fstate[_F_H]
+    n_steps = istate[_I_STEPS]
+    n_rejected = istate[_I_REJECTED]
+    n_fev = istate[_I_FEV]
+    i_out = istate[_I_OUT]
+    phase = istate[_I_PHASE]
+    status = _MORE
     while True:
+        if phase == 2:
+            # Dense output on [t, t_new] for every pending sample <= t_new (solve_ivp's
+            # searchsorted(side="right")): y = y_old + h Q p(x), Q = K^T P, p = [x, .., x^4].
+            while i_out < n_out and t_eval[i_out] <= t_new and work < max_work:
+                x = (t_eval[i_out] - t) / h
+                p1 = x
+                p2 = p1 * x
+                p3 = p2 * x
+                p4 = p3 * x
+                for j in range(n):
+                    out[i_out, j] = (
+                        h
+                        * (
+                            q_dense[j, 0] * p1
+                            + q_dense[j, 1] * p2
+                            + q_dense[j, 2] * p3
+                            + q_dense[j, 3] * p4
+                        )
+                        + y[j]
+                    )
+                i_out += 1
+                work += 1
+            if i_out < n_out and t_eval[i_out] <= t_new:
+                break  # chunk used up inside the dense output; resume there
+            t = t_new
+            for j in range(n):
+                y[j] = y_new[j]
+                f[j] = k[6, j]
+            phase = 1
+            if t - t_bound >= 0.0:
+                status = _OK
+                break
+        if work >= max_work:
+            break
+        if n_steps + n_rejected >= max_steps:
+            status = _LIMIT
+            break
+
         min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
         if h_abs > max_step:
             h_abs = max_step
@@ -251,11 +353,14 @@ def _dopri45(
 
         accepted = False
         rejected = False
-        t_new = t
-        h = 0.0
+        too_small = False
         while not accepted:
-            if h_abs < min_step:
-                return _TOO_SMALL_STEP, n_steps, n_rejected, n_fev
+            # "not >=" also stops a NaN step (overflowed state), which would loop for ever.
+            if not h_abs >= min_step:
+                too_small = True
+                break
+            if n_steps + n_rejected >= max_steps:
+                break
             h = h_abs
             t_new = t + h
             if t_new - t_bound > 0.0:
@@ -280,6 +385,7 @@ def _dopri45(
                 y_new[j] = y[j] + h * acc
             _rhs(y_new, inertia, inv_inertia, torque, k[6])
             n_fev += 6
+            work += 1
 
             # Error estimate (K^T E) h scaled by atol + rtol max(|y|, |y_new|), RMS norm.
             for j in range(n):
@@ -306,10 +412,14 @@ def _dopri45(
                     h_abs *= _MIN_FACTOR
                 rejected = True
                 n_rejected += 1
+        if too_small:
+            status = _TOO_SMALL_STEP
+            break
+        if not accepted:
+            status = _LIMIT
+            break
         n_steps += 1
 
-        # Dense output on [t, t_new] for every pending sample <= t_new (solve_ivp's
-        # searchsorted(side="right")): y = y_old + h Q p(x), Q = K^T P, p = [x, x^2, x^3, x^4].
         if i_out < n_out and t_eval[i_out] <= t_new:
             for j in range(n):
                 for c in range(4):
@@ -317,31 +427,67 @@ def _dopri45(
                     for m in range(7):
                         acc += k[m, j] * _P[m, c]
                     q_dense[j, c] = acc
-            while i_out < n_out and t_eval[i_out] <= t_new:
-                x = (t_eval[i_out] - t) / h
-                p1 = x
-                p2 = p1 * x
-                p3 = p2 * x
-                p4 = p3 * x
-                for j in range(n):
-                    out[i_out, j] = (
-                        h
-                        * (
-                            q_dense[j, 0] * p1
-                            + q_dense[j, 1] * p2
-                            + q_dense[j, 2] * p3
-                            + q_dense[j, 3] * p4
-                        )
-                        + y[j]
-                    )
-                i_out += 1
+        phase = 2
 
-        t = t_new
-        for j in range(n):
-            y[j] = y_new[j]
-            f[j] = k[6, j]
-        if t - t_bound >= 0.0:
-            return _OK, n_steps, n_rejected, n_fev
+    fstate[_F_T] = t
+    fstate[_F_H_ABS] = h_abs
+    fstate[_F_T_NEW] = t_new
+    fstate[_F_H] = h
+    istate[_I_STEPS] = n_steps
+    istate[_I_REJECTED] = n_rejected
+    istate[_I_FEV] = n_fev
+    istate[_I_OUT] = i_out
+    istate[_I_PHASE] = phase
+    return status
+
+
+def _kernel_state(y0):
+    """Fresh state arrays for :func:`_dopri45_chunk` (``y`` starts as a copy of ``y0``)."""
+    n = y0.shape[0]
+    return (
+        np.array(y0, dtype=np.float64),
+        np.empty(n),
+        np.empty(n),
+        np.empty((7, n)),
+        np.empty((n, 4)),
+        np.zeros(4),
+        np.zeros(5, dtype=np.int64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def _dopri45(
+    t_eval, y0, inertia, inv_inertia, torque, rtol, atol, max_step, first_step, out
+):  # pragma: no cover - compiled
+    """Uninterrupted run of :func:`_dopri45_chunk`, no step limit (kept for benchmarks).
+
+    Returns ``(status, n_steps, n_rejected, n_fev)``.
+    """
+    n = y0.shape[0]
+    y = y0.copy()
+    fstate = np.zeros(4)
+    istate = np.zeros(5, dtype=np.int64)
+    status = _dopri45_chunk(
+        t_eval,
+        inertia,
+        inv_inertia,
+        torque,
+        rtol,
+        atol,
+        max_step,
+        first_step,
+        y,
+        np.empty(n),
+        np.empty(n),
+        np.empty((7, n)),
+        np.empty((n, 4)),
+        fstate,
+        istate,
+        np.iinfo(np.int64).max,
+        np.iinfo(np.int64).max,
+        out,
+    )
+    return status, istate[_I_STEPS], istate[_I_REJECTED], istate[_I_FEV]
 
 
 # --------------------------------------------------------------------------------------------
@@ -381,16 +527,24 @@ def run(
     atol: float = DEFAULT_ATOL,
     max_step: float = np.inf,
     first_step: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> MethodResult:
     """Method ``"rk45"``: compiled Dormand-Prince 5(4) with scipy's step control (module doc).
 
     Parameters
     ----------
     problem : the validated :class:`~propagation.propagate.Problem`; samples at ``problem.t``.
-    rtol : relative tolerance, ``>= 100 eps`` (default :data:`DEFAULT_RTOL` = 1e-12).
-    atol : absolute tolerance, ``> 0`` (default :data:`DEFAULT_ATOL` = 1e-12).
+    rtol : relative tolerance, ``>= 100 eps`` (default :data:`DEFAULT_RTOL` = 3e-14).
+    atol : absolute tolerance, ``> 0`` (default :data:`DEFAULT_ATOL` = 3e-15).
     max_step : largest step [s], ``> 0`` (default ``inf``: the controller alone decides).
     first_step : initial step [s] in ``(0, t[-1] - t[0]]``; ``None`` selects it as scipy does.
+    max_steps : work limit on attempted (accepted + rejected) steps; ``None``:
+        :data:`~propagation.limits.DEFAULT_MAX_STEPS` (20 million, about 4 s on a laptop) in
+        the kernel, :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON` for a callable torque.
+        Exceeding it raises :class:`~propagation.limits.WorkLimitExceeded`.
+    cancel : token with ``is_set()``, checked between kernel chunks of ~65 000 work units
+        (~10-30 ms); raises :class:`~propagation.limits.PropagationCancelled`.
 
     Returns
     -------
@@ -409,8 +563,19 @@ def run(
                 f"first_step must be a positive number of seconds no larger than the time span "
                 f"({span} s); got {first_step}"
             )
+    check_cancel(cancel)
     if callable(problem.torque_B):
-        return _run_callable(problem, rtol=rtol, atol=atol, max_step=max_step, first_step=h0)
+        limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
+        return _run_callable(
+            problem,
+            rtol=rtol,
+            atol=atol,
+            max_step=max_step,
+            first_step=h0,
+            max_steps=limit,
+            cancel=cancel,
+        )
+    limit = resolve_max_steps(max_steps)
 
     inertia = np.ascontiguousarray(problem.inertia_B, dtype=np.float64)
     inv_inertia = np.ascontiguousarray(np.linalg.inv(inertia))
@@ -420,9 +585,25 @@ def run(
     torque = np.ascontiguousarray(torque)
     y0 = _initial_state(problem)
     out = np.empty((t.shape[0], _N_STATE))
-    status, n_steps, n_rejected, n_fev = _dopri45(
-        t, y0, inertia, inv_inertia, torque, rtol, atol, max_step, h0, out
-    )
+    y, y_new, f, k, q_dense, fstate, istate = _kernel_state(y0)
+    while True:
+        status = _dopri45_chunk(
+            t, inertia, inv_inertia, torque, rtol, atol, max_step, h0,
+            y, y_new, f, k, q_dense, fstate, istate, _CHUNK_WORK, limit, out,
+        )  # fmt: skip
+        if status != _MORE:
+            break
+        check_cancel(cancel)
+    n_steps, n_rejected, n_fev = (int(istate[i]) for i in (_I_STEPS, _I_REJECTED, _I_FEV))
+    if status == _LIMIT:
+        raise WorkLimitExceeded(
+            limit_message(
+                "rk45",
+                limit,
+                f"{n_steps + n_rejected} steps reached at t = {fstate[_F_T]:.6g} s of "
+                f"{t[-1]:.6g} s",
+            )
+        )
     if status != _OK:
         raise ValueError(
             f"rk45 failed after {n_steps} steps: the required step size fell below the spacing "
@@ -439,7 +620,15 @@ def run(
 
 
 class _CountingRK45(RK45):
-    """scipy's RK45, unchanged, that also counts accepted and rejected steps."""
+    """scipy's RK45, unchanged, that also counts accepted and rejected steps.
+
+    Between steps it checks the cancel token and the step limit (class attributes set by
+    :func:`_solve_scipy`'s subclass), so a Python-stepped run is bounded and interruptible.
+    """
+
+    method_name = "scipy-rk45"
+    max_steps = DEFAULT_MAX_STEPS_PYTHON
+    cancel: CancelToken | None = None
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -447,6 +636,16 @@ class _CountingRK45(RK45):
         self.n_attempted = 0
 
     def _step_impl(self):  # type: ignore[override]
+        check_cancel(self.cancel)
+        if self.n_attempted >= self.max_steps:
+            raise WorkLimitExceeded(
+                limit_message(
+                    self.method_name,
+                    self.max_steps,
+                    f"{self.n_attempted} steps reached at t = {self.t:.6g} s of "
+                    f"{self.t_bound:.6g} s",
+                )
+            )
         nfev = self.nfev
         success, message = super()._step_impl()
         self.n_attempted += (self.nfev - nfev) // 6  # 6 evaluations per attempted step
@@ -463,11 +662,19 @@ def _solve_scipy(
     atol: float,
     max_step: float,
     first_step: float | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS_PYTHON,
+    cancel: CancelToken | None = None,
+    method_name: str = "scipy-rk45",
 ) -> tuple[Any, _CountingRK45]:
     t = problem.t
     holder: dict[str, _CountingRK45] = {}
+    limit, token, label = max_steps, cancel, method_name
 
     class _Solver(_CountingRK45):
+        method_name = label
+        max_steps = limit
+        cancel = token
+
         def __init__(self, *args: Any, **kwargs: Any) -> None:
             super().__init__(*args, **kwargs)
             holder["solver"] = self
@@ -489,13 +696,28 @@ def _solve_scipy(
 
 
 def _run_callable(
-    problem: Problem, *, rtol: float, atol: float, max_step: float, first_step: float
+    problem: Problem,
+    *,
+    rtol: float,
+    atol: float,
+    max_step: float,
+    first_step: float,
+    max_steps: int,
+    cancel: CancelToken | None,
 ) -> MethodResult:
     """Callable torque: scipy's RK45 (same algorithm as the kernel) with a lean numpy RHS."""
     fun = fast_state_rhs(problem.inertia_B, problem.torque_B)
 
     sol, solver = _solve_scipy(
-        problem, fun, rtol=rtol, atol=atol, max_step=max_step, first_step=first_step or None
+        problem,
+        fun,
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        first_step=first_step or None,
+        max_steps=max_steps,
+        cancel=cancel,
+        method_name="rk45 (callable torque)",
     )
     return MethodResult(
         q=sol.y[:4].T.copy(),
@@ -521,22 +743,30 @@ def run_scipy(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_step: float = np.inf,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> MethodResult:
     """Method ``"scipy-rk45"``: ``solve_ivp(method="RK45", t_eval=problem.t)``, reference RHS.
 
     The right-hand side is :func:`propagation.dynamics.state_rhs` (straightforward numpy);
     constant and callable torques are both supported. ``rtol``, ``atol``, ``max_step`` as in
     :func:`run` (same defaults). The solver is scipy's ``RK45`` class itself, subclassed only to
-    count accepted steps for ``n_steps``.
+    count accepted steps for ``n_steps`` and to check, before each step, ``cancel`` and
+    ``max_steps`` (attempted steps; ``None``:
+    :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`, about a minute at scipy's pace).
     """
     rtol, atol, max_step = _check_tolerances(rtol, atol, max_step)
+    limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
+    check_cancel(cancel)
     inertia = np.asarray(problem.inertia_B, dtype=float)
     torque = problem.torque_B
 
     def fun(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         return state_rhs(t, x, inertia, torque)
 
-    sol, solver = _solve_scipy(problem, fun, rtol=rtol, atol=atol, max_step=max_step)
+    sol, solver = _solve_scipy(
+        problem, fun, rtol=rtol, atol=atol, max_step=max_step, max_steps=limit, cancel=cancel
+    )
     return MethodResult(
         q=sol.y[:4].T.copy(),
         omega_B=sol.y[4:].T.copy(),

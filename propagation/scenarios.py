@@ -5,7 +5,7 @@ file a person can read and edit (or picked from the presets shipped in
 ``propagation/presets/``). Loading validates every key and reports *every* problem found, each
 naming its key, in one :class:`ScenarioError`.
 
-Conventions (CONVENTIONS.md): quaternions ``q_BN = [x, y, z, w]`` (scalar last, Hamilton);
+Conventions (docs/conventions.md): quaternions ``q_BN = [x, y, z, w]`` (scalar last, Hamilton);
 ``dcm`` is ``dcm_BN`` (inertial to body components); Euler angles follow
 ``C = Rk(a3) Rj(a2) Ri(a1)`` for sequence ``"ijk"`` and are given in degrees (``euler_deg``);
 rates are body rates in rad/s (``rates``) or deg/s (``rates_deg_s``); SI units otherwise.
@@ -24,7 +24,7 @@ Schema (every key below; anything else is reported as an unknown key)::
     dcm = [[...], [...], [...]]  # dcm_BN, orthonormal within 1e-6
     euler_deg = [a1, a2, a3]     # degrees, sequence below
     euler_sequence = "123"       # only with euler_deg; any of the 12 sequences
-    sensor_to_body = [[...], [...], [...]]   # optional C_sensor->body (seed 000, section 3)
+    sensor_to_body = [[...], [...], [...]]   # optional C_sensor->body (Vincenzi sec. 3)
     rates = [wx, wy, wz]         # rad/s, body frame; or rates_deg_s = [...] (deg/s)
                                  #   (optional with [kinematics]: the profile's omega_B(0))
     [torque]
@@ -40,7 +40,7 @@ Schema (every key below; anything else is reported as an unknown key)::
     profile = "..."              # validated by propagation.rate_profiles.profile_from_mapping
 
 With ``sensor_to_body`` the attitude given is that of a sensor frame S, and the body attitude
-is ``dcm_BN = C_sensor->body @ dcm_SN`` (seed 000, section 3,
+is ``dcm_BN = C_sensor->body @ dcm_SN`` (Vincenzi sec. 3,
 :func:`propagation.propagate.initial_quaternion`). With ``[kinematics]`` the rates are
 prescribed rather than integrated from Euler's equations (``rate_profiles.propagate_prescribed``
 follows them with the scenario's method): ``initial.rates`` may be omitted and is then the
@@ -49,9 +49,9 @@ profile's keys, the body (e.g. an axisymmetric profile needs an axisymmetric bod
 and its options are checked at load time by ``propagation.rate_profiles``.
 
 Shipped presets (``propagation/presets/*.toml``, each commented with its physics and sources):
-``seed_torque_free`` (the default, seed 000 section 3), ``seed_constant_torque`` (section 4),
-``dzhanibekov``, ``axisymmetric_spinner``, ``patera_table2_case3`` (seed 001 Table 2) and
-``pure_coning`` (seed 001 section 5, eqs. 49-51).
+``seed_torque_free`` (the default, Vincenzi sec. 3), ``seed_constant_torque`` (section 4),
+``dzhanibekov``, ``axisymmetric_spinner``, ``patera_table2_case3`` (Patera Table 2) and
+``pure_coning`` (Patera sec. 5, eqs. 49-51).
 """
 
 from __future__ import annotations
@@ -73,11 +73,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .dynamics import validate_inertia
+from .limits import CancelToken, WorkEstimate, estimate_work
 from .propagate import (
+    MAX_MAGNITUDE,
     METHODS,
+    MIN_TOLERANCE,
     MethodNotApplicable,
     Problem,
     initial_quaternion,
+    magnitude_problems,
     propagate,
     time_grid,
 )
@@ -88,6 +92,7 @@ __all__ = [
     "InitialAttitude",
     "Scenario",
     "ScenarioError",
+    "estimate_scenario_work",
     "list_presets",
     "load_scenario",
     "load_scenario_text",
@@ -95,7 +100,7 @@ __all__ = [
     "propagate_scenario",
 ]
 
-#: The app's default scenario: seed 000's torque-free case.
+#: The app's default scenario: Vincenzi's torque-free case.
 DEFAULT_PRESET = "seed_torque_free"
 
 #: An initial quaternion whose norm differs from 1 by more than this is refused (a typo, or a
@@ -412,7 +417,7 @@ class InitialAttitude:
     kind : ``"quaternion"`` (values ``[x, y, z, w]`` of ``q_BN``), ``"dcm"`` (values the 3x3
         ``dcm_BN``) or ``"euler"`` (values ``[a1, a2, a3]`` in degrees of ``euler_sequence``).
     sensor_to_body : optional 3x3 ``C_sensor->body``; the attitude given is then the sensor
-        frame's (seed 000, section 3).
+        frame's (Vincenzi sec. 3).
     Values are stored as (nested) tuples of floats.
     """
 
@@ -449,7 +454,13 @@ class InitialAttitude:
         q0 = dcm0 = euler0 = c_bs = None
         if self.kind == "quaternion":
             q0 = _array(list(self.values), "initial.quaternion", (4,), problems)
-            if q0 is not None:
+            if q0 is not None and float(np.max(np.abs(q0))) > MAX_MAGNITUDE:
+                problems.append(
+                    "initial.quaternion: components too large (largest "
+                    f"{float(np.max(np.abs(q0))):.3g}): the norm overflows a float; must be a "
+                    "unit quaternion [x, y, z, w] (scalar last)"
+                )
+            elif q0 is not None:
                 norm = float(np.linalg.norm(q0))
                 if abs(norm - 1.0) > QUATERNION_NORM_TOL:
                     problems.append(
@@ -713,7 +724,12 @@ def _check_run(
     for name, value in (("rtol", rtol), ("atol", atol)):
         if value is not None:
             x = _number(value, f"propagation.{name}", problems, positive=True)
-            if x is not None:
+            if x is not None and x < MIN_TOLERANCE:
+                problems.append(
+                    f"propagation.{name}: must be >= {MIN_TOLERANCE:g} (a smaller tolerance "
+                    f"overflows the integrators' error norms), got {_show(value)}"
+                )
+            elif x is not None:
                 out[name] = x
     opts = _check_options(options, problems)
     if opts is not None:
@@ -791,6 +807,10 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
     )
     if kinematics is not None:
         out["kinematics"] = kinematics
+    if omega is not None and inertia is not None and "duration" in out:
+        torque = out.get("torque_B")
+        for field_name, message in magnitude_problems(inertia, omega, torque, out["duration"]):
+            problems.append(f"{key[field_name]}: {message}")
     if omega is not None:
         out["omega0_B"] = _readonly(omega)
     return out
@@ -1038,10 +1058,18 @@ def load_scenario_text(text: str, *, source: str = "<string>", name: str | None 
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"toml: not valid TOML: {exc}"], source) from None
+    except RecursionError:  # tomllib recurses once per nested array / inline table
+        raise ScenarioError([_TOO_DEEP], source) from None
     if name is None:
         stem = Path(source).stem if not source.startswith("<") else ""
         name = stem.removeprefix("preset:") or "scenario"
-    return _parse(doc, source, name)
+    try:
+        return _parse(doc, source, name)
+    except RecursionError:
+        raise ScenarioError([_TOO_DEEP], source) from None
+
+
+_TOO_DEEP = "toml: nested too deeply (arrays or tables inside each other beyond the parser's limit)"
 
 
 def preset_text(name: str) -> str:
@@ -1099,14 +1127,24 @@ def list_presets() -> list[tuple[str, str]]:
 # --------------------------------------------------------------------------------------------
 
 
-def propagate_scenario(scenario: Scenario, **overrides: Any) -> Trajectory:
+def propagate_scenario(
+    scenario: Scenario,
+    *,
+    cancel: CancelToken | None = None,
+    max_steps: int | None = None,
+    **overrides: Any,
+) -> Trajectory:
     """Propagate ``scenario`` (with field ``overrides``, e.g. ``duration=10.0``, re-validated).
 
-    Without ``[kinematics]``: Euler's equations and quaternion kinematics (seed 000, section 1)
+    ``max_steps`` (work limit, ``None``: the method's default) and ``cancel`` (a token with
+    ``is_set()``) as in :func:`propagation.propagate.propagate`; :func:`estimate_scenario_work`
+    predicts the work beforehand.
+
+    Without ``[kinematics]``: Euler's equations and quaternion kinematics (Vincenzi sec. 1)
     through :func:`propagation.propagate.propagate` with the scenario's method and tolerances.
     With ``[kinematics]``: the prescribed rate history of
     ``propagation.rate_profiles.profile_from_mapping`` through
-    ``propagation.rate_profiles.propagate_prescribed`` (Patera's experiments, seed 001); given
+    ``propagation.rate_profiles.propagate_prescribed`` (Patera's experiments); given
     tolerances are passed in ``options`` there. Raises ``ValueError`` (:class:`ScenarioError`
     for a bad override, :class:`~propagation.propagate.MethodNotApplicable` when the method
     cannot do the scenario).
@@ -1124,6 +1162,8 @@ def propagate_scenario(scenario: Scenario, **overrides: Any) -> Trajectory:
             rtol=s.rtol,
             atol=s.atol,
             options=s.options,
+            max_steps=max_steps,
+            cancel=cancel,
         )
     rate_profiles = _rate_profiles()
     if rate_profiles is None:
@@ -1143,4 +1183,41 @@ def propagate_scenario(scenario: Scenario, **overrides: Any) -> Trajectory:
         inertia_B=np.array(s.inertia_B),
         method=s.method,
         options=options,
+        max_steps=max_steps,
+        cancel=cancel,
+    )
+
+
+def estimate_scenario_work(scenario: Scenario) -> WorkEstimate:
+    """Predicted work of :func:`propagate_scenario` on ``scenario``, without running it.
+
+    :func:`propagation.limits.estimate_work` on the scenario's body, rates, torque, duration,
+    step, method, tolerances and options. For a ``[kinematics]`` scenario the rates are the
+    profile's largest on a coarse grid (1001 times) and the methods are those of
+    ``propagation.rate_profiles.propagate_prescribed`` (``prescribed=True``).
+    """
+    s = scenario
+    omega = np.asarray(s.omega0_B, dtype=float)
+    prescribed = s.kinematics is not None
+    if prescribed:
+        rate_profiles = _rate_profiles()
+        if rate_profiles is not None:
+            profile = rate_profiles.profile_from_mapping(dict(s.kinematics), where="kinematics")
+            if hasattr(profile, "with_inertia") and not getattr(profile, "complete", True):
+                profile = profile.with_inertia(np.array(s.inertia_B))
+            coarse = np.linspace(0.0, float(s.duration), 1001)
+            with np.errstate(all="ignore"):
+                rates = np.linalg.norm(np.asarray(profile.omega_B(coarse), dtype=float), axis=-1)
+            omega = np.array([float(np.max(rates)), 0.0, 0.0])
+    return estimate_work(
+        inertia_B=np.array(s.inertia_B),
+        omega0_B=omega,
+        torque_B=None if s.torque_B is None else np.array(s.torque_B),
+        duration=s.duration,
+        step=s.step,
+        method=s.method,
+        rtol=s.rtol,
+        atol=s.atol,
+        options=s.options,
+        prescribed=prescribed,
     )

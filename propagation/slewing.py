@@ -1,8 +1,8 @@
-"""Patera's slewing and rotational transformations of a single axis (seed 001): ``"slewing"``.
+"""Patera's slewing and rotational transformations of a single axis: ``"slewing"``.
 
 R. P. Patera, "Attitude Propagation Using Slewing and Rotational Transformations of a Single
-Axis" (``/work/shared/seeds/001_ae272298ee74ded6.txt``). Every public function below cites the
-paper's equation numbers. The sections of this module follow the paper's:
+Axis" (docs/references.md). Every public function below cites the paper's equation
+numbers. The sections of this module follow the paper's:
 
 * Section 2 (eqs. 1-11): slewing of a single axis about a fixed axis,
   :func:`fixed_axis_slewing` (eqs. 8 and 9) and :func:`ishlinskii_angle` (eqs. 10-11);
@@ -21,7 +21,7 @@ paper's equation numbers. The sections of this module follow the paper's:
 
 Frames and signs
 ----------------
-Our convention (CONVENTIONS.md): ``q = q_BN = [x, y, z, w]``; its active rotation ``R(q)`` maps
+Our convention (docs/conventions.md): ``q = q_BN = [x, y, z, w]``; its active rotation ``R(q)`` maps
 body components to inertial components, ``v_N = R(q) v_B``; ``dcm_BN = R(q)^T``; kinematics
 ``q_dot = 1/2 q ⊗ [omega_B, 0]``, i.e. ``R_dot = R [omega_B x]``.
 
@@ -73,8 +73,19 @@ Measured: slope 2.00 on a triaxial torque-free body against DOP853 at rtol 1e-13
 sub-interval must be short enough that the rate direction turns by less than pi per half
 sub-interval.
 
-Errata found in the paper (each settled by a test in ``tests/test_slewing.py``)
-------------------------------------------------------------------------------
+The recipe is symmetric in time (the cone is fitted through the start, middle and end
+directions; ``lambda`` by a symmetric Gauss-Legendre rule), so its error expansion in ``h``
+has even powers only: one Richardson step on ``n`` and ``2n`` sub-intervals gives a fourth-order
+value, a second one a sixth-order value (measured: the Richardson estimate equals the true
+error of the ``2n`` result within 5 %, and the extrapolated value converges at slope 4.0;
+``tests/test_slewing.py::test_invariant_richardson_estimate_second_order_and_extrapolation_fourth_order``).
+:func:`run` uses this by default to choose the sub-intervals of each output interval from
+``rtol``/``atol`` (:func:`_adaptive_recipe`): at its defaults the attitude stays within 1e-9 rad
+of ``"exact"`` over 200 s on triaxial bodies sampled every 1 s, where the old fixed 8
+sub-intervals per output interval were 1e-5 to 4e-3 rad off (benchmarks/bench_slewing.py).
+
+Errata found in the paper (each with the test that settles it in docs/references.md)
+------------------------------------------------------------------------------------
 * Eq. 14: the second component of ``A x omega`` is ``omega cos(phi) sin(Theta - epsilon)``,
   not ``cos(Theta - epsilon)``; eq. 16 follows only from the sine form.
 * Eqs. 45, 47, 48: ``alpha/2`` must be ``Omega/2`` (``alpha`` is a rate in rad/s; the Pivot
@@ -102,15 +113,27 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
 
 from .dynamics import fast_state_rhs, principal_axes
+from .limits import (
+    DEFAULT_MAX_STEPS,
+    DEFAULT_MAX_STEPS_PYTHON,
+    CancelToken,
+    WorkLimitExceeded,
+    check_cancel,
+    limit_message,
+    resolve_max_steps,
+)
 from .propagate import MethodResult, Problem
 from .quaternion import (
+    quat_angle,
+    quat_conjugate,
     quat_from_axis_angle,
     quat_from_rotvec,
     quat_multiply,
     quat_normalize,
+    quat_to_rotvec,
 )
 
 __all__ = [
@@ -151,8 +174,15 @@ INERTIAL_TO_BODY = "inertial_to_body"
 
 #: Default relative tolerance for "two principal moments are equal" (see detect_axisymmetry).
 AXISYM_RTOL = 1e-12
-#: Default number of Section 7 sub-intervals per output interval.
+#: Section 7 sub-intervals per output interval when a fixed count is asked for (``run`` and
+#: :func:`propagate_rates` default to Richardson error control instead).
 SUBSTEPS_PER_SAMPLE = 8
+#: Finest Richardson level: at most ``2**MAX_LEVEL`` sub-intervals per output interval.
+MAX_LEVEL = 16
+#: Round-off floor [rad] of the per-interval error test (times sqrt(sub-intervals)).
+_ROUNDOFF = 32.0 * np.finfo(float).eps
+#: Sub-intervals per vectorised batch (tens of ms: the cancel token is checked between).
+_BATCH = 8192
 #: Default tolerances of the DOP853 rate history (Euler's equations).
 RATE_RTOL = 1e-12
 #: Smallest rtol scipy's integrators honour (100 machine epsilons; they clip below it).
@@ -821,66 +851,127 @@ def _euler_rhs_fast(
 
 
 def rate_history(
-    problem: Problem, *, rtol: float = RATE_RTOL, atol: float | None = None
+    problem: Problem,
+    *,
+    rtol: float = RATE_RTOL,
+    atol: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], dict[str, Any]]:
     """The body-rate history ``omega_B(t)`` of ``problem`` as a vectorised function.
 
-    Integrates Euler's equations (seed 000, section 1) from ``t[0]`` to ``t[-1]`` with scipy's
+    Integrates Euler's equations (Vincenzi sec. 1) from ``t[0]`` to ``t[-1]`` with scipy's
     DOP853 at ``rtol`` (default 1e-12) and ``atol`` (default ``rtol * max(|omega0|, 1e-12)``
     rad/s) with dense output. Torque-free or constant torque: the 3-state ``omega`` equations;
     a callable ``torque(t, q, omega)`` needs the attitude, so the 7-state ``[q, omega]`` is
-    integrated and only its ``omega`` is used. Returns ``(omega_fn, info)`` with
-    ``omega_fn(times (M,)) -> (M, 3)`` and ``info = {"n_steps", "n_fev", "note"}``.
+    integrated and only its ``omega`` is used. The solver is stepped here (the loop of
+    ``solve_ivp``, same steps and dense output) so that ``cancel`` is checked before every step
+    and at most ``max_steps`` steps are taken (``None``:
+    :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`; more raises
+    :class:`~propagation.limits.WorkLimitExceeded`). Returns ``(omega_fn, info)`` with
+    ``omega_fn(times (M,)) -> (M, 3)`` and ``info = {"n_steps", "n_fev", "note", "rtol", "atol"}``
+    (the tolerances used, ``atol`` defaulted).
     """
-    rtol = float(rtol)
+    rtol = _number(rtol, "rtol")
     if not np.isfinite(rtol) or rtol < RTOL_MIN:
         # scipy would warn and silently clip a smaller rtol; refuse it, as "rk45" does.
         raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
     w0 = np.asarray(problem.omega0_B, dtype=float)
-    if atol is None:
-        atol = rtol * max(float(np.linalg.norm(w0)), 1e-12)
-    atol = float(atol)
+    atol = _default_atol(rtol, w0) if atol is None else _number(atol, "atol")
     if not np.isfinite(atol) or atol <= 0.0:
         raise ValueError(f"atol must be a positive number; got {atol}")
+    limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
     inertia = problem.inertia_B
     t0, t1 = float(problem.t[0]), float(problem.t[-1])
     torque = problem.torque_B
     if callable(torque):
+        fun = fast_state_rhs(inertia, torque)
         x0 = np.concatenate([problem.q0, w0])
-        sol = solve_ivp(
-            fast_state_rhs(inertia, torque),
-            (t0, t1),
-            x0,
-            method="DOP853",
-            rtol=rtol,
-            atol=atol,
-            dense_output=True,
-        )
         cols = slice(4, 7)
         note = "rate history: DOP853 on the 7-state [q, omega] (the torque depends on the state)"
     else:
         m = np.zeros(3) if torque is None else np.asarray(torque, dtype=float)
-        sol = solve_ivp(
-            _euler_rhs_fast(inertia, m),
-            (t0, t1),
-            w0,
-            method="DOP853",
-            rtol=rtol,
-            atol=atol,
-            dense_output=True,
-        )
+        fun = _euler_rhs_fast(inertia, m)
+        x0 = w0
         cols = slice(0, 3)
         note = "rate history: DOP853 on Euler's equations"
-    if not sol.success:
-        raise ValueError(f"the rate history could not be integrated: {sol.message}")
-    dense = sol.sol
+    check_cancel(cancel)
+    solver = DOP853(fun, t0, x0, t1, rtol=rtol, atol=atol)
+    times = [t0]
+    interpolants = []
+    while solver.status == "running":
+        if len(interpolants) >= limit:
+            raise WorkLimitExceeded(
+                limit_message(
+                    "slewing rate history (DOP853)",
+                    limit,
+                    f"{len(interpolants)} steps reached at t = {solver.t:.6g} s of {t1:.6g} s",
+                )
+            )
+        check_cancel(cancel)
+        message = solver.step()
+        if solver.status == "failed":
+            raise ValueError(f"the rate history could not be integrated: {message}")
+        times.append(solver.t)
+        interpolants.append(solver.dense_output())
+    omega_fn = _dense_rates(np.array(times), interpolants, cols)
 
-    def omega_fn(times: NDArray[np.float64]) -> NDArray[np.float64]:
-        tt = np.clip(np.asarray(times, dtype=float), t0, t1)
-        return np.asarray(dense(tt))[cols].T
-
-    info = {"n_steps": int(sol.t.shape[0] - 1), "n_fev": int(sol.nfev), "note": note}
+    info = {
+        "n_steps": len(interpolants),
+        "n_fev": int(solver.nfev),
+        "note": note,
+        "rtol": rtol,
+        "atol": atol,
+    }
     return omega_fn, info
+
+
+def _number(value: Any, name: str) -> float:
+    """``float(value)``, or a ``ValueError`` naming the option."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number; got {value!r}") from None
+
+
+def _dense_rates(
+    times: NDArray[np.float64], interpolants: list[Any], cols: slice
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """Vectorised ``omega_fn(t (M,)) -> (M, 3)`` over DOP853's step interpolants.
+
+    The same polynomial, with the same operations in the same order, as scipy's
+    ``OdeSolution`` of these interpolants (tested equal), but evaluated for all times at once
+    instead of one Python call per step: the recipe asks for millions of rates. Times outside
+    ``[times[0], times[-1]]`` are clipped to it.
+    """
+    t0, t1 = float(times[0]), float(times[-1])
+    t_old = np.array([d.t_old for d in interpolants])
+    h = np.array([d.h for d in interpolants])
+    y_old = np.array([d.y_old[cols] for d in interpolants])  # (S, 3)
+    coef = np.array([np.asarray(d.F)[:, cols] for d in interpolants])  # (S, 7, 3)
+    n_seg = t_old.shape[0]
+
+    def omega_fn(t: NDArray[np.float64]) -> NDArray[np.float64]:
+        tt = np.clip(np.asarray(t, dtype=float), t0, t1)
+        # OdeSolution's segment choice: searchsorted(side="left") - 1, clipped.
+        seg = np.clip(np.searchsorted(times, tt, side="left") - 1, 0, n_seg - 1)
+        x = ((tt - t_old[seg]) / h[seg])[:, None]
+        c = coef[seg]
+        y = np.zeros((tt.shape[0], 3))
+        for i in range(c.shape[1]):  # scipy's Dop853DenseOutput: reversed F, x and 1 - x
+            y += c[:, c.shape[1] - 1 - i]
+            if i % 2 == 0:
+                y *= x
+            else:
+                y *= 1 - x
+        return y + y_old[seg]
+
+    return omega_fn
+
+
+def _default_atol(rtol: float, omega0: NDArray[np.float64]) -> float:
+    """Default ``atol`` [rad/s] of the rate history: ``rtol * max(|omega0|, 1e-12)``."""
+    return rtol * max(float(np.linalg.norm(omega0)), 1e-12)
 
 
 def fit_cone(
@@ -931,21 +1022,36 @@ def subinterval_increments(
     times ``(K,)`` to ``(K, 3)``.
     """
     tau = np.asarray(tau, dtype=float)
-    h = np.diff(tau)
-    mid = 0.5 * (tau[:-1] + tau[1:])
-    nodes = mid[:, None] + 0.5 * h[:, None] * _GL_NODES[None, :]  # (M, 3), middle node = mid
-    m = h.shape[0]
-    samples = np.asarray(omega_fn(np.concatenate([tau, nodes.ravel()])), dtype=float)
-    w_edge = samples[: m + 1]
-    w_nodes = samples[m + 1 :].reshape(m, 3, 3)
-    mag_edge = np.linalg.norm(w_edge, axis=-1)
+    return _block_increments(omega_fn, tau[None, :])[0]
+
+
+def _block_increments(
+    omega_fn: Callable[[NDArray[np.float64]], ArrayLike], tau: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`subinterval_increments` on ``K`` grids at once: ``tau`` (K, n+1) -> (K, n, 4).
+
+    The rates are evaluated in one call: the ``n + 1`` edges of each grid (shared by
+    neighbouring sub-intervals) and the three Gauss-Legendre nodes of each sub-interval.
+    """
+    n_blk, n_edge = tau.shape
+    n = n_edge - 1
+    h = np.diff(tau, axis=1).ravel()  # (K n,)
+    mid = 0.5 * (tau[:, :-1] + tau[:, 1:]).ravel()
+    nodes = mid[:, None] + 0.5 * h[:, None] * _GL_NODES[None, :]  # (K n, 3), middle = mid
+    samples = np.asarray(omega_fn(np.concatenate([tau.ravel(), nodes.ravel()])), dtype=float)
+    w_edge = samples[: n_blk * n_edge].reshape(n_blk, n_edge, 3)
+    w_start = w_edge[:, :-1].reshape(-1, 3)
+    w_end = w_edge[:, 1:].reshape(-1, 3)
+    w_nodes = samples[n_blk * n_edge :].reshape(n_blk * n, 3, 3)
+    mag_start = np.linalg.norm(w_start, axis=-1)
+    mag_end = np.linalg.norm(w_end, axis=-1)
     mag_nodes = np.linalg.norm(w_nodes, axis=-1)
     lam = 0.5 * h * (mag_nodes @ _GL_WEIGHTS)  # ∫|omega| dt
     integral = 0.5 * h[:, None] * np.einsum("k,mkc->mc", _GL_WEIGHTS, w_nodes)  # ∫omega dt
     tiny = np.finfo(float).tiny
-    nonzero = (mag_edge[:-1] > 0) & (mag_edge[1:] > 0) & (mag_nodes[:, 1] > 0) & (lam > 0)
-    u1 = w_edge[:-1] / np.maximum(mag_edge[:-1], tiny)[:, None]
-    u3 = w_edge[1:] / np.maximum(mag_edge[1:], tiny)[:, None]
+    nonzero = (mag_start > 0) & (mag_end > 0) & (mag_nodes[:, 1] > 0) & (lam > 0)
+    u1 = w_start / np.maximum(mag_start, tiny)[:, None]
+    u3 = w_end / np.maximum(mag_end, tiny)[:, None]
     u2 = w_nodes[:, 1] / np.maximum(mag_nodes[:, 1], tiny)[:, None]
     k, omega_slew, ok = fit_cone(u1, u2, u3)
     ok &= nonzero
@@ -958,7 +1064,7 @@ def subinterval_increments(
     b_safe = np.where(ok[:, None], b, _Z)
     dq_cone = _product(_paper_rotation(b_safe, rho * lam), _paper_rotation(k_safe, -kappa * lam))
     dq_plain = _paper_rotation(integral)  # rotation vector ∫omega dt
-    return np.where(ok[:, None], dq_cone, dq_plain)
+    return np.where(ok[:, None], dq_cone, dq_plain).reshape(n_blk, n, 4)
 
 
 def _check_substeps(substeps_per_sample: Any) -> int:
@@ -973,31 +1079,142 @@ def _check_substeps(substeps_per_sample: Any) -> int:
     return int(substeps_per_sample)
 
 
+def _sample_blocks(
+    omega_fn: Callable[[NDArray[np.float64]], ArrayLike],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    n: int,
+    *,
+    cancel: CancelToken | None = None,
+    batch: int = _BATCH,
+) -> NDArray[np.float64]:
+    """Increment ``(K, 4)`` of each interval ``[a_i, b_i]`` ``(K,)`` with ``n`` sub-intervals.
+
+    Vectorised over batches of about ``batch`` sub-intervals; ``cancel`` is checked between
+    batches (each takes some tens of milliseconds).
+    """
+    frac = np.arange(n + 1) / n
+    out = np.empty((a.shape[0], 4))
+    per = max(1, batch // n)
+    for start in range(0, a.shape[0], per):
+        check_cancel(cancel)
+        stop = min(a.shape[0], start + per)
+        aa, bb = a[start:stop], b[start:stop]
+        tau = aa[:, None] + (bb - aa)[:, None] * frac[None, :]  # (k, n+1), ends exact
+        tau[:, -1] = bb
+        out[start:stop] = quat_reduce(_block_increments(omega_fn, tau))
+    return out
+
+
 def _recipe(
     omega_fn: Callable[[NDArray[np.float64]], ArrayLike],
     t: NDArray[np.float64],
     q0: NDArray[np.float64],
     substeps: int,
     *,
-    chunk: int = 1 << 16,
+    cancel: CancelToken | None = None,
 ) -> NDArray[np.float64]:
     """Section 7 recipe on the output grid ``t`` ``(N,)``: ``(N, 4)`` quaternions from ``q0``."""
-    n_int = t.shape[0] - 1
-    frac = np.arange(substeps + 1) / substeps
-    blocks = np.empty((n_int, 4))
-    per = max(1, chunk // substeps)
-    for start in range(0, n_int, per):
-        stop = min(n_int, start + per)
-        a, b = t[start:stop], t[start + 1 : stop + 1]
-        tau = a[:, None] + (b - a)[:, None] * frac[None, :]  # (n, s+1), ends exact
-        tau[:, -1] = b
-        flat = np.concatenate([tau[:, :-1].ravel(), tau[-1:, -1]])
-        dq = subinterval_increments(omega_fn, flat).reshape(stop - start, substeps, 4)
-        blocks[start:stop] = quat_reduce(dq)
-    q = np.empty((t.shape[0], 4))
+    blocks = _sample_blocks(omega_fn, t[:-1], t[1:], substeps, cancel=cancel)
+    return _chain(q0, blocks)
+
+
+def _chain(q0: NDArray[np.float64], blocks: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``q_0 = q0``, ``q_{i+1} = q_i ⊗ blocks_i``: ``(M, 4)`` increments -> ``(M + 1, 4)``."""
+    q = np.empty((blocks.shape[0] + 1, 4))
     q[0] = q0
     q[1:] = quat_multiply(q0, quat_cumprod(blocks))
     return q
+
+
+def _richardson(
+    coarse: NDArray[np.float64], fine: NDArray[np.float64], order: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Richardson step for a result of even ``order`` on n and 2n sub-intervals, ``(K, 4)`` each.
+
+    With the errors written in the end body frame, ``U_n = U ⊗ exp(e_n)`` and
+    ``e_n = 2^order e_2n`` (the error expansion of the recipe has even powers only, since it is
+    symmetric in time: tested). Then ``log(U_2n^-1 ⊗ U_n) = (2^order - 1) e_2n``, which gives
+    the estimate ``|e_2n|`` ``(K,)`` [rad] and the extrapolated ``U_2n ⊗ exp(-e_2n)`` ``(K, 4)``,
+    of order ``order + 2``.
+    """
+    diff = quat_to_rotvec(quat_multiply(quat_conjugate(fine), coarse))
+    err = diff / float(2**order - 1)
+    return quat_multiply(fine, quat_from_rotvec(-err)), np.linalg.norm(err, axis=-1)
+
+
+def _adaptive_recipe(
+    omega_fn: Callable[[NDArray[np.float64]], ArrayLike],
+    t: NDArray[np.float64],
+    q0: NDArray[np.float64],
+    *,
+    rtol: float,
+    atol: float,
+    max_subintervals: int,
+    cancel: CancelToken | None = None,
+) -> tuple[NDArray[np.float64], dict[str, Any]]:
+    """Section 7 recipe with Richardson error control per output interval (``run``'s default).
+
+    Each output interval ``[t_i, t_i+1]`` is done with ``2^k`` sub-intervals for
+    ``k = 0, 1, 2, ...``: two Richardson steps on the last three levels (second order ->
+    fourth -> sixth, :func:`_richardson`) give the estimate ``est`` of the fourth-order value;
+    the interval is accepted when ``est <= rtol * angle + atol * (t_i+1 - t_i)`` (``angle``: the
+    rotation angle of the increment [rad]; ``atol`` in rad/s, so the product is an angle; never
+    below a round-off floor) and the second-order differences shrink as that order predicts,
+    and the sixth-order value is kept. Otherwise the next level is added. Returns ``(q (N, 4),
+    info)`` with ``info = {"total", "per_sample" (N-1,), "levels"}``: sub-intervals computed
+    in total over all levels, and the finest level's count per interval.
+    """
+    a_all, b_all = t[:-1], t[1:]
+    m = a_all.shape[0]
+    blocks = np.empty((m, 4))
+    per_sample = np.zeros(m, dtype=np.int64)
+    pending = np.arange(m)
+    used = 0
+
+    def level(idx: NDArray[np.int64], k: int) -> NDArray[np.float64]:
+        nonlocal used
+        n = 2**k
+        if used + idx.shape[0] * n > max_subintervals:
+            raise WorkLimitExceeded(
+                limit_message(
+                    "slewing",
+                    max_subintervals,
+                    f"{used + idx.shape[0] * n} sub-intervals needed at {idx.shape[0]} of {m} "
+                    f"output intervals still refining at {n} sub-intervals each",
+                )
+            )
+        used += idx.shape[0] * n
+        return _sample_blocks(omega_fn, a_all[idx], b_all[idx], n, cancel=cancel)
+
+    r_prev2 = level(pending, 0)
+    r_prev1 = level(pending, 1)
+    k = 2
+    while pending.size:
+        if k > MAX_LEVEL:
+            worst = float(t[pending[0]])
+            raise ValueError(
+                f"slewing: the sub-interval recipe did not meet rtol = {rtol:.3g}, atol = "
+                f"{atol:.3g} rad/s with {2**MAX_LEVEL} sub-intervals per output interval "
+                f"(first failing interval at t = {worst:.6g} s); loosen rtol/atol or shorten "
+                "the output step"
+            )
+        r_k = level(pending, k)
+        x1, e1 = _richardson(r_prev2, r_prev1, 2)
+        x2, e2 = _richardson(r_prev1, r_k, 2)
+        best, est = _richardson(x1, x2, 4)
+        dt = b_all[pending] - a_all[pending]
+        tol = rtol * quat_angle(r_k) + atol * dt
+        tol = np.maximum(tol, _ROUNDOFF * np.sqrt(2.0**k))
+        # The estimate is trusted only in the asymptotic regime (differences shrinking ~4x).
+        ok = (est <= tol) & ((e2 <= 0.5 * e1) | (e2 <= tol))
+        blocks[pending[ok]] = best[ok]
+        per_sample[pending[ok]] = 2**k
+        keep = ~ok
+        pending, r_prev2, r_prev1 = pending[keep], r_prev1[keep], r_k[keep]
+        k += 1
+    info = {"total": used, "per_sample": per_sample, "levels": k - 1}
+    return _chain(q0, blocks), info
 
 
 def propagate_rates(
@@ -1044,13 +1261,15 @@ def propagate_rates(
 def run(
     problem: Problem,
     *,
-    substeps_per_sample: int = SUBSTEPS_PER_SAMPLE,
+    substeps_per_sample: int | None = None,
     axisym_rtol: float = AXISYM_RTOL,
     form: str = "37",
     rtol: float = RATE_RTOL,
     atol: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> MethodResult:
-    """Method ``"slewing"`` (Patera, seed 001) for :func:`propagation.propagate.propagate`.
+    """Method ``"slewing"`` (Patera) for :func:`propagation.propagate.propagate`.
 
     * Torque-free and axisymmetric (two principal moments equal within ``axisym_rtol``,
       relative to the largest): the closed form of Section 4, one evaluation per output time
@@ -1058,16 +1277,29 @@ def run(
       exact to round-off; ``rtol``/``atol`` are not used.
     * Otherwise (triaxial body, or any torque): Section 7's recipe. The rate history
       ``omega_B(t)`` comes from DOP853 on Euler's equations at ``rtol`` (default 1e-12) and
-      ``atol`` (:func:`rate_history`); each output interval is split into
-      ``substeps_per_sample`` (default 8) sub-intervals on which the rate direction is fitted
-      by a cone with a fixed slew-rate vector (:func:`fit_cone`), and the exact increment of
-      that cone (eq. 25) is applied; the increments are multiplied. Global error is second
-      order in the sub-interval length (measured in ``tests/test_slewing.py``), plus the rate
-      history's error.
+      ``atol`` [rad/s] (default ``rtol * max(|omega0|, 1e-12)``; :func:`rate_history`). On each
+      sub-interval the rate direction is fitted by a cone with a fixed slew-rate vector
+      (:func:`fit_cone`) and the exact increment of that cone (eq. 25) is applied; the
+      increments are multiplied. The recipe is second order in the sub-interval length
+      (``tests/test_slewing.py``). By default (``substeps_per_sample=None``) the number of
+      sub-intervals of each output interval is chosen by Richardson error control at the same
+      ``rtol``/``atol`` (:func:`_adaptive_recipe`: per output interval, estimated error
+      ``<= rtol * angle + atol * dt``), so the attitude error stays below about
+      ``rtol * ∫|omega| dt + atol * duration`` plus the rate history's; the notes and
+      ``extra`` report the sub-intervals used (total, and min/max per output interval). An
+      integer ``substeps_per_sample`` uses that fixed count instead, without error control.
+
+    ``max_steps`` bounds the DOP853 steps of the rate history (``None``:
+    :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`) and, separately, the sub-intervals
+    of the recipe (``None``: :data:`~propagation.limits.DEFAULT_MAX_STEPS`); either one raises
+    :class:`~propagation.limits.WorkLimitExceeded`. ``cancel`` is checked before each DOP853
+    step and between batches of sub-intervals (tens of milliseconds each).
     """
     t = problem.t
     start = time.perf_counter()
+    check_cancel(cancel)
     if problem.torque_free and detect_axisymmetry(problem.inertia_B, rtol=axisym_rtol) is not None:
+        resolve_max_steps(max_steps)
         q, omega, info = axisymmetric_closed_form(
             problem.inertia_B, problem.omega0_B, t, problem.q0, axisym_rtol=axisym_rtol, form=form
         )
@@ -1087,24 +1319,54 @@ def run(
                 "closed_form_time_s": time.perf_counter() - start,
             },
         )
-    substeps = _check_substeps(substeps_per_sample)
-    omega_fn, hist = rate_history(problem, rtol=rtol, atol=atol)
-    q = _recipe(omega_fn, t, problem.q0, substeps)
-    n_sub = (t.shape[0] - 1) * substeps
+    substeps = None if substeps_per_sample is None else _check_substeps(substeps_per_sample)
+    limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS)
+    n_int = t.shape[0] - 1
+    if substeps is not None and n_int * substeps > limit:
+        raise WorkLimitExceeded(
+            limit_message("slewing", limit, f"{n_int * substeps} sub-intervals requested")
+        )
+    omega_fn, hist = rate_history(problem, rtol=rtol, atol=atol, max_steps=max_steps, cancel=cancel)
+    rtol, atol = hist["rtol"], hist["atol"]  # validated, atol defaulted
     kind = "triaxial" if problem.torque_free else "torqued"
+    extra: dict[str, Any] = {
+        "slewing_mode": "subinterval_recipe",
+        "rate_history_steps": hist["n_steps"],
+    }
+    if substeps is not None:
+        q = _recipe(omega_fn, t, problem.q0, substeps, cancel=cancel)
+        n_sub = n_int * substeps
+        note = (
+            f"{kind} body: Section 7 sub-interval recipe with {n_sub} sub-intervals "
+            f"({substeps} per output interval; second order, no error control)"
+        )
+        lo = hi = substeps
+    else:
+        q, info = _adaptive_recipe(
+            omega_fn, t, problem.q0, rtol=rtol, atol=atol, max_subintervals=limit, cancel=cancel
+        )
+        n_sub = int(info["total"])
+        lo, hi = int(info["per_sample"].min()), int(info["per_sample"].max())
+        note = (
+            f"{kind} body: Section 7 sub-interval recipe with Richardson error control "
+            f"(rtol {rtol:.3g}, atol {atol:.3g} rad/s): {n_sub} sub-intervals in total, "
+            f"{lo} to {hi} per output interval at the finest level (levels n, 2n, 4n "
+            "extrapolated to sixth order)"
+        )
+        extra["slewing_rtol"] = rtol
+        extra["slewing_atol"] = atol
+    extra.update(
+        {
+            "n_subintervals": n_sub,
+            "subintervals_per_sample_min": lo,
+            "subintervals_per_sample_max": hi,
+        }
+    )
     return MethodResult(
         q=q,
         omega_B=omega_fn(t),
         n_steps=n_sub,
         n_fev=hist["n_fev"],
-        notes=[
-            f"{kind} body: Section 7 sub-interval recipe with {n_sub} sub-intervals "
-            f"({substeps} per output interval; second order)",
-            hist["note"],
-        ],
-        extra={
-            "slewing_mode": "subinterval_recipe",
-            "n_subintervals": n_sub,
-            "rate_history_steps": hist["n_steps"],
-        },
+        notes=[note, hist["note"]],
+        extra=extra,
     )

@@ -1,6 +1,6 @@
 """Patera's comparison method ``"standard"``: a product of incremental Euler-vector rotations.
 
-Seed 001, eqs. 75-76 (Section 6) and 81-82 (Section 7): the rate vector is held fixed over each
+Patera eqs. 75-76 (Section 6) and 81-82 (Section 7): the rate vector is held fixed over each
 step ``dt = 1 / frequency_hz``, each step is the rotation ``R(ΔΘ_i, ΔΘ_i)`` by the Euler vector
 ``ΔΘ_i = omega_i dt``, and the attitude is the product ``U = Π_i R(ΔΘ_i, ΔΘ_i)``. It ignores
 the turning of ``omega`` within a step, which is the coning error Patera's slewing method
@@ -22,7 +22,7 @@ natural reading for a stream of rate samples is the value at the start of each s
   ``w(T) = w(0)``) plus the second-order secular coning drift. The tests measure
   both slopes (``tests/test_standard.py``), and the first-order term against this formula.
 
-Frames (seed 001, module :mod:`propagation.slewing`, "Frames and signs"): with body rates
+Frames (module :mod:`propagation.slewing`, "Frames and signs"): with body rates
 (eqs. 81-82, ``reference="body_to_inertial"``) ``q(T) = q(0) ⊗ Π_i exp(omega_i dt)``, i.e.
 ``quat_from_rotvec(omega_i dt)`` multiplied in time order. Eq. 76 of Section 6 references
 inertial to body (``reference="inertial_to_body"``): each factor is
@@ -36,6 +36,7 @@ of it, as in all of the paper's experiments).
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Callable
 from typing import Any
@@ -43,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .limits import CancelToken, check_cancel, check_max_steps, resolve_max_steps
 from .propagate import MethodResult, Problem
 from .quaternion import quat_multiply, quat_normalize
 from .slewing import (
@@ -67,8 +69,9 @@ __all__ = [
 DEFAULT_FREQUENCY_HZ = 1000.0
 #: Largest total number of increments accepted (about a minute of work on one core).
 MAX_INCREMENTS = 200_000_000
-#: Increments evaluated per vectorised batch (memory: ~100 bytes each).
-_CHUNK = 1 << 20
+#: Increments evaluated per vectorised batch (memory: ~100 bytes each); also the interval
+#: between cancel checks (~50 ms of work).
+_CHUNK = 1 << 17
 _SAMPLES = {"start": 0.0, "midpoint": 0.5}
 
 
@@ -82,22 +85,35 @@ def _check_frequency(frequency_hz: Any) -> float:
     return f
 
 
-def increments_per_interval(t: ArrayLike, frequency_hz: float) -> NDArray[np.int64]:
+def increments_per_interval(
+    t: ArrayLike, frequency_hz: float, *, max_steps: int | None = None
+) -> NDArray[np.int64]:
     """Number of increments ``n_k`` ``(N-1,)`` in each output interval: ``ceil(span * f)``.
 
     A relative slack of 1e-12 keeps ``span * f`` that is an integer up to round-off from
-    gaining an extra step. Raises ``ValueError`` beyond :data:`MAX_INCREMENTS` in total.
+    gaining an extra step. Raises ``ValueError`` beyond :data:`MAX_INCREMENTS` in total, and
+    :class:`~propagation.limits.WorkLimitExceeded` beyond ``max_steps`` (``None``: no limit
+    other than :data:`MAX_INCREMENTS`).
     """
     f = _check_frequency(frequency_hz)
     span = np.diff(np.asarray(t, dtype=float))
-    n = np.maximum(1, np.ceil(span * f * (1.0 - 1e-12))).astype(np.int64)
-    total = int(n.sum())
-    if total > MAX_INCREMENTS:
-        raise ValueError(
-            f"frequency_hz = {f:g} over {float(span.sum()):g} s gives {total} increments; at "
-            f"most {MAX_INCREMENTS} are allowed (lower frequency_hz or shorten the run)"
+    with np.errstate(over="ignore", invalid="ignore"):
+        n_float = np.maximum(1.0, np.ceil(span * f * (1.0 - 1e-12)))
+        total_float = float(np.sum(n_float))
+    if max_steps is not None:
+        check_max_steps(
+            "standard",
+            f"increments at {f:g} Hz over {float(span.sum()):g} s",
+            total_float,
+            max_steps,
         )
-    return n
+    if not total_float <= MAX_INCREMENTS:
+        raise ValueError(
+            f"frequency_hz = {f:g} over {float(span.sum()):g} s gives {total_float:.6g} "
+            f"increments; at most {MAX_INCREMENTS} are allowed (lower frequency_hz or shorten "
+            "the run)"
+        )
+    return n_float.astype(np.int64)
 
 
 def increment_product(
@@ -108,8 +124,13 @@ def increment_product(
     frequency_hz: float = DEFAULT_FREQUENCY_HZ,
     sample: str = "start",
     reference: str = BODY_TO_INERTIAL,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> NDArray[np.float64]:
     """The standard method's attitude ``(N, 4)`` at the output times ``t`` ``(N,)``.
+
+    ``max_steps`` bounds the total increments (``None``: only :data:`MAX_INCREMENTS`);
+    ``cancel`` is checked between batches of ~131 000 increments (~50 ms).
 
     ``omega_fn(times (M,)) -> (M, 3)`` gives the rates [rad/s] (vectorised); ``q0`` (4,) the
     attitude at ``t[0]`` (identity if omitted). Each output interval is split as in
@@ -134,13 +155,14 @@ def increment_product(
     q_init = np.array([0.0, 0.0, 0.0, 1.0]) if q0 is None else quat_normalize(q0, name="q0")
     if grid.shape[0] == 1:
         return q_init[None, :].copy()
-    n = increments_per_interval(grid, frequency_hz)
+    n = increments_per_interval(grid, frequency_hz, max_steps=max_steps)
     offset = _SAMPLES[sample]
     span = np.diff(grid)
     blocks = np.empty((n.shape[0], 4))
 
     def reduce_rows(rows: NDArray[np.int64], count: int, first: int) -> NDArray[np.float64]:
         # Product of increments first .. first+count-1 of the output intervals ``rows``.
+        check_cancel(cancel)
         dt = span[rows] / n[rows]
         steps = np.arange(first, first + count) + offset
         times = grid[rows][:, None] + dt[:, None] * steps[None, :]
@@ -177,23 +199,47 @@ def run(
     sample: str = "start",
     rtol: float = RATE_RTOL,
     atol: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
 ) -> MethodResult:
-    """Method ``"standard"`` for :func:`propagation.propagate.propagate` (seed 001, eqs. 81-82).
+    """Method ``"standard"`` for :func:`propagation.propagate.propagate` (Patera eqs. 81-82).
 
     The rate history ``omega_B(t)`` is integrated from Euler's equations with DOP853 at
     ``rtol`` (default 1e-12) and ``atol`` (:func:`propagation.slewing.rate_history`); the
     attitude is the product of Euler-vector increments at ``frequency_hz`` (default 1000 Hz),
     rates sampled at the start of each step (``sample="start"``, first order) or at its middle
     (``"midpoint"``, second order). See the module docstring for the derivation.
+
+    ``max_steps`` bounds the increments (``None``:
+    :data:`~propagation.limits.DEFAULT_MAX_STEPS`, 20 million, about 10 s) and is checked
+    before any work; ``cancel`` is checked between batches of increments (and passed to the
+    rate history when :func:`~propagation.slewing.rate_history` takes it).
     """
     f = _check_frequency(frequency_hz)
     if sample not in _SAMPLES:
         raise ValueError(f"sample must be one of {sorted(_SAMPLES)}; got {sample!r}")
+    limit = resolve_max_steps(max_steps)
+    n_inc = int(increments_per_interval(problem.t, f, max_steps=limit).sum())
+    check_cancel(cancel)
+    hist_kwargs: dict[str, Any] = {}
+    params = inspect.signature(rate_history).parameters
+    if "cancel" in params:
+        hist_kwargs["cancel"] = cancel
+    if "max_steps" in params and max_steps is not None:
+        hist_kwargs["max_steps"] = max_steps
     start = time.perf_counter()
-    omega_fn, hist = rate_history(problem, rtol=rtol, atol=atol)
+    omega_fn, hist = rate_history(problem, rtol=rtol, atol=atol, **hist_kwargs)
     history_s = time.perf_counter() - start
-    q = increment_product(omega_fn, t=problem.t, q0=problem.q0, frequency_hz=f, sample=sample)
-    n_inc = int(increments_per_interval(problem.t, f).sum())
+    check_cancel(cancel)
+    q = increment_product(
+        omega_fn,
+        t=problem.t,
+        q0=problem.q0,
+        frequency_hz=f,
+        sample=sample,
+        max_steps=limit,
+        cancel=cancel,
+    )
     return MethodResult(
         q=q,
         omega_B=omega_fn(problem.t),

@@ -1,9 +1,9 @@
 """The result of a propagation: time series of attitude and rates, and derived quantities.
 
-Conventions (CONVENTIONS.md): ``q`` is ``q_BN = [x, y, z, w]``, unit norm and sign-continuous;
+Conventions (docs/conventions.md): ``q`` is ``q_BN = [x, y, z, w]``, unit norm and sign-continuous;
 ``dcm_BN = C(q)`` maps inertial components to body components; ``omega_B``, ``h_B`` are body
 components; ``h_N = R(q) h_B`` inertial components. SI units throughout; Euler angles come out
-in degrees by default, as in seed 000.
+in degrees by default, as in Vincenzi sec. 2.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ class Trajectory:
     inertia_B : (3, 3) inertia tensor [kg m^2] used.
     method : the propagator's name (``"rk45"``, ``"exact"``, ...).
     diagnostics : read-only mapping of figures: ``percent_variation_T`` and
-        ``percent_variation_h`` (seed 000, section 3), ``max_quat_norm_error`` (largest
+        ``percent_variation_h`` (Vincenzi sec. 3), ``max_quat_norm_error`` (largest
         ``| |q| - 1 |`` of the raw propagator output before normalisation),
         ``h_N_drift`` (largest ``|h_N - h_N[0]| / |h_N[0]|``), ``n_steps``, ``n_fev``,
         ``wall_time_s``, ``n_samples``, and ``notes`` (what the method did, e.g. a fallback).
@@ -105,11 +105,11 @@ class Trajectory:
     def euler(
         self, sequence: str = "123", *, degrees: bool = True, unwrap: bool = False
     ) -> NDArray[np.float64]:
-        """(N, 3) Euler angles of ``dcm_BN`` for ``sequence`` (CONVENTIONS.md), wrapped or not.
+        """(N, 3) Euler angles of ``dcm_BN`` for ``sequence`` (docs/conventions.md), wrapped or not.
 
         Wrapped angles have the ranges of :func:`propagation.conversions.dcm_to_euler`;
         ``unwrap=True`` removes the 360-degree jumps so a steadily turning angle grows without
-        bound, as in seed 000 Fig. 5.
+        bound, as in Vincenzi Fig. 5.
         """
         from .conversions import dcm_to_euler, unwrap_euler
 
@@ -196,7 +196,7 @@ def build_diagnostics(
     q_unit: NDArray[np.float64],
     extra: Mapping[str, Any],
 ) -> dict[str, Any]:
-    """The diagnostics mapping of :class:`Trajectory` (seed 000's conservation figures and more)."""
+    """The diagnostics mapping of :class:`Trajectory` (Vincenzi's conservation figures and more)."""
     T = kinetic_energy(omega_B, inertia_B)
     h_B = angular_momentum_B(omega_B, inertia_B)
     h_norm = np.linalg.norm(h_B, axis=-1)

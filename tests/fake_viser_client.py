@@ -35,6 +35,9 @@ class Handle:
 
     on_click = on_upload = on_update
 
+    def remove(self) -> None:
+        self.removed = True
+
     def user_sets(self, value: Any) -> None:
         """A person changes this control in the browser."""
         self.value = value
@@ -48,6 +51,10 @@ class FakeGui:
 
     def set_panel_label(self, label: str) -> None:
         pass
+
+    @property
+    def main_panel(self) -> Any:
+        return SimpleNamespace(dock_right=lambda: None)
 
     @contextlib.contextmanager
     def add_folder(self, *args: Any, **kwargs: Any) -> Iterator[Handle]:
@@ -120,7 +127,7 @@ class FakeClient:
     def add_notification(self, title: str, body: str, **kwargs: Any) -> None:
         self.notifications.append((title, body))
 
-    def send_file_download(self, name: str, data: bytes) -> None:
+    def send_file_download(self, name: str, data: bytes, **kwargs: Any) -> None:
         self.downloads.append((name, data))
 
 

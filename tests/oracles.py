@@ -1,6 +1,6 @@
 """Independent oracles shared by several test files (never computed by the code under test).
 
-* :data:`PATERA_TABLE1`, :data:`PATERA_TABLE2`: Patera's Tables 1 and 2 (seed 001, Sections 6
+* :data:`PATERA_TABLE1`, :data:`PATERA_TABLE2`: Patera's Tables 1 and 2 (Sections 6
   and 7), typed in here from the paper, independently of ``propagation.rate_profiles``' copy.
 * :func:`classical_axisymmetric`: the textbook torque-free motion of an axisymmetric body,
   written from its derivation with the quaternion algebra (itself checked against scipy in

@@ -2,7 +2,8 @@
 
 Oracles: closed-surface invariants and mass properties (the viewer's "inertia from mesh" uses
 trimesh's), the body-axis layout documented in ``assets/build_spacecraft.py``, analytic box
-inertia, and regeneration (the committed file equals what the script builds now).
+inertia, regeneration (the committed file equals what the script builds now), and the viewer's
+package-data lookup (it must read this very file).
 """
 
 from __future__ import annotations
@@ -126,3 +127,27 @@ def test_invariant_regenerating_reproduces_the_committed_geometry(build, scene, 
     rebuilt = trimesh.load(out, force="scene")
     for name, mesh in rebuilt.geometry.items():
         np.testing.assert_array_equal(mesh.vertices, scene.geometry[name].vertices, err_msg=name)
+
+
+def test_cross_viewer_finds_the_committed_glb_as_package_data(combined):
+    # The viewer reads the mesh with importlib.resources from ``viewer.assets`` (the top-level
+    # assets/ folder, mapped in pyproject.toml): it must be this very file, not the fallback box.
+    # tests/test_wheel_install.py checks the same from a non-editable install.
+    from viewer.scene import FALLBACK_SOURCE, load_spacecraft_model, mesh_resource
+
+    assert mesh_resource().read_bytes() == GLB.read_bytes()
+    model = load_spacecraft_model()
+    assert model.source != FALLBACK_SOURCE
+    assert model.glb == GLB.read_bytes()
+    np.testing.assert_allclose(model.mesh.volume, combined.volume, rtol=1e-9)
+    assert len(model.mesh.faces) == len(combined.faces)
+
+
+def test_invariant_unreadable_mesh_falls_back_to_a_box_with_a_warning(tmp_path, caplog):
+    from viewer.scene import FALLBACK_SOURCE, load_spacecraft_model
+
+    missing = tmp_path / "missing.glb"
+    with caplog.at_level("WARNING"):
+        model = load_spacecraft_model(missing)
+    assert model.source == FALLBACK_SOURCE and len(model.mesh.faces) == 12
+    assert str(missing) in caplog.text

@@ -1,7 +1,7 @@
 """The ``attitude`` command: outputs, exit codes and messages, conversions against scipy.
 
 Oracles: the definitions of the CSV columns (h = I omega, T = 1/2 omega.I omega, unit q),
-scipy ``Rotation`` for every attitude conversion (CONVENTIONS.md: ``dcm_BN = R(q)^T``, sequence
+scipy ``Rotation`` for every attitude conversion (docs/conventions.md: ``dcm_BN = R(q)^T``, sequence
 ``"ijk"`` = scipy intrinsic ``"IJK"``), and the file system for "no file left behind".
 """
 
@@ -108,7 +108,7 @@ def test_cross_scipy_propagate_csv_other_sequence_and_unwrap(tmp_path, capsys):
     expected = Rotation.from_quat(a[:, 1:5]).as_euler("ZYX", degrees=True)
     np.testing.assert_allclose(a[:, 8:11], expected, atol=1e-8)
     assert np.max(np.abs(np.diff(b[:, 8:11], axis=0))) < 180.0  # continuous
-    assert np.ptp(b[:, 8:11], axis=0).max() > 360.0  # the seed's accumulating angle
+    assert np.ptp(b[:, 8:11], axis=0).max() > 360.0  # Vincenzi's accumulating angle
     np.testing.assert_allclose(np.mod(b[:, 8:11] - a[:, 8:11] + 180.0, 360.0), 180.0, atol=1e-9)
 
 

@@ -1,11 +1,11 @@
-"""Tests of propagation.conversions (seed 000, section 2; CONVENTIONS.md).
+"""Tests of propagation.conversions (Vincenzi sec. 2; docs/conventions.md).
 
 Oracles, named in each test:
 * ``scipy``: ``scipy.spatial.transform.Rotation``, an independent implementation. Per
-  CONVENTIONS.md, ``C = Rotation.from_quat(q).as_matrix().T`` and sequence ``"ijk"`` is scipy's
+  docs/conventions.md, ``C = Rotation.from_quat(q).as_matrix().T`` and sequence ``"ijk"`` is scipy's
   intrinsic ``"IJK"`` transposed.
-* ``seed_formula``: the matrices and formulas printed in seed 000 section 2, written out element
-  by element here (with the DCM-to-Euler errata of CONVENTIONS.md).
+* ``seed_formula``: the matrices and formulas printed in Vincenzi sec. 2, written out element
+  by element here (with the DCM-to-Euler errata of docs/conventions.md).
 * ``invariant``: properties that hold whatever the implementation (round trips, continuity).
 """
 
@@ -71,7 +71,7 @@ def random_angles(sequence: str, n: int, seed: int) -> np.ndarray:
 
 
 def seed_c_of_q(q: np.ndarray) -> np.ndarray:
-    """Seed 000 section 2, "Quaternion to DCM", element by element, q = [q1, q2, q3, q4]."""
+    """Vincenzi sec. 2, "Quaternion to DCM", element by element, q = [q1, q2, q3, q4]."""
     q1, q2, q3, q4 = q / np.linalg.norm(q)
     return np.array(
         [
@@ -137,7 +137,7 @@ def test_invariant_dcm_to_quat_inverts_quat_to_dcm(random_rotations):
 
 
 def seed_dcm_to_quat_branch(c: np.ndarray, branch: str) -> np.ndarray:
-    """Seed 000 section 2, "DCM to Quaternion", one branch written out, then normalised."""
+    """Vincenzi sec. 2, "DCM to Quaternion", one branch written out, then normalised."""
     (c11, c12, c13), (c21, c22, c23), (c31, c32, c33) = c
     if branch == "trace":
         q4 = 0.5 * np.sqrt(1 + c11 + c22 + c33)
@@ -195,7 +195,7 @@ def test_invariant_dcm_to_quat_sign_continuity_along_series():
     # q_prev fixes the cover of the first sample, hence of the whole series.
     q_neg = dcm_to_quat(quat_to_dcm(q_true), q_prev=-q_true[0])
     np.testing.assert_allclose(q_neg, -q_true, atol=1e-14)
-    # Single matrix with q_prev, as in seed 000: flip when q . q_prev < 0.
+    # Single matrix with q_prev, as in Vincenzi sec. 2: flip when q . q_prev < 0.
     single = dcm_to_quat(quat_to_dcm(q_true[100]), q_prev=-q_true[99])
     np.testing.assert_allclose(single, -q_true[100], atol=1e-14)
 
@@ -216,7 +216,7 @@ def test_invariant_dcm_to_quat_batched_shapes():
 
 
 def seed_euler123_dcm(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Seed 000 section 2, "Euler Angles to DCM" (1-2-3), element by element [rad]."""
+    """Vincenzi sec. 2, "Euler Angles to DCM" (1-2-3), element by element [rad]."""
     cph, sph = np.cos(phi), np.sin(phi)
     cth, sth = np.cos(theta), np.sin(theta)
     cps, sps = np.cos(psi), np.sin(psi)
@@ -249,7 +249,7 @@ def test_scipy_oracle_euler_to_dcm(sequence):
 
 @pytest.mark.parametrize("sequence", EULER_SEQUENCES)
 def test_invariant_euler_to_dcm_is_product_of_elementary_frame_rotations(sequence):
-    # C = Rk(a3) Rj(a2) Ri(a1), R the passive elementary rotations of CONVENTIONS.md.
+    # C = Rk(a3) Rj(a2) Ri(a1), R the passive elementary rotations of docs/conventions.md.
     def r(axis: int, a: float) -> np.ndarray:
         c, s = np.cos(a), np.sin(a)
         return {
@@ -295,7 +295,7 @@ def test_invariant_round_trip_random(sequence, random_rotations):
 
 
 def test_seed_formula_dcm_to_euler_123_errata(random_rotations):
-    # CONVENTIONS.md errata: theta = asin(C31), phi = atan2(-C32, C33), psi = atan2(-C21, C11).
+    # docs/conventions.md errata: theta = asin(C31), phi = atan2(-C32, C33), psi = atan2(-C21, C11).
     c = scipy_dcm(random_rotations)
     got = np.radians(dcm_to_euler(c, "123"))
     np.testing.assert_allclose(got[:, 1], np.arcsin(c[:, 2, 0]), atol=1e-10)
@@ -305,7 +305,7 @@ def test_seed_formula_dcm_to_euler_123_errata(random_rotations):
 
 @pytest.mark.parametrize("theta", [90.0, -90.0])
 def test_seed_formula_gimbal_lock_123_errata(theta):
-    # At lock the seed sets psi = 0 and solves phi; with the errata of CONVENTIONS.md:
+    # At lock Vincenzi sets psi = 0 and solves phi; with the errata of docs/conventions.md:
     # phi = atan2(C12, -C13) at theta = +90, phi = atan2(-C12, C13) at theta = -90.
     rng = np.random.default_rng(9)
     angles = rng.uniform(-180.0, 180.0, size=(200, 3))
@@ -319,7 +319,7 @@ def test_seed_formula_gimbal_lock_123_errata(theta):
     assert np.all(got[:, 2] == 0.0)
     np.testing.assert_allclose(angle_diff_deg(got[:, 0], np.degrees(phi)), 0.0, atol=1e-12)
     np.testing.assert_allclose(got[:, 1], theta, atol=1e-12)
-    # The seed's uncorrected -90 formula atan2(C12, C13) gives -phi: it is not what we return.
+    # Vincenzi's uncorrected -90 formula atan2(C12, C13) gives -phi: it is not what we return.
     if theta < 0:
         wrong = np.degrees(np.arctan2(c[:, 0, 1], c[:, 0, 2]))
         assert np.max(np.abs(angle_diff_deg(got[:, 0], wrong))) > 1.0
@@ -407,7 +407,7 @@ def test_invariant_vectorised_shapes():
 
 @pytest.mark.parametrize("degrees", [True, False])
 def test_invariant_unwrap_steadily_rotating_series(degrees):
-    # Yaw turns steadily through several revolutions (seed 000 Fig. 5) with fixed roll/pitch.
+    # Yaw turns steadily through several revolutions (Vincenzi Fig. 5) with fixed roll/pitch.
     t = np.linspace(0.0, 1000.0, 5001)
     psi = -170.0 + 7.3 * t  # deg, ~20 turns, 1.46 deg per sample
     phi, theta = 12.0, -35.0

@@ -31,7 +31,7 @@ def test_invariant_euler_rhs_conserves_T_and_h_rates():
 
 
 def test_invariant_quat_rate_matches_seed_component_form():
-    # Seed 000: v_dot = 1/2 (w omega + v x omega), w_dot = -1/2 v . omega.
+    # Vincenzi sec. 1: v_dot = 1/2 (w omega + v x omega), w_dot = -1/2 v . omega.
     q = Rotation.random(random_state=1).as_quat()
     om = np.array([0.1, -0.4, 0.25])
     v, w = q[:3], q[3]

@@ -1,7 +1,7 @@
 """Tests of propagation/exact.py, the closed-form torque-free method ``"exact"``.
 
 Oracles: ``cross`` = scipy ``solve_ivp(method="DOP853", rtol=1e-13, atol=1e-15)`` on the 7-state
-ODE of seed 000 section 1 (``dynamics.state_rhs``; the long runs use a scalar transcription of it
+ODE of Vincenzi sec. 1 (``dynamics.state_rhs``; the long runs use a scalar transcription of it
 that is checked equal to ``state_rhs`` first, for speed); ``published`` = textbook formulas
 written here (Landau & Lifshitz, Mechanics §37; the axisymmetric top of every spacecraft-dynamics
 text); ``invariant`` = conservation laws and symmetries of the torque-free motion.
@@ -176,7 +176,7 @@ def seed_1000s():
 
 
 def test_cross_dop853_seed_1000s(seed_1000s):
-    """Seed 000 torque-free scenario over 1000 s (about 55 turns).
+    """Vincenzi's torque-free scenario over 1000 s (about 55 turns).
 
     Measured: attitude 3.5e-13 rad, omega 2.7e-14 relative. DOP853 at rtol 1e-13 is itself
     uncertain at that level (it differs from its rtol 1e-12 run by 5e-12 rad), so the bounds

@@ -1,4 +1,4 @@
-"""Tests of propagation.polhode: momentum-space geometry of seed 000, section 3.
+"""Tests of propagation.polhode: momentum-space geometry of Vincenzi sec. 3.
 
 Oracles, named in each test:
 * ``invariant``: the defining equations, evaluated in body axes without the principal frame:

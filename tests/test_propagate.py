@@ -45,8 +45,8 @@ def test_invalid_time_grid_messages(kwargs, msg):
 
 def test_cross_scipy_initial_attitude_forms_agree():
     q = np.array(SEED_Q0) / np.linalg.norm(SEED_Q0)
-    dcm = Rotation.from_quat(q).as_matrix().T  # CONVENTIONS.md: C = R(q)^T
-    euler = Rotation.from_quat(q).as_euler("XYZ", degrees=True)  # seed "123" per CONVENTIONS.md
+    dcm = Rotation.from_quat(q).as_matrix().T  # docs/conventions.md: C = R(q)^T
+    euler = Rotation.from_quat(q).as_euler("XYZ", degrees=True)  # Vincenzi's "123"
     for kwargs in ({"q0": q}, {"dcm0": dcm}, {"euler0": euler, "euler_sequence": "123"}):
         got = initial_quaternion(**kwargs)
         assert abs(abs(got @ q) - 1.0) < 1e-12, kwargs

@@ -1,4 +1,4 @@
-"""Quaternion algebra: against scipy's Rotation (cross-implementation) and the seed's L(q)."""
+"""Quaternion algebra: against scipy's Rotation (cross-implementation) and Vincenzi's L(q)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def test_cross_scipy_product_composes_active_rotations():
 
 
 def test_published_seed_left_matrix_matches_product():
-    # Seed 000, section 1: q ⊗ r = L(q) r.
+    # Vincenzi sec. 1: q ⊗ r = L(q) r.
     q, r = random_quats(50), random_quats(50)
     via_matrix = np.einsum("nij,nj->ni", qa.left_matrix(q), r)
     np.testing.assert_allclose(via_matrix, qa.quat_multiply(q, r), atol=1e-15)

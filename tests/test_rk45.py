@@ -2,9 +2,9 @@
 
 Oracles: the textbook closed form of torque-free axisymmetric motion (written here from the
 formulas, with scipy's Rotation for the compositions, and itself checked against a tight
-DOP853 solve); conservation laws and the momentum/energy balances under torque (seed 000,
-sections 3-4); scipy's RK45 (same algorithm, same step control); scipy's Rotation for the
-sensor-to-body initial attitude (seed 000, section 3).
+DOP853 solve); conservation laws and the momentum/energy balances under torque (Vincenzi
+secs. 3-4); scipy's RK45 (same algorithm, same step control); scipy's Rotation for the
+sensor-to-body initial attitude (Vincenzi sec. 3).
 """
 
 from __future__ import annotations
@@ -20,14 +20,14 @@ from propagation.propagate import Problem, run_problem, time_grid
 from propagation.quaternion import rotation_angle_between
 from propagation.rk45 import DEFAULT_ATOL, DEFAULT_RTOL, run, run_scipy
 
-# The seed torque-free scenario (seed 000, section 3; the scenarios preset has the same values).
+# Vincenzi's torque-free scenario (Vincenzi sec. 3; the scenarios preset has the same values).
 SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
 SEED_Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])
-SEED_TORQUE = np.array([0.0, 0.5, 0.05])  # constant-torque case (seed 000, section 4)
+SEED_TORQUE = np.array([0.0, 0.5, 0.05])  # constant-torque case (Vincenzi sec. 4)
 C_SENSOR_TO_BODY = np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]])
 
-# Seed 000 section 3 figures [%] and our 10x-better targets.
+# Vincenzi sec. 3 figures [%] and our 10x-better targets.
 SEED_PV_T = 1.72e-8
 SEED_PV_H = 6.74e-9
 
@@ -128,7 +128,7 @@ def test_published_axisymmetric_attitude_error_rk45(case):
 def test_invariant_torque_free_conservation_beats_seed_tenfold():
     traj = _seed_traj()
     d = traj.diagnostics
-    # Seed 000 section 3: 1.72e-8 % (T), 6.74e-9 % (|h|). Ours must be 10x better.
+    # Vincenzi sec. 3: 1.72e-8 % (T), 6.74e-9 % (|h|). Ours must be 10x better.
     assert d["percent_variation_T"] <= SEED_PV_T / 10
     assert d["percent_variation_h"] <= SEED_PV_H / 10
     assert d["h_N_drift"] < 1e-11  # h_N constant in the inertial frame
@@ -225,7 +225,7 @@ def test_cross_rk45_scipy_rk45_same_defaults():
 
 
 # --------------------------------------------------------------------------------------------
-# Cross: the sensor-frame initial attitude (seed 000, section 3)
+# Cross: the sensor-frame initial attitude (Vincenzi sec. 3)
 # --------------------------------------------------------------------------------------------
 
 

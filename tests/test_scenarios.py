@@ -1,7 +1,7 @@
 """Scenario files: presets, the TOML schema's validation rules, round trips, propagation.
 
-Oracles: seed 000 (section 3 quaternion and inertia, its conservation figures), Patera's Table 2
-(seed 001), textbook rigid-body results (nutation angle, the Dzhanibekov flip interval from
+Oracles: Vincenzi (section 3 quaternion and inertia, its conservation figures), Patera's Table 2
+(Patera sec. 7), textbook rigid-body results (nutation angle, the Dzhanibekov flip interval from
 Jacobi elliptic functions), scipy ``Rotation`` for the attitude conversions.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import sys
+import threading
 import types
 
 import numpy as np
@@ -30,8 +31,8 @@ from propagation.scenarios import (
 )
 
 SEED_INERTIA = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
-SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]  # seed 000, section 3
-C_SENSOR_TO_BODY = [[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]  # seed 000, section 3
+SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]  # Vincenzi sec. 3
+C_SENSOR_TO_BODY = [[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]  # Vincenzi sec. 3
 PRESETS = [name for name, _ in list_presets()]
 
 BASE = {
@@ -68,11 +69,11 @@ def _doc(**tables) -> dict:
 # ------------------------------------------------------------------------------------------
 
 
-def test_published_seed_torque_free_preset_is_seed_000_section_3():
+def test_published_seed_torque_free_preset_is_vincenzi_section_3():
     s = load_scenario("seed_torque_free")
     assert DEFAULT_PRESET == "seed_torque_free" == PRESETS[0]
     np.testing.assert_array_equal(s.inertia_B, SEED_INERTIA)
-    # The seed's q_inertia->body, normalised (its 8 printed digits have norm 1 - 4e-9).
+    # Vincenzi's q_inertia->body, normalised (its 8 printed digits have norm 1 - 4e-9).
     np.testing.assert_allclose(s.q0, SEED_Q0, atol=1e-8)
     assert abs(np.linalg.norm(s.q0) - 1.0) < 1e-15
     np.testing.assert_array_equal(s.omega0_B, [0.02, 0.35, -0.03])
@@ -89,7 +90,7 @@ def test_published_seed_constant_torque_preset_matches_torque_free_plus_torque()
 
 
 def test_published_seed_torque_free_conservation_beats_seed_figures():
-    # Seed 000 section 3: percent variation 1.72e-8 % (T) and 6.74e-9 % (|h|) over 1000 s.
+    # Vincenzi sec. 3: percent variation 1.72e-8 % (T) and 6.74e-9 % (|h|) over 1000 s.
     s = load_scenario("seed_torque_free")
     d = propagate_scenario(s).diagnostics
     assert d["n_samples"] == 10001
@@ -189,7 +190,7 @@ def test_cross_dzhanibekov_flip_interval_matches_elliptic_period():
 
 
 def test_invariant_seed_constant_torque_spins_up():
-    # Seed 000 section 4: under the constant torque |w| grows and T, |h| are not conserved.
+    # Vincenzi sec. 4: under the constant torque |w| grows and T, |h| are not conserved.
     s = load_scenario("seed_constant_torque")
     traj = propagate_scenario(s, duration=200.0, step=1.0)
     w = np.linalg.norm(traj.omega_B, axis=1)
@@ -202,7 +203,7 @@ def test_invariant_seed_constant_torque_spins_up():
 
 
 def test_cross_dop853_propagate_scenario_carries_every_value():
-    """The preset's numbers reach the integrator: against scipy's DOP853 on the seed's equations.
+    """The preset's numbers reach the integrator: against scipy's DOP853 on Vincenzi's equations.
 
     The oracle is written from the values typed in here (not from the loaded scenario), so a
     value lost or changed on the way (inertia, torque, rates, attitude, grid) shows.
@@ -213,7 +214,7 @@ def test_cross_dop853_propagate_scenario_carries_every_value():
     torque = np.array([0.0, 0.5, 0.05])
     q0 = np.array(SEED_Q0) / np.linalg.norm(SEED_Q0)
 
-    def rhs(t, x):  # seed 000 section 1: q_dot = 1/2 q ⊗ [w, 0], I w_dot = M - w x I w
+    def rhs(t, x):  # Vincenzi sec. 1: q_dot = 1/2 q ⊗ [w, 0], I w_dot = M - w x I w
         v, w4, om = x[:3], x[3], x[4:]
         q_dot = np.concatenate([0.5 * (w4 * om + np.cross(v, om)), [-0.5 * v @ om]])
         return np.concatenate(
@@ -248,8 +249,9 @@ def test_invariant_kinematics_scenario_calls_rate_profiles(monkeypatch):
             raise ValueError(f"{where}.profile: unknown profile 'broken'")
         return ("profile", mapping["profile"])
 
-    def propagate_prescribed(profile, *, t, q0, inertia_B, method, options):
+    def propagate_prescribed(profile, *, t, q0, inertia_B, method, options, max_steps, cancel):
         calls["run"] = (profile, t, q0, inertia_B, method, options)
+        calls["limits"] = (max_steps, cancel)
         return "trajectory"
 
     fake.profile_from_mapping = profile_from_mapping
@@ -265,6 +267,10 @@ def test_invariant_kinematics_scenario_calls_rate_profiles(monkeypatch):
     np.testing.assert_array_equal(q0, [0.0, 0.0, 0.0, 1.0])
     np.testing.assert_array_equal(inertia, np.diag([20.0, 20.0, 10.0]))
     assert method == "slewing" and options == {"rtol": 1e-10}
+    assert calls["limits"] == (None, None)
+    token = threading.Event()
+    propagate_scenario(s, duration=1.0, max_steps=123, cancel=token)
+    assert calls["limits"] == (123, token)
 
     doc = _doc(initial={"rates": None}, kinematics={"profile": "broken"})
     with pytest.raises(ScenarioError) as err:
@@ -609,7 +615,7 @@ def test_cross_scipy_initial_dcm_and_euler_forms():
     q = rot.as_quat()
     for initial in (
         {"quaternion": q.tolist()},
-        {"dcm": rot.as_matrix().T.tolist()},  # CONVENTIONS.md: dcm_BN = R(q)^T
+        {"dcm": rot.as_matrix().T.tolist()},  # docs/conventions.md: dcm_BN = R(q)^T
         {"euler_deg": rot.as_euler("XYZ", degrees=True).tolist()},  # "123" = intrinsic XYZ
         {"euler_deg": rot.as_euler("ZXZ", degrees=True).tolist(), "euler_sequence": "313"},
     ):
@@ -620,7 +626,7 @@ def test_cross_scipy_initial_dcm_and_euler_forms():
 
 
 def test_cross_scipy_sensor_to_body_initial_attitude():
-    # Seed 000 section 3: the attitude given is the sensor's; dcm_BN = C_sensor->body @ dcm_SN.
+    # Vincenzi sec. 3: the attitude given is the sensor's; dcm_BN = C_sensor->body @ dcm_SN.
     q_sensor = Rotation.random(random_state=5).as_quat()
     doc = _doc(initial={"quaternion": q_sensor.tolist(), "sensor_to_body": C_SENSOR_TO_BODY})
     s = load_scenario_text(_text(doc))
@@ -631,7 +637,7 @@ def test_cross_scipy_sensor_to_body_initial_attitude():
     back = load_scenario_text(s.to_toml())
     assert back == s and back.initial_attitude == s.initial_attitude
 
-    # The seed's body quaternion, expressed back in the sensor frame, loads to itself.
+    # Vincenzi's body quaternion, expressed back in the sensor frame, loads to itself.
     dcm_bn = Rotation.from_quat(SEED_Q0).as_matrix().T
     dcm_sn = np.array(C_SENSOR_TO_BODY).T @ dcm_bn
     doc = _doc(

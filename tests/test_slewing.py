@@ -1,4 +1,4 @@
-"""Tests of propagation.slewing (Patera, seed 001): frames and signs, Sections 2-5 and 7.
+"""Tests of propagation.slewing (Patera): frames and signs, Sections 2-5 and 7.
 
 Oracles: the classical torque-free axisymmetric solution (tests/oracles.py) and scipy's DOP853 at
 rtol 1e-13 on ``q_dot = 1/2 q ⊗ omega`` (cross); identities the paper states (invariants);
@@ -6,6 +6,9 @@ the paper's own equations, with its errata settled numerically (published).
 """
 
 from __future__ import annotations
+
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -16,6 +19,8 @@ from scipy.spatial.transform import Rotation
 from propagation import propagate
 from propagation import slewing as sl
 from propagation.dynamics import euler_rhs, quat_rate, state_rhs
+from propagation.exact import torque_free_state as exact_state
+from propagation.limits import PropagationCancelled, WorkLimitExceeded
 from propagation.propagate import Problem
 from propagation.quaternion import (
     quat_angle,
@@ -469,7 +474,7 @@ def test_cross_recipe_with_torques_against_dop853():
     q_ref, w_ref = dop853_dynamics(inertia, w0, q0, t, m)
     traj = propagate(inertia_B=inertia, omega0_B=w0, q0=q0, torque_B=m, t=t, method="slewing")
     assert traj.diagnostics["notes"][0].startswith("torqued body: Section 7 sub-interval recipe")
-    assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-6  # default 8 sub-intervals
+    assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-9  # Richardson error control
     assert np.max(np.abs(traj.omega_B - w_ref)) < 1e-9
 
     def torque(tt, q, w):  # attitude-dependent: the rate history needs the 7-state
@@ -517,3 +522,181 @@ def test_invariant_bad_options_raise_valueerror():
     for method in ("slewing", "standard"):
         with pytest.raises(ValueError, match=r"^rtol must be a finite number >= 2\.22e-14"):
             propagate(inertia_B=inertia, omega0_B=[1, 0.1, 0], t=t, method=method, rtol=1e-20)
+
+
+# --------------------------------------------------------------------------------------------
+# Section 7 recipe with Richardson error control (the default of "slewing")
+# --------------------------------------------------------------------------------------------
+
+TRIAXIAL_CASES = [
+    # (principal moments, omega0 rad/s): benign and fast triaxial bodies, 1 s output samples.
+    ((10.0, 20.0, 30.0), (0.3, 0.2, 0.4)),
+    ((10.0, 20.0, 30.0), (1.0, 0.3, -0.5)),
+    ((2.0, 3.0, 4.0), (0.6, 1.0, 0.4)),
+    ((5.0, 8.0, 11.0), (0.05, 0.1, -0.02)),
+]
+
+
+def _exact_rates(inertia, w0, q0):
+    """omega_B(t) of the torque-free closed form (tests/test_exact.py), an independent oracle."""
+
+    def omega_fn(times):
+        return exact_state(np.asarray(times, dtype=float), q0, w0, inertia)[1]
+
+    return omega_fn
+
+
+def test_invariant_richardson_estimate_second_order_and_extrapolation_fourth_order():
+    # With exact rates the only error is the recipe's. Per output interval the Richardson
+    # estimate |log(U_2n^-1 U_n)| / 3 must equal the true error of U_2n (second order), and the
+    # extrapolated value must converge at fourth order: the recipe's error expansion has even
+    # powers only, which is what the sixth-order Romberg step of the adaptive recipe relies on.
+    inertia = np.diag([10.0, 20.0, 30.0])
+    w0 = np.array([0.3, 0.2, 0.4])
+    q0 = quat_normalize([0.1, 0.2, 0.3, 0.9])
+    t = np.arange(0.0, 41.0, 1.0)
+    q_ex, _ = exact_state(t, q0, w0, inertia)
+    u_true = quat_multiply(quat_conjugate(q_ex[:-1]), q_ex[1:])
+    omega_fn = _exact_rates(inertia, w0, q0)
+    blocks = {n: sl._sample_blocks(omega_fn, t[:-1], t[1:], n) for n in (4, 8, 16, 32)}
+    extrap_err = []
+    for n in (4, 8, 16):
+        x, est = sl._richardson(blocks[n], blocks[2 * n], 2)
+        true = rotation_angle_between(blocks[2 * n], u_true)
+        assert np.allclose(est, true, rtol=0.05), (n, np.max(np.abs(est / true - 1)))
+        extrap_err.append(np.max(rotation_angle_between(x, u_true)))
+    slope = np.polyfit(np.log([1 / 8, 1 / 16, 1 / 32]), np.log(extrap_err), 1)[0]
+    assert abs(slope - 4.0) < 0.3, (slope, extrap_err)
+
+
+@pytest.mark.parametrize(("moments", "w0"), TRIAXIAL_CASES)
+def test_cross_adaptive_recipe_1e9_over_200s_against_exact(moments, w0):
+    q0 = quat_normalize([0.1, 0.2, 0.3, 0.9])
+    kw = {"inertia_B": np.diag(moments), "omega0_B": w0, "q0": q0, "duration": 200.0, "step": 1.0}
+    traj = propagate(method="slewing", **kw)  # default rtol/atol
+    ref = propagate(method="exact", **kw)
+    assert np.max(rotation_angle_between(traj.q, ref.q)) <= 1e-9
+    d = traj.diagnostics
+    lo, hi, total = (
+        d["subintervals_per_sample_min"],
+        d["subintervals_per_sample_max"],
+        d["n_subintervals"],
+    )
+    assert 4 <= lo <= hi and 200 * lo <= total
+    assert d["notes"][0].startswith("triaxial body: Section 7 sub-interval recipe with Richardson")
+    assert f"{total} sub-intervals in total, {lo} to {hi} per output interval" in d["notes"][0]
+    # The fixed count of 8 (the old default) is far from the bar on the same body.
+    fixed = propagate(method="slewing", options={"substeps_per_sample": 8}, **kw)
+    assert np.max(rotation_angle_between(fixed.q, ref.q)) > 1e-7
+
+
+def test_invariant_adaptive_error_scales_with_rtol():
+    q0 = quat_normalize([0.1, 0.2, 0.3, 0.9])
+    kw = {
+        "inertia_B": np.diag([10.0, 20.0, 30.0]),
+        "omega0_B": [0.3, 0.2, 0.4],
+        "q0": q0,
+        "duration": 200.0,
+        "step": 1.0,
+    }
+    ref = propagate(method="exact", **kw)
+    rtols = [1e-8, 1e-10, 1e-12]
+    err, work = [], []
+    for rtol in rtols:
+        traj = propagate(method="slewing", rtol=rtol, **kw)
+        err.append(np.max(rotation_angle_between(traj.q, ref.q)))
+        work.append(traj.diagnostics["n_subintervals"])
+    slope = np.polyfit(np.log(rtols), np.log(err), 1)[0]
+    assert 0.8 < slope < 1.3, (slope, err)  # tolerance-proportional
+    assert work[0] < work[1] < work[2]
+    # The documented bound rtol * (∫|omega| dt + |omega0| * duration), with a factor 3 margin.
+    angle = 200.0 * np.linalg.norm(kw["omega0_B"])  # |omega| is nearly constant here
+    for rtol, e in zip(rtols, err, strict=True):
+        assert e < 3.0 * rtol * 2.0 * angle
+
+
+def test_invariant_adaptive_recipe_torqued_body():
+    inertia = np.array([[3.0, 0.1, 0.0], [0.1, 4.0, -0.2], [0.0, -0.2, 5.0]])
+    w0 = np.array([0.4, -0.3, 0.8])
+    q0 = quat_normalize([0.0, 0.3, 0.0, 0.95])
+    t = np.linspace(0.0, 10.0, 11)
+    m = np.array([0.05, -0.02, 0.03])
+    q_ref, _ = dop853_dynamics(inertia, w0, q0, t, m)
+    traj = propagate(inertia_B=inertia, omega0_B=w0, q0=q0, torque_B=m, t=t, method="slewing")
+    assert traj.diagnostics["notes"][0].startswith("torqued body: Section 7 sub-interval recipe")
+    assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-10
+
+
+def test_invariant_slewing_work_limit_names_the_limit():
+    q0 = quat_normalize([0.1, 0.2, 0.3, 0.9])
+    kw = {"inertia_B": np.diag([10.0, 20.0, 30.0]), "omega0_B": [0.3, 0.2, 0.4], "q0": q0}
+    # Sub-intervals of the recipe (levels 1, 2, 4 alone need 7 per output interval).
+    with pytest.raises(
+        WorkLimitExceeded, match=r"max_steps = 1000 .*sub-intervals.*raise max_steps"
+    ):
+        propagate(method="slewing", duration=200.0, step=1.0, max_steps=1000, **kw)
+    # A fixed count is refused before any work.
+    with pytest.raises(WorkLimitExceeded, match=r"max_steps = 1000 \(1600 sub-intervals"):
+        propagate(
+            method="slewing",
+            duration=200.0,
+            step=1.0,
+            max_steps=1000,
+            options={"substeps_per_sample": 8},
+            **kw,
+        )
+    # DOP853 steps of the rate history.
+    with pytest.raises(WorkLimitExceeded, match=r"rate history.*max_steps = 50 \(50 steps"):
+        propagate(method="slewing", duration=2000.0, step=100.0, max_steps=50, **kw)
+    # A work limit is a ValueError (what the CLI and viewer already report).
+    assert issubclass(WorkLimitExceeded, ValueError)
+
+
+def test_invariant_slewing_cancel_stops_quickly():
+    q0 = quat_normalize([0.1, 0.2, 0.3, 0.9])
+    kw = {"inertia_B": np.diag([10.0, 20.0, 30.0]), "omega0_B": [1.0, 0.3, -0.5], "q0": q0}
+    already = threading.Event()
+    already.set()
+    with pytest.raises(PropagationCancelled):
+        propagate(method="slewing", duration=10.0, step=1.0, cancel=already, **kw)
+    # A long run (several seconds) cancelled while in the rate history or the recipe.
+    for delay in (0.05, 0.6):
+        token = threading.Event()
+        timer = threading.Timer(delay, token.set)
+        timer.start()
+        start = time.perf_counter()
+        with pytest.raises(PropagationCancelled):
+            propagate(method="slewing", duration=20000.0, step=1.0, cancel=token, **kw)
+        stopped = time.perf_counter() - start
+        timer.join()
+        assert stopped - delay < 0.5, stopped  # 0.1 s target, measured in benchmarks/
+    # Cancelled inside the recipe itself (exact rates: no rate history to integrate).
+    t = np.arange(0.0, 20001.0, 1.0)
+    omega_fn = _exact_rates(kw["inertia_B"], np.array(kw["omega0_B"]), q0)
+    token = threading.Event()
+    timer = threading.Timer(0.1, token.set)
+    timer.start()
+    start = time.perf_counter()
+    with pytest.raises(PropagationCancelled):
+        sl._adaptive_recipe(
+            omega_fn, t, q0, rtol=1e-12, atol=1e-12, max_subintervals=10**9, cancel=token
+        )
+    timer.join()
+    assert time.perf_counter() - start - 0.1 < 0.5
+
+
+def test_cross_dense_rates_equal_scipy_ode_solution():
+    from scipy.integrate import DOP853, OdeSolution
+
+    inertia = np.diag([10.0, 20.0, 30.0])
+    w0 = np.array([0.3, 0.2, 0.4])
+    fun = sl._euler_rhs_fast(inertia, np.zeros(3))
+    solver = DOP853(fun, 0.0, w0, 30.0, rtol=1e-10, atol=1e-12)
+    times, interps = [0.0], []
+    while solver.status == "running":
+        solver.step()
+        times.append(solver.t)
+        interps.append(solver.dense_output())
+    tt = np.concatenate([np.linspace(0.0, 30.0, 777), np.array(times)])
+    ours = sl._dense_rates(np.array(times), interps, slice(0, 3))(tt)
+    np.testing.assert_array_equal(ours, OdeSolution(times, interps)(tt).T)

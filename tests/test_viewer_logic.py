@@ -184,7 +184,7 @@ def test_invariant_inertia_round_trip_and_eigen():
 def test_cross_scipy_gui_principal_axes_angles_are_dcm_PB():
     # The GUI's axes angles [deg] are "123" angles of C_PB (body -> principal components), the
     # same convention as a scenario file's body.principal_axes_euler_deg (scipy oracle:
-    # C = Rotation.from_euler("XYZ", angles).as_matrix().T, CONVENTIONS.md).
+    # C = Rotation.from_euler("XYZ", angles).as_matrix().T, docs/conventions.md).
     moments, angles = np.array([100.0, 150.0, 200.0]), np.array([10.0, -25.0, 40.0])
     dcm_pb = Rotation.from_euler("XYZ", angles, degrees=True).as_matrix().T
     expected = dcm_pb.T @ np.diag(moments) @ dcm_pb
@@ -217,3 +217,159 @@ def test_published_box_mesh_inertia():
     validate_inertia(J)
     with pytest.raises(ValueError, match=r"Mesh mass \[kg\] must be > 0"):
         mesh_inertia(box, mass=0.0)
+
+
+# ---- display: ticks, limits, speed, framing, momentum geometry (issue 7 sections 3-4) -------
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [(-20000.0, -2500.0), (-3e-10, 2e-10), (0.999, 1.0), (-1.0, 1.0), (1e6, 3e7), (5.0, 5.0)],
+)
+def test_invariant_axis_ticks_cover_the_data_with_distinct_labels(lo, hi):
+    from viewer.plots import axis_ticks
+
+    (r0, r1), ticks, labels = axis_ticks(lo, hi)
+    assert r0 <= lo and r1 >= hi
+    assert len(ticks) == len(labels) >= 3
+    values = [float(x) for x in labels]  # every label parses: signs and digits kept
+    assert len(set(labels)) == len(labels)
+    assert "-0" not in labels
+    # Each label reads as its tick to within half a tick step.
+    step = ticks[1] - ticks[0]
+    assert np.allclose(values, ticks, atol=0.5 * step, rtol=0)
+
+
+def test_invariant_log_ticks_are_powers_of_ten_spanning_the_data():
+    from viewer.plots import log_magnitude, log_ticks
+
+    y = np.array([0.0, -3e-13, 2e-10, 5e-16])
+    m = log_magnitude(y)
+    (r0, r1), ticks, labels = log_ticks(m.min(), m.max())
+    assert r0 <= m.min() and r1 >= m.max()
+    assert [float(x) for x in labels] == [10.0**k for k in ticks]
+
+
+def test_invariant_legend_values_keep_small_and_large_magnitudes():
+    from viewer.plots import format_value, legend_label
+
+    assert float(format_value(-1.234e-10)) == pytest.approx(-1.234e-10, rel=1e-3)
+    assert float(format_value(-17500.0)) == -17500.0
+    assert legend_label("ωx", 12.3456) == "ωx = 12.35"
+
+
+def test_invariant_nice_ceil_gives_round_limits():
+    from viewer.session import nice_ceil
+
+    assert nice_ceil(40.107046) == 50.0
+    assert nice_ceil(229.183118) == 250.0
+    assert nice_ceil(30.0) == 50.0
+    for v in (0.013, 7.7, 123.0, 9999.0):
+        out = nice_ceil(v)
+        assert out >= v
+        mant = out / 10 ** np.floor(np.log10(out))
+        assert any(np.isclose(mant, m) for m in (1.0, 2.0, 2.5, 5.0))
+
+
+def test_invariant_default_speed_turns_at_most_ten_degrees_per_frame():
+    from viewer.session import MAX_DEG_PER_FRAME, default_speed, degrees_per_frame
+
+    for omega in (0.0, 20.0, 132.3, 7209.3, 1e6):
+        speed = default_speed(omega)
+        assert 0 < speed <= 1.0
+        assert degrees_per_frame(speed, omega) <= MAX_DEG_PER_FRAME
+    # The old default, 5x on the dzhanibekov preset (132 deg/s) at 40 Hz, aliases.
+    assert degrees_per_frame(5.0, 132.3) > MAX_DEG_PER_FRAME
+
+
+@pytest.mark.parametrize("text", ["1e-3", " -2.5E+4 ", "12.5", "−3"])
+def test_invariant_gui_numbers_parse_scientific_notation(text):
+    from viewer.session import _number
+
+    assert _number(text, "Mz [N m]") == float(text.strip().replace("−", "-"))
+
+
+@pytest.mark.parametrize("text", ["abc", "", "1e", "nan", "inf"])
+def test_invariant_gui_number_refusal_names_the_field(text):
+    from viewer.session import _number
+
+    with pytest.raises(ValueError, match=r"Duration \[s\]"):
+        _number(text, "Duration [s]")
+
+
+def _project(points, framing, aspect, fov_deg=75.0):
+    from viewer.scene import camera_basis
+
+    to_camera, right, up = camera_basis()
+    tan_half = np.tan(np.radians(fov_deg) / 2)
+    rel = np.atleast_2d(points) - framing.look_at
+    dist = np.linalg.norm(framing.position - framing.look_at)
+    depth = dist - rel @ to_camera
+    return (rel @ right) / (depth * tan_half * aspect), (rel @ up) / (depth * tan_half)
+
+
+def test_invariant_default_camera_keeps_x_n_off_z_n():
+    from viewer.scene import camera_basis
+
+    _, right, up = camera_basis()
+    proj = {k: np.array([e @ right, e @ up]) for k, e in zip("xyz", np.eye(3), strict=True)}
+    for k, v in proj.items():
+        assert np.linalg.norm(v) > 0.3, (k, v)  # every axis visibly long
+    cos = proj["x"] @ proj["z"] / (np.linalg.norm(proj["x"]) * np.linalg.norm(proj["z"]))
+    assert np.degrees(np.arccos(cos)) > 90.0  # x_N points away from z_N on screen
+
+
+@pytest.mark.parametrize("aspect", [1276 / 1000, 956 / 720, 700 / 768, 16 / 9])
+@pytest.mark.parametrize("view", ["both", "spacecraft", "momentum"])
+def test_invariant_framing_fits_and_fills_and_captions_sit_above(view, aspect):
+    from viewer.scene import MIN_FILL_HEIGHT, _object_points, frame_view
+
+    f = frame_view(view, aspect=aspect)
+    assert f.fill_height >= MIN_FILL_HEIGHT - 1e-9 or view != "both"
+    assert f.fill_height >= 0.6
+    objects = []
+    if view in ("both", "spacecraft"):
+        objects.append((f.sc_center, _object_points("spacecraft", "inertial"), f.sc_caption))
+    if view in ("both", "momentum"):
+        objects.append((f.mom_center, _object_points("momentum", "inertial"), f.mom_caption))
+    for centre, pts, caption in objects:
+        x, y = _project(pts + centre, f, aspect)
+        assert np.all(np.abs(x) <= 1.0) and np.all(np.abs(y) <= 1.0)  # nothing cut off
+        _, cy = _project(caption, f, aspect)
+        assert cy[0] > y.max()  # the caption is above every point of its object
+        assert cy[0] < 1.0
+
+
+def _traj(moments, rates_deg, *, torque=None, duration=60.0):
+    import propagation as pr
+
+    return pr.propagate(
+        inertia_B=np.diag(moments),
+        omega0_B=np.radians(rates_deg),
+        q0=[0.0, 0.0, 0.0, 1.0],
+        duration=duration,
+        step=0.1,
+        torque_B=torque,
+    )
+
+
+def test_invariant_inner_surface_is_drawn_first():
+    from viewer.scene import prepare_geometry
+
+    # Minor-axis spin: |h|^2 = (I1 w)^2 < 2 T I_i, the sphere inside the ellipsoid.
+    minor = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (20.0, 2.0, 2.0)))
+    major = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (2.0, 2.0, 20.0)))
+    assert minor.sphere_first and not major.sphere_first
+
+
+def test_invariant_marker_is_small_against_a_small_loop_and_the_spiral_fits():
+    from viewer.scene import MOMENTUM_RADIUS, PATH_LIFT, prepare_geometry
+
+    small = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (0.2, 0.2, 20.0)))
+    extent = float(np.max(np.ptp(small.path.reshape(-1, 3), axis=0)))
+    assert small.marker_radius <= max(0.2 * extent, 0.02)
+    spiral = prepare_geometry(
+        _traj((1200.0, 1500.0, 900.0), (1.0, 20.0, -1.0), torque=[0.0, 0.5, 0.05], duration=1000)
+    )
+    radius = np.linalg.norm(spiral.path.reshape(-1, 3), axis=1).max()
+    assert radius <= MOMENTUM_RADIUS * PATH_LIFT * (1 + 1e-6)

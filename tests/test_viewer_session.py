@@ -40,7 +40,7 @@ def test_invariant_principal_moments_and_refusal(seed):
 
 def test_invariant_euler_attitude_is_body_attitude(seed):
     s = scenario_with(seed, {"euler_deg": (10.0, 20.0, 30.0), "euler_sequence": "123"})
-    # CONVENTIONS.md: C = Rotation.from_euler("XYZ", angles).as_matrix().T
+    # docs/conventions.md: C = Rotation.from_euler("XYZ", angles).as_matrix().T
     expected = Rotation.from_euler("XYZ", [10.0, 20.0, 30.0], degrees=True).as_matrix().T
     np.testing.assert_allclose(quat_to_dcm(s.q0), expected, atol=1e-12)
 
@@ -176,7 +176,7 @@ def test_cross_scipy_gui_hidden_attitude_input_is_kept_current(session):
     assert rotation_angle_between(sess.scenario.q0, expected) < 1e-12
     gui[LABELS["attitude_input"]].user_sets("Quaternion")
     quat = [gui[label] for label in LABELS["quat"]]
-    assert abs(abs(np.dot([h.value for h in quat], expected)) - 1.0) < 1e-12
+    assert abs(abs(np.dot([float(h.value) for h in quat], expected)) - 1.0) < 1e-12
     quat[3].user_sets(quat[3].value)  # retype qw unchanged
     wait_shown(sess)
     assert rotation_angle_between(sess.scenario.q0, expected) < 1e-12
@@ -194,7 +194,7 @@ def test_invariant_gui_unphysical_inertia_refused_state_kept(session):
     sess, gui = session
     before = sess.scenario
     generation = sess.generation
-    gui[LABELS["moments"][2]].user_sets(5000.0)  # I1 + I2 < I3 with the seed's ~1200, 1500
+    gui[LABELS["moments"][2]].user_sets(5000.0)  # I1 + I2 < I3 with Vincenzi's ~1200, 1500
     wait_shown(sess)
     assert sess.status_text.startswith("Refused: I1 + I2 >= I3 is required for a physical body")
     assert sess.scenario is before and sess.generation == generation

@@ -4,7 +4,8 @@ Programmatic API (used by ``attitude view``, viewer/screenshot.py, the browser t
 benchmarks/bench_viewer.py; these names are stable)::
 
     class ViewerApp:
-        def __init__(self, scenario: Scenario | None = None, *, host="127.0.0.1", port=8080)
+        def __init__(self, scenario: Scenario | None = None, *, host="127.0.0.1", port=8080,
+                     allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET)
         def start(self) -> None      # non-blocking: server + loop thread running
         def stop(self) -> None
         url: str                     # "http://127.0.0.1:PORT"
@@ -30,53 +31,79 @@ benchmarks/bench_viewer.py; these names are stable)::
         gui                          # viewer.gui.GuiHandles (labels in viewer.gui.LABELS)
         status_text: str             # current message, e.g. the refusal of bad input
 
-    serve(scenario=None, *, host="127.0.0.1", port=8080) -> None
-        # prints "Attitude Lab running at http://HOST:PORT" and blocks until Ctrl-C
+    serve(scenario=None, *, host="127.0.0.1", port=8080, allow_origins=()) -> None
+        # prints "Attitude Lab running at http://HOST:PORT" and blocks until Ctrl-C or SIGTERM
 
-The server binds 127.0.0.1 unless told otherwise. A busy port raises :class:`PortInUseError`
-before viser starts (viser itself would silently move to the next free port).
+The server binds 127.0.0.1 unless told otherwise. A busy port raises :class:`PortInUseError`,
+a privileged one (below 1024 without the rights) :class:`PortPermissionError`, both before
+viser starts (viser itself would silently move to the next free port).
 
-Threads: viser's event loop and callback pool; a small shared pool that propagates
-(:class:`viewer.worker.LatestOnlyRunner`, newest settings only); and one loop thread that
+Safety for a shared classroom server (details in :mod:`viewer.security` and
+:mod:`viewer.budget`): HTTP requests need a ``Host`` naming this server and websockets an
+``Origin`` of its own pages (or ``allow_origins``), else 403; every client message is checked
+against what the server offered before viser applies it; uploads are capped at 1 MB; every
+compute and export is priced (CPU and memory, per tab and server-wide) and refused over budget.
+
+Threads: viser's event loop and callback pool; per tab, at most one compute thread
+(:class:`viewer.worker.LatestOnlyRunner`: newest settings only, a superseded compute is
+cancelled) and one export thread (:class:`viewer.worker.SingleJob`); one loop thread that
 ticks every session at :data:`FRAME_RATE_HZ` (pose updates inside ``client.atomic()``).
+
+Shutdown (:func:`serve`): SIGINT or SIGTERM prints "Stopping Attitude Lab", cancels every
+compute and export, closes the connections (waiting at most 1 s for each client's close
+frame) and returns; a watchdog ends the process with status 0 if anything still holds it after
+:data:`SHUTDOWN_GRACE_S`.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
 import errno
 import logging
+import os
+import signal
 import socket
 import sys
 import threading
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Iterable
 from typing import Any
 
 from propagation.scenarios import DEFAULT_PRESET, Scenario, load_scenario
 
+from . import budget
 from .scene import SpacecraftModel, load_spacecraft_model
+from .security import OriginPolicy, guard_client_messages, guarded_websockets
 from .session import Session
 
-__all__ = ["FRAME_RATE_HZ", "PortInUseError", "Session", "ViewerApp", "serve"]
+__all__ = [
+    "FRAME_RATE_HZ",
+    "PortInUseError",
+    "PortPermissionError",
+    "PortUnavailableError",
+    "Session",
+    "ViewerApp",
+    "serve",
+]
 
 log = logging.getLogger(__name__)
 
 #: Animation rate of the loop thread (pose updates per second to each tab).
 FRAME_RATE_HZ = 40.0
-#: Threads propagating for all tabs (the machine has 2 cores).
-COMPUTE_WORKERS = 2
+#: Seconds after SIGINT/SIGTERM by which the process is gone, whatever still runs.
+SHUTDOWN_GRACE_S = 2.5
+#: Seconds :meth:`ViewerApp.stop` waits for cancelled computes and exports to return.
+CANCEL_WAIT_S = 0.5
 
 
-class PortInUseError(OSError):
-    """The requested TCP port is already in use on that host."""
+class PortUnavailableError(OSError):
+    """The requested TCP port cannot be served on that host (see the subclasses)."""
 
-    def __init__(self, host: str, port: int) -> None:
-        super().__init__(
-            errno.EADDRINUSE,
-            f"port {port} on {host} is already in use; stop the other server or choose "
-            f"another port (e.g. --port {port + 1})",
-        )
+    def __init__(self, code: int, message: str, host: str, port: int) -> None:
+        super().__init__(code, message)
         self.host = host
         self.port = port
 
@@ -84,11 +111,38 @@ class PortInUseError(OSError):
         return str(self.strerror)
 
 
+class PortInUseError(PortUnavailableError):
+    """The requested TCP port is already in use on that host."""
+
+    def __init__(self, host: str, port: int) -> None:
+        super().__init__(
+            errno.EADDRINUSE,
+            f"port {port} on {host} is already in use; stop the other server or choose "
+            f"another port (e.g. --port {port + 1})",
+            host,
+            port,
+        )
+
+
+class PortPermissionError(PortUnavailableError):
+    """The requested TCP port needs privileges this process lacks (ports below 1024)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        super().__init__(
+            errno.EACCES,
+            f"permission denied for port {port} on {host}: ports below 1024 need administrator "
+            "rights; choose a port of 1024 or above (e.g. --port 8080)",
+            host,
+            port,
+        )
+
+
 def check_port_free(host: str, port: int) -> None:
     """Raise :class:`PortInUseError` if a server already listens on ``(host, port)``.
 
-    Binds a probe socket with ``SO_REUSEADDR`` (as asyncio's server does), so a port that is
-    only in TIME_WAIT counts as free. Port 0 (any free port) is always fine.
+    :class:`PortPermissionError` if binding it needs privileges (EACCES: a port below 1024
+    for a normal user). Binds a probe socket with ``SO_REUSEADDR`` (as asyncio's server does),
+    so a port that is only in TIME_WAIT counts as free. Port 0 (any free port) is always fine.
     """
     if port == 0:
         return
@@ -98,16 +152,68 @@ def check_port_free(host: str, port: int) -> None:
         try:
             probe.bind((host, port))
         except OSError as exc:
-            if exc.errno in (errno.EADDRINUSE, errno.EACCES):
+            if exc.errno == errno.EADDRINUSE:
                 raise PortInUseError(host, port) from exc
+            if exc.errno in (errno.EACCES, errno.EPERM):
+                raise PortPermissionError(host, port) from exc
             raise
+
+
+#: glibc ``mallopt`` parameters (malloc.h): M_MMAP_THRESHOLD, M_ARENA_MAX.
+_M_MMAP_THRESHOLD, _M_ARENA_MAX = -3, -8
+
+
+def _libc() -> Any:
+    libc_name = ctypes.util.find_library("c")
+    if not libc_name or not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(libc_name)
+    except OSError:
+        return None
+
+
+def configure_allocator() -> None:
+    """Make freed trajectories go back to the OS (glibc; a no-op elsewhere).
+
+    Two glibc defaults keep a server's memory at its peak after big tabs close: the mmap
+    threshold grows after the first large free (so later large arrays land on the heap, which
+    is rarely trimmed), and every compute thread may get its own arena. Fixing the threshold at
+    256 KiB (numpy arrays of trajectories are always mmapped and unmapped on free) and using
+    at most 2 arenas brings the resident memory back to its baseline (tests/test_memory.py).
+    """
+    libc = _libc()
+    if libc is None:
+        return
+    with contextlib.suppress(AttributeError):
+        libc.mallopt(_M_MMAP_THRESHOLD, 256 * 1024)
+        libc.mallopt(_M_ARENA_MAX, 2)
+
+
+def release_free_memory() -> None:
+    """Give freed heap memory back to the OS (glibc ``malloc_trim``; a no-op elsewhere).
+
+    Large trajectories are freed when a tab closes, but glibc keeps freed heap pages mapped
+    (and raises its mmap threshold after the first big free), so without this the server's
+    resident memory would stay at its peak.
+    """
+    libc = _libc()
+    if libc is not None:
+        with contextlib.suppress(AttributeError):
+            libc.malloc_trim(0)
 
 
 class ViewerApp:
     """The app: a viser server, one :class:`~viewer.session.Session` per tab, a loop thread."""
 
     def __init__(
-        self, scenario: Scenario | None = None, *, host: str = "127.0.0.1", port: int = 8080
+        self,
+        scenario: Scenario | None = None,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        allow_origins: Iterable[str] = (),
+        memory_budget: int = budget.SERVER_MEMORY_BUDGET,
     ) -> None:
         self.scenario: Scenario = (
             scenario if scenario is not None else load_scenario(DEFAULT_PRESET)
@@ -119,13 +225,16 @@ class ViewerApp:
         )
         self.host = host
         self.port = int(port)
+        self.allow_origins = tuple(allow_origins)
+        OriginPolicy(host, self.port or 1, self.allow_origins)  # refuse a bad origin now
+        self._policy: OriginPolicy | None = None
+        self.ledger = budget.MemoryLedger(server_budget=memory_budget)
         self._server: Any = None
         self._sessions: dict[int, Session] = {}
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self._stop = threading.Event()
         self._loop_thread: threading.Thread | None = None
-        self._executor: ThreadPoolExecutor | None = None
         self._model: SpacecraftModel | None = None
 
     @property
@@ -150,16 +259,21 @@ class ViewerApp:
         if self._server is not None:
             return
         check_port_free(self.host, self.port)
+        configure_allocator()
         self._model = load_spacecraft_model()
-        self._executor = ThreadPoolExecutor(COMPUTE_WORKERS, thread_name_prefix="propagate")
-        server = viser.ViserServer(
-            host=self.host, port=self.port, label="Attitude Lab", verbose=False
-        )
+        if self.port != 0:
+            self._policy = OriginPolicy(self.host, self.port, self.allow_origins)
+        # Until the bound port is known (port 0) every request is refused (policy None).
+        with guarded_websockets(lambda: self._policy):
+            server = viser.ViserServer(
+                host=self.host, port=self.port, label="Attitude Lab", verbose=False
+            )
         bound = int(server.get_port())
         if self.port != 0 and bound != self.port:  # lost a race for the port: viser moved on
             server.stop()
             raise PortInUseError(self.host, self.port)
         self.port = bound
+        self._policy = OriginPolicy(self.host, bound, self.allow_origins)
         self._server = server
         server.scene.set_up_direction("+z")
         server.on_client_connect(self._on_connect)
@@ -174,22 +288,26 @@ class ViewerApp:
         self._loop_thread.start()
 
     def stop(self) -> None:
-        """Stop the loop, close every session and stop the server."""
+        """Stop the loop, cancel every compute and export, close the sessions, stop the server.
+
+        Returns within about 2 s even with computes running and clients connected (each
+        client gets at most 1 s to answer the close frame).
+        """
         self._stop.set()
-        if self._loop_thread is not None:
-            self._loop_thread.join(timeout=5.0)
-            self._loop_thread = None
         with self._lock:
             sessions = list(self._sessions.values())
             self._sessions.clear()
         for s in sessions:
-            s.close()
+            s.close()  # cancels its compute and export (tokens set)
+        if self._loop_thread is not None:
+            self._loop_thread.join(timeout=1.0)
+            self._loop_thread = None
         if self._server is not None:
             self._server.stop()
             self._server = None
-        if self._executor is not None:
-            self._executor.shutdown(wait=False, cancel_futures=True)
-            self._executor = None
+        deadline = time.monotonic() + CANCEL_WAIT_S
+        for s in sessions:  # cancelled kernels return within ~0.1 s; don't exit under them
+            s.wait_stopped(max(0.0, deadline - time.monotonic()))
 
     def wait_for_session(
         self, timeout: float = 30.0, *, exclude: set[int] | frozenset[int] = frozenset()
@@ -210,18 +328,32 @@ class ViewerApp:
 
     def _on_connect(self, client: Any) -> None:
         assert self._model is not None
+        if self._stop.is_set():
+            return
+        holder: list[Session] = []
+
+        def on_refused(what: str, reason: str) -> None:
+            if holder:
+                holder[0].refuse_input(f"{what}: {reason}")
+
+        # Before the session builds its controls: no message reaches them unchecked.
+        guard_client_messages(client, on_refused=on_refused)
         try:
             session = Session(
                 client,
                 self.scenario,
                 model=self._model,
-                executor=self._executor,
                 preset=self._preset,
+                ledger=self.ledger,
             )
         except Exception:
             log.exception("could not build the session of client %s", client.client_id)
             raise
+        holder.append(session)
         with self._changed:
+            if self._stop.is_set():  # stopping meanwhile: don't keep it
+                session.close()
+                return
             self._sessions[client.client_id] = session
             self._changed.notify_all()
 
@@ -231,6 +363,15 @@ class ViewerApp:
             self._changed.notify_all()
         if session is not None:
             session.close()
+            # Its trajectory is freed once the compute/export threads let go of it.
+            threading.Thread(
+                target=self._trim_after, args=(session,), name="trim", daemon=True
+            ).start()
+
+    @staticmethod
+    def _trim_after(session: Session) -> None:
+        session.wait_stopped(5.0)
+        release_free_memory()
 
     # ---- the loop ------------------------------------------------------------------------
 
@@ -253,15 +394,80 @@ class ViewerApp:
                 self._stop.wait(delay)
 
 
-def serve(scenario: Scenario | None = None, *, host: str = "127.0.0.1", port: int = 8080) -> None:
-    """Run the app until Ctrl-C: prints ``Attitude Lab running at http://HOST:PORT``."""
-    app = ViewerApp(scenario, host=host, port=port)
-    app.start()
-    print(f"Attitude Lab running at {app.url}", flush=True)
+def _configure_logging() -> None:
+    """INFO and above of the viewer's loggers to stderr, unless the caller configured logging."""
+    if logging.getLogger().handlers:
+        return
+    viewer_log = logging.getLogger("viewer")
+    if not viewer_log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("attitude view: %(levelname)s: %(message)s"))
+        viewer_log.addHandler(handler)
+        viewer_log.setLevel(logging.INFO)
+
+
+class _Stop(BaseException):
+    """Raised in the main thread by the SIGTERM handler (like KeyboardInterrupt for SIGINT)."""
+
+
+def _watchdog(grace_s: float) -> None:
+    """End the process with status 0 if a clean shutdown is still not done after ``grace_s``."""
+
+    def run() -> None:
+        time.sleep(grace_s)
+        log.warning("shutdown took longer than %.1f s; exiting now", grace_s)
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(0)
+
+    threading.Thread(target=run, name="shutdown-watchdog", daemon=True).start()
+
+
+def serve(
+    scenario: Scenario | None = None,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    allow_origins: Iterable[str] = (),
+) -> None:
+    """Run the app until Ctrl-C or SIGTERM: prints ``Attitude Lab running at http://HOST:PORT``.
+
+    On SIGINT or SIGTERM it prints "Stopping Attitude Lab", stops every compute and export and
+    returns normally (further signals are ignored meanwhile); the whole shutdown is bounded by
+    :data:`SHUTDOWN_GRACE_S`. ``allow_origins``: extra page origins allowed to open a websocket
+    (see :mod:`viewer.security`).
+    """
+    _configure_logging()
+    app = ViewerApp(scenario, host=host, port=port, allow_origins=allow_origins)
+    stopping = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        if stopping.is_set():
+            return  # a second Ctrl-C while stopping: the watchdog bounds the wait anyway
+        stopping.set()
+        raise KeyboardInterrupt if signum == signal.SIGINT else _Stop()
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = {}
+    if main:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
     try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        print("Stopping Attitude Lab", file=sys.stderr)
+        try:
+            app.start()
+            print(f"Attitude Lab running at {app.url}", flush=True)
+            while True:
+                time.sleep(3600)
+        except (KeyboardInterrupt, _Stop):
+            stopping.set()
+            _watchdog(SHUTDOWN_GRACE_S)
+            print("Stopping Attitude Lab", file=sys.stderr, flush=True)
+        finally:
+            stopping.set()
+            app.stop()
+    except (KeyboardInterrupt, _Stop):  # a signal landed inside stop(): it is done enough
+        pass
     finally:
-        app.stop()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -3,7 +3,8 @@
 Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
 
     attitude propagate SCENARIO_OR_PRESET --out FILE.csv|FILE.npz [--method M]
-              [--duration S] [--step S] [--rtol R] [--atol A] [--euler-sequence 123] [--unwrap]
+              [--duration S] [--step S] [--rtol R] [--atol A] [--max-steps N]
+              [--euler-sequence 123] [--unwrap]
     attitude presets
     attitude convert (--quaternion X Y Z W | --dcm C11 C12 ... C33 | --euler A1 A2 A3)
               [--sequence 123] [--to-sequence 321] [--radians] [--json]
@@ -11,13 +12,14 @@ Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
     attitude screenshot SCENARIO_OR_PRESET --time T --out shot.png [--width W] [--height H]
               [--view spacecraft|momentum|both]
 
-Conventions (CONVENTIONS.md): quaternions ``q_BN = [x, y, z, w]`` scalar last; the DCM is
+Conventions (docs/conventions.md): quaternions ``q_BN = [x, y, z, w]`` scalar last; the DCM is
 ``dcm_BN`` (inertial to body components), given row by row; Euler sequence ``"ijk"`` means
 ``C = Rk(a3) Rj(a2) Ri(a1)``, angles in degrees unless ``--radians``.
 
 Every user error (unreadable or invalid scenario, unknown preset, bad output path, a method
-that cannot do the scenario, a busy port, no browser) prints one message starting with
-``attitude: error:`` to stderr and exits with status 2; output files are written atomically.
+that cannot do the scenario, a busy port, no browser, a run over its work limit) prints one
+message starting with ``attitude: error:`` to stderr and exits with status 2; output files are
+written atomically. Ctrl-C prints ``attitude: interrupted`` and exits with status 130.
 The viewer and the screenshot tool are imported only by their subcommands, so
 ``attitude propagate`` never loads viser.
 """
@@ -40,6 +42,7 @@ __all__ = ["main"]
 
 EXIT_OK = 0
 EXIT_USAGE = 2  # argparse's own status for bad arguments; used for every user error
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention for Ctrl-C
 
 
 class CLIError(Exception):
@@ -112,7 +115,9 @@ def _cmd_propagate(args: argparse.Namespace) -> int:
     }
     if overrides:
         scenario = scenario.replace(**overrides)
-    traj = propagate_scenario(scenario)
+    # The kernels refuse at their work limit (max_steps) with a message naming it; a hopeless
+    # request is refused at once by the estimate inside propagate.
+    traj = propagate_scenario(scenario, max_steps=args.max_steps)
     if out.suffix.lower() == ".csv":
         traj.to_csv(out, sequence=sequence, unwrap=args.unwrap)
     else:
@@ -239,7 +244,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
     app = _import_optional("viewer.app", "the viewer")
     busy = getattr(app, "PortInUseError", OSError)
     try:
-        app.serve(scenario, host=args.host, port=args.port)
+        extra = {"allow_origins": args.allow_origin} if args.allow_origin else {}
+        app.serve(scenario, host=args.host, port=args.port, **extra)
     except KeyboardInterrupt:
         return EXIT_OK
     except (busy, OSError) as exc:
@@ -268,6 +274,8 @@ def _cmd_screenshot(args: argparse.Namespace) -> int:
             width=args.width,
             height=args.height,
             view=args.view,
+            # Passed only when asked for: keeps the call the same as before without them.
+            **{flag: True for flag in ("caption", "verbose") if getattr(args, flag)},
         )
     except (RuntimeError, OSError) as exc:
         raise CLIError(f"screenshot failed: {exc}") from exc
@@ -290,6 +298,16 @@ def _positive_float(text: str) -> float:
     return x
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive whole number, got {n}")
+    return n
+
+
 def _port(text: str) -> int:
     try:
         port = int(text)
@@ -298,6 +316,15 @@ def _port(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"must be 0 .. 65535, got {port}")
     return port
+
+
+def _origin(text: str) -> str:
+    from viewer.security import normalize_origin
+
+    try:
+        return normalize_origin(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--allow-origin: ")) from None
 
 
 def _pixels(text: str) -> int:
@@ -344,6 +371,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=_positive_float, metavar="S", help="override output step [s]")
     p.add_argument("--rtol", type=_positive_float, metavar="R", help="override rtol")
     p.add_argument("--atol", type=_positive_float, metavar="A", help="override atol")
+    p.add_argument(
+        "--max-steps",
+        type=_positive_int,
+        metavar="N",
+        help="work limit: integrator steps / increments / evaluations (default: the method's, "
+        "20 million for rk45, about 4 s)",
+    )
     p.add_argument(
         "--euler-sequence",
         default="123",
@@ -395,6 +429,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="address to listen on (default 127.0.0.1; 0.0.0.0 shares on your network)",
     )
     p.add_argument("--port", type=_port, default=8080, help="port (default 8080)")
+    p.add_argument(
+        "--allow-origin",
+        action="append",
+        type=_origin,
+        metavar="ORIGIN",
+        help="also accept browser connections from pages at ORIGIN, e.g. "
+        "https://lab.example.org (a reverse proxy); repeatable. By default only the "
+        "server's own address is accepted",
+    )
     p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser(
@@ -412,6 +455,14 @@ def build_parser() -> argparse.ArgumentParser:
         default="both",
         help="which scene to capture (default both)",
     )
+    p.add_argument(
+        "--caption",
+        action="store_true",
+        help="write the time, scenario and method in the lower left corner",
+    )
+    p.add_argument(
+        "--verbose", action="store_true", help="also show the viser server's own messages"
+    )
     p.set_defaults(func=_cmd_screenshot)
     return parser
 
@@ -428,6 +479,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     try:
         return args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C: no traceback; atomic writes removed their .part file
+        print("attitude: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except (CLIError, ScenarioError, MethodNotApplicable) as exc:
         message = _error_text(exc)
     except ValueError as exc:  # the project's rule: bad input raises ValueError naming it

@@ -4,6 +4,11 @@
 listed in :data:`LABELS` (browser tests find controls by these texts). Units are in the
 labels: rates in deg/s, angles in deg, inertia in kg m^2, torque in N m, times in s.
 Callbacks are wired by :mod:`viewer.session`; this module only lays the panel out.
+
+The panel is docked on the right edge, so the 3D canvas is the area it leaves free and the
+session frames the views in it. Values that can be very small or very large (torques,
+tolerances, duration, step, mass, quaternion components) are text fields that the session
+parses, scientific notation included: viser's number boxes drop the ``e`` of ``1e-3``.
 """
 
 from __future__ import annotations
@@ -22,7 +27,6 @@ __all__ = ["LABELS", "GuiHandles", "build_gui"]
 LABELS = {
     "preset": "Preset",
     "upload": "Load scenario file",
-    "save": "Save scenario (TOML)",
     "moments": ("I1 [kg m^2]", "I2 [kg m^2]", "I3 [kg m^2]"),
     "axes": ("Axes a1 [deg]", "Axes a2 [deg]", "Axes a3 [deg]"),
     "mesh_mass": "Mesh mass [kg]",
@@ -67,7 +71,6 @@ class GuiHandles:
     camera_frame: Any
     preset: Any
     upload: Any
-    save: Any
     moments: tuple[Any, Any, Any]
     axes: tuple[Any, Any, Any]
     tensor_readout: Any
@@ -115,11 +118,14 @@ def build_gui(
     :mod:`viewer.session`), so this module stays free of plot data.
     """
     gui.set_panel_label("Attitude Lab")
+    main_panel = getattr(gui, "main_panel", None)
+    if main_panel is not None:  # the canvas then takes the width the panel leaves free
+        main_panel.dock_right()
     status = gui.add_markdown("Starting…")
     progress = gui.add_progress_bar(0.0, visible=False, animated=True)
     with gui.add_folder("Playback"):
         play = gui.add_button(LABELS["pause"], icon="player-pause")
-        speed = gui.add_slider(LABELS["speed"], min=0.1, max=100.0, step=0.1, initial_value=5.0)
+        speed = gui.add_slider(LABELS["speed"], min=0.1, max=100.0, step=0.1, initial_value=1.0)
         time = gui.add_slider(LABELS["time"], min=0.0, max=1.0, step=0.01, initial_value=0.0)
         loop = gui.add_checkbox(LABELS["loop"], True)
         time_readout = gui.add_markdown("t = 0 s")
@@ -134,7 +140,6 @@ def build_gui(
             LABELS["preset"], options, initial_value=preset if preset in options else options[0]
         )
         upload = gui.add_upload_button(LABELS["upload"], icon="upload", mime_type=".toml,text/*")
-        save = gui.add_button(LABELS["save"], icon="download")
     with gui.add_folder("Inertia"):
         moments = tuple(
             gui.add_slider(lbl, min=0.0, max=1.0, step=0.001, initial_value=0.5)
@@ -142,8 +147,7 @@ def build_gui(
         )
         axes = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["axes"])
         tensor_readout = gui.add_markdown("")
-        mesh_mass = gui.add_number(LABELS["mesh_mass"], 500.0, min=0.0, step=1.0)
-        mesh_mass.precision = 3
+        mesh_mass = gui.add_text(LABELS["mesh_mass"], "500")
         mesh_inertia = gui.add_button(LABELS["mesh_inertia"], icon="cube")
     with gui.add_folder("Initial state"):
         rates = tuple(_slider(gui, lbl, -30.0, 30.0, 0.0, 0.01) for lbl in LABELS["rates"])
@@ -155,22 +159,17 @@ def build_gui(
         )
         euler = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["euler"])
         quat = tuple(
-            gui.add_number(lbl, 0.0 if lbl != "qw" else 1.0, step=1e-4, visible=False)
-            for lbl in LABELS["quat"]
+            gui.add_text(lbl, "0" if lbl != "qw" else "1", visible=False) for lbl in LABELS["quat"]
         )
         attitude_note = gui.add_markdown("")
     with gui.add_folder("Torque"):
-        torque = tuple(gui.add_number(lbl, 0.0, step=0.01) for lbl in LABELS["torque"])
-        for box in torque:
-            box.precision = 6  # step 0.01 alone would show a 0.001 N m torque as "0.00"
+        torque = tuple(gui.add_text(lbl, "0") for lbl in LABELS["torque"])
     with gui.add_folder("Integrator"):
         method = gui.add_dropdown(LABELS["method"], methods, initial_value=methods[0])
         rtol = gui.add_text(LABELS["rtol"], "")
         atol = gui.add_text(LABELS["atol"], "")
-        duration = gui.add_number(LABELS["duration"], 100.0, min=0.0, step=1.0)
-        # viser derives the decimals shown (and typeable) from step=1: 12.5 s would read "13".
-        duration.precision = 3
-        step = gui.add_number(LABELS["step"], 0.1, min=0.0, step=0.001)
+        duration = gui.add_text(LABELS["duration"], "100")
+        step = gui.add_text(LABELS["step"], "0.1")
     with gui.add_folder("Display", expand_by_default=False):
         display = {key: gui.add_checkbox(label, True) for key, label in ELEMENTS.items()}
     with gui.add_folder("Plots"):
@@ -199,7 +198,6 @@ def build_gui(
         camera_frame=camera_frame,
         preset=preset_h,
         upload=upload,
-        save=save,
         moments=moments,  # type: ignore[arg-type]
         axes=axes,  # type: ignore[arg-type]
         tensor_readout=tensor_readout,

@@ -1,7 +1,7 @@
 """Inertia as the GUI edits it: principal moments plus the orientation of the principal axes.
 
 The GUI shows three principal moments ``I1, I2, I3`` [kg m^2] and the attitude of the principal
-frame P relative to the body frame B as Euler angles [deg] (sequence ``"123"``, CONVENTIONS.md:
+frame P relative to the body frame B as Euler angles [deg] (sequence ``"123"``, docs/conventions.md:
 ``C_PB = R3(a3) R2(a2) R1(a1)`` maps body components to principal components). The tensor is
 ``inertia_B = A diag(I1, I2, I3) A^T`` with ``A = C_PB^T`` (columns: the principal axes in body
 components), so zero angles give a diagonal tensor with the moments in the order typed.

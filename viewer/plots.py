@@ -4,6 +4,13 @@ A 2000-second run at a 0.1 s step has 20 001 samples, far more than a 300-pixel-
 show, and every cursor move re-sends the plot. :func:`decimate_minmax` keeps, per time bucket,
 the first, last, smallest and largest sample of every series, so peaks and the envelope of fast
 oscillations survive. :func:`with_cursor` adds the vertical line at the playback time.
+
+The y axes are labelled here, not by uPlot: its default formatter rounds to three decimals
+("0, 0, -0" for values around 1e-10) and its default axis width cuts "-20000" to "0,000".
+:func:`axis_ticks` picks round ticks for any magnitude with labels in plain or scientific
+notation and :func:`axis_size_px` the width they need; the relative variation of T and |h|
+is drawn as ``log10 |ΔX/X0|`` (:func:`log_magnitude`) with ticks at powers of ten. The
+legend shows each series' value at the playback time in its label (:func:`legend_label`).
 """
 
 from __future__ import annotations
@@ -18,7 +25,13 @@ __all__ = [
     "MAX_POINTS",
     "PLOTS",
     "PlotSpec",
+    "axis_size_px",
+    "axis_ticks",
     "decimate_minmax",
+    "format_value",
+    "legend_label",
+    "log_magnitude",
+    "log_ticks",
     "plot_series",
     "with_cursor",
 ]
@@ -99,6 +112,7 @@ class PlotSpec:
     title: str
     y_label: str
     labels: tuple[str, ...]
+    log: bool = False  # drawn as log10 of the absolute value (see log_magnitude)
 
 
 PLOTS: tuple[PlotSpec, ...] = (
@@ -106,8 +120,122 @@ PLOTS: tuple[PlotSpec, ...] = (
     PlotSpec("h", "Angular momentum h_B", "h [N m s]", ("hx", "hy", "hz")),
     PlotSpec("q", "Quaternion q_BN", "q [-]", ("qx", "qy", "qz", "qw")),
     PlotSpec("euler", "Euler angles", "angle [deg]", ("φ (1st)", "θ (2nd)", "ψ (3rd)")),
-    PlotSpec("conservation", "Relative variation", "ΔX/X0 [-]", ("T/T0 - 1", "|h|/|h0| - 1")),
+    PlotSpec(
+        "conservation",
+        "Relative variation",
+        "|ΔX/X0| [-], log scale",
+        ("T/T0 - 1", "|h|/|h0| - 1"),
+        log=True,
+    ),
 )
+
+#: Smallest |ΔX/X0| drawn on the log scale (below double precision's relative resolution).
+LOG_FLOOR = 1e-17
+#: Pixels per character of uPlot's axis font (12 px sans-serif; digits are ~6.7 px wide).
+CHAR_PX = 7.0
+
+
+def _nice_step(raw: float) -> float:
+    exp = np.floor(np.log10(raw))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if m * 10.0**exp >= raw * (1 - 1e-9):
+            return float(m * 10.0**exp)
+    return float(10.0 ** (exp + 1))
+
+
+def format_ticks(ticks: NDArray[np.float64], step: float) -> tuple[str, ...]:
+    """Labels of equally spaced ``ticks`` (spacing ``step``): as few digits as tell them apart.
+
+    Plain notation for magnitudes in [1e-3, 1e5), scientific otherwise ("1.5e-10"); a tick
+    within a millionth of a step of zero reads "0" (never "-0").
+    """
+    ticks = np.asarray(ticks, dtype=float)
+    big = float(np.max(np.abs(ticks))) if ticks.size else 0.0
+    step_exp = int(np.floor(np.log10(step)))
+    mantissa_step = step / 10.0**step_exp
+    extra = 1 if not np.isclose(mantissa_step, round(mantissa_step)) else 0  # 2.5 steps
+    labels = []
+    scientific = big >= 1e5 or big < 1e-3
+    for v in ticks:
+        if abs(v) < 1e-6 * step:
+            labels.append("0")
+        elif scientific:
+            digits = max(0, int(np.floor(np.log10(abs(v)))) - step_exp + extra)
+            text = f"{v:.{digits}e}"
+            mant, exp = text.split("e")
+            labels.append(f"{mant}e{int(exp)}")
+        else:
+            labels.append(f"{v:.{max(0, -step_exp + extra)}f}")
+    return tuple(labels)
+
+
+def axis_ticks(
+    lo: float, hi: float, *, target: int = 5
+) -> tuple[tuple[float, float], tuple[float, ...], tuple[str, ...]]:
+    """``(range, ticks, labels)`` of a linear y axis spanning the data ``[lo, hi]``.
+
+    About ``target`` ticks at a round step (1, 2, 2.5, 5 x 10^k); the range is the ticks'
+    span, so the data fill the plot. A constant series gets a range around its value.
+    """
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        lo, hi = -1.0, 1.0
+    lo, hi = float(min(lo, hi)), float(max(lo, hi))
+    if hi - lo <= 1e-12 * max(abs(lo), abs(hi), 1e-300):
+        pad = abs(lo) * 0.1 if lo != 0 else 1.0
+        lo, hi = lo - pad, hi + pad
+    step = _nice_step((hi - lo) / max(target, 1))
+    first = np.floor(lo / step) * step
+    last = np.ceil(hi / step) * step
+    n = int(round((last - first) / step)) + 1
+    ticks = first + step * np.arange(n)
+    return (
+        (float(ticks[0]), float(ticks[-1])),
+        tuple(float(t) for t in ticks),
+        format_ticks(ticks, step),
+    )
+
+
+def log_magnitude(y: NDArray[np.float64], *, floor: float = LOG_FLOOR) -> NDArray[np.float64]:
+    """``log10 max(|y|, floor)`` ``(N,)``: the relative variation on a log scale."""
+    return np.log10(np.maximum(np.abs(np.asarray(y, dtype=float)), floor))
+
+
+def log_ticks(
+    lo_exp: float, hi_exp: float
+) -> tuple[tuple[float, float], tuple[float, ...], tuple[str, ...]]:
+    """``(range, ticks, labels)`` of a ``log10`` axis: ticks at powers of ten ("1e-12")."""
+    lo = int(np.floor(lo_exp)) if np.isfinite(lo_exp) else -17
+    hi = int(np.ceil(hi_exp)) if np.isfinite(hi_exp) else 0
+    if hi <= lo:
+        hi = lo + 1
+    every = max(1, int(np.ceil((hi - lo) / 6)))
+    ticks = list(range(lo, hi + 1, every))
+    labels = tuple("1" if k == 0 else f"1e{k}" for k in ticks)
+    return (float(lo), float(max(hi, ticks[-1]))), tuple(float(k) for k in ticks), labels
+
+
+def axis_size_px(labels: Sequence[str]) -> float:
+    """Width [px] a y axis needs for ``labels`` (plus the tick and gap uPlot draws)."""
+    longest = max((len(lbl) for lbl in labels), default=1)
+    return float(np.ceil(14.0 + CHAR_PX * longest))
+
+
+def format_value(v: float) -> str:
+    """A legend value: 4 significant digits, scientific notation outside [1e-3, 1e5)."""
+    v = float(v)
+    if not np.isfinite(v):
+        return str(v)
+    if v == 0.0:
+        return "0"
+    if 1e-3 <= abs(v) < 1e5:
+        return f"{v:.{max(0, 3 - int(np.floor(np.log10(abs(v)))))}f}"
+    mant, exp = f"{v:.3e}".split("e")
+    return f"{mant}e{int(exp)}"
+
+
+def legend_label(name: str, value: float) -> str:
+    """Series label with its value at the playback time, e.g. ``"ωx = 12.34"``."""
+    return f"{name} = {format_value(value)}"
 
 
 def plot_series(

@@ -10,6 +10,8 @@ screenshot`` command calls it.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import time as _time
 from pathlib import Path
@@ -24,7 +26,7 @@ from .browser import launch_browser, require_chromium, start_playwright
 if TYPE_CHECKING:
     from propagation.scenarios import Scenario
 
-__all__ = ["VIEWS", "flatten_rgba", "render_to_png", "take_screenshot"]
+__all__ = ["VIEWS", "add_caption", "flatten_rgba", "render_to_png", "take_screenshot"]
 
 VIEWS = ("spacecraft", "momentum", "both")
 MAX_SIDE = 4096  # px; Chromium's headless canvas and SwiftShader get slow/unstable beyond this
@@ -138,8 +140,15 @@ def take_screenshot(
     height: int = 720,
     view: str = "both",
     timeout: float = 60.0,
+    caption: bool = False,
+    verbose: bool = False,
 ) -> Path:
     """Render ``scenario`` at ``time`` [s] in headless Chromium and write a PNG to ``out``.
+
+    The views are framed for the ``width`` x ``height`` frame as in the app (the render has no
+    panel, so the whole frame is the free area). ``caption``: write the time, the scenario's
+    name and the method in the lower left corner. ``verbose``: let the viser server print its
+    own messages (quiet by default: the caller prints one line).
 
     ``scenario``: a :class:`~propagation.scenarios.Scenario`, a preset name or a TOML path
     (``None``: the default preset). ``view``: ``"spacecraft"``, ``"momentum"`` or ``"both"``.
@@ -157,10 +166,44 @@ def take_screenshot(
     )
     require_chromium()  # fail before starting a server when there is no browser
     deadline = _time.monotonic() + float(timeout)
-    image = _capture(
-        scn, time=float(time), width=width, height=height, view=view, deadline=deadline
-    )
+    quiet = contextlib.nullcontext() if verbose else _silenced()
+    with quiet:
+        image = _capture(
+            scn, time=float(time), width=width, height=height, view=view, deadline=deadline
+        )
+    if caption:
+        image = add_caption(
+            flatten_rgba(image), f"t = {float(time):g} s   {scn.name}   method {scn.method}"
+        )
     return render_to_png(image, path)
+
+
+@contextlib.contextmanager
+def _silenced() -> Any:
+    """Swallow what the server prints (banner, "Server stopped") while the capture runs."""
+    sink = io.StringIO()
+    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        yield
+
+
+def add_caption(rgb: np.ndarray, text: str, *, size_px: int = 0) -> np.ndarray:
+    """``(H, W, 3)`` uint8 copy of ``rgb`` with ``text`` on a white band in the lower left."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    h = rgb.shape[0]
+    size = size_px or max(12, h // 40)
+    image = Image.fromarray(np.ascontiguousarray(rgb[..., :3]))
+    draw = ImageDraw.Draw(image)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: a fixed-size bitmap font
+        font = ImageFont.load_default()
+    pad = max(4, size // 3)
+    x0, y0, x1, y1 = draw.textbbox((0, 0), text, font=font)
+    top = h - (y1 - y0) - 3 * pad
+    draw.rectangle([0, top, (x1 - x0) + 3 * pad, h], fill=(255, 255, 255))
+    draw.text((pad - x0 + pad // 2, top + pad - y0), text, fill=(20, 20, 20), font=font)
+    return np.asarray(image)
 
 
 def _start_app(scenario: Scenario) -> Any:
@@ -185,6 +228,7 @@ def _capture(
         session = app.wait_for_session(timeout=_remaining(deadline, "the browser connected"))
         session.wait_ready(timeout=_remaining(deadline, "the scene was ready"))
         session.set_view(view)
+        session.frame_view(aspect=width / height)  # the render has no panel: all is free
         session.set_time(time)
         # get_render flushes pending scene messages before its request, and the browser
         # answers in order; a first (discarded) frame makes sure the pose, the view's camera

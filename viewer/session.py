@@ -14,12 +14,13 @@ the interpolated pose (slerp of ``q_BN``).
 
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
@@ -30,21 +31,32 @@ import viser.uplot
 from numpy.typing import NDArray
 
 from propagation.conversions import EULER_SEQUENCES, dcm_to_euler, quat_to_dcm
+from propagation.limits import CancelToken, PropagationCancelled, check_cancel
 from propagation.propagate import METHODS, MethodNotApplicable
 from propagation.scenarios import (
     InitialAttitude,
     Scenario,
     ScenarioError,
     list_presets,
-    load_scenario,
     load_scenario_text,
+    preset_text,
     propagate_scenario,
 )
 from propagation.trajectory import Trajectory
 
+from .budget import (
+    COMPUTE_BYTES_PER_SAMPLE,
+    HELD_BYTES_PER_SAMPLE,
+    BudgetExceeded,
+    MemoryLedger,
+    admit_compute,
+    compute_niceness,
+    export_bytes,
+)
+from .export import csv_bytes
 from .gui import LABELS, GuiHandles, build_gui
 from .inertia import inertia_from_principal, mesh_inertia, principal_from_inertia
-from .playback import PlaybackClock, interpolate_linear, sample_position, slerp
+from .playback import PlaybackClock, state_at
 from .plots import (
     COMPONENT_COLORS,
     CURSOR_COLOR,
@@ -53,7 +65,12 @@ from .plots import (
     MAX_POINTS,
     PLOTS,
     PlotSpec,
+    axis_size_px,
+    axis_ticks,
     decimate_minmax,
+    legend_label,
+    log_magnitude,
+    log_ticks,
     plot_series,
     with_cursor,
 )
@@ -64,10 +81,11 @@ from .scene import (
     DisplayGeometry,
     SceneHandles,
     SpacecraftModel,
-    camera_pose,
+    frame_view,
     prepare_geometry,
 )
-from .worker import ComputeOutcome, LatestOnlyRunner
+from .security import UPLOAD_MAX_BYTES, RateLimitedLog, bounded_problems
+from .worker import ComputeOutcome, LatestOnlyRunner, SingleJob
 
 __all__ = ["APPLY_KEYS", "Prepared", "Session", "prepare_display", "scenario_with"]
 
@@ -176,6 +194,77 @@ def scenario_with(base: Scenario, changes: dict[str, Any]) -> Scenario:
     return base.replace(**fields) if fields else base
 
 
+def _number(value: Any, label: str) -> float:
+    """A GUI field's number: a float, or text such as ``12.5``, ``-3``, ``1e-3`` or ``2.5E+4``.
+
+    ``ValueError`` naming the field when the text is not a number (viser's own number boxes
+    blank such text silently, and drop the ``e`` of scientific notation).
+    """
+    if isinstance(value, str):
+        text = value.strip().replace("\u2212", "-")  # a typographic minus sign
+        try:
+            out = float(text)
+        except ValueError:
+            raise ValueError(
+                f"{label}: {value!r} is not a number (write e.g. 12.5, -3 or 1e-3)"
+            ) from None
+    else:
+        out = float(value)
+    if not math.isfinite(out):
+        raise ValueError(f"{label} must be a finite number; got {value!r}")
+    return out
+
+
+def format_number(value: float) -> str:
+    """Text shown in a GUI number field: short, exact enough to read back (``1e-12``, ``0.1``)."""
+    short = f"{float(value):.10g}"
+    return short if float(short) == float(value) else repr(float(value))
+
+
+def nice_ceil(value: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 x 10^k that is >= ``value`` > 0 (a round slider limit)."""
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"value must be a positive finite number; got {value!r}")
+    exp = math.floor(math.log10(value))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        limit = m * 10.0**exp
+        if limit >= value * (1 - 1e-12):
+            return float(f"{limit:.12g}")
+    return 10.0 ** (exp + 1)
+
+
+#: Most rotation [deg] per displayed frame before the animation aliases (spokes turn back).
+MAX_DEG_PER_FRAME = 10.0
+#: Frames per second the app sends (viewer.app.FRAME_RATE_HZ; not imported: app imports us).
+DISPLAY_RATE_HZ = 40.0
+
+
+def default_speed(omega_max_deg_s: float, *, frame_rate_hz: float = DISPLAY_RATE_HZ) -> float:
+    """Playback speed factor so the body turns at most :data:`MAX_DEG_PER_FRAME` per frame.
+
+    The largest round value (1, 2, 5 x 10^k, at most 1) with
+    ``speed * omega_max / frame_rate <= MAX_DEG_PER_FRAME``; 1 for a body at rest.
+    """
+    if not (math.isfinite(omega_max_deg_s) and omega_max_deg_s > 0):
+        return 1.0
+    cap = MAX_DEG_PER_FRAME * frame_rate_hz / omega_max_deg_s
+    if cap >= 1.0:
+        return 1.0
+    exp = math.floor(math.log10(cap))
+    best = 10.0**exp
+    for m in (2.0, 5.0):
+        if m * 10.0**exp <= cap:
+            best = m * 10.0**exp
+    return float(f"{best:.12g}")
+
+
+def degrees_per_frame(
+    speed: float, omega_max_deg_s: float, *, frame_rate_hz: float = DISPLAY_RATE_HZ
+) -> float:
+    """Rotation [deg] of the body between two displayed frames at playback ``speed``."""
+    return abs(float(speed)) * float(omega_max_deg_s) / frame_rate_hz
+
+
 def _tolerance(text: str, label: str) -> float | None:
     """A GUI tolerance text: empty (the method's default) or a positive number."""
     text = text.strip()
@@ -240,19 +329,57 @@ def plot_data(
 
 
 def prepare_display(
-    scenario: Scenario, *, euler_sequence: str = "123", unwrap: bool = True
+    scenario: Scenario,
+    *,
+    euler_sequence: str = "123",
+    unwrap: bool = True,
+    cancel: CancelToken | None = None,
 ) -> Prepared:
-    """Propagate ``scenario`` and build the display data (runs in a worker thread)."""
+    """Propagate ``scenario`` and build the display data (runs in a worker thread).
+
+    ``cancel`` (a token with ``is_set()``) stops the propagation within ~0.1 s and is checked
+    between the display stages; a cancelled call raises
+    :class:`~propagation.limits.PropagationCancelled`.
+    """
     start = time.perf_counter()
-    traj = propagate_scenario(scenario)
+    traj = propagate_scenario(scenario, cancel=cancel)
     elapsed = time.perf_counter() - start
-    geom = prepare_geometry(traj)
+    check_cancel(cancel)
+    geom = prepare_geometry(traj, prescribed=scenario.kinematics is not None)
+    check_cancel(cancel)
     x, ys = plot_data(traj, euler_sequence=euler_sequence, unwrap=unwrap)
+    check_cancel(cancel)
     return Prepared(scenario, traj, geom, x, ys, elapsed, euler_sequence, unwrap)
 
 
+#: Longest refusal shown in the status line and the pop-up [characters].
+_MAX_REFUSAL_CHARS = 2000
+#: Pop-ups for refusals at most this often [s] (the status line always shows the newest).
+_NOTICE_INTERVAL_S = 1.0
+#: Memory a screenshot export is priced at [bytes] (a 1280 x 720 RGB frame and its PNG).
+_SCREENSHOT_BYTES = 8 * 2**20
+
+
+def _niceness(scenario: Scenario) -> int:
+    """OS priority penalty for computing ``scenario``: heavy computes yield to light ones."""
+    try:
+        return compute_niceness(admit_compute(scenario, budget_s=math.inf, tab_budget=2**62))
+    except ValueError:
+        return 0
+
+
+def _file_name(scenario: Scenario) -> str:
+    """The name a loaded scenario is shown under: its file's name, else its own name."""
+    source = getattr(scenario, "source", None)
+    if source:
+        name = str(source).replace("\\", "/").rsplit("/", 1)[-1]
+        if name and not name.startswith("<"):
+            return name
+    return scenario.name
+
+
 def format_diagnostics(traj: Trajectory, compute_s: float) -> str:
-    """Markdown readout of seed 000's conservation figures and the run's counters."""
+    """Markdown readout of Vincenzi's conservation figures and the run's counters."""
     d = traj.diagnostics
     notes = d.get("notes") or []
     lines = [
@@ -286,18 +413,56 @@ def _add_plot(gui: Any, spec: PlotSpec) -> Any:
         ],
         viser.uplot.Series(label="now", stroke=CURSOR_COLOR, width=2, scale=CURSOR_SCALE),
     )
+    # live=False: the legend shows no "--" hover column; each label carries its value at the
+    # playback time instead (_push_plots).
     return gui.add_uplot(
         data=data,
         series=series,
         title=f"{spec.title} — {spec.y_label}",
-        scales={
-            "x": viser.uplot.Scale(time=False, auto=True),
-            "y": viser.uplot.Scale(auto=True),
-            CURSOR_SCALE: viser.uplot.Scale(auto=False, range=CURSOR_RANGE),
-        },
-        legend=viser.uplot.Legend(show=True),
+        scales=_plot_scales((-1.0, 1.0)),
+        axes=_plot_axes((-1.0, 0.0, 1.0), ("-1", "0", "1")),
+        legend=viser.uplot.Legend(show=True, live=False),
         aspect=1.6,
     )
+
+
+def _plot_scales(y_range: tuple[float, float]) -> dict[str, Any]:
+    return {
+        "x": viser.uplot.Scale(time=False, auto=True),
+        "y": viser.uplot.Scale(auto=False, range=y_range),
+        CURSOR_SCALE: viser.uplot.Scale(auto=False, range=CURSOR_RANGE),
+    }
+
+
+def _plot_axes(ticks: tuple[float, ...], labels: tuple[str, ...]) -> tuple[Any, ...]:
+    """x axis as uPlot draws it; y axis with our ticks, labels and width (viewer.plots)."""
+    return (
+        viser.uplot.Axis(),
+        viser.uplot.Axis(splits=ticks, values=labels, size=axis_size_px(labels)),
+    )
+
+
+def plot_view(
+    spec: PlotSpec, x: NDArray[np.float64], ys: list[NDArray[np.float64]], t: float
+) -> tuple[
+    tuple[NDArray[np.float64], ...],
+    tuple[float, float],
+    tuple[float, ...],
+    tuple[str, ...],
+    tuple[str, ...],
+]:
+    """What one plot shows at playback time ``t``: uPlot data (with the cursor), y range, ticks,
+    tick labels and legend labels (each series' value at ``t``)."""
+    shown = [log_magnitude(y) for y in ys] if spec.log else list(ys)
+    finite = np.concatenate([y[np.isfinite(y)] for y in shown]) if shown else np.zeros(0)
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
+    y_range, ticks, labels = log_ticks(lo, hi) if spec.log else axis_ticks(lo, hi)
+    tc = float(min(max(t, x[0]), x[-1]))
+    legend = tuple(
+        legend_label(name, float(np.interp(tc, x, y)))
+        for name, y in zip(spec.labels, ys, strict=True)
+    )
+    return with_cursor(x, shown, t), y_range, ticks, labels, legend
 
 
 class Session:
@@ -317,8 +482,17 @@ class Session:
         model: SpacecraftModel,
         executor: Executor | None = None,
         preset: str | None = None,
+        ledger: MemoryLedger | None = None,
     ) -> None:
+        # executor: accepted for compatibility and ignored: each tab computes on its own thread
+        # (worker.LatestOnlyRunner), so one tab's computes never wait behind another's.
+        del executor
         self.client = client
+        self._ledger = ledger if ledger is not None else MemoryLedger()
+        self._tab = int(getattr(client, "client_id", id(self)))
+        self._exports = SingleJob(name=f"export-{self._tab}")
+        self._refusal_log = RateLimitedLog(log)
+        self._last_notice = -math.inf
         self.scenario: Scenario = scenario
         self.trajectory: Trajectory | None = None
         self.generation = 0
@@ -326,7 +500,7 @@ class Session:
         self.status_text = ""
         self.view = "both"
         self.camera_frame = "inertial"
-        self.clock = PlaybackClock(t_start=0.0, t_end=float(scenario.duration), speed=5.0)
+        self.clock = PlaybackClock(t_start=0.0, t_end=float(scenario.duration), speed=1.0)
         self._model = model
         self._lock = threading.RLock()
         self._ready = threading.Condition(self._lock)
@@ -338,10 +512,19 @@ class Session:
         self._last_cursor = 0.0
         self._last_slider = 0.0
         self._last_tick = time.perf_counter()
+        self._framed: tuple[str, str, float] | None = None  # (view, camera frame, aspect)
+        self._pinned_aspect: float | None = None  # frame for this aspect, not the canvas
+        self._plot_axes_shown: dict[str, tuple] = {}  # plot key -> y range, ticks, labels
         self._closed = False
         self.pose_updates = 0  # animation frames sent (for the benchmark's rate figure)
         presets = [name for name, _ in list_presets()]
+        self._presets = presets
         self._preset = preset
+        # What the status calls the scenario: a preset, a file, "edited from ..." after edits.
+        self._origin = preset if preset is not None else _file_name(scenario)
+        self._edited = False
+        self._auto_speed = True  # choose the playback speed when the next trajectory arrives
+        self._omega_max_deg_s = 0.0  # largest |omega| of the trajectory shown [deg/s]
         with client.atomic():
             self.gui: GuiHandles = build_gui(
                 client.gui,
@@ -356,9 +539,20 @@ class Session:
         self._apply_plot_visibility()
         self._set_camera(self.view)
         self._runner: LatestOnlyRunner[Scenario, Prepared] = LatestOnlyRunner(
-            self._compute, self._on_result, executor=executor, on_start=self._on_start
+            self._compute,
+            self._on_result,
+            on_start=self._on_start,
+            cancellable=True,
+            niceness=_niceness,
+            name=f"compute-{self._tab}",
         )
-        self._runner.submit(scenario)
+        with self._lock:
+            try:
+                self._admit(scenario)
+            except BudgetExceeded as exc:
+                self._refuse(str(exc))
+            else:
+                self._runner.submit(scenario)
 
     # ---- public API ------------------------------------------------------------------------
 
@@ -399,6 +593,7 @@ class Session:
             self.camera_frame = frame
             self.gui.camera_frame.value = frame
             self.scene.set_titles(frame)
+            self._set_camera(self.view)
             self._show_time(force=False)
 
     def wait_ready(self, timeout: float = 30.0) -> None:
@@ -440,23 +635,65 @@ class Session:
             self._set_quiet(self.gui.display[key], bool(visible))
 
     def close(self) -> None:
-        """Stop computing for this tab (called when the browser disconnects)."""
+        """Stop this tab's work (called when the browser disconnects).
+
+        Cancels the running compute and export (their tokens are set: they stop within
+        ~0.1 s), returns the tab's memory to the server's budget and lets go of the
+        trajectory, so the memory is freed as soon as those threads return.
+        """
         self._closed = True
         self._runner.close()
+        self._exports.close()
+        self._ledger.drop(self._tab)
         with self._ready:
+            self._prepared = None
+            self.trajectory = None
             self._ready.notify_all()
+
+    def wait_stopped(self, timeout: float = 5.0) -> bool:
+        """After :meth:`close`: wait until the compute and export threads returned."""
+        deadline = time.monotonic() + timeout
+        ok = self._runner.wait_idle(timeout)
+        return self._exports.wait_idle(max(0.0, deadline - time.monotonic())) and ok
+
+    def refuse_input(self, message: str) -> None:
+        """Show the refusal of a client value the server's message guard dropped."""
+        with self._lock:
+            if not self._closed:
+                self._refuse(message)
 
     # ---- recording changes -----------------------------------------------------------------
 
-    def _refuse(self, message: str) -> None:
+    def _refuse(self, message: str | list[str]) -> None:
+        """Show a refusal (at most ~20 problems listed); notify and log at most once a second."""
+        if not isinstance(message, str):
+            message = "; ".join(bounded_problems(message))
+        elif len(message) > _MAX_REFUSAL_CHARS:
+            message = message[:_MAX_REFUSAL_CHARS] + "…"
         self.status_text = f"Refused: {message}. The last valid state stays on screen."
         self.gui.status.content = f"⚠️ **{self.status_text}**"
+        self._refusal_log.log(logging.INFO, "refused", f"client {self._tab}: refused: {message}")
+        now = time.monotonic()
+        if now - self._last_notice < _NOTICE_INTERVAL_S:
+            return  # a flood of bad values: the status line says it, one pop-up is enough
+        self._last_notice = now
         try:
             self.client.add_notification(
                 "Input refused", message, color="red", auto_close_seconds=6.0
             )
         except Exception:  # a closing tab must not break the callback
             log.debug("notification failed", exc_info=True)
+
+    def _admit(self, scenario: Scenario) -> None:
+        """Price a compute of ``scenario`` (CPU and memory) and reserve its memory.
+
+        :class:`~viewer.budget.BudgetExceeded` (a ``ValueError`` naming what to change) if it
+        is over the per-compute CPU budget, the per-tab or the server-wide memory budget.
+        """
+        est = admit_compute(scenario, tab_budget=self._ledger.tab_budget)
+        self._ledger.reserve(
+            self._tab, "compute", est.samples * COMPUTE_BYTES_PER_SAMPLE, what="this change"
+        )
 
     def _record(self, changes: dict[str, Any]) -> int | None:
         """Validate ``changes`` on the newest settings and queue a compute; None if refused."""
@@ -465,12 +702,24 @@ class Session:
                 return None
             try:
                 candidate = scenario_with(self._draft, changes)
+                self._admit(candidate)  # over budget: refused like an unphysical value
             except ValueError as exc:
                 msg = exc.problems if isinstance(exc, ScenarioError) else [str(exc)]
-                self._refuse("; ".join(str(m) for m in msg))
+                self._refuse([str(m) for m in msg])
+                self._revert_controls()
                 return None
             self._draft = candidate
+            self._edited = True
+            self._show_tensor(candidate)
             return self._runner.submit(candidate)
+
+    def _revert_controls(self) -> None:
+        """After a refusal: every control shows the last valid settings again (the message,
+        set by ``_refuse``, stays in the status line until the next valid change)."""
+        try:
+            self._sync_gui_from_scenario(self._draft)
+        except Exception:  # a closing tab must not break the callback
+            log.debug("reverting the controls failed", exc_info=True)
 
     def _record_gui(self, *keys: str) -> None:
         """Read the controls named by ``keys`` and record them (a GUI callback's whole job)."""
@@ -484,21 +733,26 @@ class Session:
                 changes["rates_deg_s"] = tuple(float(h.value) for h in g.rates)
             if "attitude" in keys:
                 if g.attitude_input.value == "Quaternion":
-                    changes["q0"] = tuple(float(h.value) for h in g.quat)
+                    changes["q0"] = tuple(
+                        _number(h.value, lbl) for h, lbl in zip(g.quat, LABELS["quat"], strict=True)
+                    )
                 else:
                     changes["euler_deg"] = tuple(float(h.value) for h in g.euler)
                     changes["euler_sequence"] = g.euler_sequence.value
             if "torque" in keys:
-                changes["torque_B"] = tuple(float(h.value) for h in g.torque)
+                changes["torque_B"] = tuple(
+                    _number(h.value, lbl) for h, lbl in zip(g.torque, LABELS["torque"], strict=True)
+                )
             if "integrator" in keys:
                 changes["method"] = g.method.value
                 changes["rtol"] = _tolerance(g.rtol.value, LABELS["rtol"])
                 changes["atol"] = _tolerance(g.atol.value, LABELS["atol"])
-                changes["duration"] = float(g.duration.value)
-                changes["step"] = float(g.step.value)
+                changes["duration"] = _number(g.duration.value, LABELS["duration"])
+                changes["step"] = _number(g.step.value, LABELS["step"])
         except ValueError as exc:
             with self._lock:
                 self._refuse(str(exc))
+                self._revert_controls()
             return
         self._record(changes)
 
@@ -507,20 +761,27 @@ class Session:
         with self._lock:
             self._draft = scenario
             self._preset = preset
+            self._origin = preset if preset is not None else _file_name(scenario)
+            self._edited = False
+            self._auto_speed = True
             self._sync_gui_from_scenario(scenario)
             self._runner.submit(scenario)
 
     # ---- computing -------------------------------------------------------------------------
 
-    def _compute(self, scenario: Scenario) -> Prepared:
+    def _compute(self, scenario: Scenario, cancel: CancelToken) -> Prepared:
         return prepare_display(
             scenario,
             euler_sequence=self.gui.euler_sequence.value,
             unwrap=bool(self.gui.unwrap.value),
+            cancel=cancel,
         )
 
     def _on_start(self, seq: int) -> None:
-        self._compute_started = time.perf_counter()
+        # From the first of a chain of superseding computes until a result is shown: changes
+        # every 0.1 s would otherwise restart the clock and never show "Computing…".
+        if self._compute_started is None:
+            self._compute_started = time.perf_counter()
 
     def _on_result(self, outcome: ComputeOutcome[Scenario, Prepared]) -> None:
         with self._ready:
@@ -528,10 +789,18 @@ class Session:
             if self._closed:
                 return
             try:
-                if outcome.error is not None:
+                if isinstance(outcome.error, PropagationCancelled):
+                    pass  # superseded at the last moment: the newer request follows
+                elif outcome.error is not None:
+                    self._ledger.release(self._tab, "compute")
                     self._show_error(outcome)
                 else:
                     assert outcome.result is not None
+                    n = len(outcome.result.trajectory)
+                    # The shown trajectory replaces the old one in the server's account.
+                    self._ledger.release(self._tab, "compute")
+                    with contextlib.suppress(BudgetExceeded):
+                        self._ledger.reserve(self._tab, "held", n * HELD_BYTES_PER_SAMPLE)
                     self._show_prepared(outcome.result)
                     self.last_update_latency_s = time.perf_counter() - outcome.requested_at
             except Exception:  # never leave wait_ready hanging on a display error
@@ -551,6 +820,10 @@ class Session:
             msg = f"propagation failed ({type(err).__name__}: {err})"
         self.gui.progress.visible = False
         self._refuse(msg)
+        if outcome.seq >= self._runner.latest_seq and self.trajectory is not None:
+            # Nothing newer is queued: the controls go back to what is on screen.
+            self._draft = self.scenario
+            self._revert_controls()
 
     def _show_prepared(self, p: Prepared) -> None:
         traj = p.trajectory
@@ -565,15 +838,25 @@ class Session:
             if g.time.max != t1 or g.time.min != t0:
                 g.time.min, g.time.max = t0, t1
                 g.time.step = max((t1 - t0) / 2000.0, 1e-6)
+            self._omega_max_deg_s = float(np.degrees(np.max(np.linalg.norm(traj.omega_B, axis=-1))))
+            if self._auto_speed:  # a new scenario: a speed that does not alias
+                self._auto_speed = False
+                speed = default_speed(self._omega_max_deg_s)
+                self.clock.speed = speed
+                if g.speed.min > speed:
+                    g.speed.min = speed
+                self._set_quiet(g.speed, speed)
+            self._show_tensor(p.scenario)
             self._push_plots()
             self._show_time(force=True)
             g.diagnostics.content = format_diagnostics(traj, p.compute_s)
             g.progress.visible = False
             self.status_text = (
-                f"Ready: {p.scenario.name}, {traj.method}, {len(traj)} samples, "
+                f"Ready: {self.scenario_label}, {traj.method}, {len(traj)} samples, "
                 f"computed in {p.compute_s * 1e3:.0f} ms"
             )
             g.status.content = self.status_text
+            self._show_scenario_label()
             self.generation += 1
         self.client.flush()
 
@@ -593,6 +876,7 @@ class Session:
                     self.gui.status.content = "Computing…"
             if self._plots_dirty:
                 self._replot()
+            self._reframe_if_resized()
             if self.trajectory is None:
                 return
             if self.clock.playing:
@@ -601,14 +885,10 @@ class Session:
                     self._set_playing(False)
                 self._show_time(force=False)
 
-    def _state_at(self, t: float) -> tuple[NDArray, NDArray, NDArray]:
+    def _state_at(self, t: float) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
         traj = self.trajectory
         assert traj is not None
-        i, s = sample_position(traj.t, t)
-        q = slerp(traj.q[i], traj.q[i + 1], s)
-        omega = interpolate_linear(traj.omega_B, i, s)
-        h = interpolate_linear(traj.h_B, i, s)
-        return q, omega, h
+        return state_at(traj.t, traj.q, traj.omega_B, traj.h_B, t)
 
     def _show_time(self, *, force: bool) -> None:
         if self.trajectory is None:
@@ -623,21 +903,57 @@ class Session:
                 self._set_quiet(self.gui.time, float(t))
                 self.gui.time_readout.content = (
                     f"t = {t:.2f} s  |ω| = {np.degrees(np.linalg.norm(omega)):.2f} deg/s"
+                    + self._alias_warning()
                 )
             if force or now - self._last_cursor >= CURSOR_INTERVAL_S:
                 self._last_cursor = now
                 self._push_plots()
         self.pose_updates += 1
 
+    def _alias_warning(self) -> str:
+        """A warning line when the speed turns the body more than ~10 deg per frame."""
+        per_frame = degrees_per_frame(self.clock.speed, self._omega_max_deg_s)
+        if per_frame <= MAX_DEG_PER_FRAME * 1.0001:
+            return ""
+        safe = default_speed(self._omega_max_deg_s)
+        return (
+            f"\n\n⚠️ Speed {self.clock.speed:g}x turns the body up to {per_frame:.0f} deg per "
+            f"frame: the motion you see aliases (it can look slower or reversed). "
+            f"Use {safe:g}x or less."
+        )
+
+    def _on_speed(self) -> None:
+        with self._lock:
+            self.clock.speed = float(self.gui.speed.value)
+            self._show_time(force=True)
+
     def _push_plots(self) -> None:
         p = self._prepared
         if p is None:
             return
         t = self.clock.t
+        specs = {spec.key: spec for spec in PLOTS}
         for key, handle in self.gui.plots.items():
             if not handle.visible:
                 continue
-            handle.data = with_cursor(p.plot_x, p.plot_ys[key], t)
+            spec = specs[key]
+            data, y_range, ticks, labels, legend = plot_view(spec, p.plot_x, p.plot_ys[key], t)
+            axes = (y_range, ticks, labels)
+            if self._plot_axes_shown.get(key) != axes:  # re-sent only when they change
+                self._plot_axes_shown[key] = axes
+                handle.scales = _plot_scales(y_range)
+                handle.axes = _plot_axes(ticks, labels)
+            handle.series = (
+                viser.uplot.Series(label="t [s]"),
+                *[
+                    viser.uplot.Series(label=lbl, stroke=COMPONENT_COLORS[i], width=1.5)
+                    for i, lbl in enumerate(legend)
+                ],
+                viser.uplot.Series(
+                    label=f"now: t = {t:.2f} s", stroke=CURSOR_COLOR, width=2, scale=CURSOR_SCALE
+                ),
+            )
+            handle.data = data
 
     def _replot(self) -> None:
         """Rebuild plot data after the Euler sequence or unwrap toggle changed."""
@@ -665,19 +981,80 @@ class Session:
         self.gui.play.label = LABELS["pause"] if playing else LABELS["play"]
         self.gui.play.icon = "player-pause" if playing else "player-play"
 
-    def _set_camera(self, view: str) -> None:
-        position, look_at = camera_pose(view)
+    def _set_camera(self, view: str, *, aspect: float | None = None) -> None:
+        """Frame ``view`` for the canvas (the area the docked panel leaves free).
+
+        ``aspect`` (width / height) defaults to the browser's canvas; a screenshot passes the
+        size it renders at.
+        """
+        if aspect is None:
+            aspect = self._pinned_aspect
         try:
             cam = self.client.camera
+            fov_deg = float(np.degrees(cam.fov))
+            aspect = float(cam.aspect) if aspect is None else float(aspect)
+        except (AssertionError, ValueError, AttributeError):  # browser not reported yet
+            log.debug("camera not ready", exc_info=True)
+            fov_deg, aspect = 75.0, 16.0 / 9.0 if aspect is None else float(aspect)
+            cam = None
+        framing = frame_view(view, aspect=aspect, fov_deg=fov_deg, camera_frame=self.camera_frame)
+        self._framed = (view, self.camera_frame, round(aspect, 3))
+        self.scene.apply_framing(framing)
+        if cam is None:
+            return
+        try:
             cam.up_direction = (0.0, 0.0, 1.0)
-            cam.position = position
-            cam.look_at = look_at
+            cam.position = framing.position
+            cam.look_at = framing.look_at
         except (AssertionError, ValueError):  # camera state not yet reported by the browser
             log.debug("camera not ready", exc_info=True)
+
+    def frame_view(self, *, aspect: float | None = None) -> None:
+        """Frame the views for renders of ``aspect`` (width / height) from now on, e.g. a
+        screenshot without the panel; ``None``: follow the browser's canvas again."""
+        if aspect is not None and not (math.isfinite(aspect) and aspect > 0):
+            raise ValueError(f"aspect must be a positive number; got {aspect!r}")
+        with self._lock:
+            self._pinned_aspect = None if aspect is None else float(aspect)
+            self._set_camera(self.view)
+
+    def _reframe_if_resized(self) -> None:
+        """The browser's canvas changed shape (window resized, panel docked): frame again."""
+        try:
+            aspect = round(float(self.client.camera.aspect), 3)
+        except (AssertionError, ValueError, AttributeError):
+            return
+        if self._pinned_aspect is None and (self._framed is None or self._framed[2] != aspect):
+            self._set_camera(self.view)
 
     def _apply_plot_visibility(self) -> None:
         for key, box in self.gui.plot_toggles.items():
             self.gui.plots[key].visible = bool(box.value)
+
+    @property
+    def scenario_label(self) -> str:
+        """What the scenario on screen is called: "dzhanibekov", "my_case.toml" or
+        "edited from dzhanibekov"."""
+        return f"edited from {self._origin}" if self._edited else self._origin
+
+    def _show_scenario_label(self) -> None:
+        """The preset dropdown shows the preset only while the scenario is that preset."""
+        g = self.gui
+        label = self.scenario_label
+        if self._preset is not None and not self._edited:
+            options = list(self._presets)
+            value = self._preset
+        else:
+            options = [label, *self._presets]
+            value = label
+        if tuple(g.preset.options) != tuple(options):
+            g.preset.options = options
+        self._set_quiet(g.preset, value)
+
+    def _show_tensor(self, s: Scenario) -> None:
+        self.gui.tensor_readout.content = "Inertia tensor [kg m^2]:\n\n" + "\n".join(
+            f"    [{r[0]:10.4g} {r[1]:10.4g} {r[2]:10.4g}]" for r in np.asarray(s.inertia_B)
+        )
 
     def _sync_gui_from_scenario(self, s: Scenario, changes: dict[str, Any] | None = None) -> None:
         """Show scenario ``s`` in the controls (programmatic sets: callbacks ignore them)."""
@@ -695,12 +1072,9 @@ class Session:
             self._set_quiet(h, float(v))
         for h, v in zip(g.axes, angles, strict=True):
             self._set_quiet(h, float(np.clip(v, -180.0, 180.0)))
-        tensor = np.asarray(s.inertia_B)
-        g.tensor_readout.content = "Inertia tensor [kg m^2]:\n\n" + "\n".join(
-            f"    [{r[0]:10.4g} {r[1]:10.4g} {r[2]:10.4g}]" for r in tensor
-        )
+        self._show_tensor(s)
         rates = np.degrees(np.asarray(s.omega0_B))
-        lim = float(max(30.0, 2.0 * np.max(np.abs(rates))))
+        lim = nice_ceil(float(max(30.0, 2.0 * np.max(np.abs(rates)))))
         for h, v in zip(g.rates, rates, strict=True):
             if h.max < abs(v) or h.max != lim:
                 h.min, h.max = -lim, lim
@@ -723,14 +1097,13 @@ class Session:
         g.attitude_note.content = note
         torque = np.zeros(3) if s.torque_B is None else np.asarray(s.torque_B)
         for h, v in zip(g.torque, torque, strict=True):
-            self._set_quiet(h, float(v))
+            self._set_quiet(h, format_number(v))
         self._set_quiet(g.method, s.method)
         self._set_quiet(g.rtol, "" if s.rtol is None else f"{s.rtol:g}")
         self._set_quiet(g.atol, "" if s.atol is None else f"{s.atol:g}")
-        self._set_quiet(g.duration, float(s.duration))
-        self._set_quiet(g.step, float(s.step))
-        if self._preset is not None and self._preset in g.preset.options:
-            self._set_quiet(g.preset, self._preset)
+        self._set_quiet(g.duration, format_number(s.duration))
+        self._set_quiet(g.step, format_number(s.step))
+        self._show_scenario_label()
 
     def _sync_attitude_controls(self, s: Scenario, seq: str | None = None) -> None:
         """Both attitude inputs (Euler sliders in ``seq``, quaternion fields) show ``s.q0``.
@@ -744,7 +1117,7 @@ class Session:
         for h, v in zip(g.euler, euler, strict=True):
             self._set_quiet(h, float(v))
         for h, v in zip(g.quat, s.q0, strict=True):
-            self._set_quiet(h, float(v))
+            self._set_quiet(h, format_number(v))
 
     def _wire(self) -> None:
         """Attach callbacks: each only records the change (or flips a flag)."""
@@ -772,15 +1145,14 @@ class Session:
             h.on_update(user(lambda: self._record_gui("torque")))
         for h in (g.method, g.rtol, g.atol, g.duration, g.step):
             h.on_update(user(lambda: self._record_gui("integrator")))
-        g.preset.on_update(user(self._on_preset))
+        g.preset.on_update(user(self._on_preset_choice))
         g.upload.on_upload(self._on_upload)
-        g.save.on_click(lambda _e: self._download_toml())
         g.toml.on_click(lambda _e: self._download_toml())
         g.csv.on_click(lambda _e: self._download_csv())
         g.screenshot.on_click(lambda _e: self._screenshot())
         g.mesh_inertia.on_click(lambda _e: self._inertia_from_mesh())
         g.play.on_click(lambda _e: self._toggle_play())
-        g.speed.on_update(user(lambda: setattr(self.clock, "speed", float(g.speed.value))))
+        g.speed.on_update(user(self._on_speed))
         g.loop.on_update(user(lambda: setattr(self.clock, "loop", bool(g.loop.value))))
         g.time.on_update(user(lambda: self.set_time(float(g.time.value))))
         g.view.on_update(user(lambda: self.set_view(g.view.value)))
@@ -827,25 +1199,48 @@ class Session:
             self._set_playing(not self.clock.playing)
             self._last_tick = time.perf_counter()
 
+    def _on_preset_choice(self) -> None:
+        """The dropdown's first entry may be "edited from ..." (not a preset): ignore it."""
+        if self.gui.preset.value in self._presets:
+            self._on_preset()
+
     def _on_preset(self) -> None:
+        """Load the chosen preset: a name this tab was offered, never a path (no file opened)."""
         name = self.gui.preset.value
+        if not isinstance(name, str) or name not in self._presets:
+            # The message guard already refuses values outside the dropdown's options; this
+            # is the dropdown's own entry for the current state ("edited from ...", a file).
+            return
         try:
-            scenario = load_scenario(name)
-        except ValueError as exc:
+            scenario = load_scenario_text(preset_text(name), source=f"preset:{name}", name=name)
             with self._lock:
-                self._refuse(str(exc))
+                self._admit(scenario)
+        except ValueError as exc:
+            msg = exc.problems if isinstance(exc, ScenarioError) else [str(exc)]
+            with self._lock:
+                self._refuse([f"preset {name}: {m}" for m in msg])
+                self._revert_controls()
             return
         self.load_scenario(scenario, preset=name)
 
     def _on_upload(self, event: Any) -> None:
+        """Load an uploaded scenario file: at most 1 MB (checked before parsing)."""
         f = event.target.value
+        shown = str(f.name or "the upload")[:100]
         try:
+            if len(f.content) > UPLOAD_MAX_BYTES:
+                raise ValueError(
+                    f"the file is {len(f.content)} bytes; at most {UPLOAD_MAX_BYTES} bytes "
+                    f"({UPLOAD_MAX_BYTES / 1e6:g} MB) can be uploaded"
+                )
             text = f.content.decode("utf-8")
-            scenario = load_scenario_text(text, source=f.name or "<upload>")
+            scenario = load_scenario_text(text, source=shown)
+            with self._lock:
+                self._admit(scenario)
         except (UnicodeDecodeError, ValueError) as exc:
             msg = exc.problems if isinstance(exc, ScenarioError) else [str(exc)]
             with self._lock:
-                self._refuse(f"cannot load {f.name}: " + "; ".join(msg))
+                self._refuse([f"cannot load {shown}: {m}" for m in bounded_problems(msg)])
             return
         self.load_scenario(scenario)
 
@@ -854,7 +1249,8 @@ class Session:
         try:
             if mesh is None:
                 raise ValueError("no spacecraft mesh is loaded")
-            tensor, _mass = mesh_inertia(mesh, mass=float(self.gui.mesh_mass.value))
+            mass = _number(self.gui.mesh_mass.value, LABELS["mesh_mass"])
+            tensor, _mass = mesh_inertia(mesh, mass=mass)
         except ValueError as exc:
             with self._lock:
                 self._refuse(str(exc))
@@ -863,15 +1259,45 @@ class Session:
 
     def _download_toml(self) -> None:
         s = self.scenario
-        self.client.send_file_download(f"{s.name}.toml", s.to_toml().encode("utf-8"))
+        self.client.send_file_download(
+            f"{s.name}.toml", s.to_toml().encode("utf-8"), save_immediately=True
+        )
 
     def _download_csv(self) -> None:
-        traj = self.trajectory
-        if traj is None:
-            return
-        seq = self.gui.euler_sequence.value
-        text = traj.to_csv_text(sequence=seq, unwrap=bool(self.gui.unwrap.value))
-        self.client.send_file_download(f"{self.scenario.name}_trajectory.csv", text.encode())
+        """Export the trajectory CSV on the tab's export thread (one at a time, cancellable)."""
+        with self._lock:
+            traj = self.trajectory
+            if traj is None or self._closed:
+                return
+            name = f"{self.scenario.name}_trajectory.csv"
+            seq = self.gui.euler_sequence.value
+            unwrap = bool(self.gui.unwrap.value)
+
+        def job(cancel: CancelToken) -> None:
+            try:
+                data = csv_bytes(traj, sequence=seq, unwrap=unwrap, cancel=cancel)
+                if not cancel.is_set():
+                    self.client.send_file_download(name, data, save_immediately=True)
+            except PropagationCancelled:
+                pass  # the tab closed
+            finally:
+                self._ledger.release(self._tab, "export")
+
+        self._start_export(job, export_bytes(len(traj)), "this CSV export")
+
+    def _start_export(self, job: Callable[[CancelToken], None], nbytes: int, what: str) -> None:
+        """Run ``job`` as the tab's one export; a click while one runs is merged into it."""
+        with self._lock:
+            if self._exports.busy:
+                self._exports.merged += 1  # a repeated click: the running export answers it
+                return
+            try:
+                self._ledger.reserve(self._tab, "export", nbytes, what=what)
+            except BudgetExceeded as exc:
+                self._refuse(str(exc))
+                return
+            if not self._exports.start(job):
+                self._ledger.release(self._tab, "export")
 
     def screenshot_png(self, height: int = 720, width: int = 1280) -> bytes:
         """A PNG of this tab's 3D view (rendered by the browser), as bytes."""
@@ -885,10 +1311,21 @@ class Session:
         return buf.getvalue()
 
     def _screenshot(self) -> None:
-        try:
-            png = self.screenshot_png()
-        except (RuntimeError, TimeoutError) as exc:
-            with self._lock:
-                self._refuse(f"screenshot failed: {exc}")
-            return
-        self.client.send_file_download(f"{self.scenario.name}.png", png)
+        """Render and send a PNG on the tab's export thread (never blocks a callback thread)."""
+
+        def job(cancel: CancelToken) -> None:
+            try:
+                png = self.screenshot_png()
+            except (RuntimeError, TimeoutError) as exc:
+                with self._lock:
+                    if not self._closed:
+                        self._refuse(f"screenshot failed: {exc}")
+                return
+            finally:
+                self._ledger.release(self._tab, "export")
+            if not cancel.is_set():
+                self.client.send_file_download(
+                    f"{self.scenario.name}.png", png, save_immediately=True
+                )
+
+        self._start_export(job, _SCREENSHOT_BYTES, "this screenshot")

@@ -1,8 +1,8 @@
 """Real-browser tests of the Export and Scenario buttons and of the progress indicator.
 
-viser delivers ``client.send_file_download`` (``save_immediately=False``) as a notification
-holding an ``<a download=NAME href=blob:...>`` link; the tests click the GUI button, then that
-link inside ``page.expect_download()``, and read the file Chromium saved. Uploads go through
+The session sends files with ``client.send_file_download(..., save_immediately=True)``: one
+click on the GUI button saves the file; the tests click it inside ``page.expect_download()``
+and read the file Chromium saved. Uploads go through
 the upload button's hidden ``<input type=file>`` (the file chooser it opens, or
 ``set_input_files`` on it).
 
@@ -30,17 +30,13 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _download(page, button_label: str, filename: str, *, timeout: float = 60.0) -> bytes:
-    """Click the GUI button ``button_label``; return the bytes of the file ``filename`` it sends.
+    """Click the GUI button ``button_label`` once; return the bytes of the file ``filename``.
 
-    The file arrives as a notification with a blob link; a user clicks it to save the file.
+    One click saves the file (``save_immediately=True``): no notification link to click.
     """
     ms = timeout * 1000.0
-    link = page.locator(f'a[download="{filename}"]')
-    before = link.count()
-    page.get_by_role("button", name=button_label, exact=True).click(timeout=ms)
-    wait_until(lambda: link.count() > before, timeout=timeout, what=f"download link {filename}")
     with page.expect_download(timeout=ms) as info:
-        link.last.click(timeout=ms)
+        page.get_by_role("button", name=button_label, exact=True).click(timeout=ms)
     download = info.value
     assert download.suggested_filename == filename
     with open(download.path(), "rb") as fh:
@@ -81,7 +77,7 @@ def test_invariant_csv_download_holds_the_sessions_trajectory(tab):
     expected = np.column_stack([traj.t, traj.q, traj.omega_B, euler, traj.h_B, traj.T])
     np.testing.assert_array_equal(table, expected)
 
-    # Physics of the rows themselves, with the scenario's inertia (seed 000: h_B = I omega_B,
+    # Physics of the rows themselves, with the scenario's inertia (Vincenzi sec. 3: h_B = I omega_B,
     # T = omega . I omega / 2, |q| = 1).
     inertia = np.asarray(scenario.inertia_B)
     q = table[:, 1:5]
@@ -174,7 +170,18 @@ def test_invariant_uploading_an_invalid_file_is_refused_visibly(tab):
 # ---- a long propagation ---------------------------------------------------------------------
 
 
-def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab):
+def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab, monkeypatch):
+    import functools
+
+    import viewer.session
+
+    # A compute of several seconds, beyond the server's CPU budget (tested on its own in
+    # tests/test_fairness.py): lift the budget for this tab so the bar stays up long enough.
+    monkeypatch.setattr(
+        viewer.session,
+        "admit_compute",
+        functools.partial(viewer.session.admit_compute, budget_s=float("inf")),
+    )
     session, page = _ready_tab(tab)
     # The dzhanibekov body spins at 2 rad/s: scipy's pure-Python RK45 takes many small steps.
     session.load_scenario(load_scenario("dzhanibekov"), preset="dzhanibekov")
@@ -183,8 +190,9 @@ def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab):
     dropped = session.dropped_results
     bars = _panel_progress_bars(page)
     assert bars.count() == 0
-    # Over 120 s: seconds of compute (observed ~6 s), >> the 150 ms before the bar shows.
-    session.apply(method="scipy-rk45", duration=120.0)
+    # Over 60 s: seconds of compute with scipy's pure-Python RK45, >> the 150 ms before the
+    # bar shows.
+    session.apply(method="scipy-rk45", duration=60.0)
     bars.first.wait_for(state="visible", timeout=30_000)
     page.get_by_text("Computing…", exact=True).filter(visible=True).first.wait_for(timeout=30_000)
     # While it computes, the app takes a newer change and the page shows it in the controls.

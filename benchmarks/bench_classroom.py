@@ -1,0 +1,181 @@
+"""Classroom load (issue 7.1): 30 normal raw clients + 3 abusive ones on one ``attitude view``.
+
+Run: ``.venv/bin/python benchmarks/bench_classroom.py [--seconds 60] [--clients 30]
+[--abusers 3]``. The server is a real ``attitude view`` process; the clients are raw
+websocket clients (tests/raw_viser_client.py) in this process, on one asyncio loop.
+
+* normal clients: playing; every ``--change-every`` seconds each changes a rate slightly (a
+  light compute) and times change -> new trajectory shown (its status line turns to a new
+  "Ready: ..."); pose updates/s counted from the ``SetOrientationMessage`` s it receives;
+* abusive clients: send the heaviest change the budget allows (estimated at 95 % of
+  ``viewer.budget.COMPUTE_BUDGET_S``) 10 times a second, each superseding the last;
+* server: RSS every 5 s (flat = within 10 % of the value after warm-up, the first 20 % of the
+  run), and every line of its log above INFO.
+
+Baseline, same run: one normal client alone for ``--baseline-seconds`` before the others
+connect. Printed: per-client pose rate (min, median) and its ratio to the baseline, latency
+(median, p95, max) and its ratio, RSS series, log lines above INFO.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from raw_viser_client import RawClient  # noqa: E402
+from server_process import ServerProcess, heaviest_rate_scale  # noqa: E402
+
+from propagation.scenarios import DEFAULT_PRESET, load_scenario  # noqa: E402
+from viewer.budget import COMPUTE_BUDGET_S  # noqa: E402
+from viewer.gui import LABELS  # noqa: E402
+
+RATE = LABELS["rates"]
+
+
+async def change_latency(client: RawClient, k: int, *, timeout: float = 10.0) -> float:
+    """Change rate z a little; seconds until the status shows the new trajectory."""
+    before = client.status
+    t0 = time.perf_counter()
+    await client.set(RATE[2], -1.7 + 0.01 * (k % 50))
+    while not (client.status != before and client.status.startswith("Ready")):
+        if time.perf_counter() - t0 > timeout:
+            return float("inf")
+        await asyncio.sleep(0.002)
+    return time.perf_counter() - t0
+
+
+async def normal(client: RawClient, stop: asyncio.Event, every: float, out: list) -> None:
+    k = 0
+    await asyncio.sleep(every * np.random.default_rng(id(client) % 2**32).random())
+    while not stop.is_set():
+        k += 1
+        out.append(await change_latency(client, k))
+        try:
+            await asyncio.wait_for(stop.wait(), every)
+        except TimeoutError:
+            pass
+
+
+async def abusive(client: RawClient, stop: asyncio.Event, rates: np.ndarray) -> None:
+    k = 0
+    while not stop.is_set():
+        k += 1  # a slightly different heavy change each time: never a no-op
+        await client.set(RATE[0], float(rates[0]) * (1 + 1e-6 * (k % 2)))
+        await client.set(RATE[1], float(rates[1]))
+        await asyncio.sleep(0.1)
+
+
+def pose_rates(clients: list[RawClient], t0: float, t1: float) -> list[float]:
+    return [sum(t0 <= t < t1 for t in c.pose_times) / (t1 - t0) for c in clients]
+
+
+async def run(args: argparse.Namespace, server: ServerProcess) -> dict:
+    seed = load_scenario(DEFAULT_PRESET)
+    heavy = np.degrees(seed.omega0_B) * heaviest_rate_scale(seed, COMPUTE_BUDGET_S)
+    # Baseline: one client alone.
+    solo = await RawClient(server.url).connect()
+    await solo.wait_ready(timeout=120.0)
+    await asyncio.sleep(1.0)
+    t0 = time.perf_counter()
+    base_lat = [await change_latency(solo, k) for k in range(5)]
+    await asyncio.sleep(max(0.0, args.baseline_seconds - (time.perf_counter() - t0)))
+    base_rate = pose_rates([solo], t0, time.perf_counter())[0]
+    # The class.
+    clients = [solo]
+    for _ in range(args.clients - 1):
+        clients.append(await RawClient(server.url).connect())
+    abusers = [await RawClient(server.url).connect() for _ in range(args.abusers)]
+    for c in clients + abusers:
+        await c.wait_ready(timeout=120.0)
+    for c in clients + abusers:
+        c.pose_times.clear()
+    stop = asyncio.Event()
+    latencies: list[float] = []
+    rss: list[tuple[float, float]] = []
+    start = time.perf_counter()
+    tasks = [asyncio.create_task(abusive(c, stop, heavy)) for c in abusers]
+    tasks += [asyncio.create_task(normal(c, stop, args.change_every, latencies)) for c in clients]
+    while time.perf_counter() - start < args.seconds:
+        rss.append((time.perf_counter() - start, server.rss_mb()))
+        await asyncio.sleep(5.0)
+    end = time.perf_counter()
+    stop.set()
+    await asyncio.gather(*tasks)
+    rates = pose_rates(clients, start + 2.0, end)
+    for c in clients + abusers:
+        await c.close()
+    return {
+        "base_rate": base_rate,
+        "base_lat": statistics.median(base_lat),
+        "rates": rates,
+        "lat": latencies,
+        "rss": rss,
+        "seconds": end - start,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="load duration (default 60)")
+    ap.add_argument("--clients", type=int, default=30)
+    ap.add_argument("--abusers", type=int, default=3)
+    ap.add_argument("--change-every", type=float, default=5.0, help="s between a client's edits")
+    ap.add_argument("--baseline-seconds", type=float, default=5.0)
+    args = ap.parse_args()
+    server = ServerProcess()
+    log_lines: list[str] = []
+
+    def drain() -> None:
+        assert server.proc.stderr is not None
+        for line in server.proc.stderr:
+            log_lines.append(line.rstrip())
+
+    threading.Thread(target=drain, daemon=True).start()
+    try:
+        r = asyncio.run(run(args, server))
+    finally:
+        server.stop()
+    lat = np.array(r["lat"])
+    rates = np.array(r["rates"])
+    print(f"{args.clients} clients + {args.abusers} abusive, {r['seconds']:.0f} s of load")
+    print(
+        f"pose updates/s per normal client: min {rates.min():.1f}, median "
+        f"{np.median(rates):.1f} (target >= 25); baseline alone {r['base_rate']:.1f}; "
+        f"ratio min/baseline {rates.min() / r['base_rate']:.2f}"
+    )
+    print(
+        f"change -> new trajectory shown: median {np.median(lat) * 1e3:.0f} ms, p95 "
+        f"{np.percentile(lat, 95) * 1e3:.0f} ms, max {lat.max() * 1e3:.0f} ms over {lat.size} "
+        f"changes (target <= 250 ms); baseline alone {r['base_lat'] * 1e3:.0f} ms; ratio "
+        f"median/baseline {np.median(lat) / r['base_lat']:.2f}"
+    )
+    series = r["rss"]
+    warm = [m for t, m in series if t >= 0.2 * r["seconds"]] or [series[-1][1]]
+    print(
+        "server RSS [MiB] every 5 s: " + ", ".join(f"{m:.0f}" for _, m in series) + f"; after "
+        f"warm-up {min(warm):.0f}..{max(warm):.0f} ({(max(warm) / warm[0] - 1) * 100:+.1f} % "
+        "of the first value after warm-up)"
+    )
+    loud = [
+        line
+        for line in log_lines
+        if any(w in line for w in ("WARNING", "ERROR", "CRITICAL", "Traceback"))
+    ]
+    print(f"server log lines above INFO: {len(loud)}")
+    for line in loud[:10]:
+        print("   ", line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

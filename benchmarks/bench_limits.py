@@ -1,0 +1,124 @@
+"""Cancel latency of every method, and the seconds per million rk45 steps behind max_steps.
+
+Run: ``.venv/bin/python benchmarks/bench_limits.py``.
+
+For each method a heavy compute runs in a worker thread; after 0.5 s the cancel token is set
+and the time until :class:`~propagation.limits.PropagationCancelled` reaches the worker is
+printed (issue 7 asks for < 100 ms). Then the compiled rk45 kernel's cost per million steps
+(a 1e3 rad/s spin, limit lifted), which justifies documenting ``DEFAULT_MAX_STEPS`` (20
+million) as "about 4 s on a laptop"; printed with its ratio to a same-process baseline, the
+numpy ``solve_ivp`` RK45 reference on the seed case.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from a checkout
+    sys.path.insert(0, str(ROOT))
+
+from propagation import propagate  # noqa: E402
+from propagation.limits import DEFAULT_MAX_STEPS, PropagationCancelled  # noqa: E402
+from propagation.propagate import time_grid  # noqa: E402
+from propagation.rate_profiles import ConingProfile, propagate_prescribed  # noqa: E402
+
+INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+OMEGA0 = np.array([0.02, 0.35, -0.03])
+BIG = dict(inertia_B=INERTIA, max_steps=10**12)
+
+CASES = {
+    "rk45": lambda c: propagate(omega0_B=[0, 1e3, 0], duration=1e3, step=1.0, cancel=c, **BIG),
+    "scipy-rk45": lambda c: propagate(
+        omega0_B=OMEGA0, duration=1e3, step=1.0, method="scipy-rk45", cancel=c, **BIG
+    ),
+    "rk45 callable torque": lambda c: propagate(
+        omega0_B=OMEGA0,
+        torque_B=lambda t, q, w: [0.0, 0.5, 0.0],
+        duration=1e3,
+        step=1.0,
+        cancel=c,
+        **BIG,
+    ),  # fmt: skip
+    "exact": lambda c: propagate(
+        omega0_B=OMEGA0, duration=1.9e5, step=0.1, method="exact", cancel=c, **BIG
+    ),
+    "standard (increments)": lambda c: propagate(
+        omega0_B=OMEGA0,
+        duration=2e3,
+        step=1.0,
+        method="standard",
+        options={"frequency_hz": 1e5},
+        cancel=c,
+        **BIG,
+    ),  # fmt: skip
+    "prescribed kinematics": lambda c: propagate_prescribed(
+        ConingProfile(epsilon=0.3, w=(50.0, 0.0, 0.0, 0.0)),
+        t=time_grid(duration=1e3, step=1.0),
+        inertia_B=[1, 1, 1],
+        method="rk45",
+        max_steps=10**9,
+        cancel=c,
+    ),  # fmt: skip
+}
+
+
+def cancel_latency(call, delay: float = 0.5) -> float | str:
+    token = threading.Event()
+    done: dict[str, object] = {}
+
+    def worker() -> None:
+        try:
+            call(token)
+            done["how"] = "finished before the cancel"
+        except PropagationCancelled:
+            done["how"] = "cancelled"
+        done["t"] = time.perf_counter()
+
+    th = threading.Thread(target=worker)
+    th.start()
+    time.sleep(delay)
+    t_set = time.perf_counter()
+    token.set()
+    th.join()
+    if done["how"] != "cancelled":
+        return str(done["how"])
+    return float(done["t"]) - t_set
+
+
+def main() -> None:
+    propagate(inertia_B=INERTIA, omega0_B=OMEGA0, duration=1.0, step=0.1)  # kernel load
+    print("cancel latency (token set 0.5 s into the compute; issue 7: < 100 ms)")
+    for name, call in CASES.items():
+        lat = min((cancel_latency(call) for _ in range(3)), key=lambda x: (isinstance(x, str), x))
+        shown = f"{lat * 1e3:7.1f} ms" if isinstance(lat, float) else lat
+        print(f"  {name:24s} {shown}")
+
+    # Seconds per million steps of the compiled kernel (best of 3).
+    best = np.inf
+    steps = 0
+    for _ in range(3):
+        tr = propagate(inertia_B=INERTIA, omega0_B=[0, 1e3, 0], duration=50.0, step=1.0,
+                       max_steps=10**9)  # fmt: skip
+        best = min(best, tr.diagnostics["wall_time_s"])
+        steps = tr.diagnostics["n_steps"]
+    per_million = best / steps * 1e6
+    # Baseline in the same process: scipy's RK45 with the numpy RHS on the seed case, 100 s.
+    tr = propagate(inertia_B=INERTIA, omega0_B=OMEGA0, duration=100.0, step=0.1,
+                   method="scipy-rk45")  # fmt: skip
+    base = tr.diagnostics["wall_time_s"] / tr.diagnostics["n_steps"] * 1e6
+    print(f"rk45 kernel: {per_million:.3f} s per million steps ({steps} steps in {best:.3f} s)")
+    print(f"  scipy-rk45 baseline: {base:.1f} s per million steps (x{base / per_million:.0f})")
+    print(
+        f"  DEFAULT_MAX_STEPS = {DEFAULT_MAX_STEPS} -> about "
+        f"{DEFAULT_MAX_STEPS / 1e6 * per_million:.1f} s on this machine"
+    )
+
+
+if __name__ == "__main__":
+    main()

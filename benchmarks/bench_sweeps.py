@@ -1,0 +1,179 @@
+"""Throughput, per-task overhead and client memory of ``sweeps`` (issue 11), all in one run.
+
+Run: ``.venv/bin/python benchmarks/bench_sweeps.py [--runs 200] [--memory-runs 10000]``
+(about 2 minutes on 2 cores; ``--quick`` uses 60 runs and a 2000-run memory sweep).
+
+1. Throughput in runs per second per core for the seed scenario (Vincenzi sec. 3 torque-free
+   case, 1000 s at 0.1 s, ``rk45``), each run reduced to every metric of
+   ``propagation.metrics`` (so each run also evaluates the closed-form reference for the
+   attitude error): serial in this process (``sweeps.runner.run_batch`` on all runs, one
+   core), a local cluster of worker threads (one process, one thread per core) and a local
+   cluster of worker processes (one per core), with the ratio of each to serial. The cluster
+   is started (and each worker warmed with one run, which absorbs numba's cache load) before timing;
+   its start-up is printed separately, and the median wall time of one run measured inside
+   the workers (it grows when the cores are shared: compare it with the serial one).
+2. Overhead per task: a stream of do-nothing tasks through the same cluster, seconds per task
+   per worker, and its ratio to one seed run and to a default-size batch.
+3. Client memory of a 10 000-run sweep: the client's resident set size (RSS, ``psutil``,
+   which ``distributed`` depends on) sampled after each partition; with a short run per
+   sample (the ``dzhanibekov`` body for 2 s, only the cheap metrics) so the sweep takes a
+   minute. Printed: RSS after 10 %, 50 % and 100 % of the runs, the growth per 1000 runs
+   between 10 % and 100 %, and the size of the results table read back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from a checkout
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+import psutil  # noqa: E402
+
+from sweeps.runner import local_cluster, read_results, run_batch, run_sweep  # noqa: E402
+from sweeps.spec import build_plan, load_sweep_text  # noqa: E402
+
+SEED_SWEEP = """
+base = "seed_torque_free"
+[sweep]
+samples = {n}
+seed = 1
+batch_size = {batch}
+[vary.rate_y]
+normal = {{std = 0.005}}
+"""
+
+MEMORY_SWEEP = """
+base = "dzhanibekov"
+[sweep]
+samples = {n}
+seed = 2
+metrics = ["family", "omega_final_rad_s", "T_rel_error", "n_steps"]
+[vary.duration]
+values = [2.0]
+[vary.rate_x]
+normal = {{mean = 0.01, std = 0.002}}
+"""
+
+
+def _noop(x: int) -> int:
+    return x
+
+
+def _cores() -> int:
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+def throughput(n: int, batch: int) -> None:
+    from dask.distributed import Client
+
+    plan = build_plan(load_sweep_text(SEED_SWEEP.format(n=n, batch=batch)))
+    cores = _cores()
+    rows = [r for b in range(plan.n_batches) for r in plan.batch(b)]
+    run_batch(plan.spec.base, rows[:1], plan.spec.metrics, 0)  # JIT / cache warm-up
+    t0 = time.perf_counter()
+    cols = run_batch(plan.spec.base, rows, plan.spec.metrics, 0)
+    serial = n / (time.perf_counter() - t0)
+    serial_run = float(np.median(cols["run_time_s"]))
+    print(f"seed scenario, 1000 s, all metrics; {n} runs, batches of {batch}, {cores} cores")
+    print(
+        f"  serial in-process      {serial:7.2f} runs/s/core   1.00x   (median run "
+        f"{serial_run * 1e3:.1f} ms)"
+    )
+    per_task: dict[str, float] = {}
+    for mode in ("threads", "processes"):
+        t0 = time.perf_counter()
+        cluster = local_cluster(mode)
+        client = Client(cluster, set_as_default=False)
+        # Every worker runs one batch first (numba's cache load, imports) before timing.
+        client.run(run_batch, plan.spec.base, rows[:1], plan.spec.metrics, 0)
+        startup = time.perf_counter() - t0
+        tmp = Path(tempfile.mkdtemp(prefix="bench-sweeps-"))
+        try:
+            t0 = time.perf_counter()
+            run_sweep(plan, tmp / "r.parquet", scheduler=cluster.scheduler_address)
+            rate = n / (time.perf_counter() - t0) / cores
+            inside = read_results(tmp / "r.parquet").column("run_time_s").to_numpy()
+            # Overhead per task: do-nothing tasks streamed through the same cluster.
+            m = 400
+            t0 = time.perf_counter()
+            client.gather(client.map(_noop, range(m), pure=False))
+            per_task[mode] = (time.perf_counter() - t0) * cores / m
+        finally:
+            client.close()
+            cluster.close()
+            shutil.rmtree(tmp, ignore_errors=True)
+        print(
+            f"  local cluster {mode:9s}{rate:7.2f} runs/s/core   {rate / serial:4.2f}x   "
+            f"(start-up and warm-up {startup:.1f} s; median run inside a worker "
+            f"{np.median(inside) * 1e3:.1f} ms)"
+        )
+    run_s = 1.0 / serial
+    for mode, s in per_task.items():
+        print(
+            f"  overhead per task ({mode}): {s * 1e3:.2f} ms per worker = {s / run_s:.3f} of one "
+            f"run ({run_s * 1e3:.1f} ms), {s / (run_s * batch):.4f} of a {batch}-run batch"
+        )
+
+
+def memory(n: int) -> None:
+    plan = build_plan(load_sweep_text(MEMORY_SWEEP.format(n=n)))
+    proc = psutil.Process()
+    samples: list[tuple[int, float]] = []
+
+    def progress(done: int, total: int) -> None:
+        samples.append((done, proc.memory_info().rss / 2**20))
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sweeps-mem-"))
+    try:
+        t0 = time.perf_counter()
+        run_sweep(plan, tmp / "r.parquet", mode="processes", progress=progress)
+        elapsed = time.perf_counter() - t0
+        table = read_results(tmp / "r.parquet")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    def at(frac: float) -> tuple[int, float]:
+        return min(samples, key=lambda s: abs(s[0] - frac * n))
+
+    (d10, r10), (d50, r50), (d100, r100) = at(0.1), at(0.5), at(1.0)
+    growth = (r100 - r10) / max(1, d100 - d10) * 1000
+    print(
+        f"client memory, {n}-run sweep (dzhanibekov 2 s per run, 4 metrics, batches of "
+        f"{plan.batch_size}, local processes, {elapsed:.0f} s):"
+    )
+    print(f"  RSS {r10:.1f} MiB at {d10} runs, {r50:.1f} at {d50}, {r100:.1f} at {d100}")
+    print(
+        f"  growth {growth:.2f} MiB per 1000 runs between 10 % and 100 %; results table "
+        f"{table.nbytes / 2**20:.2f} MiB ({table.num_rows} rows)"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--batch", type=int, default=10)
+    ap.add_argument("--memory-runs", type=int, default=10_000)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--skip-memory", action="store_true")
+    args = ap.parse_args()
+    if args.quick:
+        args.runs, args.memory_runs = 60, 2000
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    throughput(args.runs, args.batch)
+    if not args.skip_memory:
+        memory(args.memory_runs)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,294 @@
+"""Internal energy dissipation of a quasi-rigid body: the major-axis rule (issue 9, section 4).
+
+Conventions (docs/conventions.md): ``q = q_BN = [x, y, z, w]`` scalar last, Hamilton product,
+``R(q)`` maps body to inertial components; ``h_B`` body components [N m s]; SI units.
+
+Model
+-----
+State ``[q_BN (4), h_B (3)]``; with ``w = I^-1 h_B`` (the rate a rigid body with this momentum
+would have) and a dissipation constant ``lambda >= 0``::
+
+    omega   = w + lambda h_B x w            body-frame rate [rad/s]
+    h_B_dot = h_B x omega                   (Euler's equations, torque-free, for the momentum)
+    q_dot   = 1/2 q ⊗ [omega, 0]            (Vincenzi sec. 1 kinematics)
+
+*Assumptions.* A quasi-rigid body: B is the frame of the body's mean shape, ``I`` its
+constant inertia; an internal damper (fuel slosh, flexing antennas: Explorer 1's whips) carries
+no angular momentum of its own and no external torque acts, so the inertial momentum
+``h_N = R(q) h_B`` is fixed. Its only effect is the small rate ``lambda h_B x w`` of the frame
+relative to the rigid rate, perpendicular to ``h_B``; energy is ``T = 1/2 h_B . w`` (the rigid
+energy of the momentum, what the damper drains). ``lambda = 0`` is the rigid body exactly.
+
+*Units.* ``lambda h x w`` is a rate, so ``lambda`` is in ``rad/s / (N m s * rad/s)
+= 1 / (N m s) = s / (kg m^2)``. The tilt of ``h_B`` towards the major axis proceeds at
+``lambda |h|^2 (1/I_k - 1/I3)`` [1/s] near it (below), so ``1 / (lambda |h|^2)`` is the
+time scale of the relaxation.
+
+*Invariants.* ``d(R h_B)/dt = R (omega x h_B + h_B_dot) = R (omega x h_B + h_B x omega) = 0``
+exactly, for any ``lambda``: the kinematics turn the frame at the same ``omega`` that moves
+``h_B``. Also ``d|h_B|^2/dt = 2 h_B . (h_B x omega) = 0``. For the energy, with
+``dT/dt = w . h_B_dot`` (``I`` symmetric)::
+
+    dT/dt = w . (h x w) + lambda w . (h x (h x w))
+          = 0 + lambda w . (h (h . w) - w |h|^2)
+          = -lambda (|h|^2 |w|^2 - (h . w)^2) = -lambda |h x w|^2,
+
+so ``dT/dt <= 0`` if and only if ``lambda >= 0`` (equality where ``h x w = 0``: a spin about
+a principal axis); a negative ``lambda`` would pump energy in and is refused. The dissipative
+part of ``h_B_dot`` is ``-lambda |h|^2 w_perp`` (``w_perp`` the part of ``w`` perpendicular to
+``h``), the steepest descent of ``T`` on the momentum sphere (``grad_h T = w``): ``h_B``
+leaves any polhode towards lower energy, crosses the separatrix and ends at the energy minimum
+``T = |h|^2 / (2 I3)`` on the sphere, a spin about the major axis (Explorer 1, 1958: spun about
+its long minor axis, it went into a flat spin within one orbit).
+
+Integration: ``scipy.integrate.solve_ivp`` with ``DOP853`` at explicit ``rtol``/``atol``; the
+step budget ``max_steps`` (:mod:`propagation.limits`) is enforced on right-hand-side
+evaluations (``EVALS_PER_STEP`` per step; solve_ivp does not expose its step count) and
+``cancel`` is polled every ``_POLL`` evaluations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+
+from .dynamics import validate_inertia, validate_vector
+from .limits import (
+    DEFAULT_MAX_STEPS_PYTHON,
+    CancelToken,
+    WorkLimitExceeded,
+    check_cancel,
+    resolve_max_steps,
+)
+from .quaternion import quat_continuous, quat_normalize, quat_rotate
+
+__all__ = [
+    "DEFAULT_ATOL",
+    "DEFAULT_RTOL",
+    "EVALS_PER_STEP",
+    "DissipativeTrajectory",
+    "dissipative_rate",
+    "propagate_dissipative",
+]
+
+#: Default tolerances of the DOP853 integration (relative; absolute in q and h_B units).
+DEFAULT_RTOL = 1e-11
+DEFAULT_ATOL = 1e-12
+#: Right-hand-side evaluations per DOP853 step: 12 (its 12 stages, first same as last); a step
+#: holding output times costs 3 more (dense output), a rejected one 11. The budget charges 12,
+#: so a run never takes more than ``max_steps`` steps (it may stop from ~0.8 ``max_steps`` on).
+EVALS_PER_STEP = 12
+#: Evaluations between two looks at the cancel token (~10 us each: ~10 ms).
+_POLL = 1000
+#: Largest number of output samples accepted.
+_MAX_SAMPLES = 2_000_000
+
+
+def dissipative_rate(
+    h_B: ArrayLike, inertia_B: ArrayLike, dissipation: float
+) -> NDArray[np.float64]:
+    """Body rate ``omega = I^-1 h + lambda h x (I^-1 h)`` [rad/s], ``(..., 3) -> (..., 3)``.
+
+    ``h_B`` [N m s]; ``inertia_B (3, 3)``; ``dissipation`` = ``lambda`` [1/(N m s)].
+    """
+    h = np.asarray(h_B, dtype=float)
+    w = np.linalg.solve(np.asarray(inertia_B, dtype=float), h[..., None])[..., 0]
+    return w + float(dissipation) * np.cross(h, w)
+
+
+@dataclass(frozen=True, eq=False)
+class DissipativeTrajectory:
+    """A run of the dissipative model (module docstring), ``N`` samples.
+
+    t : (N,) [s]; q : (N, 4) unit, sign-continuous ``q_BN``; omega_B : (N, 3) body-frame rate
+    ``omega`` [rad/s]; h_B : (N, 3) [N m s]; h_N : (N, 3) ``R(q) h_B``; T : (N,) energy
+    ``1/2 h . I^-1 h`` [J]; inertia_B : (3, 3); dissipation : ``lambda`` [1/(N m s)];
+    diagnostics : ``n_fev`` (right-hand-side evaluations), ``max_quat_norm_error``, ``h_N_drift``
+    (``max |h_N - h_N[0]| / |h_N[0]|``), ``rtol``, ``atol``, ``wall_time_s``.
+
+    Not a :class:`~propagation.trajectory.Trajectory`: that class derives ``h_B = I omega_B``,
+    which is wrong here by the ``lambda`` term (``omega != I^-1 h``).
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    omega_B: NDArray[np.float64]
+    h_B: NDArray[np.float64]
+    h_N: NDArray[np.float64]
+    T: NDArray[np.float64]
+    inertia_B: NDArray[np.float64]
+    dissipation: float
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+def _grid(t: ArrayLike | None, duration: float | None, step: float | None) -> NDArray:
+    """Output times ``(N,)``: ``t`` itself, or ``0, step, ...`` ending exactly at ``duration``."""
+    if t is not None:
+        if duration is not None or step is not None:
+            raise ValueError("give either t or duration and step, not both")
+        grid = np.asarray(t, dtype=float)
+        if grid.ndim != 1 or grid.shape[0] < 2:
+            raise ValueError("t must be a 1-D array of at least two output times")
+        if not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0.0):
+            raise ValueError("t must be finite and strictly increasing")
+    else:
+        if duration is None or step is None:
+            raise ValueError("give the output times t, or both duration and step")
+        duration, step = float(duration), float(step)
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise ValueError(f"duration must be a positive number of seconds; got {duration}")
+        if not (math.isfinite(step) and 0.0 < step <= duration):
+            raise ValueError(f"step must be a positive number of seconds <= duration; got {step}")
+        n = int(math.floor(duration / step * (1.0 + 1e-12)))
+        if n + 2 > _MAX_SAMPLES:
+            raise ValueError(f"duration/step gives {n + 1} samples; at most {_MAX_SAMPLES}")
+        grid = step * np.arange(n + 1, dtype=float)
+        if duration - n * step > 1e-9 * max(step, 1.0):
+            grid = np.append(grid, duration)
+        else:
+            grid[-1] = duration
+    if grid.shape[0] > _MAX_SAMPLES:
+        raise ValueError(f"t has {grid.shape[0]} samples; at most {_MAX_SAMPLES} are allowed")
+    return grid
+
+
+def _tolerance(value: Any, name: str) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and 0.0 < v < 1.0):
+        raise ValueError(f"{name} must be a number in (0, 1); got {value!r}")
+    return v
+
+
+def propagate_dissipative(
+    *,
+    inertia_B: ArrayLike,
+    omega0_B: ArrayLike,
+    q0: ArrayLike = (0.0, 0.0, 0.0, 1.0),
+    dissipation: float,
+    t: ArrayLike | None = None,
+    duration: float | None = None,
+    step: float | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
+) -> DissipativeTrajectory:
+    """Integrate the dissipative quasi-rigid body (module docstring) with DOP853.
+
+    Parameters
+    ----------
+    inertia_B : (3, 3) [kg m^2] or (3,) principal moments; physical.
+    omega0_B : (3,) [rad/s], read as the rigid rate ``I^-1 h_B0`` (so ``h_B0 = I omega0_B``,
+        the same momentum, ``h_N`` and ``T0`` as the rigid run from the same inputs).
+    q0 : (4,) ``q_BN`` at ``t[0]``, scalar last (normalised here).
+    dissipation : ``lambda >= 0`` [1/(N m s)]; 0 is the rigid body.
+    t, duration, step : output times (``t`` (N,) strictly increasing, or ``0..duration`` by
+        ``step``, the last sample exactly at ``duration``).
+    rtol, atol : DOP853 tolerances, each in (0, 1) (defaults :data:`DEFAULT_RTOL`,
+        :data:`DEFAULT_ATOL`; ``atol`` applies to ``q`` and to ``h_B`` [N m s] alike).
+    max_steps : step budget (``None``: :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`);
+        exceeding it raises :class:`~propagation.limits.WorkLimitExceeded`.
+    cancel : token with ``is_set()``; once set the run stops with
+        :class:`~propagation.limits.PropagationCancelled`.
+    """
+    started = time.perf_counter()
+    inertia = validate_inertia(inertia_B, name="inertia_B")
+    omega0 = validate_vector(omega0_B, name="omega0_B")
+    q_init = quat_normalize(validate_vector(q0, name="q0", size=4), name="q0")
+    lam = float(dissipation)
+    if not math.isfinite(lam) or lam < 0.0:
+        raise ValueError(
+            f"dissipation must be a finite number >= 0 [1/(N m s)] (dT/dt = -lambda |h x w|^2 "
+            f"<= 0 needs lambda >= 0); got {dissipation!r}"
+        )
+    rtol = _tolerance(rtol, "rtol")
+    atol = _tolerance(atol, "atol")
+    budget = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
+    grid = _grid(t, duration, step)
+    check_cancel(cancel)
+
+    (a, b, c), (d, e, f), (g, hh, i) = np.linalg.inv(inertia).tolist()
+    max_fev = EVALS_PER_STEP * budget
+    n_fev = 0
+
+    t_end = float(grid[-1])
+
+    def rhs(t_now: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        nonlocal n_fev
+        n_fev += 1
+        if n_fev % _POLL == 0:
+            check_cancel(cancel)
+        if n_fev > max_fev:
+            # Worded like propagation.limits' messages (kept local: that module is in flux).
+            raise WorkLimitExceeded(
+                f"dissipation: work limit exceeded: max_steps = {budget} ({budget} DOP853 "
+                f"steps reached at t = {t_now:.6g} s of {t_end:.6g} s); shorten the duration, "
+                "lower the rates or the dissipation, loosen rtol/atol, or raise max_steps"
+            )
+        qx, qy, qz, qw, h1, h2, h3 = x.tolist()
+        w1 = a * h1 + b * h2 + c * h3
+        w2 = d * h1 + e * h2 + f * h3
+        w3 = g * h1 + hh * h2 + i * h3
+        p = w1 + lam * (h2 * w3 - h3 * w2)
+        q = w2 + lam * (h3 * w1 - h1 * w3)
+        r = w3 + lam * (h1 * w2 - h2 * w1)
+        return np.array(
+            [
+                0.5 * (qw * p + qy * r - qz * q),
+                0.5 * (qw * q + qz * p - qx * r),
+                0.5 * (qw * r + qx * q - qy * p),
+                -0.5 * (qx * p + qy * q + qz * r),
+                h2 * r - h3 * q,
+                h3 * p - h1 * r,
+                h1 * q - h2 * p,
+            ]
+        )
+
+    y0 = np.concatenate([q_init, inertia @ omega0])
+    sol = solve_ivp(
+        rhs,
+        (float(grid[0]), float(grid[-1])),
+        y0,
+        method="DOP853",
+        t_eval=grid,
+        rtol=rtol,
+        atol=atol,
+    )
+    if sol.status != 0:
+        raise RuntimeError(f"dissipation: DOP853 failed: {sol.message}")
+    q_raw = sol.y[:4].T
+    h_B = sol.y[4:].T.copy()
+    q_unit = quat_continuous(q_raw / np.linalg.norm(q_raw, axis=-1, keepdims=True))
+    omega = dissipative_rate(h_B, inertia, lam)
+    T = 0.5 * np.sum(h_B * np.linalg.solve(inertia, h_B.T).T, axis=-1)
+    h_N = quat_rotate(q_unit, h_B)
+    h0 = float(np.linalg.norm(h_N[0]))
+    drift = float(np.max(np.linalg.norm(h_N - h_N[0], axis=-1)) / h0) if h0 > 0.0 else 0.0
+    diagnostics = {
+        "n_fev": int(sol.nfev),
+        "max_quat_norm_error": float(np.max(np.abs(np.linalg.norm(q_raw, axis=-1) - 1.0))),
+        "h_N_drift": drift,
+        "rtol": rtol,
+        "atol": atol,
+        "wall_time_s": time.perf_counter() - started,
+    }
+    return DissipativeTrajectory(
+        t=grid,
+        q=q_unit,
+        omega_B=omega,
+        h_B=h_B,
+        h_N=h_N,
+        T=T,
+        inertia_B=inertia,
+        dissipation=lam,
+        diagnostics=diagnostics,
+    )

@@ -1,0 +1,97 @@
+"""A real ``attitude view`` process for shutdown, memory and load tests (and benchmarks)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from propagation.scenarios import Scenario, estimate_scenario_work
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        return True
+
+
+class ServerProcess:
+    """``python -m viewer.cli view --port PORT`` in its own process; stdout/stderr captured."""
+
+    def __init__(self, *args: str, port: int | None = None, timeout: float = 90.0) -> None:
+        self.port = free_port() if port is None else port
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "viewer.cli", "view", "--port", str(self.port), *args],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        deadline = time.monotonic() + timeout
+        while True:
+            line = self.proc.stdout.readline() if self.proc.stdout else ""
+            if "Attitude Lab running at" in line:
+                break
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                out, err = self.proc.communicate(timeout=10)
+                raise RuntimeError(f"server did not start: {line}{out}{err}")
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def rss_mb(self) -> float:
+        """Resident memory of the server process [MiB] (Linux /proc)."""
+        for line in Path(f"/proc/{self.pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+        raise RuntimeError("no VmRSS")
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str, str, float]:
+        """Send ``sig``; (status, stdout, stderr, seconds until the process was gone)."""
+        start = time.perf_counter()
+        self.proc.send_signal(sig)
+        try:
+            out, err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate()
+            return -9, out, err, float("inf")
+        return self.proc.returncode, out, err, time.perf_counter() - start
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate()
+
+
+def heaviest_rate_scale(scenario: Scenario, budget_s: float, *, fraction: float = 0.95) -> float:
+    """Factor on ``omega0_B`` that makes the estimated work ``fraction * budget_s`` (bisection)."""
+    w0 = np.asarray(scenario.omega0_B, dtype=float)
+    lo, hi = 1.0, 1e9
+    for _ in range(80):
+        mid = (lo * hi) ** 0.5
+        est = estimate_scenario_work(scenario.replace(omega0_B=w0 * mid))
+        lo, hi = (mid, hi) if est.seconds < fraction * budget_s else (lo, mid)
+    return lo

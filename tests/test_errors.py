@@ -1,0 +1,282 @@
+"""Every bad input gets its own clear error (issue 12, section 5: library and CLI).
+
+Each case has its exact expected message, checked through the API (a ``ValueError`` /
+``ScenarioError`` subclass, never a raw ``OverflowError`` or ``ZeroDivisionError``) and through
+``attitude propagate`` on a scenario file (exit 2, one message, no traceback, no output file).
+Ctrl-C and SIGTERM are sent to real subprocesses.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import stat
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from propagation import propagate
+from propagation.dynamics import TorqueFunctionError
+from propagation.io import atomic_write
+from propagation.scenarios import ScenarioError, load_scenario_text, preset_text
+from viewer.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = preset_text("seed_torque_free")
+
+_SAMPLES = "samples; at most 2000000 are allowed (increase step or shorten duration)"
+_TOL = "(a smaller tolerance overflows the integrators' error norms)"
+
+# id -> (TOML text, the one problem the loader reports)
+SCENARIO_CASES = {
+    "step 5e-324": (
+        BASE.replace("step = 0.1 ", "step = 5e-324 "),
+        "propagation.step: duration/step gives more than 1e308 (duration 1000 s / step "
+        f"4.94066e-324 s) {_SAMPLES}",
+    ),
+    "duration 1e308": (
+        BASE.replace("duration = 1000.0 ", "duration = 1e308 "),
+        f"propagation.step: duration/step gives more than 1e308 (duration 1e+308 s / step 0.1 s) "
+        f"{_SAMPLES}",
+    ),
+    "atol 1e-300": (
+        BASE.replace("[propagation]\n", "[propagation]\natol = 1e-300\n"),
+        f"propagation.atol: must be >= 1e-100 {_TOL}, got 1e-300",
+    ),
+    "exact at 1e200 rad/s": (
+        BASE.replace("rates = [0.02, 0.35, -0.03]", "rates = [1e200, 0.0, 0.0]").replace(
+            'method = "rk45"', 'method = "exact"'
+        ),
+        "initial.rates: rates of up to 1e+200 rad/s are too large: the angular momentum "
+        "|I omega| would be ~2.6e+203 N m s, above 1e+150 (its square overflows a float)",
+    ),
+    "torque 1e300": (
+        BASE + "\n[torque]\nbody = [1e300, 0.0, 0.0]\n",
+        "torque.body: a torque of 1e+300 N m over 1000 s is too large: it would spin the body "
+        "up to ~1.94e+300 rad/s, an angular momentum above 1e+150 N m s (its square overflows "
+        "a float)",
+    ),
+    "list for a number": (
+        BASE.replace("duration = 1000.0 ", "duration = [1000.0] "),
+        "propagation.duration: must be a number, got a list [1000.0]",
+    ),
+    "qx = 1e308": (
+        BASE.replace("quaternion = [-0.02085965,", "quaternion = [1e308,"),
+        "initial.quaternion: components too large (largest 1e+308): the norm overflows a "
+        "float; must be a unit quaternion [x, y, z, w] (scalar last)",
+    ),
+    "nested arrays 10 000 deep": (
+        "x = " + "[" * 10_000 + "]" * 10_000 + "\n",
+        "toml: nested too deeply (arrays or tables inside each other beyond the parser's limit)",
+    ),
+    "nested tables 10 000 deep": (
+        "x = " + "{a = " * 10_000 + "1" + "}" * 10_000 + "\n",
+        "toml: nested too deeply (arrays or tables inside each other beyond the parser's limit)",
+    ),
+}
+
+
+def test_cases_modify_the_preset():
+    for text, _ in SCENARIO_CASES.values():
+        assert text != BASE
+
+
+@pytest.mark.parametrize("case", list(SCENARIO_CASES))
+def test_scenario_error_api(case):
+    text, expected = SCENARIO_CASES[case]
+    with pytest.raises(ScenarioError) as err:
+        load_scenario_text(text)
+    assert err.value.problems == [expected]
+    assert isinstance(err.value, ValueError)
+
+
+@pytest.mark.parametrize("case", list(SCENARIO_CASES))
+def test_scenario_error_cli(case, tmp_path, capsys):
+    text, expected = SCENARIO_CASES[case]
+    path = tmp_path / "case.toml"
+    path.write_text(text, encoding="utf-8")
+    out = tmp_path / "out.csv"
+    rc = main(["propagate", str(path), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert rc == 2
+    assert captured.err == (
+        f"attitude: error: invalid scenario {path} (1 problem):\n  {expected}\n"
+    )
+    assert "Traceback" not in captured.err and captured.out == ""
+    assert sorted(os.listdir(tmp_path)) == ["case.toml"]  # no output, no .part file
+
+
+# id -> (propagate keywords, exact message)
+_I = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
+API_CASES = {
+    "step 5e-324": (
+        dict(step=5e-324),
+        f"duration/step gives more than 1e308 (duration 10 s / step 4.94066e-324 s) {_SAMPLES}",
+    ),
+    "duration 1e308": (
+        dict(duration=1e308),
+        f"duration/step gives more than 1e308 (duration 1e+308 s / step 0.1 s) {_SAMPLES}",
+    ),
+    "atol 1e-300": (dict(atol=1e-300), f"atol must be at least 1e-100 {_TOL}; got 1e-300"),
+    "exact at 1e200 rad/s": (
+        dict(omega0_B=[1e200, 0.0, 0.0], method="exact"),
+        "omega0_B: rates of up to 1e+200 rad/s are too large: the angular momentum |I omega| "
+        "would be ~2.6e+203 N m s, above 1e+150 (its square overflows a float)",
+    ),
+    "torque 1e300": (
+        dict(torque_B=[1e300, 0.0, 0.0]),
+        "torque_B: a torque of 1e+300 N m over 10 s is too large: it would spin the body up to "
+        "~1.94e+298 rad/s, an angular momentum above 1e+150 N m s (its square overflows a "
+        "float)",
+    ),
+    "list for a number": (
+        dict(duration=[10.0]),
+        "duration must be a number of seconds; got [10.0]",
+    ),
+    "qx = 1e308": (
+        dict(q0=[1e308, 0.0, 0.0, 1.0]),
+        "q0 components are too large (largest 1e+308): their norm overflows a float; give a "
+        "unit quaternion [x, y, z, w]",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(API_CASES))
+def test_api_error(case):
+    kwargs, expected = API_CASES[case]
+    args = dict(inertia_B=_I, omega0_B=[0.02, 0.35, -0.03], duration=10.0, step=0.1)
+    args.update(kwargs)
+    with pytest.raises(ValueError) as err:
+        propagate(**args)
+    assert str(err.value) == expected
+
+
+@pytest.mark.parametrize("method", ["rk45", "scipy-rk45", "slewing", "standard"])
+def test_torque_callable_that_raises_is_wrapped(method):
+    def torque(t, q, w):
+        if t > 0.5:
+            raise ZeroDivisionError("boom")
+        return np.zeros(3)
+
+    with pytest.raises(TorqueFunctionError) as err:
+        propagate(
+            inertia_B=_I, omega0_B=[0.02, 0.35, -0.03], torque_B=torque, duration=1.0, step=0.1,
+            method=method,
+        )  # fmt: skip
+    msg = str(err.value)
+    assert msg.startswith("the torque callable raised at t = ")
+    assert msg.endswith(" s: ZeroDivisionError: boom")
+    assert float(msg.split("t = ")[1].split(" s:")[0]) > 0.5
+    assert isinstance(err.value.__cause__, ZeroDivisionError)
+    assert isinstance(err.value, ValueError)
+
+
+def test_cli_work_limit_refuses_without_output(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    rc = main(["propagate", "seed_torque_free", "--out", str(out), "--max-steps", "1000"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1
+    assert err.startswith("attitude: error: rk45: work limit exceeded: max_steps = 1000 (")
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------
+# Signals, with real processes
+# --------------------------------------------------------------------------------------------
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def test_ctrl_c_during_propagate(tmp_path):
+    # A compute of minutes (1e3 rad/s for 1000 s) with the limit lifted; SIGINT stops it.
+    scenario = tmp_path / "long.toml"
+    scenario.write_text(
+        BASE.replace("rates = [0.02, 0.35, -0.03]", "rates = [0.0, 1000.0, 0.0]"), "utf-8"
+    )
+    out = tmp_path / "out.csv"
+    cmd = [sys.executable, "-m", "viewer.cli", "propagate", str(scenario), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--max-steps", "100000000000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+        cwd=tmp_path,
+    )
+    time.sleep(3.0)  # imports, kernel load or compile, then integrating
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=10)
+    assert proc.returncode == 130
+    assert stderr == "attitude: interrupted\n" and stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.toml"]
+
+
+_WRITER = textwrap.dedent(
+    """
+    import sys, time
+    from propagation.io import atomic_write
+
+    def write(fh):
+        fh.write("partial")
+        fh.flush()
+        print("writing", flush=True)
+        time.sleep(30)
+
+    atomic_write(sys.argv[1], write)
+    """
+)
+
+
+def test_sigterm_during_write_leaves_no_part_file(tmp_path):
+    dest = tmp_path / "out.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER, str(dest)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
+    assert proc.stdout.readline() == "writing\n"
+    assert any(p.name.endswith(".part") for p in tmp_path.iterdir())
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=10)
+    assert proc.returncode == 143 and "Traceback" not in stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------
+# Output files: permissions and symlinks
+# --------------------------------------------------------------------------------------------
+
+
+def test_overwrite_keeps_permissions(tmp_path):
+    dest = tmp_path / "out.csv"
+    dest.write_text("old")
+    dest.chmod(0o640)
+    atomic_write(dest, lambda fh: fh.write("new"))
+    assert dest.read_text() == "new"
+    assert stat.S_IMODE(dest.stat().st_mode) == 0o640
+
+
+def test_symlink_is_written_through(tmp_path):
+    target = tmp_path / "data" / "real.csv"
+    target.parent.mkdir()
+    target.write_text("old")
+    target.chmod(0o604)
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    atomic_write(link, lambda fh: fh.write("new"))
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert target.read_text() == "new"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o604
+    assert sorted(p.name for p in target.parent.iterdir()) == ["real.csv"]

@@ -1,0 +1,318 @@
+"""Issue 12 (1, 2, 4) and 7.1's refusals, probed with raw websocket clients (no browser).
+
+Oracles: the rules themselves (invariants): a value outside the offered options never loads
+anything; foreign Origin/Host get 403; a refused value is logged once; a message lists at most
+20 problems; over-budget changes leave the last valid state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import logging
+import os
+import socket
+import threading
+
+import numpy as np
+import pytest
+import trimesh
+import websockets
+from fake_viser_client import FakeClient
+from raw_viser_client import RawClient, http_status, upgrade_headers
+
+from propagation.scenarios import load_scenario
+from viewer import app as app_module
+from viewer.app import PortInUseError, PortPermissionError, ViewerApp, check_port_free
+from viewer.budget import COMPUTE_BUDGET_S, BudgetExceeded, MemoryLedger, admit_compute
+from viewer.gui import LABELS
+from viewer.scene import SpacecraftModel
+from viewer.security import UPLOAD_MAX_BYTES, OriginPolicy, bounded_problems
+from viewer.session import Session
+
+SPEED = LABELS["speed"]
+PRESET = LABELS["preset"]
+UPLOAD = LABELS["upload"]
+
+
+@pytest.fixture(scope="module")
+def viewer():
+    app = ViewerApp(port=0)
+    app.start()
+    yield app
+    app.stop()
+
+
+def run(coro):
+    return asyncio.run(asyncio.wait_for(coro, 120.0))
+
+
+async def _ready_client(app: ViewerApp, **kwargs) -> tuple[RawClient, Session]:
+    before = set(app.sessions)
+    client = await RawClient(app.url, **kwargs).connect()
+    await client.wait_ready(timeout=60.0)
+    session = next(s for cid, s in app.sessions.items() if cid not in before)
+    return client, session
+
+
+def _warnings(caplog, text: str) -> list[str]:
+    return [r.getMessage() for r in caplog.records if text in r.getMessage()]
+
+
+# ---- 12.2: Origin and Host -------------------------------------------------------------------
+
+
+def test_invariant_foreign_origin_refused_403(viewer):
+    own = f"127.0.0.1:{viewer.port}"
+    assert (
+        http_status("127.0.0.1", viewer.port, upgrade_headers(own, "http://evil.example.com"))
+        == 403
+    )
+    assert http_status("127.0.0.1", viewer.port, upgrade_headers(own, "null")) == 403
+    # Same host, another port (another local web app) is another origin.
+    assert http_status("127.0.0.1", viewer.port, upgrade_headers(own, "http://127.0.0.1:1")) == 403
+
+    async def connect_foreign() -> None:
+        await RawClient(viewer.url, origin="http://evil.example.com").connect(timeout=10.0)
+
+    with pytest.raises(websockets.InvalidStatus) as info:
+        run(connect_foreign())
+    assert info.value.response.status_code == 403
+
+
+def test_invariant_foreign_host_refused_403(viewer):
+    port = viewer.port
+    # DNS rebinding: a foreign name resolving to 127.0.0.1, page and websocket on that name.
+    assert http_status("127.0.0.1", port, {"Host": f"attacker.example:{port}"}) == 403
+    rebound = upgrade_headers(f"attacker.example:{port}", f"http://attacker.example:{port}")
+    assert http_status("127.0.0.1", port, rebound) == 403
+    assert http_status("127.0.0.1", port, {}) == 403  # no Host at all
+    assert http_status("127.0.0.1", port, {"Host": f"127.0.0.1:{port + 1}"}) == 403
+
+
+def test_invariant_own_address_and_loopback_aliases_accepted(viewer):
+    port = viewer.port
+    for name in ("127.0.0.1", "localhost", "[::1]"):
+        assert http_status("127.0.0.1", port, {"Host": f"{name}:{port}"}) == 200, name
+    own = f"localhost:{port}"
+    assert http_status("127.0.0.1", port, upgrade_headers(own, f"http://{own}")) == 101
+    assert http_status("127.0.0.1", port, upgrade_headers(own, None)) == 101  # no Origin
+
+
+def test_invariant_missing_origin_gets_a_session(viewer):
+    async def go() -> None:
+        client, _session = await _ready_client(viewer)  # RawClient sends no Origin by default
+        await client.close()
+
+    run(go())
+
+
+def test_invariant_refusal_is_one_log_line(viewer, caplog):
+    caplog.set_level(logging.INFO)
+    port = viewer.port
+    for _ in range(5):
+        assert http_status("127.0.0.1", port, {"Host": f"flood.example:{port}"}) == 403
+    assert len(_warnings(caplog, "flood.example")) == 1  # rate-limited
+
+
+def test_invariant_origin_policy_rules():
+    p = OriginPolicy("127.0.0.1", 8080, ("https://lab.example.org",))
+    assert p.host_problem("lab.example.org") is None  # a proxy named with --allow-origin
+    assert p.origin_problem("https://lab.example.org", "lab.example.org") is None
+    assert p.origin_problem("https://lab.example.org.evil.com", "127.0.0.1:8080") is not None
+    assert p.origin_problem(None, "127.0.0.1:8080") is None  # non-browser client
+    wide = OriginPolicy("0.0.0.0", 8080)
+    assert wide.host_problem("192.168.1.20:8080") is None  # an IP literal cannot be rebound
+    assert wide.host_problem("evil.example:8080") is not None
+    # A page on another machine's address is not this server's page.
+    assert wide.origin_problem("http://192.168.1.99:8080", "192.168.1.20:8080") is not None
+    with pytest.raises(ValueError, match="--allow-origin"):
+        OriginPolicy("127.0.0.1", 8080, ("lab.example.org/path",))
+
+
+# ---- 12.1: presets are names from the list, never paths ---------------------------------------
+
+
+def test_invariant_preset_outside_options_never_loads(viewer, caplog, tmp_path):
+    caplog.set_level(logging.INFO)
+    valid_file = tmp_path / "stolen.toml"
+    valid_file.write_text(load_scenario("dzhanibekov").to_toml())
+
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        before = session.scenario
+        for value in (str(valid_file), "/etc/passwd", "../../etc/hosts", "/dev/zero"):
+            for _ in range(3):
+                await client.set(PRESET, value)
+            await client.wait_for(lambda v=value: repr(v)[:30] in client.status, what=value)
+            assert "not one of the offered options" in client.status
+        await asyncio.sleep(0.3)
+        assert session.scenario is before and session.scenario.source == before.source
+        assert "passwd" not in session.scenario.source
+        await client.close()
+
+    run(go())
+    lines = _warnings(caplog, "refused a value for 'Preset'")
+    assert len(lines) == 1  # 12 refusals, one log line (the rest counted)
+
+
+def test_invariant_session_never_opens_a_chosen_path(tmp_path):
+    # Below the message guard: the session loads only names it offered. A FIFO would block
+    # the callback thread forever if anything opened it.
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    client = FakeClient()
+    session = Session(
+        client,
+        load_scenario("seed_torque_free"),
+        model=SpacecraftModel(b"", trimesh.creation.box(), "box"),
+    )
+    handle = client.gui.by_label[PRESET]
+    handle.value = str(fifo)
+    worker = threading.Thread(target=session._on_preset, daemon=True)
+    worker.start()
+    worker.join(5.0)
+    alive = worker.is_alive()
+    session.close()
+    if alive:  # unblock it before failing
+        with open(fifo, "wb"):
+            pass
+    assert not alive
+
+
+def test_invariant_only_values_change(viewer):
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        options = tuple(session.gui.preset.options)
+        await client.set(PRESET, ["/etc/passwd"], key="options")
+        await client.wait_for(lambda: "only a control's value" in client.status, what="refusal")
+        assert tuple(session.gui.preset.options) == options
+        await client.close()
+
+    run(go())
+
+
+# ---- 12.4: bounded messages, a bad value refused once -----------------------------------------
+
+
+def test_invariant_nan_speed_refused_once_never_reaches_loop(viewer, caplog):
+    caplog.set_level(logging.INFO)
+
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        speed = session.clock.speed
+        for _ in range(40):
+            await client.set(SPEED, float("nan"))
+        await client.wait_for(lambda: "not a finite number" in client.status, what="refusal")
+        poses = client.poses
+        await asyncio.sleep(0.5)
+        assert session.clock.speed == speed and np.isfinite(session.gui.speed.value)
+        assert client.poses > poses  # the loop keeps animating this tab
+        await client.close()
+
+    run(go())
+    assert len(_warnings(caplog, "refused a value for 'Speed")) == 1
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR]
+
+
+def test_invariant_refusal_lists_at_most_20_problems():
+    out = bounded_problems([f"unknown key k{i}" for i in range(842)])
+    assert len(out) == 21 and out[-1] == "... and 822 more problems"
+    assert bounded_problems(["a", "b"]) == ["a", "b"]
+
+
+def test_invariant_upload_with_many_unknown_keys_bounded(viewer):
+    base = load_scenario("seed_torque_free").to_toml()
+    junk = "".join(f"junk_{i} = 1\n" for i in range(20000))
+    text = junk + base
+    assert len(text) < UPLOAD_MAX_BYTES
+
+    async def go() -> None:
+        client, _session = await _ready_client(viewer)
+        await client.upload(UPLOAD, "junk.toml", text.encode())
+        await client.wait_for(lambda: "junk.toml" in client.status, timeout=60, what="refusal")
+        assert "more problem" in client.status
+        assert len(client.status) < 6000
+        await client.close()
+
+    run(go())
+
+
+def test_invariant_upload_size_capped_before_buffering(viewer):
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        await client.upload(UPLOAD, "big.toml", b"x" * (UPLOAD_MAX_BYTES + 1))
+        await client.wait_for(lambda: "at most 1000000 bytes" in client.status, what="cap")
+        # A client that declares a small file and sends a big one is cut off too.
+        await client.upload(UPLOAD, "liar.toml", b"y" * (3 * UPLOAD_MAX_BYTES), declared_size=10)
+        await client.wait_for(lambda: "add up to more" in client.status, what="liar")
+        assert not session.client.gui._current_file_upload_states  # nothing kept buffered
+        # A small valid file loads.
+        good = load_scenario("dzhanibekov").to_toml().encode()
+        await client.upload(UPLOAD, "mine.toml", good)
+        await client.wait_for(lambda: "Ready: mine.toml" in client.status, what="upload")
+        await client.close()
+
+    run(go())
+
+
+# ---- 7.1: work budget -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("label", "value", "advice"),
+    [
+        (LABELS["rates"][0], 1e9, "lower the rates"),
+        (LABELS["torque"][0], "1e12", "lower the rates or the torque"),
+    ],
+)
+def test_invariant_over_budget_refused_last_state_kept(viewer, label, value, advice):
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        before, generation = session.scenario, session.generation
+        await client.set(label, value)
+        await client.wait_for(lambda: "Refused" in client.status, what="refusal")
+        assert advice in client.status and f"limit of {COMPUTE_BUDGET_S:g} s" in client.status
+        await asyncio.sleep(0.3)
+        assert session.scenario is before and session.generation == generation
+        await client.close()
+
+    run(go())
+
+
+def test_invariant_budget_rules():
+    s = load_scenario("seed_torque_free")
+    admit_compute(s)  # the default case is well within budget
+    with pytest.raises(BudgetExceeded, match="output samples"):
+        admit_compute(s.replace(step=s.duration / 1e6))
+    ledger = MemoryLedger(server_budget=100, tab_budget=80)
+    ledger.reserve(1, "held", 60)
+    with pytest.raises(BudgetExceeded, match="memory budget"):
+        ledger.reserve(2, "compute", 50)
+    with pytest.raises(BudgetExceeded, match="per tab"):
+        ledger.reserve(2, "compute", 90)
+    ledger.drop(1)
+    ledger.reserve(2, "compute", 50)
+    assert ledger.total == 50
+
+
+# ---- 12.5: port 80 as non-root ----------------------------------------------------------------
+
+
+def test_invariant_privileged_port_reported_as_permission(monkeypatch):
+    class Denied(socket.socket):
+        def bind(self, address):
+            raise PermissionError(errno.EACCES, "Permission denied")
+
+    monkeypatch.setattr(app_module.socket, "socket", Denied)
+    with pytest.raises(PortPermissionError, match="permission denied for port 80") as info:
+        check_port_free("127.0.0.1", 80)
+    assert "in use" not in str(info.value) and not isinstance(info.value, PortInUseError)
+
+
+def test_invariant_busy_port_still_reported_as_in_use():
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        with pytest.raises(PortInUseError, match="already in use"):
+            check_port_free("127.0.0.1", busy.getsockname()[1])

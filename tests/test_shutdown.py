@@ -1,0 +1,51 @@
+"""Issue 7.2: SIGINT or SIGTERM with a tab connected and a compute running: a clean exit.
+
+A real ``attitude view`` process and a raw websocket client (tests/raw_viser_client.py). The
+3 s bound is the issue's functional requirement.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+
+import numpy as np
+import pytest
+from raw_viser_client import RawClient
+from server_process import ServerProcess, heaviest_rate_scale, port_is_free
+
+from propagation.scenarios import load_scenario
+from viewer.budget import COMPUTE_BUDGET_S
+from viewer.gui import LABELS
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_invariant_signal_exits_cleanly_while_computing(sig):
+    server = ServerProcess()
+    try:
+        scale = heaviest_rate_scale(load_scenario("seed_torque_free"), COMPUTE_BUDGET_S)
+
+        async def connect_and_load() -> RawClient:
+            client = await RawClient(server.url).connect()
+            await client.wait_ready(timeout=90.0)
+            rates = np.degrees(load_scenario("seed_torque_free").omega0_B) * scale
+            await client.set(LABELS["rates"][0], float(rates[0]))  # the heaviest allowed
+            await client.set(LABELS["rates"][1], float(rates[1]))
+            await client.wait_for(lambda: "Computing" in client.status, what="a running compute")
+            return client
+
+        async def scenario() -> tuple[int, str, str, float]:
+            client = await connect_and_load()
+            loop = asyncio.get_running_loop()
+            result = await loop.run_in_executor(None, server.stop, sig)
+            await client.close()
+            return result
+
+        status, out, err, seconds = asyncio.run(scenario())
+    finally:
+        server.kill()
+    assert status == 0, err
+    assert seconds < 3.0, (seconds, err)
+    assert "Stopping Attitude Lab" in err
+    assert "Traceback" not in err and "Traceback" not in out, err
+    assert port_is_free(server.port)

@@ -1,0 +1,173 @@
+"""The built wheel works on its own: installed non-editable into a fresh virtual environment.
+
+Oracle: the repository itself. The wheel is built from the files a commit would hold (tracked
+plus untracked-but-not-ignored), installed with ``--no-deps`` into a new venv, and run from a
+temporary directory in which the source tree is not importable. There the spacecraft mesh must
+load byte for byte equal to ``assets/spacecraft.glb`` (not the fallback box), and
+``attitude presets`` must list every ``propagation/presets/*.toml``.
+
+Fast and offline: the wheel is built without build isolation (setuptools >= 77 comes with the
+``test`` extras; with an older one pip falls back to its isolated build, which needs the
+network), and the fresh venv gets the third-party dependencies through a ``.pth`` line naming
+this interpreter's site-packages, appended after its own, so that the installed ``propagation``
+and ``viewer`` come from the wheel while numpy, scipy, trimesh, ... are not downloaded again.
+A ``.pth`` line adds a directory without running the ``.pth`` files inside it, so the editable
+finder of a development install is not activated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.timeout(300)
+
+#: Run inside the fresh venv: where the packages come from, and what the viewer loads.
+PROBE = r"""
+import json, logging, sys
+logging.disable(logging.CRITICAL)
+import propagation, viewer
+from viewer import scene
+model = scene.load_spacecraft_model()
+print(json.dumps({
+    "propagation": propagation.__file__,
+    "viewer": viewer.__file__,
+    "resource": str(scene.mesh_resource()),
+    "source": model.source,
+    "glb": model.glb.hex(),
+    "faces": int(len(model.mesh.faces)),
+    "sys_path": sys.path,
+}))
+"""
+
+
+def _version_tuple(text: str) -> tuple[int, ...]:
+    parts = []
+    for piece in text.split(".")[:2]:
+        digits = "".join(ch for ch in piece if ch.isdigit())
+        parts.append(int(digits or 0))
+    return tuple(parts)
+
+
+def _commit_files() -> list[str]:
+    """Paths a commit of the work tree would hold: tracked and untracked-but-not-ignored."""
+    out = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
+    ).stdout
+    return [p for p in out.decode().split("\0") if p and (ROOT / p).is_file()]
+
+
+def _clean_env(extra_path: str | None = None) -> dict[str, str]:
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP", "VIRTUAL_ENV")
+    }
+    env["PYTHONNOUSERSITE"] = "1"
+    if extra_path:
+        env["PATH"] = extra_path + os.pathsep + env.get("PATH", "")
+    return env
+
+
+def _run(cmd: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, (
+        f"{' '.join(map(str, cmd))} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    )
+    return proc
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.fail("this test builds the wheel from a git checkout; git or .git is missing")
+    base = tmp_path_factory.mktemp("wheel")
+    src, dist, venv, work = base / "src", base / "dist", base / "venv", base / "work"
+    for rel in _commit_files():
+        target = src / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, target)
+    work.mkdir()
+    env = _clean_env()
+
+    build = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist)]
+    try:
+        if _version_tuple(metadata.version("setuptools")) >= (77,):
+            build.append("--no-build-isolation")
+    except metadata.PackageNotFoundError:
+        pass
+    _run([*build, str(src)], cwd=work, env=env)
+    (wheel,) = dist.glob("attitude_lab-*.whl")
+
+    _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=work, env=env)
+    vpy = venv / "bin" / "python"
+    _run(
+        [sys.executable, "-m", "pip", "--python", str(vpy), "install", "-q", "--no-deps"]
+        + ["--no-index", str(wheel)],
+        cwd=work,
+        env=env,
+    )
+    site = Path(
+        subprocess.run(
+            [str(vpy), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            capture_output=True,
+            text=True,
+            check=True,
+            env=env,
+            cwd=work,
+        ).stdout.strip()
+    )
+    ours = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
+    (site / "_attitude_test_deps.pth").write_text("\n".join(sorted(ours)) + "\n")
+    return {"wheel": wheel, "venv": venv, "python": vpy, "work": work, "site": site}
+
+
+def test_invariant_wheel_holds_the_mesh_and_presets_and_no_tests(installed):
+    names = set(zipfile.ZipFile(installed["wheel"]).namelist())
+    assert "viewer/assets/spacecraft.glb" in names
+    for preset in (ROOT / "propagation" / "presets").glob("*.toml"):
+        assert f"propagation/presets/{preset.name}" in names
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"propagation", "sweeps", "viewer"}, (
+        f"unexpected top-level entries: {sorted(tops)}"
+    )
+
+
+def test_cross_installed_viewer_loads_the_committed_mesh_not_the_box(installed):
+    env = _clean_env()
+    out = _run([str(installed["python"]), "-c", PROBE], cwd=installed["work"], env=env)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    site = installed["site"].resolve()
+    # The packages come from the wheel, never from the source tree.
+    for key in ("propagation", "viewer", "resource"):
+        assert Path(got[key]).resolve().is_relative_to(site), (key, got[key])
+    assert not any(Path(p).resolve() == ROOT for p in got["sys_path"] if p)
+    expected = (ROOT / "assets" / "spacecraft.glb").read_bytes()
+    assert got["source"] != "box (fallback)"
+    assert hashlib.sha256(bytes.fromhex(got["glb"])).digest() == hashlib.sha256(expected).digest()
+    assert got["faces"] > 1000  # the fallback box has 12
+
+
+def test_cross_installed_attitude_presets_lists_every_preset_file(installed):
+    bindir = installed["venv"] / "bin"
+    env = _clean_env(extra_path=str(bindir))
+    out = _run([str(bindir / "attitude"), "presets"], cwd=installed["work"], env=env)
+    expected = sorted(p.stem for p in (ROOT / "propagation" / "presets").glob("*.toml"))
+    listed = out.stdout
+    missing = [name for name in expected if name not in listed]
+    assert not missing, f"attitude presets did not list {missing}:\n{listed}"

@@ -1,0 +1,575 @@
+"""What the viewer accepts from the network: Host/Origin checks, client message guards, caps.
+
+**Host and Origin** (:class:`OriginPolicy`). Any web page the user visits can open a
+websocket to ``127.0.0.1``; DNS rebinding reaches a local server by a foreign name. So:
+
+* every HTTP request (the page, its assets, the websocket upgrade) must carry a ``Host`` that
+  names this server: ``host:port`` as bound, and when bound to loopback the aliases
+  ``localhost``, ``127.0.0.1`` and ``[::1]``; when bound to all interfaces (``0.0.0.0``) also
+  this machine's host names and any IP literal (an IP literal cannot be rebound). Hosts of
+  ``--allow-origin`` entries are accepted too (e.g. a reverse proxy's name).
+* a websocket is accepted only when its ``Origin`` is the page's own address (``http://`` or
+  ``https://`` plus exactly the ``Host`` it connects to, which passed the check above) or one of
+  ``--allow-origin``. ``Origin: null`` (sandboxed frames, ``file://`` pages) is refused.
+* a missing ``Origin`` is **accepted**: browsers always send one on websocket handshakes, so
+  only non-browser clients (scripts, the test clients) omit it, and those could forge any
+  header anyway; the Host check still applies to them.
+
+Refusals are HTTP 403 with a one-line reason and one (rate-limited) log line. The checks hook
+the ``process_request`` of the websockets server viser starts (:func:`guarded_websockets`),
+wrapping viser's own handler, which still serves the files.
+
+**Client messages** (:func:`guard_client_messages`): a tab's GUI updates are checked before
+viser applies them: only a control's ``value`` may change; a dropdown's value must be one of
+the options the server offered; numbers must be finite; checkboxes booleans; texts at most
+:data:`MAX_TEXT_CHARS`; an upload is refused before any byte is buffered when it declares more
+than :data:`UPLOAD_MAX_BYTES` (1 MB), and dropped if its parts add up to more. A refused value
+never reaches a callback (so never the session or the animation loop); it is logged once per
+control and client (rate-limited) and reported to the tab.
+
+**Messages**: :func:`bounded_problems` keeps a refusal to the first :data:`MAX_PROBLEMS`
+problems plus "... and N more".
+"""
+
+from __future__ import annotations
+
+import contextlib
+import http
+import inspect
+import ipaddress
+import logging
+import math
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import urlsplit
+
+__all__ = [
+    "MAX_MESSAGE_CHARS",
+    "MAX_PROBLEMS",
+    "MAX_TEXT_CHARS",
+    "UPLOAD_MAX_BYTES",
+    "OriginPolicy",
+    "RateLimitedLog",
+    "bounded_problems",
+    "check_gui_value",
+    "guard_client_messages",
+    "guarded_websockets",
+    "normalize_origin",
+]
+
+log = logging.getLogger(__name__)
+
+#: Largest scenario file a tab may upload [bytes] (1 MB; checked before it is buffered).
+UPLOAD_MAX_BYTES = 1_000_000
+#: Uploads one tab may have in flight at once.
+MAX_UPLOADS_IN_FLIGHT = 2
+#: Problems listed in one refusal message (the rest are counted).
+MAX_PROBLEMS = 20
+#: Characters of one refusal message shown or logged.
+MAX_MESSAGE_CHARS = 2000
+#: Characters a text control may hold (tolerances, file names: far less).
+MAX_TEXT_CHARS = 1000
+#: Seconds between two log lines of the same kind (the rest are counted).
+LOG_INTERVAL_S = 10.0
+#: Seconds a refused websocket connection waits for the client's close frame (viser's default,
+#: 10 s, would hold a shutdown with an unresponsive client).
+CLOSE_TIMEOUT_S = 1.0
+
+_LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+_WILDCARD_HOSTS = frozenset({"", "0.0.0.0", "::"})
+
+
+# --------------------------------------------------------------------------------------------
+# Bounded messages and logs
+# --------------------------------------------------------------------------------------------
+
+
+def bounded_problems(problems: Iterable[Any], *, limit: int = MAX_PROBLEMS) -> list[str]:
+    """The first ``limit`` problems as strings, plus "... and N more problems" if there are more.
+
+    Each problem is cut to :data:`MAX_MESSAGE_CHARS` characters.
+    """
+    out: list[str] = []
+    extra = 0
+    for p in problems:
+        if len(out) < limit:
+            text = str(p)
+            out.append(text if len(text) <= MAX_MESSAGE_CHARS else text[:MAX_MESSAGE_CHARS] + "…")
+        else:
+            extra += 1
+    if extra:
+        out.append(f"... and {extra} more problem{'s' if extra != 1 else ''}")
+    return out
+
+
+class RateLimitedLog:
+    """Log one line per ``key`` at most every ``interval_s`` seconds; count the rest.
+
+    The next line of that key says how many were suppressed. Thread-safe.
+    """
+
+    def __init__(self, logger: logging.Logger, *, interval_s: float = LOG_INTERVAL_S) -> None:
+        self._logger = logger
+        self._interval = float(interval_s)
+        self._state: dict[Any, tuple[float, int]] = {}
+        self._lock = threading.Lock()
+
+    def log(self, level: int, key: Any, message: str) -> bool:
+        """Log ``message`` unless ``key`` was logged within ``interval_s``; True if logged."""
+        now = time.monotonic()
+        with self._lock:
+            last, suppressed = self._state.get(key, (-math.inf, 0))
+            if now - last < self._interval:
+                self._state[key] = (last, suppressed + 1)
+                return False
+            self._state[key] = (now, 0)
+            if len(self._state) > 10_000:  # never grows without bound under a flood of keys
+                self._state = {key: (now, 0)}
+        if len(message) > MAX_MESSAGE_CHARS:
+            message = message[:MAX_MESSAGE_CHARS] + "…"
+        if suppressed:
+            message += f" ({suppressed} similar suppressed in the last {self._interval:g} s)"
+        self._logger.log(level, "%s", message)
+        return True
+
+
+# --------------------------------------------------------------------------------------------
+# Host and Origin
+# --------------------------------------------------------------------------------------------
+
+
+def _split_host(netloc: str) -> tuple[str, int | None] | None:
+    """``"name:port"``, ``"[v6]:port"`` or ``"name"`` as (lower-case name, port or None).
+
+    None if malformed.
+    """
+    netloc = netloc.strip().lower()
+    if not netloc or any(c in netloc for c in "/@ \t\\?#"):
+        return None
+    if netloc.startswith("["):
+        end = netloc.find("]")
+        if end < 0:
+            return None
+        name, rest = netloc[1:end], netloc[end + 1 :]
+        if rest and not rest.startswith(":"):
+            return None
+        port_text = rest[1:] if rest else ""
+    elif netloc.count(":") == 1:
+        name, port_text = netloc.split(":")
+    elif ":" in netloc:  # a bare IPv6 literal without brackets is not a valid Host
+        return None
+    else:
+        name, port_text = netloc, ""
+    if not name:
+        return None
+    if port_text:
+        if not port_text.isdigit() or not 0 < int(port_text) < 65536:
+            return None
+        return name, int(port_text)
+    return name, None
+
+
+def _is_ip(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_loopback(host: str) -> bool:
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def normalize_origin(origin: str) -> str:
+    """``scheme://host[:port]`` in lower case with the scheme's default port dropped.
+
+    ``ValueError`` naming the rule if ``origin`` is not of that form (used for
+    ``--allow-origin``).
+    """
+    parts = urlsplit(origin.strip())
+    if parts.scheme not in ("http", "https") or not parts.netloc:
+        raise ValueError(
+            f"--allow-origin: {origin!r} must be an origin such as http://lab.example.org:8080"
+        )
+    if parts.path not in ("", "/") or parts.query or parts.fragment or "@" in parts.netloc:
+        raise ValueError(f"--allow-origin: {origin!r} must be scheme://host[:port], no path")
+    split = _split_host(parts.netloc)
+    if split is None:
+        raise ValueError(f"--allow-origin: {origin!r} has no valid host[:port]")
+    name, port = split
+    default = 80 if parts.scheme == "http" else 443
+    shown = f"[{name}]" if ":" in name else name
+    return f"{parts.scheme}://{shown}" + ("" if port in (None, default) else f":{port}")
+
+
+@dataclass(frozen=True)
+class OriginPolicy:
+    """Which ``Host`` and ``Origin`` headers this server accepts (see the module docstring)."""
+
+    host: str
+    port: int
+    allow_origins: tuple[str, ...] = ()
+    _names: frozenset[str] = field(default=frozenset(), compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        origins = tuple(normalize_origin(o) for o in self.allow_origins)
+        object.__setattr__(self, "allow_origins", origins)
+        object.__setattr__(self, "_names", frozenset(self._server_names()))
+
+    @property
+    def wildcard(self) -> bool:
+        return self.host.strip().lower() in _WILDCARD_HOSTS
+
+    def _server_names(self) -> set[str]:
+        bound = self.host.strip().lower().strip("[]")
+        names = {bound} if bound not in _WILDCARD_HOSTS else set()
+        if self.wildcard or _is_loopback(bound):
+            names |= _LOOPBACK_NAMES
+        if not _is_loopback(bound):  # reachable from the network: this machine's names
+            with contextlib.suppress(OSError):
+                hostname = socket.gethostname().lower()
+                names |= {hostname, f"{hostname}.local", socket.getfqdn().lower()}
+        return {n for n in names if n}
+
+    def _allowed_names(self) -> set[str]:
+        """Host names of the ``--allow-origin`` entries (any port: a proxy may rewrite it)."""
+        out = set()
+        for origin in self.allow_origins:
+            split = _split_host(urlsplit(origin).netloc)
+            if split is not None:
+                out.add(split[0])
+        return out
+
+    def host_problem(self, host_header: str | None) -> str | None:
+        """Why ``host_header`` does not name this server, or None if it does."""
+        if not host_header:
+            return "no Host header"
+        split = _split_host(host_header)
+        if split is None:
+            return f"malformed Host {host_header[:100]!r}"
+        name, port = split
+        if name in self._allowed_names():
+            return None
+        if (80 if port is None else port) != self.port:
+            return f"Host {host_header[:100]!r} names another port (this server: {self.port})"
+        if name in self._names:
+            return None
+        if self.wildcard and _is_ip(name):
+            return None
+        return f"Host {host_header[:100]!r} does not name this server"
+
+    def origin_problem(self, origin: str | None, host_header: str | None) -> str | None:
+        """Why a websocket with ``Origin: origin`` to ``Host: host_header`` is refused, or None.
+
+        ``origin`` None (header absent) is accepted: only non-browser clients omit it.
+        """
+        if origin is None:
+            return None
+        text = origin.strip()
+        try:
+            normal = normalize_origin(text)
+        except ValueError:
+            return f"Origin {text[:100]!r} is not a web page of this server"
+        if normal in self.allow_origins:
+            return None
+        # Same origin: the page came from this very host:port over plain http (this server
+        # speaks no TLS; an https front end is named with --allow-origin).
+        parts = urlsplit(normal)
+        own = _split_host(host_header or "")
+        theirs = _split_host(parts.netloc)
+        if parts.scheme == "http" and own is not None and theirs is not None:
+            if (theirs[0], theirs[1] or 80) == (own[0], own[1] or 80):
+                return None
+        return f"Origin {text[:100]!r} is not a page of this server (allow it with --allow-origin)"
+
+    def request_problem(self, headers: Any) -> str | None:
+        """The reason to refuse a request with these headers (a websockets ``Headers``), or None."""
+        host = headers.get("Host")
+        problem = self.host_problem(host)
+        if problem is not None:
+            return problem
+        if str(headers.get("Upgrade", "")).lower() == "websocket":
+            return self.origin_problem(headers.get("Origin"), host)
+        return None
+
+
+_refusal_log = RateLimitedLog(log)
+_patch_lock = threading.Lock()
+
+
+PolicySource = OriginPolicy | Callable[[], OriginPolicy | None]
+
+
+def _guard_process_request(
+    policy: PolicySource, inner: Callable[..., Any] | None
+) -> Callable[..., Any]:
+    """A websockets ``process_request`` that applies ``policy`` before ``inner`` (viser's).
+
+    ``policy`` may be a callable returning the current policy (None: refuse everything, e.g.
+    while the bound port is not known yet).
+    """
+
+    def refuse(connection: Any, request: Any) -> Any:
+        with contextlib.suppress(AttributeError):
+            connection.close_timeout = CLOSE_TIMEOUT_S
+        current = policy if isinstance(policy, OriginPolicy) else policy()
+        if current is None:
+            problem: str | None = "the server is starting"
+        else:
+            problem = current.request_problem(request.headers)
+        if problem is None:
+            return None
+        peer = getattr(connection, "remote_address", None)
+        peer_text = peer[0] if isinstance(peer, tuple) and peer else "?"
+        _refusal_log.log(
+            logging.WARNING,
+            ("403", problem),
+            f"refused {request.path[:100]!r} from {peer_text} with 403: {problem}",
+        )
+        return connection.respond(http.HTTPStatus.FORBIDDEN, f"Forbidden: {problem}\n")
+
+    if inner is not None and inspect.iscoroutinefunction(inner):
+
+        async def guarded_async(connection: Any, request: Any) -> Any:
+            response = refuse(connection, request)
+            return response if response is not None else await inner(connection, request)
+
+        return guarded_async
+
+    def guarded(connection: Any, request: Any) -> Any:
+        response = refuse(connection, request)
+        if response is not None or inner is None:
+            return response
+        return inner(connection, request)
+
+    return guarded
+
+
+@contextlib.contextmanager
+def guarded_websockets(policy: PolicySource) -> Iterator[None]:
+    """While active, websockets servers started in this process apply ``policy``.
+
+    Wrap the construction of a ``viser.ViserServer`` in it: viser calls
+    ``websockets.asyncio.server.serve`` (from its own thread) before the constructor returns,
+    and its ``process_request`` is wrapped by :func:`_guard_process_request`. The patch is
+    undone on exit and serialised by a lock, so two servers never share one policy.
+    """
+    import websockets.asyncio.server as ws_server
+
+    original = ws_server.serve
+
+    class GuardedServe(original):  # type: ignore[misc, valid-type]
+        def __init__(self, *args: Any, process_request: Any = None, **kwargs: Any) -> None:
+            super().__init__(
+                *args, process_request=_guard_process_request(policy, process_request), **kwargs
+            )
+
+    with _patch_lock:
+        ws_server.serve = GuardedServe  # type: ignore[misc]
+        try:
+            yield
+        finally:
+            ws_server.serve = original  # type: ignore[misc]
+
+
+# --------------------------------------------------------------------------------------------
+# Client messages
+# --------------------------------------------------------------------------------------------
+
+
+def _finite_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _show(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:60] + "…"
+
+
+def check_gui_value(handle: Any, updates: Any) -> str | None:
+    """Why a client's ``updates`` of ``handle`` (a viser GUI handle) are refused, or None."""
+    import viser
+
+    if not isinstance(updates, dict) or set(updates) != {"value"}:
+        keys = sorted(map(str, updates)) if isinstance(updates, dict) else updates
+        return f"only a control's value can be changed, not {_show(keys)}"
+    value = updates["value"]
+    if isinstance(handle, viser.GuiButtonHandle):
+        return None
+    if isinstance(handle, viser.GuiUploadButtonHandle):
+        return "a file can only be sent as an upload"
+    if isinstance(handle, viser.GuiDropdownHandle | viser.GuiButtonGroupHandle):
+        options = tuple(handle.options)
+        if not isinstance(value, str) or value not in options:
+            return f"{_show(value)} is not one of the offered options"
+        return None
+    if isinstance(handle, viser.GuiCheckboxHandle):
+        return None if isinstance(value, bool) else f"{_show(value)} is not true or false"
+    if isinstance(handle, viser.GuiTextHandle):
+        if not isinstance(value, str):
+            return f"{_show(value)} is not text"
+        if len(value) > MAX_TEXT_CHARS:
+            return f"the text is longer than {MAX_TEXT_CHARS} characters"
+        return None
+    current = handle.value
+    if isinstance(current, tuple):
+        if not isinstance(value, list | tuple) or len(value) != len(current):
+            return f"{_show(value)} is not {len(current)} numbers"
+        if not all(_finite_number(v) for v in value):
+            return f"{_show(value)} is not {len(current)} finite numbers"
+        return None
+    if isinstance(current, int | float) and not isinstance(current, bool):
+        return None if _finite_number(value) else f"{_show(value)} is not a finite number"
+    if type(value) is not type(current):
+        return f"{_show(value)} is not a {type(current).__name__}"
+    return None
+
+
+def _label(handle: Any) -> str:
+    return str(getattr(handle, "label", None) or type(handle).__name__)[:80]
+
+
+class _ClientGuard:
+    """The checks of one client's messages (installed by :func:`guard_client_messages`)."""
+
+    def __init__(
+        self,
+        client: Any,
+        on_refused: Callable[[str, str], None],
+        upload_max_bytes: int,
+    ) -> None:
+        self.client = client
+        self.client_id = client.client_id
+        self.on_refused = on_refused
+        self.upload_max_bytes = int(upload_max_bytes)
+        self.uploads: dict[str, int] = {}  # transfer uuid -> bytes received so far
+        self.declared: dict[str, int] = {}
+        self.log = RateLimitedLog(log)
+        self.refused = 0
+
+    def refuse(self, what: str, reason: str) -> None:
+        self.refused += 1
+        self.log.log(
+            logging.WARNING,
+            what,
+            f"client {self.client_id}: refused {what}: {reason}",
+        )
+        try:
+            self.on_refused(what, reason)
+        except Exception:
+            log.debug("refusal report failed", exc_info=True)
+
+    def gui_problem(self, message: Any) -> str | None:
+        handles = getattr(self.client.gui, "_gui_input_handle_from_uuid", {})
+        handle = handles.get(message.uuid)
+        if handle is None:
+            return None  # unknown to this tab's GUI: viser ignores it
+        problem = check_gui_value(handle, message.updates)
+        if problem is not None:
+            self.refuse(f"a value for {_label(handle)!r}", problem)
+        return problem
+
+    def upload_start_problem(self, message: Any) -> str | None:
+        size = message.size_bytes
+        problem = None
+        if not isinstance(size, int) or size < 0:
+            problem = "the upload does not declare its size"
+        elif size > self.upload_max_bytes:
+            problem = (
+                f"the file is {size} bytes; at most {self.upload_max_bytes} bytes "
+                f"({self.upload_max_bytes / 1e6:g} MB) can be uploaded"
+            )
+        elif not isinstance(message.part_count, int) or not 0 <= message.part_count <= size + 1:
+            problem = "the upload's part count does not match its size"
+        elif len(self.uploads) >= MAX_UPLOADS_IN_FLIGHT:
+            problem = f"at most {MAX_UPLOADS_IN_FLIGHT} uploads at a time"
+        if problem is not None:
+            self.refuse("an upload", problem)
+            return problem
+        self.uploads[message.transfer_uuid] = 0
+        self.declared[message.transfer_uuid] = size
+        if message.part_count == 0:
+            self._done(message.transfer_uuid)
+        return None
+
+    def upload_part_problem(self, message: Any) -> str | None:
+        uid = message.transfer_uuid
+        if uid not in self.uploads:
+            return "unknown transfer"  # refused at its start (or finished): drop silently
+        got = self.uploads[uid] + len(message.content)
+        if got > min(self.declared[uid], self.upload_max_bytes):
+            self._done(uid)
+            # Forget what viser buffered of it (its state is otherwise kept until disconnect).
+            states = getattr(self.client.gui, "_current_file_upload_states", {})
+            states.pop(uid, None)
+            self.refuse("an upload", f"the parts add up to more than {self.upload_max_bytes} bytes")
+            return "too large"
+        self.uploads[uid] = got
+        if got >= self.declared[uid]:
+            self._done(uid)
+        return None
+
+    def _done(self, uid: str) -> None:
+        self.uploads.pop(uid, None)
+        self.declared.pop(uid, None)
+
+
+def guard_client_messages(
+    client: Any,
+    *,
+    on_refused: Callable[[str, str], None],
+    upload_max_bytes: int = UPLOAD_MAX_BYTES,
+) -> _ClientGuard:
+    """Check one tab's incoming GUI and upload messages before viser's handlers see them.
+
+    ``client`` is a viser ``ClientHandle``; ``on_refused(what, reason)`` is told of every
+    refusal (e.g. to show it in the tab). Wraps the handlers that the client's GUI registered
+    on its connection (viser keeps them in ``_incoming_handlers``; a private attribute, so a
+    viser without it leaves the messages unguarded and says so in the log).
+    """
+    from viser import _messages as msgs
+
+    guard = _ClientGuard(client, on_refused, upload_max_bytes)
+    conn = getattr(client, "_websock_connection", None)
+    handlers = getattr(conn, "_incoming_handlers", None)
+    if not isinstance(handlers, dict):
+        log.warning("this viser version hides its message handlers: client input is unguarded")
+        return guard
+    checks: dict[type, Callable[[Any], str | None]] = {
+        msgs.GuiUpdateMessage: guard.gui_problem,
+        msgs.FileTransferStartUpload: guard.upload_start_problem,
+        msgs.FileTransferPart: guard.upload_part_problem,
+    }
+    for cls, check in checks.items():
+        originals = list(handlers.get(cls, []))
+        handlers[cls] = [_guarded_handler(check, originals)]
+    return guard
+
+
+def _guarded_handler(
+    check: Callable[[Any], str | None], originals: list[Callable[..., Any]]
+) -> Callable[..., Any]:
+    async def handler(client_id: Any, message: Any) -> None:
+        try:
+            problem = check(message)
+        except Exception:  # a malformed message: refuse it rather than crash the handler
+            log.debug("message check failed", exc_info=True)
+            return
+        if problem is not None:
+            return
+        for cb in originals:
+            result = cb(client_id, message)
+            if inspect.isawaitable(result):
+                await result
+
+    return handler
