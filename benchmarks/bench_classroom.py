@@ -5,8 +5,9 @@ Run: ``.venv/bin/python benchmarks/bench_classroom.py [--seconds 60] [--clients 
 websocket clients (tests/raw_viser_client.py) in this process, on one asyncio loop.
 
 * normal clients: playing; every ``--change-every`` seconds each changes a rate slightly (a
-  light compute) and times change -> new trajectory shown (its status line turns to a new
-  "Ready: ..."); pose updates/s counted from the ``SetOrientationMessage`` s it receives;
+  light compute) and times change -> new trajectory shown (its momentum path arrives;
+  the status line alone can repeat); pose updates/s counted from the
+  ``SetOrientationMessage`` s it receives;
 * abusive clients: send the heaviest change the budget allows (estimated at 95 % of
   ``viewer.budget.COMPUTE_BUDGET_S``) 10 times a second, each superseding the last;
 * server: RSS every 5 s (flat = within 10 % of the value after warm-up, the first 20 % of the
@@ -43,11 +44,15 @@ RATE = LABELS["rates"]
 
 
 async def change_latency(client: RawClient, k: int, *, timeout: float = 10.0) -> float:
-    """Change rate z a little; seconds until the status shows the new trajectory."""
-    before = client.status
+    """Change rate z a little; seconds until the scene shows the new trajectory.
+
+    The new trajectory's frame is its momentum path arriving (the status line is no signal on
+    its own: two runs can read the same, and viser does not re-send an unchanged text).
+    """
+    before = client.path_updates
     t0 = time.perf_counter()
     await client.set(RATE[2], -1.7 + 0.01 * (k % 50))
-    while not (client.status != before and client.status.startswith("Ready")):
+    while client.path_updates == before:
         if time.perf_counter() - t0 > timeout:
             return float("inf")
         await asyncio.sleep(0.002)

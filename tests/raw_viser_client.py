@@ -37,6 +37,8 @@ import websockets.asyncio.client
 import zstandard
 
 BODY_NODE = "/sc/body"
+#: The momentum path: re-sent with every new trajectory (a new frame of the scene).
+PATH_NODE = "/mom/body/path"
 CHUNK = 512 * 1024  # upload part size, as the viser page uses
 
 
@@ -95,6 +97,7 @@ class RawClient:
         self.props: dict[str, dict[str, Any]] = {}  # uuid -> latest props / value
         self.markdown: list[str] = []  # uuids of markdown blocks, in creation order
         self.poses = 0
+        self.path_updates = 0  # messages that (re)draw the momentum path: new trajectories
         self.pose_times: list[float] = []
         self.downloads: dict[str, dict[str, Any]] = {}
         self.notifications: list[dict[str, Any]] = []
@@ -151,6 +154,8 @@ class RawClient:
 
     def _handle(self, m: dict[str, Any]) -> None:
         kind = m.get("type", "")
+        if m.get("name") == PATH_NODE:
+            self.path_updates += 1
         if kind == "SetOrientationMessage" and m.get("name") == BODY_NODE:
             self.poses += 1
             self.pose_times.append(time.perf_counter())

@@ -378,13 +378,25 @@ class ViewerApp:
     def _loop(self) -> None:
         period = 1.0 / FRAME_RATE_HZ
         next_time = time.perf_counter()
+        stats_since, rounds, busy = next_time, 0, 0.0  # loop figures, logged at DEBUG
         while not self._stop.is_set():
             now = time.perf_counter()
-            for session in self.sessions.values():
+            sessions = self.sessions
+            for session in sessions.values():
                 try:
                     session.tick(now)
                 except Exception:  # one broken tab must not stop the others
                     log.exception("tick failed for client %s", session.client.client_id)
+            end = time.perf_counter()
+            rounds, busy = rounds + 1, busy + (end - now)
+            if end - stats_since >= 10.0:
+                log.debug(
+                    "loop: %d tabs, %.1f rounds/s, %.2f ms per round",
+                    len(sessions),
+                    rounds / (end - stats_since),
+                    busy / rounds * 1e3,
+                )
+                stats_since, rounds, busy = end, 0, 0.0
             next_time += period
             delay = next_time - time.perf_counter()
             if delay < -period:  # fell behind (e.g. many tabs): don't try to catch up
@@ -403,7 +415,9 @@ def _configure_logging() -> None:
         handler = logging.StreamHandler(sys.stderr)
         handler.setFormatter(logging.Formatter("attitude view: %(levelname)s: %(message)s"))
         viewer_log.addHandler(handler)
-        viewer_log.setLevel(logging.INFO)
+        # ATTITUDE_LOG_LEVEL=DEBUG shows the loop's figures (benchmarks); INFO by default.
+        level = os.environ.get("ATTITUDE_LOG_LEVEL", "INFO").upper()
+        viewer_log.setLevel(level if level in logging.getLevelNamesMapping() else logging.INFO)
 
 
 class _Stop(BaseException):

@@ -94,7 +94,7 @@ log = logging.getLogger(__name__)
 #: Points per plot series sent to the browser (<= plots.MAX_POINTS).
 PLOT_POINTS = 1000
 #: Plot cursor refresh interval while playing [s] (each refresh re-sends the visible plots).
-CURSOR_INTERVAL_S = 0.5
+CURSOR_INTERVAL_S = 1.0
 #: Time-slider refresh interval while playing [s].
 SLIDER_INTERVAL_S = 0.1
 #: A compute running longer than this shows the progress bar [s].
@@ -442,6 +442,29 @@ def _plot_axes(ticks: tuple[float, ...], labels: tuple[str, ...]) -> tuple[Any, 
     )
 
 
+def plot_frame(
+    spec: PlotSpec, ys: list[NDArray[np.float64]]
+) -> tuple[list[NDArray[np.float64]], tuple[float, float], tuple[float, ...], tuple[str, ...]]:
+    """The time-independent part of one plot: the series as drawn (log10 of the magnitude for
+    a log plot), y range, ticks and tick labels. Computed once per trajectory."""
+    shown = [log_magnitude(y) for y in ys] if spec.log else list(ys)
+    finite = np.concatenate([y[np.isfinite(y)] for y in shown]) if shown else np.zeros(0)
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
+    y_range, ticks, labels = log_ticks(lo, hi) if spec.log else axis_ticks(lo, hi)
+    return shown, y_range, ticks, labels
+
+
+def plot_legend(
+    spec: PlotSpec, x: NDArray[np.float64], ys: list[NDArray[np.float64]], t: float
+) -> tuple[str, ...]:
+    """Legend labels: each series' value at playback time ``t`` (clamped to the run)."""
+    tc = float(min(max(t, x[0]), x[-1]))
+    return tuple(
+        legend_label(name, float(np.interp(tc, x, y)))
+        for name, y in zip(spec.labels, ys, strict=True)
+    )
+
+
 def plot_view(
     spec: PlotSpec, x: NDArray[np.float64], ys: list[NDArray[np.float64]], t: float
 ) -> tuple[
@@ -453,16 +476,8 @@ def plot_view(
 ]:
     """What one plot shows at playback time ``t``: uPlot data (with the cursor), y range, ticks,
     tick labels and legend labels (each series' value at ``t``)."""
-    shown = [log_magnitude(y) for y in ys] if spec.log else list(ys)
-    finite = np.concatenate([y[np.isfinite(y)] for y in shown]) if shown else np.zeros(0)
-    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
-    y_range, ticks, labels = log_ticks(lo, hi) if spec.log else axis_ticks(lo, hi)
-    tc = float(min(max(t, x[0]), x[-1]))
-    legend = tuple(
-        legend_label(name, float(np.interp(tc, x, y)))
-        for name, y in zip(spec.labels, ys, strict=True)
-    )
-    return with_cursor(x, shown, t), y_range, ticks, labels, legend
+    shown, y_range, ticks, labels = plot_frame(spec, ys)
+    return with_cursor(x, shown, t), y_range, ticks, labels, plot_legend(spec, x, ys, t)
 
 
 class Session:
@@ -515,8 +530,10 @@ class Session:
         self._framed: tuple[str, str, float] | None = None  # (view, camera frame, aspect)
         self._pinned_aspect: float | None = None  # frame for this aspect, not the canvas
         self._plot_axes_shown: dict[str, tuple] = {}  # plot key -> y range, ticks, labels
+        self._plot_frames: dict[str, tuple[Any, Any]] = {}  # plot key -> (Prepared, plot_frame)
         self._closed = False
         self.pose_updates = 0  # animation frames sent (for the benchmark's rate figure)
+        self.skipped_ticks = 0  # loop ticks skipped while this tab's lock was busy
         presets = [name for name, _ in list_presets()]
         self._presets = presets
         self._preset = preset
@@ -863,27 +880,40 @@ class Session:
     # ---- per-frame work (loop thread) ------------------------------------------------------
 
     def tick(self, now: float) -> None:
-        """Advance playback by the wall time since the last tick and send the pose."""
-        with self._lock:
-            dt = now - self._last_tick
-            self._last_tick = now
-            if self._closed:
-                return
-            started = self._compute_started
-            if started is not None and now - started > PROGRESS_AFTER_S:
-                if not self.gui.progress.visible:
-                    self.gui.progress.visible = True
-                    self.gui.status.content = "Computing…"
-            if self._plots_dirty:
-                self._replot()
-            self._reframe_if_resized()
-            if self.trajectory is None:
-                return
-            if self.clock.playing:
-                self.clock.advance(dt)
-                if not self.clock.playing:  # reached the end without loop
-                    self._set_playing(False)
-                self._show_time(force=False)
+        """Advance playback by the wall time since the last tick and send the pose.
+
+        Never waits: when this tab's lock is held (its result or a GUI change being applied),
+        the tick is skipped, so one tab's work never stalls the animation of the others (the
+        loop ticks every tab in turn); the clock catches up on the next tick.
+        """
+        if not self._lock.acquire(blocking=False):
+            self.skipped_ticks += 1
+            return
+        try:
+            self._tick_locked(now)
+        finally:
+            self._lock.release()
+
+    def _tick_locked(self, now: float) -> None:
+        dt = now - self._last_tick
+        self._last_tick = now
+        if self._closed:
+            return
+        started = self._compute_started
+        if started is not None and now - started > PROGRESS_AFTER_S:
+            if not self.gui.progress.visible:
+                self.gui.progress.visible = True
+                self.gui.status.content = "Computing…"
+        if self._plots_dirty:
+            self._replot()
+        self._reframe_if_resized()
+        if self.trajectory is None:
+            return
+        if self.clock.playing:
+            self.clock.advance(dt)
+            if not self.clock.playing:  # reached the end without loop
+                self._set_playing(False)
+            self._show_time(force=False)
 
     def _state_at(self, t: float) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
         traj = self.trajectory
@@ -937,7 +967,13 @@ class Session:
             if not handle.visible:
                 continue
             spec = specs[key]
-            data, y_range, ticks, labels, legend = plot_view(spec, p.plot_x, p.plot_ys[key], t)
+            cached = self._plot_frames.get(key)
+            if cached is None or cached[0] is not p:  # once per trajectory, not per refresh
+                cached = (p, plot_frame(spec, p.plot_ys[key]))
+                self._plot_frames[key] = cached
+            shown, y_range, ticks, labels = cached[1]
+            data = with_cursor(p.plot_x, shown, t)
+            legend = plot_legend(spec, p.plot_x, p.plot_ys[key], t)
             axes = (y_range, ticks, labels)
             if self._plot_axes_shown.get(key) != axes:  # re-sent only when they change
                 self._plot_axes_shown[key] = axes
