@@ -103,12 +103,22 @@ def main() -> None:
         )
 
     traj = run_propagate()  # warm-up: numba cache load / compile
-    out_nb = np.empty((t.shape[0], 7))
+    q_nb = np.empty((t.shape[0], 4))
+    w_nb = np.empty((t.shape[0], 3))
+    big = np.iinfo(np.int64).max
 
     def run_numba_kernel() -> tuple:
-        return rk45_module._dopri45(t, y0, INERTIA, inv, torque, TOL, TOL, np.inf, 0.0, out_nb)
+        # The kernel as propagate() calls it (writing into the trajectory's q and omega
+        # arrays), in one uninterrupted chunk.
+        y, y_new, f, k, q_dense, fstate, istate = rk45_module._kernel_state(y0)
+        status = rk45_module._dopri45_chunk(
+            t, INERTIA, inv, torque, TOL, TOL, np.inf, 0.0,
+            y, y_new, f, k, q_dense, fstate, istate, big, big, q_nb, w_nb,
+        )  # fmt: skip
+        return status, int(istate[0])
 
     counters_nb = run_numba_kernel()
+    out_nb = np.concatenate([q_nb, w_nb], axis=1)
     t_kernel = best_of(run_numba_kernel, args.repeats)
     t_prop = best_of(run_propagate, args.repeats)
     print(f"case: torque-free, {DURATION:.0f} s, {t.shape[0]} samples, rtol = atol = {TOL:g}")

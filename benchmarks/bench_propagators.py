@@ -50,7 +50,7 @@ from propagation.quaternion import rotation_angle_between  # noqa: E402
 
 BASELINE = "scipy-rk45"
 #: Methods whose tolerances are set explicitly (all others run at their own defaults).
-TOLERANCE_METHODS = {"rk45", "scipy-rk45"}
+TOLERANCE_METHODS = {"rk45", "dop853", "scipy-rk45"}
 
 SEED_INERTIA = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
 SEED_OMEGA0 = [0.02, 0.35, -0.03]
@@ -230,6 +230,99 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         )
 
 
+def peers(duration: float, tol: dict[str, float], repeats: int) -> None:
+    """rk45 and dop853 against scipy's solve_ivp RK45/DOP853/LSODA and numbalsoda, same run.
+
+    Torque-free seed case (Vincenzi sec. 3), the same rtol/atol for every solver, samples every
+    0.1 s; attitude error against ``"exact"``. scipy's solvers get the lean numpy right-hand
+    side :func:`propagation.dynamics.fast_state_rhs` (scipy steps in Python whatever the RHS);
+    numbalsoda gets the same equations as a numba ``cfunc`` (skipped with a message when the
+    package is not installed).
+    """
+    from scipy.integrate import solve_ivp
+
+    from propagation.dynamics import fast_state_rhs
+
+    kwargs = scenarios(duration, 0.1)["torque-free"]
+    inertia = np.asarray(SEED_INERTIA)
+    q0 = np.asarray(SEED_Q0) / np.linalg.norm(SEED_Q0)
+    y0 = np.concatenate([q0, SEED_OMEGA0])
+    exact = propagate(method="exact", **kwargs)
+    t = exact.t
+    rows: list[tuple[str, float, float, str]] = []
+
+    def best(fn: Any, n: int) -> tuple[float, Any]:
+        out, wall = None, np.inf
+        for _ in range(n):
+            start = time.perf_counter()
+            out = fn()
+            wall = min(wall, time.perf_counter() - start)
+        return wall, out
+
+    for method in ("rk45", "dop853"):
+        propagate(method=method, **kwargs, **tol)  # warm-up (numba cache)
+        wall, traj = best(lambda m=method: propagate(method=m, **kwargs, **tol), repeats)
+        err = float(np.max(rotation_angle_between(traj.q, exact.q)))
+        rows.append((f"propagate({method!r})", wall, err, f"{traj.diagnostics['n_steps']} steps"))
+    fun = fast_state_rhs(inertia, None)
+    for name in ("RK45", "DOP853", "LSODA"):
+        opts = dict(method=name, t_eval=t, **tol)
+        if name == "LSODA":
+            opts["atol"] = max(tol["atol"], 1e-14)  # LSODA refuses a tighter atol * rtol mix
+        wall, sol = best(lambda o=opts: solve_ivp(fun, (t[0], t[-1]), y0, **o), 1)
+        q = sol.y[:4].T / np.linalg.norm(sol.y[:4].T, axis=1, keepdims=True)
+        err = float(np.max(rotation_angle_between(q, exact.q)))
+        rows.append((f"solve_ivp {name}", wall, err, f"{sol.nfev} fev"))
+    try:
+        import numbalsoda  # noqa: F401
+    except ImportError:
+        print("# numbalsoda not installed: its DOP853/LSODA rows are skipped")
+    else:
+        rows.extend(_numbalsoda_rows(inertia, y0, t, exact.q, tol, repeats, best))
+    base = rows[0][1]
+    print(
+        f"\n# peers: torque-free seed case, {duration:g} s, {t.shape[0]} samples, rtol "
+        f"{tol['rtol']:g}, atol {tol['atol']:g}; time ratio to propagate('rk45') in this run"
+    )
+    print(f"{'solver':<22} {'ms':>10} {'x rk45':>8} {'att err [rad]':>14}  work")
+    for name, wall, err, work in rows:
+        print(f"{name:<22} {wall * 1e3:10.2f} {wall / base:8.2f} {err:14.2e}  {work}")
+
+
+def _numbalsoda_rows(inertia, y0, t, q_exact, tol, repeats, best):  # pragma: no cover - optional
+    import numbalsoda
+    from numba import cfunc
+
+    inv = np.linalg.inv(inertia)
+    j = inertia.ravel().copy()
+    ji = inv.ravel().copy()
+
+    @cfunc(numbalsoda.lsoda_sig)
+    def rhs(_t, y, dy, _p):  # the 7-state equations of propagation.rk45.rigid_rhs
+        qx, qy, qz, qw, wx, wy, wz = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
+        dy[0] = 0.5 * (qw * wx + qy * wz - qz * wy)
+        dy[1] = 0.5 * (qw * wy + qz * wx - qx * wz)
+        dy[2] = 0.5 * (qw * wz + qx * wy - qy * wx)
+        dy[3] = -0.5 * (qx * wx + qy * wy + qz * wz)
+        hx = j[0] * wx + j[1] * wy + j[2] * wz
+        hy = j[3] * wx + j[4] * wy + j[5] * wz
+        hz = j[6] * wx + j[7] * wy + j[8] * wz
+        rx, ry, rz = -(wy * hz - wz * hy), -(wz * hx - wx * hz), -(wx * hy - wy * hx)
+        dy[4] = ji[0] * rx + ji[1] * ry + ji[2] * rz
+        dy[5] = ji[3] * rx + ji[4] * ry + ji[5] * rz
+        dy[6] = ji[6] * rx + ji[7] * ry + ji[8] * rz
+
+    rows = []
+    for name, solver in (("dop853", numbalsoda.dop853), ("lsoda", numbalsoda.lsoda)):
+        call = lambda s=solver: s(rhs.address, y0, t, rtol=tol["rtol"], atol=tol["atol"])  # noqa: E731
+        call()
+        wall, (usol, ok) = best(call, repeats)
+        q = usol[:, :4] / np.linalg.norm(usol[:, :4], axis=1, keepdims=True)
+        err = float(np.max(rotation_angle_between(q, q_exact)))
+        rows.append((f"numbalsoda {name}", wall, err, "ok" if ok else "FAILED"))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 s runs, fewer repeats")
@@ -241,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--atol", type=float, default=None, help="atol (default: rk45's)")
     parser.add_argument("--no-compile", action="store_true", help="skip the JIT compile timing")
     parser.add_argument("--json", type=Path, default=None, help="also write results as JSON")
+    parser.add_argument("--peers-only", action="store_true", help="only the peer comparison")
     args = parser.parse_args(argv)
 
     from propagation.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
@@ -251,6 +345,9 @@ def main(argv: list[str] | None = None) -> int:
         "rtol": args.rtol if args.rtol is not None else DEFAULT_RTOL,
         "atol": args.atol if args.atol is not None else DEFAULT_ATOL,
     }
+    if args.peers_only:
+        peers(duration, tol, repeats)
+        return 0
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -298,6 +395,8 @@ def main(argv: list[str] | None = None) -> int:
         "|h| 6.74e-9 %); att err = max attitude error [rad] vs the reference: "
         + "; ".join(f"{k}: {v}" for k, v in REFERENCES.items())
     )
+
+    peers(duration, tol, repeats)
 
     if args.json is not None:
         payload = {

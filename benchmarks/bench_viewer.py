@@ -15,7 +15,7 @@ Chromium (~5 s of CPU each), 1-2 minutes on the shared 2-core machine (``--tabs 
 For each: the wall time from the change to ``session.generation`` incrementing (polled every
 millisecond) and the app's own ``session.last_update_latency_s`` (change recorded -> scene
 update sent). Median of ``--samples``. Baseline: the compute alone
-(:func:`viewer.session.prepare_display` of the same scenario, in this process); printed ratio =
+(:func:`viewer.display.prepare_display` of the same scenario, in this process); printed ratio =
 latency / compute.
 
 (b) Pose-update rate with 1 and with ``--tabs`` connected tabs, all playing, 320 x 180
@@ -97,7 +97,7 @@ def _poll(predicate: Any, timeout: float = 60.0) -> float:
 
 def bench_latency(app: Any, browser: Any, samples: int) -> None:
     from propagation.scenarios import DEFAULT_PRESET, load_scenario
-    from viewer.session import prepare_display
+    from viewer.display import prepare_display
 
     print(f"(a) change -> new trajectory shown, default scenario ({DEFAULT_PRESET}), tab paused")
     scenario = load_scenario(DEFAULT_PRESET)

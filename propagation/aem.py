@@ -4,7 +4,7 @@ The AEM is the attitude file of CCSDS 504.0-B-2, "Attitude Data Messages" (ADM, 
 issue 2, January 2024; ADM version 2.0); version 1.0 is CCSDS 504.0-B-1 (May 2008). Section
 numbers below ("4.2.3", "6.8.9", "annex F") are those of 504.0-B-2.
 
-Quaternion mapping (docs/aem.md, proved by ``tests/test_aem.py``)::
+Quaternion mapping (docs/conventions.md, section "CCSDS AEM"; proved by ``tests/test_aem.py``)::
 
     our q_BN = [x, y, z, w]   ==   AEM  [Q1, Q2, Q3, QC]   with REF_FRAME_A = inertial N,
                                                               REF_FRAME_B = body B (SC_BODY_1)
@@ -1210,6 +1210,7 @@ def write_aem(
         raise ValueError(
             f"epoch {t0} has more fractional digits than time_decimals = {time_decimals}"
         )
+    created: str | _dt.datetime
     if creation_date is None:
         created = _dt.datetime.now(_dt.UTC).replace(tzinfo=None)
     else:

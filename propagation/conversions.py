@@ -303,12 +303,19 @@ def _wrap_pi(x: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def dcm_to_euler(
-    C: ArrayLike, sequence: str = "123", degrees: bool = True, *, tol: float = _DEFAULT_TOL
+    C: ArrayLike,
+    sequence: str = "123",
+    degrees: bool = True,
+    *,
+    tol: float = _DEFAULT_TOL,
+    check: bool = True,
 ) -> NDArray[np.float64]:
     """Euler angles ``(a1, a2, a3)`` of ``sequence`` for DCM(s), ``(..., 3, 3) -> (..., 3)``.
 
     Inverse of :func:`euler_to_dcm` (same convention, ``C = Rk(a3) Rj(a2) Ri(a1)``); ``C`` is
-    checked by :func:`validate_dcm` with ``tol``. Returned in degrees unless ``degrees=False``.
+    checked by :func:`validate_dcm` with ``tol``, unless ``check=False`` (for matrices the
+    caller built from unit quaternions, e.g. :meth:`~propagation.trajectory.Trajectory.euler`:
+    the check would cost most of the conversion). Returned in degrees unless ``degrees=False``.
 
     Output ranges (each attitude has exactly one representation in them, except at gimbal lock):
 
@@ -338,7 +345,7 @@ def dcm_to_euler(
     far from rounding level) near lock therefore gets some ``a3 != 0`` that matches its noise.
     """
     i, j, k = _parse_sequence(sequence)
-    C = validate_dcm(C, tol=tol, name="dcm")
+    C = validate_dcm(C, tol=tol, name="dcm") if check else np.asarray(C, dtype=float)
     proper = i == k
     if proper:
         k = 3 - i - j  # the third axis, not used in the sequence itself

@@ -58,7 +58,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from .dynamics import validate_inertia, validate_vector
+from .dynamics import (
+    matrix3,
+    momentum_rate_components,
+    quat_rate_components,
+    validate_inertia,
+    validate_vector,
+)
 from .limits import (
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
@@ -216,7 +222,7 @@ def propagate_dissipative(
     grid = _grid(t, duration, step)
     check_cancel(cancel)
 
-    (a, b, c), (d, e, f), (g, hh, i) = np.linalg.inv(inertia).tolist()
+    (a, b, c), (d, e, f), (g, hh, i) = matrix3(np.linalg.inv(inertia))
     max_fev = EVALS_PER_STEP * budget
     n_fev = 0
 
@@ -238,18 +244,16 @@ def propagate_dissipative(
         w1 = a * h1 + b * h2 + c * h3
         w2 = d * h1 + e * h2 + f * h3
         w3 = g * h1 + hh * h2 + i * h3
-        p = w1 + lam * (h2 * w3 - h3 * w2)
-        q = w2 + lam * (h3 * w1 - h1 * w3)
-        r = w3 + lam * (h1 * w2 - h2 * w1)
+        w = (
+            w1 + lam * (h2 * w3 - h3 * w2),
+            w2 + lam * (h3 * w1 - h1 * w3),
+            w3 + lam * (h1 * w2 - h2 * w1),
+        )
+        # Kinematics and torque-free Euler's equations h_dot = -omega x h (dynamics' forms).
         return np.array(
             [
-                0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r),
-                0.5 * (qw * r + qx * q - qy * p),
-                -0.5 * (qx * p + qy * q + qz * r),
-                h2 * r - h3 * q,
-                h3 * p - h1 * r,
-                h1 * q - h2 * p,
+                *quat_rate_components((qx, qy, qz, qw), w),
+                *momentum_rate_components(w, (h1, h2, h3)),
             ]
         )
 

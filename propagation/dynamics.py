@@ -11,11 +11,12 @@ Shapes: ``inertia_B`` is ``(3, 3)``; states broadcast over leading dimensions, `
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .quaternion import quat_conjugate, quat_multiply, quat_rotate
+from .quaternion import quat_conjugate, quat_rotate
 
 __all__ = [
     "TorqueFunction",
@@ -23,13 +24,19 @@ __all__ = [
     "call_torque",
     "angular_momentum_B",
     "angular_momentum_N",
+    "euler_rate_components",
     "euler_rhs",
+    "euler_rhs_function",
+    "euler_torque",
     "fast_state_rhs",
     "inertial_torque",
     "kinetic_energy",
+    "matrix3",
+    "momentum_rate_components",
     "percent_variation",
     "principal_axes",
     "quat_rate",
+    "quat_rate_components",
     "state_rhs",
     "validate_inertia",
     "validate_vector",
@@ -137,28 +144,128 @@ def principal_axes(inertia_B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[n
     return moments, axes
 
 
+#: A number or an array of numbers: the component functions below take either (Python floats
+#: for one state inside a solver's right-hand side, arrays for many states at once).
+Component = Any
+#: A 3x3 matrix as nested tuples of Python floats, ``((m11, m12, m13), (m21, ...), ...)``.
+Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+def momentum_rate_components(
+    w: tuple[Component, Component, Component],
+    h: tuple[Component, Component, Component],
+    m: tuple[Component, Component, Component] = (0.0, 0.0, 0.0),
+) -> tuple[Component, Component, Component]:
+    """Euler's equations in momentum form, ``h_dot_B = M - omega x h`` (Vincenzi sec. 1).
+
+    Components of ``omega_B`` [rad/s], ``h_B`` [N m s] and ``M`` [N m], each a float or an
+    array (all broadcasting). This is the project's one numpy/Python writing of Euler's
+    equations: :func:`euler_rate_components` and every right-hand side built on it use it.
+    """
+    p, q, r = w
+    h1, h2, h3 = h
+    m1, m2, m3 = m
+    return m1 - (q * h3 - r * h2), m2 - (r * h1 - p * h3), m3 - (p * h2 - q * h1)
+
+
+def euler_rate_components(
+    w: tuple[Component, Component, Component],
+    inertia: Matrix3,
+    inertia_inv: Matrix3,
+    m: tuple[Component, Component, Component] = (0.0, 0.0, 0.0),
+) -> tuple[Component, Component, Component]:
+    """Euler's equations ``omega_dot = I^-1 (M - omega x I omega)`` on components.
+
+    ``w`` the body rates [rad/s] and ``m`` the torque [N m], each component a float or an
+    array (broadcasting); ``inertia``/``inertia_inv`` ``I`` and ``I^-1`` as nested tuples of
+    floats (:func:`matrix3`). Floats in, floats out: a solver's right-hand side for one state
+    pays no array overhead; arrays in, arrays out: many states at once.
+    """
+    p, q, r = w
+    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = inertia
+    h = (j11 * p + j12 * q + j13 * r, j21 * p + j22 * q + j23 * r, j31 * p + j32 * q + j33 * r)
+    r1, r2, r3 = momentum_rate_components(w, h, m)
+    (a, b, c), (d, e, f), (g, k, i) = inertia_inv
+    return a * r1 + b * r2 + c * r3, d * r1 + e * r2 + f * r3, g * r1 + k * r2 + i * r3
+
+
+def quat_rate_components(
+    qv: tuple[Component, Component, Component, Component],
+    w: tuple[Component, Component, Component],
+) -> tuple[Component, Component, Component, Component]:
+    """Quaternion kinematics ``q_dot = 1/2 q ⊗ [omega_B, 0]`` on components (Vincenzi sec. 1).
+
+    ``qv = (x, y, z, w)`` of ``q_BN`` (scalar last), ``w`` the body rates [rad/s]; floats or
+    broadcasting arrays, as :func:`euler_rate_components`.
+    """
+    qx, qy, qz, qw = qv
+    p, q, r = w
+    return (
+        0.5 * (qw * p + qy * r - qz * q),
+        0.5 * (qw * q + qz * p - qx * r),
+        0.5 * (qw * r + qx * q - qy * p),
+        -0.5 * (qx * p + qy * q + qz * r),
+    )
+
+
+def matrix3(matrix: ArrayLike) -> Matrix3:
+    """A ``(3, 3)`` array as nested tuples of Python floats (for the component functions)."""
+    rows = np.asarray(matrix, dtype=float).tolist()
+    return tuple(tuple(row) for row in rows)  # type: ignore[return-value]
+
+
+def _torque_components(torque_B: ArrayLike) -> tuple[Component, Component, Component]:
+    m = np.asarray(torque_B, dtype=float)
+    if m.ndim == 0:
+        return float(m), float(m), float(m)
+    return m[..., 0], m[..., 1], m[..., 2]
+
+
 def euler_rhs(
     omega_B: ArrayLike, inertia_B: ArrayLike, torque_B: ArrayLike = 0.0
 ) -> NDArray[np.float64]:
     """Euler's equations ``omega_dot = I^-1 (M - omega x (I omega))``, ``(..., 3)`` [rad/s^2].
 
-    Vincenzi sec. 1 "Rotational dynamics"; ``inertia_B`` ``(3, 3)`` may be a full tensor.
+    Vincenzi sec. 1 "Rotational dynamics"; ``inertia_B`` ``(3, 3)`` may be a full tensor;
+    ``torque_B`` a scalar, ``(3,)`` or ``(..., 3)`` [N m] broadcasting with ``omega_B``
+    (:func:`euler_rate_components`).
     """
     omega = np.asarray(omega_B, dtype=float)
     inertia = np.asarray(inertia_B, dtype=float)
+    out = euler_rate_components(
+        (omega[..., 0], omega[..., 1], omega[..., 2]),
+        matrix3(inertia),
+        matrix3(np.linalg.inv(inertia)),
+        _torque_components(torque_B),
+    )
+    return np.stack(np.broadcast_arrays(*out), axis=-1)
+
+
+def euler_torque(
+    omega_B: ArrayLike, omega_dot_B: ArrayLike, inertia_B: ArrayLike
+) -> NDArray[np.float64]:
+    """The torque ``M = I omega_dot + omega x I omega`` [N m], ``(..., 3)``, that realises a
+    rate history (Euler's equations solved for ``M``; the inverse of :func:`euler_rhs`)."""
+    omega = np.asarray(omega_B, dtype=float)
+    inertia = np.asarray(inertia_B, dtype=float)
     h = omega @ inertia.T
-    rhs = np.asarray(torque_B, dtype=float) - np.cross(omega, h)
-    return np.linalg.solve(inertia, rhs[..., None])[..., 0]
+    w = (omega[..., 0], omega[..., 1], omega[..., 2])
+    gyro = momentum_rate_components(w, (h[..., 0], h[..., 1], h[..., 2]))  # -omega x h
+    return np.asarray(omega_dot_B, dtype=float) @ inertia.T - np.stack(gyro, axis=-1)
 
 
 def quat_rate(q: ArrayLike, omega_B: ArrayLike) -> NDArray[np.float64]:
     """Quaternion kinematics ``q_dot = 1/2 q ⊗ [omega_B, 0] = 1/2 L(q) [omega_B, 0]``, ``(..., 4)``.
 
-    Vincenzi sec. 1 "Quaternion kinematics".
+    Vincenzi sec. 1 "Quaternion kinematics" (:func:`quat_rate_components`).
     """
+    qa = np.asarray(q, dtype=float)
     omega = np.asarray(omega_B, dtype=float)
-    pure = np.concatenate([omega, np.zeros(omega.shape[:-1] + (1,))], axis=-1)
-    return 0.5 * quat_multiply(q, pure)
+    out = quat_rate_components(
+        (qa[..., 0], qa[..., 1], qa[..., 2], qa[..., 3]),
+        (omega[..., 0], omega[..., 1], omega[..., 2]),
+    )
+    return np.stack(np.broadcast_arrays(*out), axis=-1)
 
 
 def state_rhs(
@@ -176,7 +283,7 @@ def state_rhs(
     q = x[:4]
     omega = x[4:]
     if torque is None:
-        m = 0.0
+        m: Any = 0.0
     elif callable(torque):
         m = call_torque(torque, t, q, omega)
     else:
@@ -184,44 +291,59 @@ def state_rhs(
     return np.concatenate([quat_rate(q, omega), euler_rhs(omega, inertia_B, m)])
 
 
+def _constant_torque(torque_B: TorqueFunction | ArrayLike | None) -> tuple[float, float, float]:
+    if torque_B is None or callable(torque_B):
+        return 0.0, 0.0, 0.0
+    m = validate_vector(torque_B, name="torque_B")
+    return float(m[0]), float(m[1]), float(m[2])
+
+
+def euler_rhs_function(
+    inertia_B: ArrayLike, torque_B: ArrayLike | None = None
+) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
+    """``f(t, omega_B (3,)) -> omega_dot (3,)``: :func:`euler_rhs` for one state, for solvers.
+
+    ``torque_B`` ``None`` or a constant ``(3,)`` body torque [N m]. ``I`` and ``I^-1`` are
+    formed once and the state is unpacked to floats (:func:`euler_rate_components`): many
+    times less overhead per call than the broadcasting form, which dominates a
+    tight-tolerance ``solve_ivp``.
+    """
+    inertia = np.asarray(inertia_B, dtype=float)
+    j, j_inv = matrix3(inertia), matrix3(np.linalg.inv(inertia))
+    m = _constant_torque(torque_B)
+
+    def rhs(t: float, w: NDArray[np.float64]) -> NDArray[np.float64]:
+        p, q, r = w.tolist()
+        return np.array(euler_rate_components((p, q, r), j, j_inv, m))
+
+    return rhs
+
+
 def fast_state_rhs(
     inertia_B: ArrayLike, torque_B: TorqueFunction | ArrayLike | None = None
 ) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
     """``f(t, x)`` equal to :func:`state_rhs` for one 7-state ``x = [q (4), omega_B (3)]``.
 
-    The same equations (Vincenzi sec. 1) in scalar float arithmetic with ``I^-1`` computed
-    once: several times less overhead per call than the broadcasting form, which dominates a
-    tight-tolerance ``solve_ivp``. ``torque_B`` as in :func:`state_rhs`.
+    The same equations (Vincenzi sec. 1, :func:`quat_rate_components` and
+    :func:`euler_rate_components`) on Python floats with ``I^-1`` computed once: several times
+    less overhead per call than the broadcasting form, which dominates a tight-tolerance
+    ``solve_ivp``. ``torque_B`` as in :func:`state_rhs`.
     """
     inertia = np.asarray(inertia_B, dtype=float)
-    (a, b, c), (d, e, f), (g, h, i) = np.linalg.inv(inertia).tolist()
-    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = inertia.tolist()
+    j, j_inv = matrix3(inertia), matrix3(np.linalg.inv(inertia))
     torque_fn = torque_B if callable(torque_B) else None
-    m_const = (
-        (0.0, 0.0, 0.0) if torque_B is None or torque_fn else tuple(np.asarray(torque_B, float))
-    )
+    m_const = _constant_torque(torque_B)
 
     def rhs(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         qx, qy, qz, qw, p, q, r = x.tolist()
         if torque_fn is None:
-            m1, m2, m3 = m_const
+            m = m_const
         else:
             m1, m2, m3 = call_torque(torque_fn, t, x[:4], x[4:]).tolist()
-        h1 = j11 * p + j12 * q + j13 * r
-        h2 = j21 * p + j22 * q + j23 * r
-        h3 = j31 * p + j32 * q + j33 * r
-        # M - omega x h
-        r1, r2, r3 = m1 - (q * h3 - r * h2), m2 - (r * h1 - p * h3), m3 - (p * h2 - q * h1)
+            m = (m1, m2, m3)
+        w = (p, q, r)
         return np.array(
-            [
-                0.5 * (qw * p + qy * r - qz * q),
-                0.5 * (qw * q + qz * p - qx * r),
-                0.5 * (qw * r + qx * q - qy * p),
-                -0.5 * (qx * p + qy * q + qz * r),
-                a * r1 + b * r2 + c * r3,
-                d * r1 + e * r2 + f * r3,
-                g * r1 + h * r2 + i * r3,
-            ]
+            [*quat_rate_components((qx, qy, qz, qw), w), *euler_rate_components(w, j, j_inv, m)]
         )
 
     return rhs

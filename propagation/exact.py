@@ -241,18 +241,22 @@ def _analyse(inertia_B: ArrayLike, omega0_B: ArrayLike, axisym_rtol: float) -> _
     w = axes.T @ omega0
     i1, i2, i3 = (float(x) for x in moments)
     h_norm = float(np.linalg.norm(moments * w))
-    base = dict(moments=moments, axes=axes, omega_P=w, h_norm=h_norm)
+
+    def simple(regime: str) -> _Motion:
+        # Regimes with closed-form circular motion need only the shared constants.
+        return _Motion(regime=regime, moments=moments, axes=axes, omega_P=w, h_norm=h_norm)
+
     tol = rtol * i3
     if i3 - i1 <= tol:
-        return _Motion(regime="spherical", **base)
+        return simple("spherical")
     if i2 - i1 <= tol:
-        return _Motion(regime="oblate", **base)
+        return simple("oblate")
     if i3 - i2 <= tol:
-        return _Motion(regime="prolate", **base)
+        return simple("prolate")
     # Components below _TINY |omega| count as zero: their squares would underflow, and the motion
     # is then a pure spin to within that size for longer than any physical run.
     if np.count_nonzero(np.abs(w) > _TINY * float(np.max(np.abs(w)))) <= 1:
-        return _Motion(regime="pure-spin", **base)
+        return simple("pure-spin")
 
     # N_k = h^2 - 2 T I_k, exactly for the float data (family and 1-m without cancellation).
     fi = [Fraction(x) for x in (i1, i2, i3)]
@@ -288,7 +292,7 @@ def _analyse(inertia_B: ArrayLike, omega0_B: ArrayLike, axisym_rtol: float) -> _
         regime = "separatrix"
         signs = (s1, 1.0, s3)
         udot_sign = s1 * s3
-    amp = tuple(math.sqrt(float(x)) for x in amp2)
+    amp = (math.sqrt(float(amp2[0])), math.sqrt(float(amp2[1])), math.sqrt(float(amp2[2])))
     lam = math.sqrt(float(lam2))
     nu = float(nu_f)
     coef = h_norm * float(coef_f)
@@ -304,28 +308,47 @@ def _analyse(inertia_B: ArrayLike, omega0_B: ArrayLike, axisym_rtol: float) -> _
     s = float(np.clip(s, -1.0, 1.0))
     u_abs = abs(s) * float(elliprf(c * c, d * d, 1.0))
     if not all(math.isfinite(x) for x in (s, c, d, lam, nu, coef, u_abs)) or lam == 0.0:
-        return _Motion(regime="pure-spin", **base)  # safety net; _TINY should prevent this
-    fields: dict[str, Any] = dict(
-        m=float(m_f) if regime != "separatrix" else 1.0,
-        m1=m1 if regime != "separatrix" else 0.0,
-        lam=lam,
-        udot=udot_sign * lam,
-        amp=amp,
-        signs=signs,
-        nu=nu,
-        coef=coef,
-    )
+        return simple("pure-spin")  # safety net; _TINY should prevent this
     if regime == "separatrix":
-        u0 = math.copysign(u_abs, s)
-        return _Motion(regime=regime, u0=u0, **fields, **base)
+        return _Motion(
+            regime=regime,
+            moments=moments,
+            axes=axes,
+            omega_P=w,
+            h_norm=h_norm,
+            m=1.0,
+            m1=0.0,
+            lam=lam,
+            udot=udot_sign * lam,
+            amp=amp,
+            signs=signs,
+            u0=math.copysign(u_abs, s),
+            nu=nu,
+            coef=coef,
+        )
     la, lb = _landen_levels(m1)
     k_half = math.pi / (2.0 * la[-1])
     if c < 0.0:
         u_abs = 2.0 * k_half - u_abs
-    u0 = math.copysign(u_abs, s)
-    j_k = float(elliprj(0.0, m1, 1.0, 1.0 + nu)) / 3.0
     return _Motion(
-        regime=regime, K=k_half, u0=u0, J_K=j_k, landen_a=la, landen_b=lb, **fields, **base
+        regime=regime,
+        moments=moments,
+        axes=axes,
+        omega_P=w,
+        h_norm=h_norm,
+        m=float(m_f),
+        m1=m1,
+        K=k_half,
+        lam=lam,
+        udot=udot_sign * lam,
+        amp=amp,
+        signs=signs,
+        u0=math.copysign(u_abs, s),
+        nu=nu,
+        coef=coef,
+        J_K=float(elliprj(0.0, m1, 1.0, 1.0 + nu)) / 3.0,
+        landen_a=la,
+        landen_b=lb,
     )
 
 
@@ -346,6 +369,8 @@ def _elliptic_phase(
     x = np.abs(r2)
     far = x > 0.5 * big_k
     v = np.where(far, big_k - x, x)
+    if mo.landen_a is None or mo.landen_b is None:  # only the separatrix has no Landen levels
+        raise RuntimeError(f"no Landen levels for the {mo.regime!r} regime")
     s, c, d = _sncndn_folded(v, mo.landen_a, mo.landen_b)
     kp = math.sqrt(mo.m1)
     sn_x = np.where(far, c / d, s)

@@ -1,7 +1,9 @@
 """Atomic file output: a file is either written whole or not at all.
 
-Every writer in the project (trajectory CSV/NPZ, scenario TOML, benchmark tables, screenshots)
-goes through :func:`atomic_write`, so an error half way never leaves a truncated file behind.
+Every writer in the project (trajectory CSV/NPZ, scenario TOML, CCSDS AEM, benchmark tables,
+screenshots) goes through :func:`atomic_write`, so an error half way never leaves a truncated
+file behind. ``read_aem``, ``write_aem`` and ``AemError`` (:mod:`propagation.aem`) are
+importable from here too.
 
 * Overwriting keeps the existing file's permission bits (a new file gets ``0666 & ~umask``).
 * A symlink is written through: the link stays and its target is replaced (atomically, with
@@ -20,9 +22,28 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
-__all__ = ["atomic_path", "atomic_write"]
+if TYPE_CHECKING:  # for type checkers and linters; at run time see __getattr__ below
+    from .aem import AemError, read_aem, write_aem
+
+__all__ = ["AemError", "atomic_path", "atomic_write", "read_aem", "write_aem"]
+
+# The CCSDS AEM reader and writer live in propagation.aem, which imports this module for
+# atomic_write; they are re-exported here lazily (PEP 562) so neither import is circular.
+_AEM_NAMES = ("AemError", "read_aem", "write_aem")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _AEM_NAMES:
+        from . import aem
+
+        return getattr(aem, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_AEM_NAMES])
 
 
 @contextmanager
@@ -89,12 +110,14 @@ def _sigterm_as_exit() -> Iterator[None]:
 
 
 def atomic_write(
-    path: str | os.PathLike[str], write: Callable[[IO], None], *, binary: bool = False
+    path: str | os.PathLike[str], write: Callable[[IO[Any]], object], *, binary: bool = False
 ) -> Path:
-    """Call ``write(file_object)`` on a temporary file and atomically move it to ``path``."""
+    """Call ``write(file_object)`` on a temporary file and atomically move it to ``path``.
+
+    ``write``'s return value is ignored (so ``lambda fh: fh.write(text)`` is fine).
+    """
     with atomic_path(path) as tmp:
-        mode = "wb" if binary else "w"
-        kwargs = {} if binary else {"encoding": "utf-8", "newline": ""}
-        with open(tmp, mode, **kwargs) as fh:
+        fh: IO[Any]
+        with open(tmp, "wb") if binary else open(tmp, "w", encoding="utf-8", newline="") as fh:
             write(fh)
     return Path(path)

@@ -283,9 +283,11 @@ def estimate_work(
     budget = DEFAULT_MAX_STEPS
 
     if method in ("rk45", "scipy-rk45") and prescribed:
-        integrator = str(opts.get("integrator", "DOP853" if method == "rk45" else "RK45"))
+        # As rate_profiles.propagate_prescribed: RK45 for both names, DOP853 only when asked.
+        integrator = str(opts.get("integrator", "RK45"))
         order, c = (8, _C_DOP853) if integrator == "DOP853" else (5, _C_RK45)
-        default = (1e-12, 1e-12) if integrator == "DOP853" else (1e-10, 1e-12)
+        strict = integrator == "DOP853" or method == "rk45"
+        default = (1e-12, 1e-12) if strict else (1e-10, 1e-12)
         tol = _tol(opts.get("rtol", rtol), opts.get("atol", atol), default)
         steps = _rk_steps(angle, duration, tol, order, c, max_step)
         per = _S_PER_DOP853_STEP if order == 8 else _S_PER_STEP["scipy-rk45"]

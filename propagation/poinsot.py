@@ -46,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .conversions import quat_to_dcm
 from .dynamics import angular_momentum_B, kinetic_energy, principal_axes, validate_inertia
+from .polhode import unit_sphere_mesh
 from .quaternion import quat_rotate
 
 __all__ = [
@@ -151,40 +152,6 @@ def poinsot_semi_axes(
     return moments, axes, np.sqrt(2.0 * energy[..., None] / moments)
 
 
-def _unit_sphere(n_lat: int, n_lon: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """UV sphere, poles on +-z, ``n_lat - 1`` rings of ``n_lon``; outward-wound triangles.
-
-    (The same layout as :mod:`propagation.polhode`'s private mesh; a shared public helper there
-    would serve both.)
-    """
-    polar = np.linspace(0.0, np.pi, n_lat + 1)[1:-1]
-    azim = np.linspace(0.0, 2.0 * np.pi, n_lon, endpoint=False)
-    ring = np.stack(
-        [
-            np.outer(np.sin(polar), np.cos(azim)),
-            np.outer(np.sin(polar), np.sin(azim)),
-            np.outer(np.cos(polar), np.ones(n_lon)),
-        ],
-        axis=-1,
-    ).reshape(-1, 3)
-    vertices = np.concatenate([[[0.0, 0.0, 1.0]], ring, [[0.0, 0.0, -1.0]]])
-    north, south = 0, vertices.shape[0] - 1
-    col = np.arange(n_lon)
-
-    def idx(r: Any, c: Any) -> Any:
-        return 1 + r * n_lon + c % n_lon
-
-    # e_polar x e_azimuth = e_radial: south-then-east is counter-clockwise from outside.
-    cap_n = np.stack([np.full(n_lon, north), idx(0, col), idx(0, col + 1)], axis=-1)
-    last = n_lat - 2
-    cap_s = np.stack([idx(last, col), np.full(n_lon, south), idx(last, col + 1)], axis=-1)
-    r, c = np.meshgrid(np.arange(n_lat - 2), col, indexing="ij")
-    r, c = r.ravel(), c.ravel()
-    a, b, a1, b1 = idx(r, c), idx(r + 1, c), idx(r, c + 1), idx(r + 1, c + 1)
-    band = np.concatenate([np.stack([a, b, a1], -1), np.stack([a1, b, b1], -1)])
-    return vertices, np.concatenate([cap_n, band, cap_s]).astype(np.int64)
-
-
 def poinsot_ellipsoid_mesh(
     inertia_B: ArrayLike, T: float, *, n_lat: int = 24, n_lon: int = 48
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -199,7 +166,7 @@ def poinsot_ellipsoid_mesh(
     n_lat = _count(n_lat, "n_lat", 2)
     n_lon = _count(n_lon, "n_lon", 3)
     _, axes, semi = poinsot_semi_axes(inertia_B, T)
-    unit, faces = _unit_sphere(n_lat, n_lon)
+    unit, faces = unit_sphere_mesh(n_lat, n_lon)
     # x_B = axes @ (semi * unit); axes is proper, so the winding stays outward.
     return (unit * semi) @ axes.T, faces
 

@@ -20,6 +20,8 @@ faces (F, 3) int)`` triangle lists, closed and wound counter-clockwise seen from
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -31,6 +33,7 @@ __all__ = [
     "polhode_curve",
     "principal_frame",
     "separatrices",
+    "unit_sphere_mesh",
 ]
 
 #: Principal moments closer than this (relative to I3) count as equal in :func:`separatrices`.
@@ -57,8 +60,14 @@ def _positive(value: float, name: str) -> float:
     return v
 
 
-def _unit_sphere(n_lat: int, n_lon: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """UV sphere: poles plus ``n_lat - 1`` rings of ``n_lon`` vertices, outward-wound triangles."""
+def unit_sphere_mesh(n_lat: int, n_lon: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """UV unit sphere: ``vertices (V, 3)`` and ``faces (F, 3)`` int64, outward-wound triangles.
+
+    Poles on ``+-z`` plus ``n_lat - 1`` rings of ``n_lon`` vertices (``V = 2 + (n_lat - 1)
+    n_lon``, ``F = 2 n_lon (n_lat - 1)``); scaled per axis it meshes any ellipsoid (the energy
+    ellipsoid here, the Poinsot ellipsoid in :mod:`propagation.poinsot`). ``ValueError``
+    unless ``n_lat >= 2`` and ``n_lon >= 3`` are integers.
+    """
     if int(n_lat) != n_lat or int(n_lon) != n_lon or n_lat < 2 or n_lon < 3:
         raise ValueError(f"need integers n_lat >= 2 and n_lon >= 3; got {n_lat}, {n_lon}")
     n_lat, n_lon = int(n_lat), int(n_lon)
@@ -75,7 +84,7 @@ def _unit_sphere(n_lat: int, n_lon: int) -> tuple[NDArray[np.float64], NDArray[n
     vertices = np.concatenate([[[0.0, 0.0, 1.0]], ring, [[0.0, 0.0, -1.0]]])
     north, south = 0, vertices.shape[0] - 1
 
-    def idx(r: NDArray[np.int64], c: NDArray[np.int64]) -> NDArray[np.int64]:
+    def idx(r: Any, c: Any) -> Any:  # ring r, column c: ints or int arrays
         return 1 + r * n_lon + c % n_lon
 
     col = np.arange(n_lon)
@@ -84,8 +93,8 @@ def _unit_sphere(n_lat: int, n_lon: int) -> tuple[NDArray[np.float64], NDArray[n
     cap_n = np.stack([np.full(n_lon, north), idx(0, col), idx(0, col + 1)], axis=-1)
     last = n_lat - 2
     cap_s = np.stack([idx(last, col), np.full(n_lon, south), idx(last, col + 1)], axis=-1)
-    r, c = np.meshgrid(np.arange(n_lat - 2), col, indexing="ij")
-    r, c = r.ravel(), c.ravel()
+    r_grid, c_grid = np.meshgrid(np.arange(n_lat - 2), col, indexing="ij")
+    r, c = r_grid.ravel(), c_grid.ravel()
     a, b = idx(r, c), idx(r + 1, c)  # upper and lower vertex of column c
     a1, b1 = idx(r, c + 1), idx(r + 1, c + 1)
     band = np.concatenate([np.stack([a, b, a1], -1), np.stack([a1, b, b1], -1)])
@@ -108,7 +117,7 @@ def energy_ellipsoid_mesh(
     """
     moments, axes = principal_frame(inertia_B)
     T = _positive(T, "T")
-    unit, faces = _unit_sphere(n_lat, n_lon)
+    unit, faces = unit_sphere_mesh(n_lat, n_lon)
     vertices_P = unit * np.sqrt(2.0 * T * moments)
     # h_B = axes @ h_P for each row; axes is proper, so the winding stays outward.
     return vertices_P @ axes.T, faces
@@ -123,7 +132,7 @@ def momentum_sphere_mesh(
     rotation). Raises ``ValueError`` for ``h_norm <= 0`` or too few divisions.
     """
     h_norm = _positive(h_norm, "h_norm")
-    unit, faces = _unit_sphere(n_lat, n_lon)
+    unit, faces = unit_sphere_mesh(n_lat, n_lon)
     return unit * h_norm, faces
 
 

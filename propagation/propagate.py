@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .dynamics import TorqueFunction, call_torque, validate_inertia, validate_vector
+from .dynamics import TorqueFunction, validate_inertia, validate_vector
 from .limits import CancelToken, check_cancel, resolve_max_steps
-from .quaternion import quat_continuous, quat_normalize
-from .trajectory import Trajectory, build_diagnostics
+from .quaternion import quat_normalize
+from .trajectory import Trajectory
 
 __all__ = [
     "MAX_MAGNITUDE",
@@ -47,14 +47,19 @@ __all__ = [
     "MethodResult",
     "Problem",
     "initial_quaternion",
+    "keyword_options",
     "magnitude_problems",
+    "method_options",
     "propagate",
+    "resolve_method",
+    "run_problem",
     "time_grid",
 ]
 
 #: name -> "module:function" of each method's ``run``; imported on first use.
 METHODS: Mapping[str, str] = {
     "rk45": "propagation.rk45:run",
+    "dop853": "propagation.dop853:run",
     "scipy-rk45": "propagation.rk45:run_scipy",
     "slewing": "propagation.slewing:run",
     "standard": "propagation.standard:run",
@@ -281,7 +286,11 @@ def _normalise_torque(torque_B: Any) -> NDArray[np.float64] | TorqueFunction | N
     return None if not np.any(m) else m
 
 
-def _resolve(method: str) -> Callable[..., MethodResult]:
+def resolve_method(method: str) -> Callable[..., MethodResult]:
+    """The ``run`` function of ``method`` (a key of :data:`METHODS`), imported on first use.
+
+    ``ValueError`` naming the methods for an unknown one, or saying it is not in this build.
+    """
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; choose one of: {', '.join(METHODS)}")
     module_name, func_name = METHODS[method].split(":")
@@ -429,6 +438,39 @@ def _accepts(func: Callable[..., Any], name: str) -> bool:
     return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
 
 
+#: Keywords every method takes from the caller, never from ``options``.
+_CONTROL_KEYWORDS = ("max_steps", "cancel")
+
+
+def keyword_options(func: Callable[..., Any]) -> frozenset[str] | None:
+    """The option names a method function takes: its keyword-only parameters.
+
+    The one place method options are known, by reflection on the ``run`` signature (also for
+    the prescribed-rate methods of :mod:`propagation.rate_profiles`). ``max_steps`` and
+    ``cancel`` are not options (they are given as keywords of their own) and are left out.
+    ``None`` when ``func`` takes ``**kwargs`` (any option) or has no readable signature.
+    """
+    try:
+        params = inspect.signature(func).parameters.values()
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return None
+    return frozenset(
+        p.name
+        for p in params
+        if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name not in _CONTROL_KEYWORDS
+    )
+
+
+def method_options(method: str) -> frozenset[str] | None:
+    """:func:`keyword_options` of ``method``'s ``run`` (a key of :data:`METHODS`).
+
+    ``ValueError`` for an unknown or unavailable method.
+    """
+    return keyword_options(resolve_method(method))
+
+
 def run_problem(
     problem: Problem,
     *,
@@ -464,7 +506,7 @@ def run_problem(
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be a positive number; got {value}")
             kwargs[name] = value
-    run = _resolve(method)
+    run = resolve_method(method)
     for name, value in (("max_steps", max_steps), ("cancel", cancel)):
         if value is not None and _accepts(run, name):
             kwargs[name] = value
@@ -478,18 +520,8 @@ def run_problem(
         raise
     wall = time.perf_counter() - start
     check_cancel(cancel)  # also for a method that could not be interrupted
-    q_raw = np.asarray(result.q, dtype=float)
-    omega = np.asarray(result.omega_B, dtype=float)
-    n = problem.t.shape[0]
-    if q_raw.shape != (n, 4) or omega.shape != (n, 3):
-        raise RuntimeError(f"method '{method}' returned shapes {q_raw.shape}, {omega.shape}")
-    if not (np.all(np.isfinite(q_raw)) and np.all(np.isfinite(omega))):
-        raise ValueError(
-            f"method '{method}' produced non-finite values (the motion diverged); "
-            "check the torque, rates and tolerances"
-        )
-    q_unit = quat_continuous(quat_normalize(q_raw), problem.q0)
-    torque_series = _torque_series(problem, q_unit, omega)
+    from .finish import finish_trajectory  # numba: loaded with the first propagation only
+
     extra = {
         "n_steps": int(result.n_steps),
         "n_fev": int(result.n_fev),
@@ -498,25 +530,15 @@ def run_problem(
         "notes": list(result.notes),
         **result.extra,
     }
-    diag = build_diagnostics(problem.t, q_raw, omega, problem.inertia_B, q_unit, extra)
-    return Trajectory(
+    # The method hands its arrays over (contract above): normalised in place, not copied.
+    return finish_trajectory(
         t=problem.t,
-        q=q_unit,
-        omega_B=omega,
+        q_raw=result.q,
+        omega_B=result.omega_B,
         inertia_B=problem.inertia_B,
+        q_ref=problem.q0,
         method=method,
-        diagnostics=diag,
-        torque_B=torque_series,
+        extra=extra,
+        torque_B=problem.torque_B,
+        copy=False,
     )
-
-
-def _torque_series(problem: Problem, q: NDArray, omega: NDArray) -> NDArray[np.float64]:
-    n = problem.t.shape[0]
-    if problem.torque_B is None:
-        return np.zeros((n, 3))
-    if callable(problem.torque_B):
-        f = problem.torque_B
-        return np.array(
-            [call_torque(f, ti, qi, wi) for ti, qi, wi in zip(problem.t, q, omega, strict=True)]
-        )
-    return np.broadcast_to(problem.torque_B, (n, 3)).copy()

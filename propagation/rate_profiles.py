@@ -40,7 +40,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from .dynamics import angular_momentum_B, quat_rate, validate_inertia
+from .dynamics import euler_torque, quat_rate, validate_inertia
+from .finish import finish_trajectory
 from .limits import (
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
@@ -50,19 +51,19 @@ from .limits import (
     limit_message,
     resolve_max_steps,
 )
-from .propagate import time_grid
-from .quaternion import quat_conjugate, quat_continuous, quat_multiply, quat_normalize
+from .propagate import keyword_options, time_grid
+from .quaternion import quat_conjugate, quat_multiply, quat_normalize
+from .rate_history import RTOL_MIN
 from .slewing import (
     AXISYM_RTOL,
-    RTOL_MIN,
-    _to_frame,
     axisymmetric_transformation,
     coning_transformation,
     detect_axisymmetry,
     fixed_axis_slewing,
+    to_frame,
 )
 from .standard import DEFAULT_FREQUENCY_HZ, increment_product
-from .trajectory import Trajectory, build_diagnostics
+from .trajectory import Trajectory
 
 __all__ = [
     "PATERA_TABLE1",
@@ -106,17 +107,12 @@ TABLE2_DURATION = 40.0
 
 #: Profile names accepted by :func:`profile_from_mapping` (``profile = "..."``).
 PROFILES = ("coning", "patera_axisymmetric")
-#: Methods of :func:`propagate_prescribed` and the options each accepts.
-PRESCRIBED_METHODS: Mapping[str, frozenset[str]] = {
-    "slewing": frozenset({"form", "rtol", "atol"}),
-    "exact": frozenset({"form", "rtol", "atol"}),
-    "standard": frozenset({"frequency_hz", "sample", "rtol", "atol"}),
-    "rk45": frozenset({"rtol", "atol", "integrator", "max_step"}),
-    "scipy-rk45": frozenset({"rtol", "atol", "integrator", "max_step"}),
-}
-#: Integrator and default tolerances of the "rk45" / "scipy-rk45" kinematics integration.
-_INTEGRATORS = {"rk45": "DOP853", "scipy-rk45": "RK45"}
-_DEFAULT_TOL = {"DOP853": (1e-12, 1e-12), "RK45": (1e-10, 1e-12)}
+#: Default integrator and tolerances of the integrated kinematics (``"rk45"`` and
+#: ``"scipy-rk45"`` under a prescribed history): both are Dormand-Prince 5(4) (scipy's RK45),
+#: ``"rk45"`` at its own defaults rtol = atol = 1e-12, ``"scipy-rk45"`` at scipy's 1e-10, 1e-12.
+_DEFAULT_TOL = {"rk45": (1e-12, 1e-12), "scipy-rk45": (1e-10, 1e-12)}
+_DOP853_TOL = (1e-12, 1e-12)
+_INTEGRATOR_NAMES = ("RK45", "DOP853")
 
 _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -400,7 +396,7 @@ class AxisymmetricProfile:
         om = self.kappa * _magnitude_integral(self.w, tt)
         st, ct = math.sin(self.theta), math.cos(self.theta)
         v = np.stack([st * np.cos(om), st * np.sin(om), np.full_like(om, ct)], axis=-1)
-        return _to_frame(self.frame_B, mag[:, None] * v)
+        return to_frame(self.frame_B, mag[:, None] * v)
 
     def omega_dot_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """``d omega_B / dt`` ``(N, 3)`` [rad/s^2]."""
@@ -413,7 +409,7 @@ class AxisymmetricProfile:
         v = np.stack([st * np.cos(om), st * np.sin(om), np.full_like(om, ct)], axis=-1)
         dv = np.stack([-st * np.sin(om), st * np.cos(om), np.zeros_like(om)], axis=-1)
         out = mag_dot[:, None] * v + (kappa * mag * mag)[:, None] * dv
-        return _to_frame(self.frame_B, out)
+        return to_frame(self.frame_B, out)
 
     def alpha_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """Slew-rate vector ``kappa omega(t) k`` ``(N, 3)`` [rad/s] (eq. 31)."""
@@ -425,7 +421,7 @@ class AxisymmetricProfile:
         i_t, i_s = self._need()
         u_f = axisymmetric_transformation(self.lam(t), self.theta, i_t, i_s, form=form)
         # R(M n, a) = M R(n, a) M^T: rotate the vector part into body components.
-        return np.concatenate([_to_frame(self.frame_B, u_f[:, :3]), u_f[:, 3:]], axis=-1)
+        return np.concatenate([to_frame(self.frame_B, u_f[:, :3]), u_f[:, 3:]], axis=-1)
 
     def exact_quaternion(
         self, t: ArrayLike, q0: ArrayLike | None = None, *, form: str = "37"
@@ -727,6 +723,133 @@ def _positive_option(options: Mapping[str, Any], key: str, default: float) -> fl
     return x
 
 
+# One function per prescribed-rate method: ``(profile, grid, q_init, *, method, max_steps,
+# cancel, <options>) -> (q_raw, n_steps, n_fev, note)``; its keyword-only options are the
+# method's options (PRESCRIBED_METHODS, by reflection).
+
+
+def _prescribed_closed_form(
+    profile: Any,
+    grid: NDArray[np.float64],
+    q_init: NDArray[np.float64],
+    *,
+    method: str,
+    max_steps: int | None,
+    cancel: CancelToken | None,
+    form: str | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
+) -> tuple[NDArray[np.float64], int, int, str]:
+    """``"slewing"`` / ``"exact"``: the profile's closed form (``rtol``/``atol`` unused)."""
+    kwargs = {} if form is None else {"form": form}
+    n = grid.shape[0]
+    check_max_steps(
+        method, "closed-form evaluations (one per sample)", n, resolve_max_steps(max_steps)
+    )
+    q = _closed_form_chunked(profile, grid, q_init, kwargs, cancel)
+    return q, n, 0, f"{method}: closed form of the slewing method, exact to round-off"
+
+
+def _prescribed_standard(
+    profile: Any,
+    grid: NDArray[np.float64],
+    q_init: NDArray[np.float64],
+    *,
+    method: str,
+    max_steps: int | None,
+    cancel: CancelToken | None,
+    frequency_hz: float = DEFAULT_FREQUENCY_HZ,
+    sample: str = "start",
+    rtol: float | None = None,
+    atol: float | None = None,
+) -> tuple[NDArray[np.float64], int, int, str]:
+    """``"standard"``: Euler-vector increments on the profile's rates (``rtol``/``atol`` unused)."""
+    f = _positive_option({"frequency_hz": frequency_hz}, "frequency_hz", DEFAULT_FREQUENCY_HZ)
+    q = increment_product(
+        profile.omega_B,
+        t=grid,
+        q0=q_init,
+        frequency_hz=f,
+        sample=sample,
+        max_steps=resolve_max_steps(max_steps),
+        cancel=cancel,
+    )
+    note = (
+        f"standard: Euler-vector increments at {f:g} Hz, rates at the {sample} of each "
+        "step (Patera eqs. 81-82)"
+    )
+    return q, grid.shape[0], 0, note
+
+
+def _prescribed_integrated(
+    profile: Any,
+    grid: NDArray[np.float64],
+    q_init: NDArray[np.float64],
+    *,
+    method: str,
+    max_steps: int | None,
+    cancel: CancelToken | None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    integrator: str = "RK45",
+    max_step: float = math.inf,
+) -> tuple[NDArray[np.float64], int, int, str]:
+    """``"rk45"`` / ``"scipy-rk45"``: ``q_dot = 1/2 q ⊗ omega(t)`` by scipy's ``solve_ivp``.
+
+    Both are Dormand-Prince 5(4) (scipy's ``RK45``); ``integrator="DOP853"`` asks for scipy's
+    8(5,3) pair explicitly (rtol = atol = 1e-12 by default).
+    """
+    if integrator not in _INTEGRATOR_NAMES:
+        raise ValueError(
+            f"options.integrator: must be {' or '.join(map(repr, _INTEGRATOR_NAMES))}; "
+            f"got {integrator!r}"
+        )
+    rtol_d, atol_d = _DOP853_TOL if integrator == "DOP853" else _DEFAULT_TOL[method]
+    opts = {"rtol": rtol_d if rtol is None else rtol, "atol": atol_d if atol is None else atol}
+    rtol_v = _positive_option(opts, "rtol", rtol_d)
+    atol_v = _positive_option(opts, "atol", atol_d)
+    max_step_v = _positive_option({"max_step": max_step}, "max_step", math.inf)
+    q, n_steps, n_fev = _integrate_kinematics(
+        profile,
+        grid,
+        q_init,
+        integrator=integrator,
+        rtol=rtol_v,
+        atol=atol_v,
+        max_step=max_step_v,
+        method=method,
+        max_steps=resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON),
+        cancel=cancel,
+    )
+    note = (
+        f"{method}: q_dot = 1/2 q ⊗ omega(t) integrated by scipy {integrator} at "
+        f"rtol {rtol_v:g}, atol {atol_v:g}"
+    )
+    return q, n_steps, n_fev, note
+
+
+_PRESCRIBED_RUNNERS: Mapping[str, Any] = {
+    "slewing": _prescribed_closed_form,
+    "exact": _prescribed_closed_form,
+    "standard": _prescribed_standard,
+    "rk45": _prescribed_integrated,
+    "scipy-rk45": _prescribed_integrated,
+}
+
+
+def _runner_options(name: str) -> frozenset[str]:
+    options = keyword_options(_PRESCRIBED_RUNNERS[name])
+    assert options is not None  # the runners above take no **kwargs
+    return options - {"method"}
+
+
+#: Methods of :func:`propagate_prescribed` and the options each accepts, read from the
+#: signatures of the functions that run them (:func:`propagation.propagate.keyword_options`).
+PRESCRIBED_METHODS: Mapping[str, frozenset[str]] = MappingProxyType(
+    {name: _runner_options(name) for name in _PRESCRIBED_RUNNERS}
+)
+
+
 def propagate_prescribed(
     profile: ConingProfile | AxisymmetricProfile | FixedAxisSlewProfile,
     *,
@@ -751,10 +874,12 @@ def propagate_prescribed(
       round-off [``form``];
     * ``"standard"``: product of Euler-vector increments, eqs. 81-82 [``frequency_hz``
       (default 1000), ``sample`` ("start" or "midpoint")];
-    * ``"rk45"``: ``q_dot = 1/2 q ⊗ omega(t)`` by scipy's DOP853, rtol = atol = 1e-12 by
-      default; ``"scipy-rk45"``: scipy's RK45 (Dormand-Prince 5(4)), rtol 1e-10, atol 1e-12
-      [``rtol``, ``atol``, ``integrator`` ("DOP853" or "RK45"), ``max_step`` s]. (The compiled
-      ``rk45`` method integrates Euler's equations, which a prescribed history does not use.)
+    * ``"rk45"`` and ``"scipy-rk45"``: ``q_dot = 1/2 q ⊗ omega(t)`` by scipy's RK45
+      (Dormand-Prince 5(4), the family the names say), ``"rk45"`` at its own defaults
+      rtol = atol = 1e-12, ``"scipy-rk45"`` at rtol 1e-10, atol 1e-12 [``rtol``, ``atol``,
+      ``integrator`` ("RK45", default, or "DOP853" to ask for scipy's 8(5,3) pair explicitly,
+      rtol = atol = 1e-12 by default), ``max_step`` s]. (The compiled ``rk45`` kernel
+      integrates Euler's equations, which a prescribed history does not use.)
 
     ``max_steps``: work limit (closed forms: samples, ``None`` = 20 million; ``"standard"``:
     increments, 20 million; integrators: steps, ``None`` = 200 000, see
@@ -791,63 +916,17 @@ def propagate_prescribed(
         "conservation figures (T, |h|, h_N drift) are not meaningful unless the profile is a "
         "torque-free motion of this body; torque_B is the torque that would realise the rates",
     ]
-    n_steps, n_fev = grid.shape[0], 0
     check_cancel(cancel)
     start = time.perf_counter()
-    if method in ("slewing", "exact"):
-        kwargs = {"form": opts["form"]} if "form" in opts else {}
-        limit = resolve_max_steps(max_steps)
-        check_max_steps(method, "closed-form evaluations (one per sample)", n_steps, limit)
-        q_raw = _closed_form_chunked(profile, grid, q_init, kwargs, cancel)
-        notes.append(f"{method}: closed form of the slewing method, exact to round-off")
-    elif method == "standard":
-        f = _positive_option(opts, "frequency_hz", DEFAULT_FREQUENCY_HZ)
-        sample = opts.get("sample", "start")
-        q_raw = increment_product(
-            profile.omega_B,
-            t=grid,
-            q0=q_init,
-            frequency_hz=f,
-            sample=sample,
-            max_steps=resolve_max_steps(max_steps),
-            cancel=cancel,
-        )
-        notes.append(
-            f"standard: Euler-vector increments at {f:g} Hz, rates at the {sample} of each "
-            "step (Patera eqs. 81-82)"
-        )
-    else:
-        integrator = str(opts.get("integrator", _INTEGRATORS[method]))
-        if integrator not in _DEFAULT_TOL:
-            raise ValueError(
-                f"options.integrator: must be 'DOP853' or 'RK45'; got {opts['integrator']!r}"
-            )
-        rtol_d, atol_d = _DEFAULT_TOL[integrator]
-        rtol = _positive_option(opts, "rtol", rtol_d)
-        atol = _positive_option(opts, "atol", atol_d)
-        max_step = _positive_option(opts, "max_step", math.inf)
-        q_raw, n_steps, n_fev = _integrate_kinematics(
-            profile,
-            grid,
-            q_init,
-            integrator=integrator,
-            rtol=rtol,
-            atol=atol,
-            max_step=max_step,
-            method=method,
-            max_steps=resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON),
-            cancel=cancel,
-        )
-        notes.append(
-            f"{method}: q_dot = 1/2 q ⊗ omega(t) integrated by scipy {integrator} at "
-            f"rtol {rtol:g}, atol {atol:g}"
-        )
+    runner = _PRESCRIBED_RUNNERS[method]
+    q_raw, n_steps, n_fev, note = runner(
+        profile, grid, q_init, method=method, max_steps=max_steps, cancel=cancel, **opts
+    )
+    notes.append(note)
     wall = time.perf_counter() - start
     check_cancel(cancel)
     omega = profile.omega_B(grid)
-    h = angular_momentum_B(omega, inertia)
-    torque = angular_momentum_B(profile.omega_dot_B(grid), inertia) + np.cross(omega, h)
-    q_unit = quat_continuous(quat_normalize(q_raw), q_init)
+    torque = euler_torque(omega, profile.omega_dot_B(grid), inertia)
     extra = {
         "n_steps": int(n_steps),
         "n_fev": int(n_fev),
@@ -856,13 +935,13 @@ def propagate_prescribed(
         "notes": notes,
         "prescribed_profile": profile.name,
     }
-    diag = build_diagnostics(grid, np.asarray(q_raw), omega, inertia, q_unit, extra)
-    return Trajectory(
+    return finish_trajectory(
         t=grid,
-        q=q_unit,
+        q_raw=q_raw,
         omega_B=omega,
         inertia_B=inertia,
+        q_ref=q_init,
         method=method,
-        diagnostics=diag,
+        extra=extra,
         torque_B=torque,
     )

@@ -35,8 +35,8 @@ only ``6 rtol`` of itself). On the 200 random bodies of ``tests/test_tolerance_f
 the figures 18x (``|h|``; ``T`` 45x) with at most 7.2e-10 rad of attitude error; on the same
 family ``rtol = atol = 3e-14`` gives only 4.7x, ``rtol = 1e-13, atol = 1e-15`` 9.2x,
 ``rtol = 5e-14, atol = 5e-16`` 18.3x at more steps. The percent variations are computed
-from the dense-output samples by :func:`propagation.trajectory.build_diagnostics` (through
-:func:`propagation.dynamics.percent_variation`), so they include interpolation error.
+from the dense-output samples by :func:`propagation.finish.finish_trajectory` (the one
+finishing pass of every method), so they include interpolation error.
 Preset ``seed_torque_free`` (Vincenzi sec. 3; 1000 s, 0.1 s output):
 
 =========================  ==========  ==========  ==========  ==========  ===============
@@ -80,13 +80,14 @@ same steps as the kernel), and says so in ``MethodResult.notes``.
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy.integrate import RK45, solve_ivp
 
 from .dynamics import fast_state_rhs, state_rhs
 from .limits import (
@@ -99,7 +100,20 @@ from .limits import (
 )
 from .propagate import MethodResult, Problem
 
-__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "run", "run_scipy"]
+__all__ = [
+    "DEFAULT_ATOL",
+    "DEFAULT_RTOL",
+    "check_first_step",
+    "check_tolerances",
+    "initial_state",
+    "kernel_arrays",
+    "rigid_rhs",
+    "rms_norm",
+    "run",
+    "run_scipy",
+    "select_initial_step",
+    "solve_scipy",
+]
 
 #: Default relative tolerance of ``"rk45"`` and ``"scipy-rk45"`` (module docstring: why).
 DEFAULT_RTOL = 3e-14
@@ -161,7 +175,6 @@ for _arr in (_C, _A, _B, _E, _P):
     _arr.flags.writeable = False  # constants, frozen into the compiled kernel
 del _arr
 
-_N_STATE = 7
 # Kernel status codes.
 _OK = 0
 _TOO_SMALL_STEP = 1
@@ -173,8 +186,12 @@ _TOO_SMALL_STEP = 1
 
 
 @njit(cache=True, nogil=True)
-def _rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
+def rigid_rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
     """x_dot of Vincenzi sec. 1 into ``out`` (7,): q_dot = 1/2 q ⊗ [w, 0], Euler's equations."""
+    # The compiled kernel keeps its own scalar copy of the equations (numba cannot call the
+    # numpy forms); the reference is propagation.dynamics (quat_rate_components,
+    # euler_rate_components), and tests/test_dynamics.py::
+    # test_cross_compiled_rhs_equals_dynamics checks that the two agree.
     qx, qy, qz, qw = y[0], y[1], y[2], y[3]
     wx, wy, wz = y[4], y[5], y[6]
     out[0] = 0.5 * (qw * wx + qy * wz - qz * wy)
@@ -193,7 +210,7 @@ def _rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _rms_norm(x):  # pragma: no cover - compiled
+def rms_norm(x):  # pragma: no cover - compiled
     s = 0.0
     for i in range(x.shape[0]):
         s += x[i] * x[i]
@@ -201,19 +218,19 @@ def _rms_norm(x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _select_initial_step(
-    t0, y0, f0, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
+def select_initial_step(
+    t0, y0, f0, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque, order
 ):  # pragma: no cover - compiled
-    """scipy.integrate._ivp.common.select_initial_step for a 4th-order error estimator."""
+    """scipy.integrate._ivp.common.select_initial_step for an error estimator of ``order``."""
     n = y0.shape[0]
     interval = abs(t_bound - t0)
     tmp = np.empty(n)
     for i in range(n):
         tmp[i] = y0[i] / (atol + abs(y0[i]) * rtol)
-    d0 = _rms_norm(tmp)
+    d0 = rms_norm(tmp)
     for i in range(n):
         tmp[i] = f0[i] / (atol + abs(y0[i]) * rtol)
-    d1 = _rms_norm(tmp)
+    d1 = rms_norm(tmp)
     if d0 < 1e-5 or d1 < 1e-5:
         h0 = 1e-6
     else:
@@ -223,14 +240,14 @@ def _select_initial_step(
     for i in range(n):
         y1[i] = y0[i] + h0 * f0[i]
     f1 = np.empty(n)
-    _rhs(y1, inertia, inv_inertia, torque, f1)
+    rigid_rhs(y1, inertia, inv_inertia, torque, f1)
     for i in range(n):
         tmp[i] = (f1[i] - f0[i]) / (atol + abs(y0[i]) * rtol)
-    d2 = _rms_norm(tmp) / h0
+    d2 = rms_norm(tmp) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
-        h1 = (0.01 / max(d1, d2)) ** (1.0 / 5.0)
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
     return min(100.0 * h0, h1, interval, max_step)
 
 
@@ -265,7 +282,8 @@ def _dopri45_chunk(
     istate,
     max_work,
     max_steps,
-    out,
+    q_out,
+    w_out,
 ):  # pragma: no cover - compiled
     """Advance the integration by at most ``max_work`` work units, resumably.
 
@@ -274,9 +292,11 @@ def _dopri45_chunk(
     (7,), ``f`` (7,), ``k`` (7, 7), ``q_dense`` (7, 4), ``fstate`` (4,), ``istate`` (5,), so a
     sequence of calls performs exactly the floating-point operations of one uninterrupted
     run. ``first_step <= 0`` selects the initial step automatically. Attempted steps
-    (accepted + rejected) beyond ``max_steps`` stop with ``_LIMIT``. Returns a status code.
+    (accepted + rejected) beyond ``max_steps`` stop with ``_LIMIT``. The samples go straight
+    into the trajectory's arrays ``q_out`` (N, 4) and ``w_out`` (N, 3) (no (N, 7) buffer and
+    copies). Returns a status code.
     """
-    n = y.shape[0]
+    n = 7  # the 7-state problem (y is (7,)): a constant trip count lets LLVM unroll
     n_out = t_eval.shape[0]
     t_bound = t_eval[n_out - 1]
     y_stage = np.empty(n)
@@ -285,13 +305,13 @@ def _dopri45_chunk(
 
     if istate[_I_PHASE] == 0:
         fstate[_F_T] = t_eval[0]
-        _rhs(y, inertia, inv_inertia, torque, f)
+        rigid_rhs(y, inertia, inv_inertia, torque, f)
         istate[_I_FEV] = 1
         if first_step > 0.0:
             fstate[_F_H_ABS] = first_step
         else:
-            fstate[_F_H_ABS] = _select_initial_step(
-                fstate[_F_T], y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque
+            fstate[_F_H_ABS] = select_initial_step(
+                fstate[_F_T], y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque, 4
             )
             istate[_I_FEV] += 1
         istate[_I_PHASE] = 1
@@ -316,8 +336,19 @@ def _dopri45_chunk(
                 p2 = p1 * x
                 p3 = p2 * x
                 p4 = p3 * x
-                for j in range(n):
-                    out[i_out, j] = (
+                for j in range(4):
+                    q_out[i_out, j] = (
+                        h
+                        * (
+                            q_dense[j, 0] * p1
+                            + q_dense[j, 1] * p2
+                            + q_dense[j, 2] * p3
+                            + q_dense[j, 3] * p4
+                        )
+                        + y[j]
+                    )
+                for j in range(4, 7):
+                    w_out[i_out, j - 4] = (
                         h
                         * (
                             q_dense[j, 0] * p1
@@ -377,13 +408,13 @@ def _dopri45_chunk(
                     for m in range(s):
                         acc += k[m, j] * _A[s, m]
                     y_stage[j] = y[j] + acc * h
-                _rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
             for j in range(n):
                 acc = 0.0
                 for m in range(6):
                     acc += k[m, j] * _B[m]
                 y_new[j] = y[j] + h * acc
-            _rhs(y_new, inertia, inv_inertia, torque, k[6])
+            rigid_rhs(y_new, inertia, inv_inertia, torque, k[6])
             n_fev += 6
             work += 1
 
@@ -394,7 +425,7 @@ def _dopri45_chunk(
                     acc += k[m, j] * _E[m]
                 scale = atol + max(abs(y[j]), abs(y_new[j])) * rtol
                 err[j] = acc * h / scale
-            error_norm = _rms_norm(err)
+            error_norm = rms_norm(err)
 
             if error_norm < 1.0:
                 if error_norm == 0.0:
@@ -485,7 +516,8 @@ def _dopri45(
         istate,
         np.iinfo(np.int64).max,
         np.iinfo(np.int64).max,
-        out,
+        out[:, :4],
+        out[:, 4:],
     )
     return status, istate[_I_STEPS], istate[_I_REJECTED], istate[_I_FEV]
 
@@ -503,7 +535,8 @@ def _as_float(value: Any, name: str) -> float:
         raise ValueError(f"{name} must be a number; got {value!r}") from None
 
 
-def _check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float, float, float]:
+def check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float, float, float]:
+    """``(rtol, atol, max_step)`` as floats, or a ``ValueError`` naming the one that is bad."""
     rtol = _as_float(rtol, "rtol")
     atol = _as_float(atol, "atol")
     max_step = _as_float(max_step, "max_step")
@@ -516,8 +549,37 @@ def _check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float,
     return rtol, atol, max_step
 
 
-def _initial_state(problem: Problem) -> NDArray[np.float64]:
+def initial_state(problem: Problem) -> NDArray[np.float64]:
+    """The 7-state ``[q_BN, omega_B]`` (7,) at ``problem.t[0]``."""
     return np.ascontiguousarray(np.concatenate([problem.q0, problem.omega0_B]), dtype=np.float64)
+
+
+def check_first_step(first_step: float | None, t: NDArray[np.float64]) -> float:
+    """``first_step`` [s] checked against the span of ``t`` (N,); 0.0 for ``None`` (automatic)."""
+    if first_step is None:
+        return 0.0
+    span = float(t[-1] - t[0])
+    h0 = _as_float(first_step, "first_step")
+    if not np.isfinite(h0) or h0 <= 0.0 or h0 > span:
+        raise ValueError(
+            f"first_step must be a positive number of seconds no larger than the time span "
+            f"({span} s); got {first_step}"
+        )
+    return h0
+
+
+def kernel_arrays(
+    problem: Problem,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(inertia (3, 3), inverse inertia (3, 3), torque (3,), y0 (7,))`` for a compiled kernel.
+
+    The torque must be ``None`` or a constant vector (a callable cannot enter the kernel).
+    """
+    inertia = np.ascontiguousarray(problem.inertia_B, dtype=np.float64)
+    inv_inertia = np.ascontiguousarray(np.linalg.inv(inertia))
+    torque = np.zeros(3) if problem.torque_B is None else problem.torque_B
+    torque = np.ascontiguousarray(torque, dtype=np.float64)
+    return inertia, inv_inertia, torque, initial_state(problem)
 
 
 def run(
@@ -551,18 +613,9 @@ def run(
     MethodResult with raw (not renormalised) ``q`` (N, 4), ``omega_B`` (N, 3), accepted steps
     ``n_steps``, right-hand-side evaluations ``n_fev`` and ``extra["n_rejected"]``.
     """
-    rtol, atol, max_step = _check_tolerances(rtol, atol, max_step)
+    rtol, atol, max_step = check_tolerances(rtol, atol, max_step)
     t = np.ascontiguousarray(problem.t, dtype=np.float64)
-    span = float(t[-1] - t[0])
-    if first_step is None:
-        h0 = 0.0
-    else:
-        h0 = _as_float(first_step, "first_step")
-        if not np.isfinite(h0) or h0 <= 0.0 or h0 > span:
-            raise ValueError(
-                f"first_step must be a positive number of seconds no larger than the time span "
-                f"({span} s); got {first_step}"
-            )
+    h0 = check_first_step(first_step, t)
     check_cancel(cancel)
     if callable(problem.torque_B):
         limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
@@ -577,19 +630,14 @@ def run(
         )
     limit = resolve_max_steps(max_steps)
 
-    inertia = np.ascontiguousarray(problem.inertia_B, dtype=np.float64)
-    inv_inertia = np.ascontiguousarray(np.linalg.inv(inertia))
-    torque = (
-        np.zeros(3) if problem.torque_B is None else np.asarray(problem.torque_B, dtype=np.float64)
-    )
-    torque = np.ascontiguousarray(torque)
-    y0 = _initial_state(problem)
-    out = np.empty((t.shape[0], _N_STATE))
+    inertia, inv_inertia, torque, y0 = kernel_arrays(problem)
+    q_out = np.empty((t.shape[0], 4))
+    w_out = np.empty((t.shape[0], 3))
     y, y_new, f, k, q_dense, fstate, istate = _kernel_state(y0)
     while True:
         status = _dopri45_chunk(
             t, inertia, inv_inertia, torque, rtol, atol, max_step, h0,
-            y, y_new, f, k, q_dense, fstate, istate, _CHUNK_WORK, limit, out,
+            y, y_new, f, k, q_dense, fstate, istate, _CHUNK_WORK, limit, q_out, w_out,
         )  # fmt: skip
         if status != _MORE:
             break
@@ -610,8 +658,8 @@ def run(
             "of floating-point times (the motion diverged, or rtol/atol are too tight)"
         )
     return MethodResult(
-        q=out[:, :4].copy(),
-        omega_B=out[:, 4:].copy(),
+        q=q_out,
+        omega_B=w_out,
         n_steps=int(n_steps),
         n_fev=int(n_fev),
         notes=["compiled Dormand-Prince 5(4) kernel (numba), scipy RK45 step control"],
@@ -619,42 +667,94 @@ def run(
     )
 
 
-class _CountingRK45(RK45):
-    """scipy's RK45, unchanged, that also counts accepted and rejected steps.
+if TYPE_CHECKING:
 
-    Between steps it checks the cancel token and the step limit (class attributes set by
-    :func:`_solve_scipy`'s subclass), so a Python-stepped run is bounded and interruptible.
+    class _OdeSolverBase:
+        """What the step counter uses of scipy's ``OdeSolver`` (scipy ships no type hints)."""
+
+        t: float
+        t_bound: float
+        nfev: int
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None: ...
+
+        def _step_impl(self) -> tuple[bool, str | None]: ...
+
+else:
+    _OdeSolverBase = object
+
+
+@dataclass
+class _ScipyRun:
+    """One :func:`solve_scipy` run's limits, and the solver scipy builds for it."""
+
+    method_name: str
+    max_steps: int
+    cancel: CancelToken | None
+    solver: _CountingSteps | None = None
+
+
+class _CountingSteps(_OdeSolverBase):
+    """Mixin in front of scipy's ``RK45`` or ``DOP853`` that counts accepted and rejected steps.
+
+    Between steps it checks the run's cancel token and step limit, so a Python-stepped run is
+    bounded and interruptible. ``solve_ivp`` passes the ``run`` option on to the constructor.
     """
 
-    method_name = "scipy-rk45"
-    max_steps = DEFAULT_MAX_STEPS_PYTHON
-    cancel: CancelToken | None = None
+    fev_per_step = 6  # right-hand-side evaluations per attempted step (dense output apart)
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, run: _ScipyRun, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.run = run
         self.n_accepted = 0
         self.n_attempted = 0
+        run.solver = self
 
-    def _step_impl(self):  # type: ignore[override]
-        check_cancel(self.cancel)
-        if self.n_attempted >= self.max_steps:
+    def _step_impl(self) -> tuple[bool, str | None]:
+        run = self.run
+        check_cancel(run.cancel)
+        if self.n_attempted >= run.max_steps:
             raise WorkLimitExceeded(
                 limit_message(
-                    self.method_name,
-                    self.max_steps,
+                    run.method_name,
+                    run.max_steps,
                     f"{self.n_attempted} steps reached at t = {self.t:.6g} s of "
                     f"{self.t_bound:.6g} s",
                 )
             )
         nfev = self.nfev
         success, message = super()._step_impl()
-        self.n_attempted += (self.nfev - nfev) // 6  # 6 evaluations per attempted step
+        self.n_attempted += (self.nfev - nfev) // self.fev_per_step
         if success:
             self.n_accepted += 1
         return success, message
 
 
-def _solve_scipy(
+@functools.cache
+def _counting_solver(scipy_method: str = "RK45") -> type[_CountingSteps]:
+    """scipy's ``RK45`` or ``DOP853``, unchanged, behind the :class:`_CountingSteps` mixin.
+
+    Built on first use: ``scipy.integrate`` costs ~0.3 s to import and only the scipy paths
+    need it.
+    """
+    from scipy import integrate
+
+    if scipy_method == "RK45":
+
+        class _CountingRK45(_CountingSteps, integrate.RK45):
+            fev_per_step = 6
+
+        return _CountingRK45
+    if scipy_method == "DOP853":
+
+        class _CountingDOP853(_CountingSteps, integrate.DOP853):
+            fev_per_step = 12
+
+        return _CountingDOP853
+    raise ValueError(f"scipy_method must be 'RK45' or 'DOP853'; got {scipy_method!r}")
+
+
+def solve_scipy(
     problem: Problem,
     fun: Any,
     *,
@@ -665,34 +765,34 @@ def _solve_scipy(
     max_steps: int = DEFAULT_MAX_STEPS_PYTHON,
     cancel: CancelToken | None = None,
     method_name: str = "scipy-rk45",
-) -> tuple[Any, _CountingRK45]:
+    scipy_method: str = "RK45",
+) -> tuple[Any, _CountingSteps]:
+    """``solve_ivp(fun, method=scipy_method, t_eval=problem.t)`` with counting and limits.
+
+    Returns ``(solution, solver)``; the solver has ``n_accepted`` and ``n_attempted``.
+    ``ValueError`` when scipy reports a failure.
+    """
+    from scipy.integrate import solve_ivp
+
     t = problem.t
-    holder: dict[str, _CountingRK45] = {}
-    limit, token, label = max_steps, cancel, method_name
-
-    class _Solver(_CountingRK45):
-        method_name = label
-        max_steps = limit
-        cancel = token
-
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, **kwargs)
-            holder["solver"] = self
-
+    run = _ScipyRun(method_name=method_name, max_steps=max_steps, cancel=cancel)
     options: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
     if first_step:
         options["first_step"] = first_step
     sol = solve_ivp(
         fun,
         (float(t[0]), float(t[-1])),
-        _initial_state(problem),
-        method=_Solver,
+        initial_state(problem),
+        method=_counting_solver(scipy_method),
         t_eval=t,
+        run=run,
         **options,
     )
     if sol.status != 0:
-        raise ValueError(f"scipy RK45 failed: {sol.message}")
-    return sol, holder["solver"]
+        raise ValueError(f"scipy {scipy_method} failed: {sol.message}")
+    if run.solver is None:  # solve_ivp always builds the solver before stepping
+        raise RuntimeError(f"scipy {scipy_method} built no solver")
+    return sol, run.solver
 
 
 def _run_callable(
@@ -708,7 +808,7 @@ def _run_callable(
     """Callable torque: scipy's RK45 (same algorithm as the kernel) with a lean numpy RHS."""
     fun = fast_state_rhs(problem.inertia_B, problem.torque_B)
 
-    sol, solver = _solve_scipy(
+    sol, solver = solve_scipy(
         problem,
         fun,
         rtol=rtol,
@@ -755,7 +855,7 @@ def run_scipy(
     ``max_steps`` (attempted steps; ``None``:
     :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`, about a minute at scipy's pace).
     """
-    rtol, atol, max_step = _check_tolerances(rtol, atol, max_step)
+    rtol, atol, max_step = check_tolerances(rtol, atol, max_step)
     limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
     check_cancel(cancel)
     inertia = np.asarray(problem.inertia_B, dtype=float)
@@ -764,7 +864,7 @@ def run_scipy(
     def fun(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         return state_rhs(t, x, inertia, torque)
 
-    sol, solver = _solve_scipy(
+    sol, solver = solve_scipy(
         problem, fun, rtol=rtol, atol=atol, max_step=max_step, max_steps=limit, cancel=cancel
     )
     return MethodResult(

@@ -35,6 +35,8 @@ Schema (every key below; anything else is reported as an unknown key)::
     step = 0.1                   # output interval, s, 0 < step <= duration
     rtol = 1e-12                 # optional; omitted = the method's documented default
     atol = 1e-12                 # optional
+    epoch = "2000-01-01T12:00:00"  # optional: time 0, ISO 8601 UTC (a TOML datetime, naive or
+                                 #   UTC, also works); default propagation.aem.DEFAULT_EPOCH
     [propagation.options]        # optional keywords of the method's run()
     [kinematics]                 # optional: a prescribed rate history omega_B(t)
     profile = "..."              # validated by propagation.rate_profiles.profile_from_mapping
@@ -72,6 +74,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .aem import DEFAULT_EPOCH, CcsdsTime, parse_epoch
 from .dynamics import validate_inertia
 from .limits import CancelToken, WorkEstimate, estimate_work
 from .propagate import (
@@ -82,7 +85,8 @@ from .propagate import (
     Problem,
     initial_quaternion,
     magnitude_problems,
-    propagate,
+    method_options,
+    run_problem,
     time_grid,
 )
 from .trajectory import Trajectory
@@ -125,7 +129,7 @@ _SCHEMA: dict[str, Any] = {
         "rates_deg_s",
     },
     "torque": {"body"},
-    "propagation": {"method", "duration", "step", "rtol", "atol", "options"},
+    "propagation": {"method", "duration", "step", "rtol", "atol", "epoch", "options"},
     "kinematics": None,
 }
 
@@ -143,6 +147,7 @@ _FIELD_KEYS = {
     "step": "propagation.step",
     "rtol": "propagation.rtol",
     "atol": "propagation.atol",
+    "epoch": "propagation.epoch",
     "options": "propagation.options",
     "kinematics": "kinematics",
     "source": "source",
@@ -524,6 +529,8 @@ class Scenario:
     method : a key of :data:`propagation.propagate.METHODS`.
     duration, step : output span and interval [s].
     rtol, atol : tolerances, ``None`` = the method's default.
+    epoch : time 0 as a UTC time tag ``YYYY-MM-DDThh:mm:ss[.d...]`` (the AEM's epoch), stored
+        in that canonical form; a ``datetime`` (naive = UTC, or UTC-aware) is accepted too.
     options : further keywords of the method's ``run`` (``[propagation.options]``).
     kinematics : ``None``, or the ``[kinematics]`` table of a prescribed rate history.
     source : where it came from: a file path, ``"preset:NAME"`` or ``"<string>"``.
@@ -544,6 +551,7 @@ class Scenario:
     step: float
     rtol: float | None = None
     atol: float | None = None
+    epoch: str = DEFAULT_EPOCH
     options: dict[str, Any] = field(default_factory=dict)
     kinematics: dict[str, Any] | None = None
     source: str = "<string>"
@@ -646,6 +654,8 @@ class Scenario:
         for name in ("rtol", "atol"):
             if getattr(self, name) is not None:
                 prop[name] = float(getattr(self, name))
+        if self.epoch != DEFAULT_EPOCH:
+            prop["epoch"] = self.epoch
         if self.options:
             prop["options"] = _plain(self.options)
         doc["propagation"] = prop
@@ -657,21 +667,55 @@ class Scenario:
         return header + tomli_w.dumps(doc)
 
 
-def _check_method_options(method: str, options: Mapping[str, Any], problems: list[str]) -> None:
-    """Report ``[propagation.options]`` keys that the method's ``run`` does not take."""
-    import inspect
+def _check_epoch(value: Any, problems: list[str]) -> str | None:
+    """``propagation.epoch``: a UTC time tag (string or datetime) in its canonical text form."""
+    import datetime as dt
 
-    from .propagate import _resolve
-
+    key = "propagation.epoch"
+    if isinstance(value, CcsdsTime) and value.time_system == "UTC":
+        return value.format()
+    if isinstance(value, dt.datetime):
+        offset = value.utcoffset()
+        if offset is not None and offset != dt.timedelta(0):
+            problems.append(
+                f"{key}: must be in UTC (no offset, or Z), got {value.isoformat()} "
+                f"(offset {offset})"
+            )
+            return None
+        value = value.replace(tzinfo=None).isoformat()
+    elif isinstance(value, dt.date | dt.time):
+        problems.append(
+            f"{key}: must be a date and a time of day in UTC, YYYY-MM-DDThh:mm:ss, got "
+            f"{value.isoformat()}"
+        )
+        return None
+    if not isinstance(value, str):
+        problems.append(
+            f"{key}: must be a UTC time YYYY-MM-DDThh:mm:ss[.d...], got {_type_name(value)} "
+            f"{_show(value)}"
+        )
+        return None
     try:
-        run = _resolve(method)
+        return parse_epoch(value).format()
+    except ValueError as exc:
+        problems.append(f"{key}: {exc} (ISO 8601 UTC, e.g. {DEFAULT_EPOCH!r})")
+        return None
+
+
+def _check_method_options(method: str, options: Mapping[str, Any], problems: list[str]) -> None:
+    """Report ``[propagation.options]`` keys that the method's ``run`` does not take.
+
+    The options are those of :func:`propagation.propagate.method_options` (reflection on the
+    method's ``run`` signature, the one place they are known).
+    """
+    try:
+        accepted = method_options(method)
     except ValueError:
         return  # an unavailable method is reported where it is run
-    params = inspect.signature(run).parameters.values()
-    if any(p.kind is p.VAR_KEYWORD for p in params):
+    if accepted is None:
         return
     # Tolerances have their own keys in [propagation]; steer them there.
-    allowed = sorted(p.name for p in params if p.kind is p.KEYWORD_ONLY and p.name not in TOLS)
+    allowed = sorted(accepted - set(TOLS))
     for name in sorted(set(options) - set(allowed)):
         problems.append(
             f"propagation.options.{name}: not an option of method {method!r}; "
@@ -793,6 +837,9 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
             problems=problems,
         )
     )
+    epoch = _check_epoch(s.epoch, problems)
+    if epoch is not None:
+        out["epoch"] = epoch
     if s.kinematics is None and out.get("options") and s.method in METHODS:
         _check_method_options(s.method, out["options"], problems)
     kinematics, omega = _check_motion(
@@ -895,9 +942,9 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
     torque = _table(doc, "torque", problems)
     prop = _table(doc, "propagation", problems)
     kinematics = doc.get("kinematics")
-    for name in ("body", "initial", "propagation"):
-        if name not in doc:
-            problems.append(f"{name}: missing table [{name}]")
+    for table_name in ("body", "initial", "propagation"):
+        if table_name not in doc:
+            problems.append(f"{table_name}: missing table [{table_name}]")
 
     name = _string(doc.get("name", default_name), "name", problems)
     description = _string(doc.get("description", ""), "description", problems)
@@ -960,7 +1007,7 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
         kind = kinds[0]
         shape = {"quaternion": (4,), "dcm": (3, 3), "euler_deg": (3,)}[kind]
         values = _array(initial[kind], f"initial.{kind}", shape, problems)
-    sequence = "123"
+    sequence: str | None = "123"
     if "euler_sequence" in initial and "euler_deg" in initial:
         sequence = _sequence(initial["euler_sequence"], "initial.euler_sequence", problems)
     c_bs = None
@@ -971,7 +1018,7 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
             "euler" if kind == "euler_deg" else kind,  # type: ignore[arg-type]
             values,
             euler_sequence=sequence or "123",
-            sensor_to_body=c_bs,
+            sensor_to_body=None if c_bs is None else _tuplify(c_bs),
         )
         if spec._check(problems) is None:
             spec = None
@@ -1012,6 +1059,8 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
             problems=extra,
             missing_ok=True,
         )
+        if "epoch" in prop:
+            _check_epoch(prop["epoch"], extra)
         if "initial" in doc:
             _check_motion(
                 kinematics,
@@ -1038,6 +1087,7 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
             step=step,  # type: ignore[arg-type]
             rtol=prop.get("rtol"),
             atol=prop.get("atol"),
+            epoch=prop.get("epoch", DEFAULT_EPOCH),
             options=prop.get("options", {}),
             kinematics=kinematics,
             source=source,
@@ -1141,7 +1191,8 @@ def propagate_scenario(
     predicts the work beforehand.
 
     Without ``[kinematics]``: Euler's equations and quaternion kinematics (Vincenzi sec. 1)
-    through :func:`propagation.propagate.propagate` with the scenario's method and tolerances.
+    through :func:`propagation.propagate.run_problem` on :meth:`Scenario.to_problem` (the
+    scenario was validated when it was built) with the scenario's method and tolerances.
     With ``[kinematics]``: the prescribed rate history of
     ``propagation.rate_profiles.profile_from_mapping`` through
     ``propagation.rate_profiles.propagate_prescribed`` (Patera's experiments); given
@@ -1151,13 +1202,9 @@ def propagate_scenario(
     """
     s = scenario.replace(**overrides) if overrides else scenario
     if s.kinematics is None:
-        return propagate(
-            inertia_B=s.inertia_B,
-            omega0_B=s.omega0_B,
-            q0=s.q0,
-            torque_B=s.torque_B,
-            duration=s.duration,
-            step=s.step,
+        # A Scenario is valid by construction: its Problem needs no second validation.
+        return run_problem(
+            s.to_problem(),
             method=s.method,
             rtol=s.rtol,
             atol=s.atol,
@@ -1202,7 +1249,9 @@ def estimate_scenario_work(scenario: Scenario) -> WorkEstimate:
     if prescribed:
         rate_profiles = _rate_profiles()
         if rate_profiles is not None:
-            profile = rate_profiles.profile_from_mapping(dict(s.kinematics), where="kinematics")
+            profile = rate_profiles.profile_from_mapping(
+                dict(s.kinematics or {}), where="kinematics"
+            )
             if hasattr(profile, "with_inertia") and not getattr(profile, "complete", True):
                 profile = profile.with_inertia(np.array(s.inertia_B))
             coarse = np.linspace(0.0, float(s.duration), 1001)

@@ -26,8 +26,8 @@ body components to inertial components, ``v_N = R(q) v_B``; ``dcm_BN = R(q)^T``;
 ``q_dot = 1/2 q ⊗ [omega_B, 0]``, i.e. ``R_dot = R [omega_B x]``.
 
 The paper writes transformations ``R(axis, angle)`` and products of them. The single function
-:func:`_paper_rotation` turns one of them into our quaternion; everything else in the project
-goes through it. The mapping, derived here and checked by the tests
+:func:`~propagation.patera_frames.paper_rotation` turns one of them into our quaternion;
+everything else in the project goes through it. The mapping, derived here and checked by the tests
 (``tests/test_slewing.py::test_cross_frames_*``):
 
 1. **Sections 3-7 ("body to inertial", said with eq. 18).** ``R(n, a)`` is the *active*
@@ -113,28 +113,29 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import DOP853
 
-from .dynamics import fast_state_rhs, principal_axes
+from .dynamics import principal_axes
 from .limits import (
     DEFAULT_MAX_STEPS,
-    DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
     WorkLimitExceeded,
     check_cancel,
     limit_message,
     resolve_max_steps,
 )
+from .patera_frames import BODY_TO_INERTIAL, INERTIAL_TO_BODY, paper_product, paper_rotation
 from .propagate import MethodResult, Problem
 from .quaternion import (
     quat_angle,
     quat_conjugate,
-    quat_from_axis_angle,
+    quat_cumprod,
     quat_from_rotvec,
     quat_multiply,
     quat_normalize,
+    quat_reduce,
     quat_to_rotvec,
 )
+from .rate_history import RATE_RTOL, rate_history
 
 __all__ = [
     "BODY_TO_INERTIAL",
@@ -157,20 +158,17 @@ __all__ = [
     "fit_cone",
     "fixed_axis_slewing",
     "ishlinskii_angle",
+    "paper_product",
+    "paper_rotation",
     "pivot_quaternion",
     "propagate_rates",
-    "quat_cumprod",
-    "quat_reduce",
-    "rate_history",
     "run",
     "slewing_transformation",
     "subinterval_increments",
+    "to_frame",
 ]
-
-#: Sections 3-7: the paper's ``R(n, a)`` is the active rotation (body to inertial, eq. 18).
-BODY_TO_INERTIAL = "body_to_inertial"
-#: Section 2 and eqs. 75-76 of Section 6: ``R(n, a)`` is the frame rotation (inertial to body).
-INERTIAL_TO_BODY = "inertial_to_body"
+# BODY_TO_INERTIAL / INERTIAL_TO_BODY live in propagation.patera_frames (shared with the
+# standard method) and are re-exported here, where the paper's readings are derived.
 
 #: Default relative tolerance for "two principal moments are equal" (see detect_axisymmetry).
 AXISYM_RTOL = 1e-12
@@ -183,10 +181,6 @@ MAX_LEVEL = 16
 _ROUNDOFF = 32.0 * np.finfo(float).eps
 #: Sub-intervals per vectorised batch (tens of ms: the cancel token is checked between).
 _BATCH = 8192
-#: Default tolerances of the DOP853 rate history (Euler's equations).
-RATE_RTOL = 1e-12
-#: Smallest rtol scipy's integrators honour (100 machine epsilons; they clip below it).
-RTOL_MIN = 100.0 * np.finfo(float).eps
 
 _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 _Z = np.array([0.0, 0.0, 1.0])
@@ -196,43 +190,8 @@ _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 9.0
 
 
 # --------------------------------------------------------------------------------------------
-# The frame/sign mapping (module docstring, "Frames and signs"): the ONE place it lives.
+# Small vector helpers
 # --------------------------------------------------------------------------------------------
-
-
-def _paper_rotation(
-    axis: ArrayLike, angle: ArrayLike | None = None, *, reference: str = BODY_TO_INERTIAL
-) -> NDArray[np.float64]:
-    """Our quaternion ``(..., 4)`` of the paper's transformation ``R(axis, angle)``.
-
-    ``reference=BODY_TO_INERTIAL`` (Sections 3-7): the active rotation by ``angle`` [rad] about
-    ``axis`` (body components, normalised here): ``quat_from_axis_angle(axis, angle)``.
-    ``reference=INERTIAL_TO_BODY`` (Section 2, eqs. 75-76): the frame rotation, whose active
-    matrix is ``R(axis, -angle)``: ``quat_from_axis_angle(axis, -angle)``.
-    With ``angle=None``, ``axis`` is a rotation vector ``(..., 3)``: the paper's
-    ``R(ΔΘ, ΔΘ)`` of eqs. 75 and 81 (rotation by ``|ΔΘ|`` about ``ΔΘ``; zero gives identity).
-    Products of the paper's transformations are quaternion products in the written order (a
-    product ``X Y`` is ``q_X ⊗ q_Y``), and for Sections 3-7 ``q(T) = q(0) ⊗ q_U``.
-    """
-    if reference == BODY_TO_INERTIAL:
-        sign = 1.0
-    elif reference == INERTIAL_TO_BODY:
-        sign = -1.0
-    else:
-        raise ValueError(
-            f"reference must be '{BODY_TO_INERTIAL}' or '{INERTIAL_TO_BODY}'; got {reference!r}"
-        )
-    if angle is None:
-        return quat_from_rotvec(sign * np.asarray(axis, dtype=float))
-    return quat_from_axis_angle(axis, sign * np.asarray(angle, dtype=float))
-
-
-def _product(*quats: ArrayLike) -> NDArray[np.float64]:
-    """The paper's product ``X Y Z ...`` in written order, as ``q_X ⊗ q_Y ⊗ ...``."""
-    out = np.asarray(quats[0], dtype=float)
-    for q in quats[1:]:
-        out = quat_multiply(out, q)
-    return out
 
 
 def _unit(v: ArrayLike, *, name: str) -> NDArray[np.float64]:
@@ -279,16 +238,16 @@ def fixed_axis_slewing(
     cos_theta = float(np.dot(a, z))
     ref = INERTIAL_TO_BODY
     if form == "9":
-        return _product(
-            _paper_rotation(a, -lam * cos_theta, reference=ref),
-            _paper_rotation(z, lam, reference=ref),
+        return paper_product(
+            paper_rotation(a, -lam * cos_theta, reference=ref),
+            paper_rotation(z, lam, reference=ref),
         )
     if form == "8":
         # B = R_active(z, lambda) A: the body-fixed axis after the sweep (inertial components).
         b = _rotate_about(a, z, lam)
-        return _product(
-            _paper_rotation(z, lam, reference=ref),
-            _paper_rotation(b, -lam * cos_theta, reference=ref),
+        return paper_product(
+            paper_rotation(z, lam, reference=ref),
+            paper_rotation(b, -lam * cos_theta, reference=ref),
         )
     raise ValueError(f"form must be '8' or '9'; got {form!r}")
 
@@ -394,10 +353,10 @@ def slewing_transformation(
     omega_slew, _, _ = cone_angles(lam, theta, kappa)
     twist = omega_slew * np.cos(eps)
     if form == "b":
-        return _product(_paper_rotation(b, twist), _paper_rotation(k, -omega_slew))
+        return paper_product(paper_rotation(b, twist), paper_rotation(k, -omega_slew))
     if form == "c":
         c = _rotate_about(b, k, omega_slew)
-        return _product(_paper_rotation(k, -omega_slew), _paper_rotation(c, twist))
+        return paper_product(paper_rotation(k, -omega_slew), paper_rotation(c, twist))
     raise ValueError(f"form must be 'b' or 'c'; got {form!r}")
 
 
@@ -421,13 +380,13 @@ def cone_transformation(
     k, b, theta, _ = _cone_axes(omega_dir0, axis_k, kappa)
     omega_slew, rot, delta = cone_angles(lam, theta, kappa)
     if form == "25":
-        return _product(_paper_rotation(b, delta), _paper_rotation(k, -omega_slew))
+        return paper_product(paper_rotation(b, delta), paper_rotation(k, -omega_slew))
     if form == "26":
         c = _rotate_about(b, k, omega_slew)
-        return _product(_paper_rotation(k, -omega_slew), _paper_rotation(c, delta))
+        return paper_product(paper_rotation(k, -omega_slew), paper_rotation(c, delta))
     if form == "21":
         u_s = slewing_transformation(omega_dir0, axis_k, kappa, lam, form="b")
-        return _product(_paper_rotation(b, rot), u_s)
+        return paper_product(paper_rotation(b, rot), u_s)
     raise ValueError(f"form must be '25', '26' or '21'; got {form!r}")
 
 
@@ -539,7 +498,7 @@ def axisymmetric_transformation(
     p = axisymmetric_angles(lam, theta, I_T, I_S)
     eps, omega_slew, delta, b = p["epsilon"], p["Omega"], p["Delta"], p["b"]
     if form == "37":
-        return _product(_paper_rotation(b, delta), _paper_rotation(_Z, -omega_slew))
+        return paper_product(paper_rotation(b, delta), paper_rotation(_Z, -omega_slew))
     if form == "38":
         c = np.stack(
             [
@@ -549,7 +508,7 @@ def axisymmetric_transformation(
             ],
             axis=-1,
         )
-        return _product(_paper_rotation(_Z, -omega_slew), _paper_rotation(c, delta))
+        return paper_product(paper_rotation(_Z, -omega_slew), paper_rotation(c, delta))
     if form == "pivot":
         v1, v2, _ = axisymmetric_pivot_vectors(eps, delta, omega_slew)
         return pivot_quaternion(v1, v2)
@@ -584,8 +543,9 @@ def detect_axisymmetry(
     return None
 
 
-def _to_frame(matrix: NDArray, v: NDArray) -> NDArray[np.float64]:
-    """``v @ matrix.T`` for ``v`` (N, 3), written as three column products.
+def to_frame(matrix: NDArray, v: NDArray) -> NDArray[np.float64]:
+    """``v @ matrix.T`` for ``v`` ``(..., 3)`` and ``matrix`` ``(3, 3)`` (e.g. a frame ``M_BF``
+    taking paper-frame components to body components), written as three column products.
 
     (numpy's matmul with an inner dimension of 3 is ~30x slower than this on millions of rows.)
     """
@@ -643,14 +603,14 @@ def axisymmetric_closed_form(
     if form in ("37", "38"):
         b_b = frame @ p["b"]
         if form == "37":
-            dq = _product(_paper_rotation(b_b, p["Delta"]), _paper_rotation(k_b, -p["Omega"]))
+            dq = paper_product(paper_rotation(b_b, p["Delta"]), paper_rotation(k_b, -p["Omega"]))
         else:
             c_b = _rotate_about(b_b, k_b, p["Omega"])
-            dq = _product(_paper_rotation(k_b, -p["Omega"]), _paper_rotation(c_b, p["Delta"]))
+            dq = paper_product(paper_rotation(k_b, -p["Omega"]), paper_rotation(c_b, p["Delta"]))
     elif form in ("pivot", "47"):
         # Pivot quaternion in F, rotated to B: q_B = q_BF ⊗ q_F ⊗ q_BF^-1 (vector part M q_vec).
         dq_f = axisymmetric_transformation(lam, theta, i_t, i_s, form=form)
-        dq = np.concatenate([_to_frame(frame, dq_f[:, :3]), dq_f[:, 3:]], axis=-1)
+        dq = np.concatenate([to_frame(frame, dq_f[:, :3]), dq_f[:, 3:]], axis=-1)
     else:
         raise ValueError(f"form must be '37', '38', 'pivot' or '47'; got {form!r}")
     q = quat_multiply(q0, dq)
@@ -668,7 +628,7 @@ def axisymmetric_closed_form(
         "epsilon": p["epsilon"],
         "kappa": p["kappa"],
     }
-    return q, _to_frame(frame, w_t), info
+    return q, to_frame(frame, w_t), info
 
 
 # --------------------------------------------------------------------------------------------
@@ -717,9 +677,9 @@ def coning_transformation(epsilon: float, Delta: ArrayLike, *, form: str = "58")
     d = np.asarray(Delta, dtype=float)
     b, c = coning_axes(epsilon, d)
     if form == "58":
-        return _product(_paper_rotation(b, d), _paper_rotation(_Z, d))
+        return paper_product(paper_rotation(b, d), paper_rotation(_Z, d))
     if form == "59":
-        return _product(_paper_rotation(_Z, d), _paper_rotation(c, d))
+        return paper_product(paper_rotation(_Z, d), paper_rotation(c, d))
     pv = coning_pivot_vectors(epsilon, d)
     if form == "61":
         return pivot_quaternion(pv["V1"], pv["V2"])
@@ -748,7 +708,7 @@ def coning_tilted_transformation(
     """
     d = np.asarray(Delta, dtype=float)
     if form in ("64", "65"):
-        tilt = _paper_rotation(np.array([0.0, 1.0, 0.0]), epsilon)
+        tilt = paper_rotation(np.array([0.0, 1.0, 0.0]), epsilon)
         return quat_multiply(
             tilt, coning_transformation(epsilon, d, form="58" if form == "64" else "59")
         )
@@ -776,202 +736,8 @@ def coning_euler_vector(epsilon: float, Delta: ArrayLike) -> NDArray[np.float64]
 
 
 # --------------------------------------------------------------------------------------------
-# Products of many quaternions (shared with propagation.standard)
-# --------------------------------------------------------------------------------------------
-
-
-def quat_reduce(dq: ArrayLike) -> NDArray[np.float64]:
-    """Product ``dq[..., 0, :] ⊗ dq[..., 1, :] ⊗ ...`` along axis -2, (..., M, 4) -> (..., 4).
-
-    Pairwise (tree) reduction: vectorised, ``log2(M)`` passes, and its round-off grows like
-    ``log M`` instead of ``M``. The Hamilton product is written out on separate component
-    arrays (the same formula as :func:`~propagation.quaternion.quat_multiply`, tested equal):
-    about 2.5x faster on millions of increments, which is the standard method's hot loop.
-    """
-    x = np.asarray(dq, dtype=float)
-    if x.shape[-2] == 0:
-        return np.broadcast_to(_IDENTITY, x.shape[:-2] + (4,)).copy()
-    c = [np.ascontiguousarray(x[..., i]) for i in range(4)]
-    while c[0].shape[-1] > 1:
-        if c[0].shape[-1] % 2:
-            c = [
-                np.concatenate([ci, np.full(ci.shape[:-1] + (1,), _IDENTITY[i])], axis=-1)
-                for i, ci in enumerate(c)
-            ]
-        ax, ay, az, aw = (ci[..., 0::2] for ci in c)
-        bx, by, bz, bw = (ci[..., 1::2] for ci in c)
-        c = [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    return np.stack([ci[..., 0] for ci in c], axis=-1)
-
-
-def quat_cumprod(dq: ArrayLike) -> NDArray[np.float64]:
-    """Prefix products ``P_i = dq_0 ⊗ dq_1 ⊗ ... ⊗ dq_i`` along axis 0, ``(M, 4) -> (M, 4)``.
-
-    Hillis-Steele scan: ``log2(M)`` vectorised passes of ``P_i <- P_{i-s} ⊗ P_i``.
-    """
-    p = np.array(dq, dtype=float, copy=True)
-    shift = 1
-    while shift < p.shape[0]:
-        p[shift:] = quat_multiply(p[:-shift], p[shift:])
-        shift *= 2
-    return p
-
-
-# --------------------------------------------------------------------------------------------
 # Section 7: the sub-interval recipe for any rate history
 # --------------------------------------------------------------------------------------------
-
-
-def _euler_rhs_fast(
-    inertia: NDArray[np.float64], torque: NDArray[np.float64]
-) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
-    """``f(t, omega)`` equal to :func:`~propagation.dynamics.euler_rhs` for one state (3,).
-
-    Same formula, ``I^-1 (M - omega x I omega)``, with ``I^-1`` computed once and the cross
-    product written out: about 20x less overhead per call than the general broadcasting form,
-    which dominates the cost of a tight-tolerance solve (tested equal to ``euler_rhs``).
-    """
-    a = np.array(inertia, dtype=float)
-    inv = np.linalg.inv(a)
-    m = np.array(torque, dtype=float)
-
-    def rhs(t: float, w: NDArray[np.float64]) -> NDArray[np.float64]:
-        h = a @ w
-        c = np.array(
-            [w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0]]
-        )
-        return inv @ (m - c)
-
-    return rhs
-
-
-def rate_history(
-    problem: Problem,
-    *,
-    rtol: float = RATE_RTOL,
-    atol: float | None = None,
-    max_steps: int | None = None,
-    cancel: CancelToken | None = None,
-) -> tuple[Callable[[NDArray[np.float64]], NDArray[np.float64]], dict[str, Any]]:
-    """The body-rate history ``omega_B(t)`` of ``problem`` as a vectorised function.
-
-    Integrates Euler's equations (Vincenzi sec. 1) from ``t[0]`` to ``t[-1]`` with scipy's
-    DOP853 at ``rtol`` (default 1e-12) and ``atol`` (default ``rtol * max(|omega0|, 1e-12)``
-    rad/s) with dense output. Torque-free or constant torque: the 3-state ``omega`` equations;
-    a callable ``torque(t, q, omega)`` needs the attitude, so the 7-state ``[q, omega]`` is
-    integrated and only its ``omega`` is used. The solver is stepped here (the loop of
-    ``solve_ivp``, same steps and dense output) so that ``cancel`` is checked before every step
-    and at most ``max_steps`` steps are taken (``None``:
-    :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`; more raises
-    :class:`~propagation.limits.WorkLimitExceeded`). Returns ``(omega_fn, info)`` with
-    ``omega_fn(times (M,)) -> (M, 3)`` and ``info = {"n_steps", "n_fev", "note", "rtol", "atol"}``
-    (the tolerances used, ``atol`` defaulted).
-    """
-    rtol = _number(rtol, "rtol")
-    if not np.isfinite(rtol) or rtol < RTOL_MIN:
-        # scipy would warn and silently clip a smaller rtol; refuse it, as "rk45" does.
-        raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
-    w0 = np.asarray(problem.omega0_B, dtype=float)
-    atol = _default_atol(rtol, w0) if atol is None else _number(atol, "atol")
-    if not np.isfinite(atol) or atol <= 0.0:
-        raise ValueError(f"atol must be a positive number; got {atol}")
-    limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
-    inertia = problem.inertia_B
-    t0, t1 = float(problem.t[0]), float(problem.t[-1])
-    torque = problem.torque_B
-    if callable(torque):
-        fun = fast_state_rhs(inertia, torque)
-        x0 = np.concatenate([problem.q0, w0])
-        cols = slice(4, 7)
-        note = "rate history: DOP853 on the 7-state [q, omega] (the torque depends on the state)"
-    else:
-        m = np.zeros(3) if torque is None else np.asarray(torque, dtype=float)
-        fun = _euler_rhs_fast(inertia, m)
-        x0 = w0
-        cols = slice(0, 3)
-        note = "rate history: DOP853 on Euler's equations"
-    check_cancel(cancel)
-    solver = DOP853(fun, t0, x0, t1, rtol=rtol, atol=atol)
-    times = [t0]
-    interpolants = []
-    while solver.status == "running":
-        if len(interpolants) >= limit:
-            raise WorkLimitExceeded(
-                limit_message(
-                    "slewing rate history (DOP853)",
-                    limit,
-                    f"{len(interpolants)} steps reached at t = {solver.t:.6g} s of {t1:.6g} s",
-                )
-            )
-        check_cancel(cancel)
-        message = solver.step()
-        if solver.status == "failed":
-            raise ValueError(f"the rate history could not be integrated: {message}")
-        times.append(solver.t)
-        interpolants.append(solver.dense_output())
-    omega_fn = _dense_rates(np.array(times), interpolants, cols)
-
-    info = {
-        "n_steps": len(interpolants),
-        "n_fev": int(solver.nfev),
-        "note": note,
-        "rtol": rtol,
-        "atol": atol,
-    }
-    return omega_fn, info
-
-
-def _number(value: Any, name: str) -> float:
-    """``float(value)``, or a ``ValueError`` naming the option."""
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number; got {value!r}") from None
-
-
-def _dense_rates(
-    times: NDArray[np.float64], interpolants: list[Any], cols: slice
-) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
-    """Vectorised ``omega_fn(t (M,)) -> (M, 3)`` over DOP853's step interpolants.
-
-    The same polynomial, with the same operations in the same order, as scipy's
-    ``OdeSolution`` of these interpolants (tested equal), but evaluated for all times at once
-    instead of one Python call per step: the recipe asks for millions of rates. Times outside
-    ``[times[0], times[-1]]`` are clipped to it.
-    """
-    t0, t1 = float(times[0]), float(times[-1])
-    t_old = np.array([d.t_old for d in interpolants])
-    h = np.array([d.h for d in interpolants])
-    y_old = np.array([d.y_old[cols] for d in interpolants])  # (S, 3)
-    coef = np.array([np.asarray(d.F)[:, cols] for d in interpolants])  # (S, 7, 3)
-    n_seg = t_old.shape[0]
-
-    def omega_fn(t: NDArray[np.float64]) -> NDArray[np.float64]:
-        tt = np.clip(np.asarray(t, dtype=float), t0, t1)
-        # OdeSolution's segment choice: searchsorted(side="left") - 1, clipped.
-        seg = np.clip(np.searchsorted(times, tt, side="left") - 1, 0, n_seg - 1)
-        x = ((tt - t_old[seg]) / h[seg])[:, None]
-        c = coef[seg]
-        y = np.zeros((tt.shape[0], 3))
-        for i in range(c.shape[1]):  # scipy's Dop853DenseOutput: reversed F, x and 1 - x
-            y += c[:, c.shape[1] - 1 - i]
-            if i % 2 == 0:
-                y *= x
-            else:
-                y *= 1 - x
-        return y + y_old[seg]
-
-    return omega_fn
-
-
-def _default_atol(rtol: float, omega0: NDArray[np.float64]) -> float:
-    """Default ``atol`` [rad/s] of the rate history: ``rtol * max(|omega0|, 1e-12)``."""
-    return rtol * max(float(np.linalg.norm(omega0)), 1e-12)
 
 
 def fit_cone(
@@ -1062,8 +828,8 @@ def _block_increments(
     # eq. 25: U = R(b, Delta) R(k, -Omega), Delta = rho lambda (eq. 24), Omega = kappa lambda.
     k_safe = np.where(ok[:, None], k, _Z)
     b_safe = np.where(ok[:, None], b, _Z)
-    dq_cone = _product(_paper_rotation(b_safe, rho * lam), _paper_rotation(k_safe, -kappa * lam))
-    dq_plain = _paper_rotation(integral)  # rotation vector ∫omega dt
+    dq_cone = paper_product(paper_rotation(b_safe, rho * lam), paper_rotation(k_safe, -kappa * lam))
+    dq_plain = paper_rotation(integral)  # rotation vector ∫omega dt
     return np.where(ok[:, None], dq_cone, dq_plain).reshape(n_blk, n, 4)
 
 

@@ -49,6 +49,7 @@ from scipy.special import ellipkm1, elliprf
 
 from .dynamics import (
     angular_momentum_B,
+    euler_rhs,
     kinetic_energy,
     principal_axes,
     validate_inertia,
@@ -352,17 +353,14 @@ def measure_flips(
             "no intermediate axis",
             "no flips: the body is axisymmetric or spherical (no intermediate axis)",
         )
-    torque = 0.0
+    torque: NDArray[np.float64] = np.zeros(3)
     if torque_B is not None:
         torque = np.asarray(torque_B, dtype=float)
         if torque.shape not in ((3,), (n, 3)) or not np.all(np.isfinite(torque)):
             raise ValueError(f"torque_B must be finite with shape ({n}, 3) or (3,)")
     e2 = axes[:, 1]
     w2 = omega @ e2
-    # e2 . omega_dot with omega_dot = I^-1 (M - omega x I omega) (Euler's equations, as
-    # propagation.dynamics.euler_rhs, with I^-1 formed once: a batched solve is 10x slower)
-    inv = np.linalg.inv(inertia)
-    d2 = (torque - np.cross(omega, omega @ inertia)) @ (inv.T @ e2)
+    d2 = euler_rhs(omega, inertia, torque) @ e2  # e2 . omega_dot (Euler's equations)
     nz = np.flatnonzero(w2 != 0.0)
     a, b = nz[:-1], nz[1:]
     change = np.sign(w2[a]) != np.sign(w2[b])

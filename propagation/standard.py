@@ -22,7 +22,8 @@ natural reading for a stream of rate samples is the value at the start of each s
   ``w(T) = w(0)``) plus the second-order secular coning drift. The tests measure
   both slopes (``tests/test_standard.py``), and the first-order term against this formula.
 
-Frames (module :mod:`propagation.slewing`, "Frames and signs"): with body rates
+Frames (:mod:`propagation.patera_frames`; derived in :mod:`propagation.slewing`, "Frames and
+signs"): with body rates
 (eqs. 81-82, ``reference="body_to_inertial"``) ``q(T) = q(0) ⊗ Π_i exp(omega_i dt)``, i.e.
 ``quat_from_rotvec(omega_i dt)`` multiplied in time order. Eq. 76 of Section 6 references
 inertial to body (``reference="inertial_to_body"``): each factor is
@@ -36,7 +37,6 @@ of it, as in all of the paper's experiments).
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Callable
 from typing import Any
@@ -45,17 +45,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .limits import CancelToken, check_cancel, check_max_steps, resolve_max_steps
+from .patera_frames import BODY_TO_INERTIAL, check_reference, paper_rotation
 from .propagate import MethodResult, Problem
-from .quaternion import quat_multiply, quat_normalize
-from .slewing import (
-    BODY_TO_INERTIAL,
-    INERTIAL_TO_BODY,
-    RATE_RTOL,
-    _paper_rotation,
-    quat_cumprod,
-    quat_reduce,
-    rate_history,
-)
+from .quaternion import quat_cumprod, quat_multiply, quat_normalize, quat_reduce
+from .rate_history import RATE_RTOL, rate_history
 
 __all__ = [
     "DEFAULT_FREQUENCY_HZ",
@@ -136,8 +129,8 @@ def increment_product(
     attitude at ``t[0]`` (identity if omitted). Each output interval is split as in
     :func:`increments_per_interval`; each increment is ``R(ΔΘ_i, ΔΘ_i)`` with
     ``ΔΘ_i = omega(t_i + s dt) dt`` (``s = 0`` for ``sample="start"``, ``0.5`` for
-    ``"midpoint"``), read in ``reference`` (:data:`~propagation.slewing.BODY_TO_INERTIAL` for
-    body rates, eqs. 81-82; :data:`~propagation.slewing.INERTIAL_TO_BODY` for eq. 76). The
+    ``"midpoint"``), read in ``reference`` (:data:`~propagation.patera_frames.BODY_TO_INERTIAL` for
+    body rates, eqs. 81-82; :data:`~propagation.patera_frames.INERTIAL_TO_BODY` for eq. 76). The
     increments of an interval are multiplied by a vectorised pairwise reduction, and the
     interval products by a prefix scan, in time order.
     """
@@ -148,10 +141,7 @@ def increment_product(
         raise ValueError("t must be strictly increasing")
     if sample not in _SAMPLES:
         raise ValueError(f"sample must be one of {sorted(_SAMPLES)}; got {sample!r}")
-    if reference not in (BODY_TO_INERTIAL, INERTIAL_TO_BODY):
-        raise ValueError(
-            f"reference must be '{BODY_TO_INERTIAL}' or '{INERTIAL_TO_BODY}'; got {reference!r}"
-        )
+    check_reference(reference)
     q_init = np.array([0.0, 0.0, 0.0, 1.0]) if q0 is None else quat_normalize(q0, name="q0")
     if grid.shape[0] == 1:
         return q_init[None, :].copy()
@@ -167,7 +157,7 @@ def increment_product(
         steps = np.arange(first, first + count) + offset
         times = grid[rows][:, None] + dt[:, None] * steps[None, :]
         omega = np.asarray(omega_fn(times.ravel()), dtype=float).reshape(rows.shape[0], count, 3)
-        dq = _paper_rotation(omega * dt[:, None, None], reference=reference)
+        dq = paper_rotation(omega * dt[:, None, None], reference=reference)
         return quat_reduce(dq)
 
     for n_value in np.unique(n):
@@ -205,7 +195,7 @@ def run(
     """Method ``"standard"`` for :func:`propagation.propagate.propagate` (Patera eqs. 81-82).
 
     The rate history ``omega_B(t)`` is integrated from Euler's equations with DOP853 at
-    ``rtol`` (default 1e-12) and ``atol`` (:func:`propagation.slewing.rate_history`); the
+    ``rtol`` (default 1e-12) and ``atol`` (:func:`propagation.rate_history.rate_history`); the
     attitude is the product of Euler-vector increments at ``frequency_hz`` (default 1000 Hz),
     rates sampled at the start of each step (``sample="start"``, first order) or at its middle
     (``"midpoint"``, second order). See the module docstring for the derivation.
@@ -213,7 +203,7 @@ def run(
     ``max_steps`` bounds the increments (``None``:
     :data:`~propagation.limits.DEFAULT_MAX_STEPS`, 20 million, about 10 s) and is checked
     before any work; ``cancel`` is checked between batches of increments (and passed to the
-    rate history when :func:`~propagation.slewing.rate_history` takes it).
+    rate history, :func:`~propagation.rate_history.rate_history`).
     """
     f = _check_frequency(frequency_hz)
     if sample not in _SAMPLES:
@@ -221,14 +211,8 @@ def run(
     limit = resolve_max_steps(max_steps)
     n_inc = int(increments_per_interval(problem.t, f, max_steps=limit).sum())
     check_cancel(cancel)
-    hist_kwargs: dict[str, Any] = {}
-    params = inspect.signature(rate_history).parameters
-    if "cancel" in params:
-        hist_kwargs["cancel"] = cancel
-    if "max_steps" in params and max_steps is not None:
-        hist_kwargs["max_steps"] = max_steps
     start = time.perf_counter()
-    omega_fn, hist = rate_history(problem, rtol=rtol, atol=atol, **hist_kwargs)
+    omega_fn, hist = rate_history(problem, rtol=rtol, atol=atol, max_steps=max_steps, cancel=cancel)
     history_s = time.perf_counter() - start
     check_cancel(cancel)
     q = increment_product(

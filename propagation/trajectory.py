@@ -8,9 +8,8 @@ in degrees by default, as in Vincenzi sec. 2.
 
 from __future__ import annotations
 
-import csv
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -19,9 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .dynamics import angular_momentum_B, kinetic_energy, percent_variation
 from .io import atomic_path, atomic_write
-from .quaternion import quat_rotate
 
 __all__ = ["CSV_COLUMNS", "Trajectory"]
 
@@ -45,6 +42,10 @@ CSV_COLUMNS = (
 )
 
 
+# Rows formatted per string operation by the CSV writer.
+_CSV_BLOCK = 2048
+
+
 @dataclass(frozen=True, eq=False)
 class Trajectory:
     """A propagated attitude history sampled at the times ``t``.
@@ -62,6 +63,12 @@ class Trajectory:
         ``h_N_drift`` (largest ``|h_N - h_N[0]| / |h_N[0]|``), ``n_steps``, ``n_fev``,
         ``wall_time_s``, ``n_samples``, and ``notes`` (what the method did, e.g. a fallback).
     torque_B : (N, 3) applied body torque at the samples [N m], zeros when torque-free.
+        A constant torque (or ``None``) may be given as one (3,) vector: it is kept as that
+        vector and read as a read-only (N, 3) broadcast view (no (N, 3) array is stored).
+
+    Derived series (``h_B``, ``h_N``, ``h_norm``, ``T``, ``dcm_BN``, Euler angles) are
+    computed on first use; ``h_B``, ``h_N``, ``h_norm`` and ``T`` together in one compiled
+    pass (:func:`propagation.finish.derived_series`).
     """
 
     t: NDArray[np.float64]
@@ -71,6 +78,14 @@ class Trajectory:
     method: str
     diagnostics: Mapping[str, Any] = field(default_factory=dict)
     torque_B: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        torque = self.torque_B
+        if torque is None or np.shape(torque) == (3,):
+            # Constant torque: keep the one vector, expose it as an (N, 3) view (no copy).
+            vector = np.zeros(3) if torque is None else np.array(torque, dtype=np.float64)
+            vector.flags.writeable = False
+            object.__setattr__(self, "torque_B", np.broadcast_to(vector, (len(self), 3)))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -83,24 +98,30 @@ class Trajectory:
         return quat_to_dcm(self.q)
 
     @cached_property
+    def _derived(self) -> tuple[NDArray[np.float64], ...]:
+        from .finish import derived_series  # numba; only when a derived series is asked for
+
+        return derived_series(self.q, self.omega_B, self.inertia_B)
+
+    @property
     def h_B(self) -> NDArray[np.float64]:
         """(N, 3) angular momentum in body components ``I omega_B`` [N m s]."""
-        return angular_momentum_B(self.omega_B, self.inertia_B)
+        return self._derived[0]
 
-    @cached_property
+    @property
     def h_N(self) -> NDArray[np.float64]:
         """(N, 3) angular momentum in inertial components ``R(q) h_B`` [N m s]."""
-        return quat_rotate(self.q, self.h_B)
+        return self._derived[1]
 
-    @cached_property
+    @property
     def h_norm(self) -> NDArray[np.float64]:
         """(N,) ``|h|`` [N m s]."""
-        return np.linalg.norm(self.h_B, axis=-1)
+        return self._derived[2]
 
-    @cached_property
+    @property
     def T(self) -> NDArray[np.float64]:  # noqa: N802 - the physics symbol
         """(N,) kinetic energy ``1/2 omega^T I omega`` [J]."""
-        return kinetic_energy(self.omega_B, self.inertia_B)
+        return self._derived[3]
 
     def euler(
         self, sequence: str = "123", *, degrees: bool = True, unwrap: bool = False
@@ -113,7 +134,8 @@ class Trajectory:
         """
         from .conversions import dcm_to_euler, unwrap_euler
 
-        angles = dcm_to_euler(self.dcm_BN, sequence=sequence, degrees=degrees)
+        # The project built these matrices from unit quaternions: no re-validation.
+        angles = dcm_to_euler(self.dcm_BN, sequence=sequence, degrees=degrees, check=False)
         return unwrap_euler(angles, degrees=degrees) if unwrap else angles
 
     def relative_variation(self) -> dict[str, NDArray[np.float64]]:
@@ -133,28 +155,24 @@ class Trajectory:
 
         The file is written atomically: on error no partial file is left.
         """
-        cols = self.columns(sequence, unwrap=unwrap)
-        table = np.column_stack(list(cols.values()))
-
-        def write(fh) -> None:
-            writer = csv.writer(fh)
-            writer.writerow(cols.keys())
-            for row in table:
-                writer.writerow([repr(float(v)) for v in row])
-
-        return atomic_write(path, write)
+        chunks = self._csv_chunks(sequence, unwrap)
+        return atomic_write(path, lambda fh: fh.writelines(chunks))
 
     def to_csv_text(self, *, sequence: str = "123", unwrap: bool = False) -> str:
         """The same table as :meth:`to_csv`, as a string (for browser downloads)."""
-        import io
+        return "".join(self._csv_chunks(sequence, unwrap))
 
+    def _csv_chunks(self, sequence: str, unwrap: bool) -> Iterator[str]:
+        # What csv.writer wrote with repr(float) per cell (shortest round-trip text, CRLF), as
+        # one %-format per block of rows: ~2x faster than a writer call per row, and blocks
+        # keep the transient Python floats few (a whole-table tuple would hold 15 N of them).
         cols = self.columns(sequence, unwrap=unwrap)
-        buf = io.StringIO()
-        writer = csv.writer(buf)
-        writer.writerow(cols.keys())
-        for row in np.column_stack(list(cols.values())):
-            writer.writerow([repr(float(v)) for v in row])
-        return buf.getvalue()
+        table = np.column_stack(list(cols.values()))
+        yield ",".join(cols) + "\r\n"
+        row = ",".join(["%r"] * table.shape[1]) + "\r\n"
+        for start in range(0, table.shape[0], _CSV_BLOCK):
+            block = table[start : start + _CSV_BLOCK]
+            yield (row * block.shape[0]) % tuple(block.ravel().tolist())
 
     def to_npz(self, path: str | os.PathLike[str]) -> Path:
         """Write every array (and the diagnostics' numbers) to a compressed ``.npz``, atomically."""
@@ -186,29 +204,3 @@ class Trajectory:
         if suffix == ".npz":
             return self.to_npz(path)
         raise ValueError(f"output file must end in .csv or .npz; got '{Path(path).name}'")
-
-
-def build_diagnostics(
-    traj_t: NDArray[np.float64],
-    q_raw: NDArray[np.float64],
-    omega_B: NDArray[np.float64],
-    inertia_B: NDArray[np.float64],
-    q_unit: NDArray[np.float64],
-    extra: Mapping[str, Any],
-) -> dict[str, Any]:
-    """The diagnostics mapping of :class:`Trajectory` (Vincenzi's conservation figures and more)."""
-    T = kinetic_energy(omega_B, inertia_B)
-    h_B = angular_momentum_B(omega_B, inertia_B)
-    h_norm = np.linalg.norm(h_B, axis=-1)
-    h_N = quat_rotate(q_unit, h_B)
-    h0 = float(np.linalg.norm(h_N[0]))
-    drift = float(np.max(np.linalg.norm(h_N - h_N[0], axis=-1)) / h0) if h0 > 0 else 0.0
-    diag: dict[str, Any] = {
-        "percent_variation_T": percent_variation(T),
-        "percent_variation_h": percent_variation(h_norm),
-        "max_quat_norm_error": float(np.max(np.abs(np.linalg.norm(q_raw, axis=-1) - 1.0))),
-        "h_N_drift": drift,
-        "n_samples": int(traj_t.shape[0]),
-    }
-    diag.update(extra)
-    return diag

@@ -4,5 +4,5 @@
 runs; ``sweeps.runner`` runs the plan on a local or remote Dask cluster and writes the
 per-run reductions (:mod:`propagation.metrics`) to a Parquet dataset, resumably;
 ``sweeps.plot`` draws stability maps and histograms; ``sweeps.cli`` is the command line
-(``python -m sweeps.cli sweep ...`` / ``sweep-plot ...``).
+(``attitude sweep ...`` / ``sweep-plot ...``).
 """

@@ -2,9 +2,9 @@
 
 ::
 
-    python -m sweeps.cli sweep SWEEP.toml --out results.parquet [--scheduler ADDRESS]
+    attitude sweep SWEEP.toml --out results.parquet [--scheduler ADDRESS]
                                [--workers N] [--threads | --processes] [--dry-run]
-    python -m sweeps.cli sweep-plot results.parquet --x PARAM [--y PARAM] [--color METRIC]
+    attitude sweep-plot results.parquet --x PARAM [--y PARAM] [--color METRIC]
                                --out map.png [--bins N] [--log-color]
 
 :func:`main_sweep` and :func:`main_sweep_plot` take the arguments after the subcommand name
@@ -257,7 +257,7 @@ def main_sweep_plot(argv: Sequence[str] | None = None) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m sweeps.cli sweep ...`` or ``... sweep-plot ...``."""
+    """``attitude sweep ...`` or ``... sweep-plot ...``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {"sweep": main_sweep, "sweep-plot": main_sweep_plot}
     if not argv or argv[0] not in commands:

@@ -125,17 +125,22 @@ def plot_results(
         if cv_raw is None:
             ax.scatter(xk, yk, s=12, color="#1f77b4")
         elif categorical:
-            labels = np.array(["null" if v is None else v for v in cv_raw], dtype=object)[keep]
-            names = sorted(set(labels))
-            code = np.array([names.index(v) for v in labels], dtype=float)
-            colours = [_FAMILY_COLOURS.get(n, plt.cm.tab10(k % 10)) for k, n in enumerate(names)]
+            labels = [str(v) for v in np.array(["null" if v is None else v for v in cv_raw],
+                                               dtype=object)[keep]]  # fmt: skip
+            cat_names: list[str] = sorted(set(labels))
+            code = np.array([float(cat_names.index(v)) for v in labels])
+            cat_colours: list[Any] = [
+                _FAMILY_COLOURS.get(n) or plt.cm.tab10(k % 10) for k, n in enumerate(cat_names)
+            ]
             from matplotlib.colors import ListedColormap
             from matplotlib.patches import Patch
 
-            cmap = ListedColormap(colours)
-            _draw(ax, xk, yk, code, cells, cmap=cmap, vmin=-0.5, vmax=len(names) - 0.5)
+            cmap = ListedColormap(cat_colours)
+            _draw(ax, xk, yk, code, cells, cmap=cmap, vmin=-0.5, vmax=len(cat_names) - 0.5)
             ax.legend(
-                handles=[Patch(color=c, label=n) for c, n in zip(colours, names, strict=True)],
+                handles=[
+                    Patch(color=c, label=n) for c, n in zip(cat_colours, cat_names, strict=True)
+                ],
                 title=color,
                 loc="best",
                 fontsize=8,
@@ -156,16 +161,15 @@ def plot_results(
                       cmap=None, grey=True)  # fmt: skip
             mappable = _draw(ax, xk, yk, masked, cells, cmap="viridis", norm=norm)
             bar = fig.colorbar(mappable, ax=ax)
-            bar.set_label(color)
+            bar.set_label(str(color))
             if (~finite).any():
                 ax.text(0.02, 0.02, f"grey: {int((~finite).sum())} runs with {color} not finite",
                         transform=ax.transAxes, fontsize=8)  # fmt: skip
         if {x, y} == {"I1_over_I3", "I2_over_I3"}:
             t = np.linspace(0.0, 1.0, 2)
-            kw = {"color": "k", "lw": 0.8, "ls": "--"}
-            ax.plot(t, 1.0 - t, **kw)  # I1 + I2 = I3
-            ax.plot([0.0, 1.0], [1.0, 1.0], **kw)  # the other moment equals I3
-            ax.plot([1.0, 1.0], [0.0, 1.0], **kw)
+            ax.plot(t, 1.0 - t, color="k", lw=0.8, ls="--")  # I1 + I2 = I3
+            ax.plot([0.0, 1.0], [1.0, 1.0], color="k", lw=0.8, ls="--")  # the other moment = I3
+            ax.plot([1.0, 1.0], [0.0, 1.0], color="k", lw=0.8, ls="--")
             ax.plot([0.0, 1.0], [0.0, 1.0], color="k", lw=0.6, ls=":")  # I1 = I2
             ax.set_aspect("equal")
         ax.set_xlabel(x)

@@ -34,14 +34,14 @@ def port_is_free(port: int) -> bool:
 
 
 class ServerProcess:
-    """``python -m viewer.cli view --port PORT`` in its own process; stdout/stderr captured."""
+    """``python -m attitude view --port PORT`` in its own process; stdout/stderr captured."""
 
     def __init__(self, *args: str, port: int | None = None, timeout: float = 90.0) -> None:
         self.port = free_port() if port is None else port
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "viewer.cli", "view", "--port", str(self.port), *args],
+            [sys.executable, "-m", "attitude", "view", "--port", str(self.port), *args],
             cwd=ROOT,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

@@ -21,11 +21,11 @@ import pytest
 import tomli_w
 from scipy.spatial.transform import Rotation
 
+from attitude import cli
+from attitude.cli import main
 from propagation.propagate import MethodNotApplicable
 from propagation.scenarios import DEFAULT_PRESET, list_presets, load_scenario
 from propagation.trajectory import CSV_COLUMNS
-from viewer import cli
-from viewer.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
@@ -139,6 +139,74 @@ def test_invariant_every_preset_propagates_from_the_command_line(name, tmp_path,
     assert header == list(CSV_COLUMNS) and data.shape[0] == round(0.5 / step) + 1
 
 
+def _aem_run(tmp_path, capsys, scenario, *extra):
+    out = tmp_path / "run.aem"
+    rc, stdout, err = _run(["propagate", scenario, *extra, "--out", out], capsys)
+    assert rc == 0, err
+    assert f"wrote: {out}" in stdout
+    return out
+
+
+def test_invariant_propagate_aem_reads_back_to_the_trajectory(tmp_path, capsys):
+    # Oracle: the trajectory itself (propagated in-process with the same overrides) and the
+    # AEM's definition (q_BN unchanged as Q1 Q2 Q3 QC, times = epoch + t; docs/conventions.md).
+    from propagation.aem import DEFAULT_EPOCH, parse_epoch, read_aem
+    from propagation.scenarios import propagate_scenario
+
+    out = _aem_run(tmp_path, capsys, DEFAULT_PRESET, "--duration", 20, "--step", 0.1)
+    scenario = load_scenario(DEFAULT_PRESET).replace(duration=20.0, step=0.1)
+    traj = propagate_scenario(scenario)
+    aem = read_aem(out, epoch=scenario.epoch)
+    assert scenario.epoch == DEFAULT_EPOCH
+    assert aem.version == "2.0" and len(aem.segments) == 1
+    np.testing.assert_allclose(aem.t, traj.t, rtol=0.0, atol=1e-14)
+    np.testing.assert_array_equal(aem.t[::10], np.arange(21.0))  # whole seconds: exact
+    np.testing.assert_allclose(aem.q_BN, traj.q, rtol=0.0, atol=1e-15)
+    meta = aem.metadata
+    assert meta["OBJECT_NAME"] == scenario.name.upper() and meta["OBJECT_ID"] == "UNKNOWN"
+    assert (meta["REF_FRAME_A"], meta["REF_FRAME_B"]) == ("EME2000", "SC_BODY_1")
+    assert meta["TIME_SYSTEM"] == "UTC" and meta["ATTITUDE_TYPE"] == "QUATERNION"
+    seg = aem.segments[0]
+    assert seg.start_time == parse_epoch(DEFAULT_EPOCH)
+    assert seg.stop_time.seconds_since(seg.start_time) == 20
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.aem"]
+
+
+def test_invariant_propagate_aem_scenario_epoch_and_frame_option(tmp_path, capsys):
+    from propagation.aem import parse_epoch, read_aem
+
+    epoch = "2024-03-01T10:20:30.125"
+    path = _write_scenario(
+        tmp_path / "epoch.toml", propagation={"epoch": epoch + "Z", "duration": 2.0, "step": 0.5}
+    )
+    out = _aem_run(tmp_path, capsys, path, "--ref-frame-a", "icrf")
+    aem = read_aem(out)  # default epoch: the first data line
+    assert aem.epoch == parse_epoch(epoch)
+    assert aem.segments[0].time_tags[0] == epoch and aem.segments[0].time_tags[-1].startswith(
+        "2024-03-01T10:20:32.125"
+    )
+    np.testing.assert_array_equal(aem.t, [0.0, 0.5, 1.0, 1.5, 2.0])
+    assert aem.metadata["REF_FRAME_A"] == "ICRF" and aem.metadata["OBJECT_NAME"] == "TMP"
+    np.testing.assert_allclose(np.linalg.norm(aem.q_BN, axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(aem.q_BN[0], [0.0, 0.0, 0.0, 1.0], atol=1e-15)
+
+
+def test_invalid_propagate_aem_epoch_is_reported_with_its_key(tmp_path, capsys):
+    path = _write_scenario(
+        tmp_path / "bad.toml",
+        propagation={"epoch": "2024-03-01 10:20:30", "step": -1.0},
+    )
+    rc, stdout, err = _run(["propagate", path, "--out", tmp_path / "run.aem"], capsys)
+    assert rc == 2 and stdout == ""
+    lines = err.splitlines()
+    assert lines[0].startswith("attitude: error: invalid scenario") and "2 problems" in lines[0]
+    assert any(
+        ln.strip().startswith("propagation.epoch: time '2024-03-01 10:20:30'") for ln in lines
+    )
+    assert any(ln.strip().startswith("propagation.step: must be > 0") for ln in lines)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
 # ------------------------------------------------------------------------------------------
 # attitude propagate: every class of user error -> one message, status 2, no file
 # ------------------------------------------------------------------------------------------
@@ -150,6 +218,7 @@ NAN_RATES = [0.1, float("nan"), 0.0]
 
 def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
     out = tmp_path / "out.csv"
+    out_aem = tmp_path / "out.aem"
     bad = tmp_path / "inputs"
     bad.mkdir()
     syntax = bad / "syntax.toml"
@@ -193,7 +262,11 @@ def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
             "initial.rates: must be finite",
         ),
         ("unknown preset", ["no_such_preset", "--out", out], "unknown preset 'no_such_preset'"),
-        ("bad suffix", [DEFAULT_PRESET, "--out", tmp_path / "out.txt"], "must end in .csv or .npz"),
+        (
+            "bad suffix",
+            [DEFAULT_PRESET, "--out", tmp_path / "out.txt"],
+            "must end in .csv or .npz or .aem",
+        ),
         (
             "missing output dir",
             [DEFAULT_PRESET, "--out", tmp_path / "no" / "out.csv"],
@@ -215,10 +288,29 @@ def _error_cases(tmp_path: Path) -> list[tuple[str, list, str]]:
             [DEFAULT_PRESET, "--duration", 1, "--step", 2, "--out", out],
             "propagation.step: must be <= duration",
         ),
+        (
+            "bad epoch",
+            [
+                _write_scenario(bad / "epoch.toml", propagation={"epoch": "2024-02-30T00:00:00"}),
+                "--out",
+                tmp_path / "out.aem",
+            ],
+            "propagation.epoch: time '2024-02-30T00:00:00': day is out of range for month",
+        ),
+        (
+            "AEM frame option with a CSV",
+            [DEFAULT_PRESET, "--ref-frame-a", "ICRF", "--out", out],
+            "--ref-frame-a: only used with an .aem output",
+        ),
+        (
+            "body frame as the AEM's inertial frame",  # refused after the run, before writing
+            [DEFAULT_PRESET, "--duration", 1, "--ref-frame-a", "SC_BODY_1", "--out", out_aem],
+            "cannot write the AEM: ref_frame_a = SC_BODY_1 is a spacecraft body frame",
+        ),
     ]
 
 
-N_ERROR_CASES = 14
+N_ERROR_CASES = 17
 
 
 @pytest.mark.parametrize("case", range(N_ERROR_CASES))
@@ -504,7 +596,7 @@ def test_invalid_screenshot_errors(tmp_path, monkeypatch, capsys):
 
 def _entry_point() -> list[str]:
     exe = Path(sys.executable).with_name("attitude")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "viewer.cli"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "attitude"]
 
 
 def test_invariant_entry_point_subprocess(tmp_path):
@@ -524,21 +616,23 @@ def test_invariant_entry_point_subprocess(tmp_path):
     assert done.stderr.startswith("attitude: error: ") and "Traceback" not in done.stderr
     assert os.listdir(tmp_path) == []
     done = subprocess.run(
-        [sys.executable, "-m", "viewer.cli", "--help"], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "attitude", "--help"], capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0 and "usage: attitude" in done.stdout
 
 
-def test_invariant_propagate_does_not_import_the_viewer(tmp_path):
+def test_invariant_propagate_does_not_import_the_viewer_or_dask(tmp_path):
     out = str(tmp_path / "a.csv")
     code = (
         "import sys\n"
-        "from viewer.cli import main\n"
+        "from attitude.cli import main\n"
         f"rc = main(['propagate', 'seed_torque_free', '--duration', '1', '--out', {out!r}])\n"
         "heavy = sorted(m for m in sys.modules if m.split('.')[0] in HEAVY or m in VIEWER)\n"
         "print(rc, heavy)\n"
     )
-    code = code.replace("HEAVY", "('viser', 'trimesh', 'playwright')")
+    code = code.replace(
+        "HEAVY", "('viser', 'trimesh', 'playwright', 'dask', 'distributed', 'sweeps', 'pyarrow')"
+    )
     code = code.replace("VIEWER", "('viewer.app', 'viewer.screenshot')")
     done = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
@@ -549,3 +643,71 @@ def test_invariant_propagate_does_not_import_the_viewer(tmp_path):
 
 def test_invariant_cli_module_has_no_heavy_imports():
     assert not hasattr(cli, "viser") and not hasattr(cli, "app")
+
+
+# ------------------------------------------------------------------------------------------
+# attitude sweep / sweep-plot: handed to sweeps.cli unparsed
+# ------------------------------------------------------------------------------------------
+
+
+def test_invariant_help_lists_the_sweep_commands(capsys):
+    rc, out, _ = _run(["--help"], capsys)
+    assert rc == 0
+    listed = {line.split()[0] for line in out.splitlines() if line.startswith("    ")}
+    assert {"propagate", "presets", "convert", "view", "screenshot"} <= listed
+    assert {"sweep", "sweep-plot"} <= listed
+
+
+@pytest.mark.parametrize(
+    ("command", "function"), [("sweep", "main_sweep"), ("sweep-plot", "main_sweep_plot")]
+)
+def test_invariant_sweep_commands_get_exactly_the_arguments_after_their_name(
+    command, function, monkeypatch, capsys
+):
+    import sweeps.cli
+
+    calls = []
+
+    def fake(argv):
+        calls.append(argv)
+        return 1  # a sweep stopped part-way: the status must come through unchanged
+
+    monkeypatch.setattr(sweeps.cli, function, fake)
+    argv = ["file.toml", "--out", "r.parquet", "--workers", "2", "--help", "--", "-x"]
+    rc, _, _ = _run([command, *argv], capsys)
+    assert rc == 1 and calls == [argv]
+
+
+def test_invariant_sweep_dry_run_and_sweep_help(tmp_path, capsys):
+    sweep = ROOT / "examples" / "sweeps" / "seed_dispersion.toml"
+    rc, _, err = _run(["sweep", sweep, "--out", tmp_path / "r.parquet", "--dry-run"], capsys)
+    assert rc == 0, err
+    assert "runs in" in err and list(tmp_path.iterdir()) == []  # the plan only, on stderr
+    rc, out, _ = _run(["sweep", "--help"], capsys)
+    assert rc == 0 and out.startswith("usage: attitude sweep")
+    rc, out, _ = _run(["sweep-plot", "--help"], capsys)
+    assert rc == 0 and out.startswith("usage: attitude sweep-plot")
+
+
+def test_invalid_sweep_commands_one_message_status_2(tmp_path, capsys):
+    for argv in (
+        ["sweep"],
+        ["sweep", tmp_path / "missing.toml", "--out", tmp_path / "r.parquet"],
+        ["sweep-plot", tmp_path / "missing.parquet", "--x", "a", "--out", tmp_path / "m.png"],
+    ):
+        rc, stdout, err = _run(argv, capsys)
+        assert rc == 2, (argv, err)
+        assert err.startswith("attitude: error: ") and err.count("attitude: error:") == 1, err
+        assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_invariant_python_dash_m_attitude_runs_a_sweep_subcommand():
+    done = subprocess.run(
+        [sys.executable, "-m", "attitude", "sweep-plot", "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert done.returncode == 0 and done.stdout.startswith("usage: attitude sweep-plot")

@@ -93,3 +93,47 @@ def test_cross_fast_state_rhs_equals_state_rhs(torque):
         np.testing.assert_allclose(
             f(1.5, x), dyn.state_rhs(1.5, x, SEED_INERTIA, m), rtol=1e-13, atol=1e-15
         )
+
+
+def _random_states(n: int = 64, seed: int = 11):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return q, rng.normal(scale=0.5, size=(n, 3)), rng.normal(scale=0.2, size=(n, 3))
+
+
+_FULL_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+
+
+def test_cross_euler_rhs_equals_solve_form_and_inverts_euler_torque():
+    """cross-implementation: the component form equals I^-1 (M - w x I w) by np.linalg.solve
+    and np.cross; euler_torque inverts it; scalar, (3,) and (N, 3) torques broadcast."""
+    _, w, m = _random_states()
+    ref = np.linalg.solve(_FULL_INERTIA, (m - np.cross(w, w @ _FULL_INERTIA.T)).T).T
+    got = dyn.euler_rhs(w, _FULL_INERTIA, m)
+    assert got.shape == (64, 3)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15 * np.max(np.abs(ref)) * 10)
+    scale = np.max(np.abs(np.cross(w, w @ _FULL_INERTIA.T)))  # the terms that cancel
+    np.testing.assert_allclose(
+        dyn.euler_torque(w, got, _FULL_INERTIA), m, rtol=0, atol=8 * np.finfo(float).eps * scale
+    )
+    one = dyn.euler_rhs(w[0], _FULL_INERTIA, m[0])
+    assert one.shape == (3,)
+    np.testing.assert_allclose(dyn.euler_rhs_function(_FULL_INERTIA, m[0])(0.0, w[0]), one, atol=0)
+    free = dyn.euler_rhs(w, _FULL_INERTIA)  # scalar 0 torque
+    np.testing.assert_allclose(free, dyn.euler_rhs(w, _FULL_INERTIA, np.zeros(3)), atol=0)
+
+
+def test_cross_compiled_rhs_equals_dynamics():
+    """cross-implementation: the compiled rk45 kernel's own scalar right-hand side agrees with
+    dynamics.state_rhs (quat_rate_components + euler_rate_components) to round-off."""
+    from propagation import rk45
+
+    q, w, m = _random_states(seed=5)
+    inv = np.linalg.inv(_FULL_INERTIA)
+    out = np.empty(7)
+    for qi, wi, mi in zip(q, w, m, strict=True):
+        x = np.concatenate([qi, wi])
+        rk45.rigid_rhs(x, _FULL_INERTIA, inv, mi, out)
+        ref = dyn.state_rhs(0.0, x, _FULL_INERTIA, mi)
+        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-15)

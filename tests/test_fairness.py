@@ -20,8 +20,8 @@ from propagation.limits import PropagationCancelled
 from propagation.scenarios import load_scenario
 from viewer.app import ViewerApp
 from viewer.budget import COMPUTE_BUDGET_S
+from viewer.display import prepare_display
 from viewer.gui import LABELS
-from viewer.session import prepare_display
 from viewer.worker import LatestOnlyRunner
 
 

@@ -64,3 +64,37 @@ def test_finish_trajectory_keeps_the_callers_array_unless_told() -> None:
     np.testing.assert_array_equal(q_raw, before)
     np.testing.assert_allclose(np.linalg.norm(traj.q, axis=1), 1.0, atol=1e-15)
     assert traj.diagnostics["n_steps"] == 3 and traj.diagnostics["n_samples"] == 20
+
+
+def test_derived_series_equals_numpy_formulas():
+    from propagation.finish import derived_series
+
+    q_raw, omega, inertia, _ = _raw_series(300, 5)
+    q = quat_normalize(q_raw)
+    h_b, h_n, h_norm, energy = derived_series(q, omega, inertia)
+    np.testing.assert_allclose(h_b, angular_momentum_B(omega, inertia), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(h_n, quat_rotate(q, h_b), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(h_norm, np.linalg.norm(h_b, axis=1), rtol=1e-14)
+    np.testing.assert_allclose(energy, kinetic_energy(omega, inertia), rtol=1e-14)
+
+
+def test_callable_torque_is_evaluated_at_the_finished_samples():
+    q_raw, omega, inertia, q_ref = _raw_series(10, 6)
+    seen = []
+
+    def torque(t, q, w):
+        seen.append(np.linalg.norm(q))
+        return np.array([t, 0.0, 0.0])
+
+    traj = finish_trajectory(
+        t=np.arange(10.0),
+        q_raw=q_raw,
+        omega_B=omega,
+        inertia_B=inertia,
+        q_ref=q_ref,
+        method="test",
+        extra={},
+        torque_B=torque,
+    )
+    np.testing.assert_allclose(seen, 1.0, atol=1e-15)  # unit quaternions, after the pass
+    np.testing.assert_array_equal(traj.torque_B[:, 0], np.arange(10.0))

@@ -74,7 +74,7 @@ def _fake_method(problem, *, scale=1.0):
 
 
 def test_invariant_dispatcher_normalises_and_reports(monkeypatch):
-    monkeypatch.setattr(prop, "_resolve", lambda method: _fake_method)
+    monkeypatch.setattr(prop, "resolve_method", lambda method: _fake_method)
     traj = prop.propagate(
         inertia_B=[1.0, 2.0, 2.5],
         omega0_B=[0.0, 0.0, 1.0],

@@ -18,9 +18,9 @@ strings so that a rule that matches nothing (or everything) is caught.
 * Every relative link in the README and ``docs/`` points to a file of the repository (and an
   anchor, if given, to a heading of that file).
 * Every test cited as ``tests/....py::test_name`` anywhere exists.
-* Every third-party module imported by ``propagation/``, ``viewer/`` or ``assets/`` (shipped as
-  ``viewer.assets``) is declared in ``[project].dependencies``; imports inside a ``try`` that
-  catches ``ImportError`` are optional and exempt.
+* Every third-party module imported by ``attitude/``, ``propagation/``, ``viewer/``, ``sweeps/``
+  or ``assets/`` (shipped as ``viewer.assets``) is declared in ``[project].dependencies``;
+  imports inside a ``try`` that catches ``ImportError`` are optional and exempt.
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-FIRST_PARTY = {"propagation", "viewer", "assets", "sweeps"}
-RUNTIME_DIRS = ("propagation", "viewer", "assets", "sweeps")
+FIRST_PARTY = {"attitude", "propagation", "viewer", "assets", "sweeps"}
+RUNTIME_DIRS = ("attitude", "propagation", "viewer", "assets", "sweeps")
 
 SHARED = re.compile(r"\.\./shared\b")
 SOURCE_LABEL = re.compile(r"seed[\s_-]*00\d", re.IGNORECASE)

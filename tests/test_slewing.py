@@ -18,20 +18,23 @@ from scipy.spatial.transform import Rotation
 
 from propagation import propagate
 from propagation import slewing as sl
-from propagation.dynamics import euler_rhs, quat_rate, state_rhs
+from propagation.dynamics import euler_rhs, euler_rhs_function, quat_rate, state_rhs
 from propagation.exact import torque_free_state as exact_state
 from propagation.limits import PropagationCancelled, WorkLimitExceeded
 from propagation.propagate import Problem
 from propagation.quaternion import (
     quat_angle,
     quat_conjugate,
+    quat_cumprod,
     quat_from_axis_angle,
     quat_from_rotvec,
     quat_multiply,
     quat_normalize,
+    quat_reduce,
     quat_rotate,
     rotation_angle_between,
 )
+from propagation.rate_history import dense_rates
 
 EPS = np.finfo(float).eps
 Z = np.array([0.0, 0.0, 1.0])
@@ -137,8 +140,8 @@ def test_cross_scipy_paper_rotation_mapping():
     # Oracle: scipy's active rotation by 0.3 rad about the unit axis (scalar-last quaternion).
     axis = np.array([1.0, 2.0, -2.0])
     active = Rotation.from_rotvec(0.3 * axis / 3.0)
-    body = sl._paper_rotation(axis, 0.3)
-    frame = sl._paper_rotation(axis, 0.3, reference=sl.INERTIAL_TO_BODY)
+    body = sl.paper_rotation(axis, 0.3)
+    frame = sl.paper_rotation(axis, 0.3, reference=sl.INERTIAL_TO_BODY)
     np.testing.assert_allclose(body, active.as_quat(), rtol=0, atol=1e-16)
     # Frame (passive) reading: the matrix of R(n, a) is the active R(n, -a).
     np.testing.assert_allclose(
@@ -147,16 +150,16 @@ def test_cross_scipy_paper_rotation_mapping():
     # Rotation-vector form (eqs. 75, 81), zero vector -> identity.
     rv = np.array([[0.1, -0.2, 0.3], [0.0, 0.0, 0.0]])
     np.testing.assert_allclose(
-        sl._paper_rotation(rv), Rotation.from_rotvec(rv).as_quat(), rtol=0, atol=1e-16
+        sl.paper_rotation(rv), Rotation.from_rotvec(rv).as_quat(), rtol=0, atol=1e-16
     )
     np.testing.assert_allclose(
-        sl._paper_rotation(rv, reference=sl.INERTIAL_TO_BODY),
+        sl.paper_rotation(rv, reference=sl.INERTIAL_TO_BODY),
         Rotation.from_rotvec(-rv).as_quat(),
         rtol=0,
         atol=1e-16,
     )
     with pytest.raises(ValueError, match="reference"):
-        sl._paper_rotation(axis, 0.3, reference="passive")
+        sl.paper_rotation(axis, 0.3, reference="passive")
 
 
 # --------------------------------------------------------------------------------------------
@@ -185,7 +188,7 @@ def test_invariant_ishlinskii_full_revolution(theta):
     # Eqs. 10-11: after lambda = 2 pi the slew is a rotation by 2 pi (1 - cos Theta) about A.
     a = np.array([np.sin(theta), 0.0, np.cos(theta)])
     q = sl.fixed_axis_slewing(a, Z, 2.0 * np.pi, form="9")
-    expected = sl._paper_rotation(a, sl.ishlinskii_angle(theta), reference=sl.INERTIAL_TO_BODY)
+    expected = sl.paper_rotation(a, sl.ishlinskii_angle(theta), reference=sl.INERTIAL_TO_BODY)
     assert rotation_angle_between(q, expected) < 1e-14
     angle = float(np.mod(sl.ishlinskii_angle(theta), 2.0 * np.pi))
     assert abs(quat_angle(q) - min(angle, 2.0 * np.pi - angle)) < 1e-14
@@ -257,8 +260,8 @@ def test_invariant_axisymmetric_eq37_eq38_pivot_agree(theta, i_t, i_s):
         assert np.max(rotation_angle_between(q37, q)) < tol
     # Eqs. 41-42: the Pivot Vector factorisations of the two rotations.
     v1, v2, v3 = sl.axisymmetric_pivot_vectors(p["epsilon"], p["Delta"], p["Omega"])
-    rb = sl._paper_rotation(p["b"], p["Delta"])
-    rk = sl._paper_rotation(Z, -p["Omega"])
+    rb = sl.paper_rotation(p["b"], p["Delta"])
+    rk = sl.paper_rotation(Z, -p["Omega"])
     assert np.max(rotation_angle_between(sl.pivot_quaternion(v1, v3), rb)) < tol
     assert np.max(rotation_angle_between(sl.pivot_quaternion(v3, v2), rk)) < tol
     # Eq. 28 equals eq. 16 with the slew ratio of eq. 30.
@@ -334,7 +337,7 @@ def test_invariant_coning_forms_agree(eps):
         np.max(rotation_angle_between(quat_from_rotvec(sl.coning_euler_vector(eps, d)), q69)) < tol
     )
     b, c = sl.coning_axes(eps, d)
-    assert np.allclose(quat_rotate(sl._paper_rotation(Z, -d), b), c, atol=tol)  # eq. 60
+    assert np.allclose(quat_rotate(sl.paper_rotation(Z, -d), b), c, atol=tol)  # eq. 60
 
 
 def test_published_erratum_eq66_tilt_is_epsilon():
@@ -342,8 +345,8 @@ def test_published_erratum_eq66_tilt_is_epsilon():
     v3 = sl.coning_pivot_vectors(eps, np.array([d]))["V3"][0]
     q = sl.pivot_quaternion(Z, v3)  # R(V5, 180) R(V3, 180)
     j = np.array([0.0, 1.0, 0.0])
-    assert rotation_angle_between(q, sl._paper_rotation(j, eps)) < 1e-15
-    assert rotation_angle_between(q, sl._paper_rotation(j, d)) > 1.0  # as printed: R(j, Delta)
+    assert rotation_angle_between(q, sl.paper_rotation(j, eps)) < 1e-15
+    assert rotation_angle_between(q, sl.paper_rotation(j, d)) > 1.0  # as printed: R(j, Delta)
 
 
 def test_cross_coning_eq69_against_dop853():
@@ -361,7 +364,7 @@ def test_cross_coning_eq69_against_dop853():
         return a * np.array([np.sin(eps) * np.cos(p), -np.sin(eps) * np.sin(p), 1 - np.cos(eps)])
 
     t = np.linspace(0.0, 4.0, 9)
-    q_tilt = sl._paper_rotation(np.array([0.0, 1.0, 0.0]), eps)  # U_T = R(j, eps) U (eq. 64)
+    q_tilt = sl.paper_rotation(np.array([0.0, 1.0, 0.0]), eps)  # U_T = R(j, eps) U (eq. 64)
     q_dop = dop853_kinematics(omega, t, q_tilt)
     q69 = sl.coning_tilted_transformation(eps, phi(t), form="69")
     assert np.max(rotation_angle_between(q69, q_dop)) < 1e-11
@@ -388,8 +391,8 @@ def test_cross_eq76_inertial_to_body_reading_converges_to_eq77():
     for ref in (sl.INERTIAL_TO_BODY, sl.BODY_TO_INERTIAL):
         n = 20000
         ti = (np.arange(n) + 0.5) * (T / n)
-        dq = sl._paper_rotation(omega_n(ti) * (T / n), reference=ref)
-        errors[ref] = rotation_angle_between(sl.quat_reduce(dq), q77)
+        dq = sl.paper_rotation(omega_n(ti) * (T / n), reference=ref)
+        errors[ref] = rotation_angle_between(quat_reduce(dq), q77)
     assert errors[sl.INERTIAL_TO_BODY] < 1e-6
     assert errors[sl.BODY_TO_INERTIAL] > 0.1
 
@@ -493,12 +496,12 @@ def test_invariant_products_and_fast_rhs():
     for x in dq[1:]:
         seq.append(quat_multiply(seq[-1], x))
     seq = np.array(seq)
-    assert np.allclose(sl.quat_cumprod(dq), seq, atol=1e-14)
-    assert np.allclose(sl.quat_reduce(dq), seq[-1], atol=1e-14)
+    assert np.allclose(quat_cumprod(dq), seq, atol=1e-14)
+    assert np.allclose(quat_reduce(dq), seq[-1], atol=1e-14)
     inertia = np.array([[3.0, 0.1, 0.0], [0.1, 4.0, -0.2], [0.0, -0.2, 5.0]])
     m = np.array([0.3, -0.1, 0.2])
     w = np.array([0.4, -1.3, 0.8])
-    assert np.allclose(sl._euler_rhs_fast(inertia, m)(0.0, w), euler_rhs(w, inertia, m), atol=1e-15)
+    assert np.allclose(euler_rhs_function(inertia, m)(0.0, w), euler_rhs(w, inertia, m), atol=1e-15)
 
 
 def test_invariant_bad_options_raise_valueerror():
@@ -690,7 +693,7 @@ def test_cross_dense_rates_equal_scipy_ode_solution():
 
     inertia = np.diag([10.0, 20.0, 30.0])
     w0 = np.array([0.3, 0.2, 0.4])
-    fun = sl._euler_rhs_fast(inertia, np.zeros(3))
+    fun = euler_rhs_function(inertia, np.zeros(3))
     solver = DOP853(fun, 0.0, w0, 30.0, rtol=1e-10, atol=1e-12)
     times, interps = [0.0], []
     while solver.status == "running":
@@ -698,5 +701,5 @@ def test_cross_dense_rates_equal_scipy_ode_solution():
         times.append(solver.t)
         interps.append(solver.dense_output())
     tt = np.concatenate([np.linspace(0.0, 30.0, 777), np.array(times)])
-    ours = sl._dense_rates(np.array(times), interps, slice(0, 3))(tt)
+    ours = dense_rates(np.array(times), interps, slice(0, 3))(tt)
     np.testing.assert_array_equal(ours, OdeSolution(times, interps)(tt).T)

@@ -86,3 +86,41 @@ def test_atomic_write_gives_ordinary_permissions(tmp_path):
     finally:
         os.umask(umask)
     assert (path.stat().st_mode & 0o777) == 0o644
+
+
+def test_cross_csv_text_equals_the_csv_module_with_repr():
+    tr = make_traj(5000)  # more than one formatting block
+    import io
+
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    cols = tr.columns()
+    writer.writerow(cols.keys())
+    for row in np.column_stack(list(cols.values())):
+        writer.writerow([repr(float(v)) for v in row])
+    assert tr.to_csv_text() == buf.getvalue()
+
+
+def test_invariant_constant_torque_is_one_vector_read_as_a_series():
+    n = 50
+    base = make_traj(n)
+    m = np.array([0.0, 0.5, 0.05])
+    tr = Trajectory(t=base.t, q=base.q, omega_B=base.omega_B, inertia_B=INERTIA, method="x",
+                    torque_B=m)  # fmt: skip
+    np.testing.assert_array_equal(tr.torque_B, np.tile(m, (n, 1)))
+    assert tr.torque_B.strides[0] == 0  # a broadcast view, not an (N, 3) copy
+    assert not tr.torque_B.flags.writeable
+    np.testing.assert_array_equal(base.torque_B, np.zeros((n, 3)))  # None: torque-free
+
+
+def test_invariant_euler_does_not_revalidate_the_projects_own_matrices(monkeypatch):
+    import propagation.conversions as conversions
+
+    tr = make_traj()
+    expected = tr.euler("321")
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("validate_dcm called on a DCM the trajectory built")
+
+    monkeypatch.setattr(conversions, "validate_dcm", refuse)
+    np.testing.assert_array_equal(make_traj().euler("321"), expected)

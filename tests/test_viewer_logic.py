@@ -259,7 +259,7 @@ def test_invariant_legend_values_keep_small_and_large_magnitudes():
 
 
 def test_invariant_nice_ceil_gives_round_limits():
-    from viewer.session import nice_ceil
+    from viewer.settings import nice_ceil
 
     assert nice_ceil(40.107046) == 50.0
     assert nice_ceil(229.183118) == 250.0
@@ -272,7 +272,7 @@ def test_invariant_nice_ceil_gives_round_limits():
 
 
 def test_invariant_default_speed_turns_at_most_ten_degrees_per_frame():
-    from viewer.session import MAX_DEG_PER_FRAME, default_speed, degrees_per_frame
+    from viewer.display import MAX_DEG_PER_FRAME, default_speed, degrees_per_frame
 
     for omega in (0.0, 20.0, 132.3, 7209.3, 1e6):
         speed = default_speed(omega)
@@ -284,17 +284,17 @@ def test_invariant_default_speed_turns_at_most_ten_degrees_per_frame():
 
 @pytest.mark.parametrize("text", ["1e-3", " -2.5E+4 ", "12.5", "−3"])
 def test_invariant_gui_numbers_parse_scientific_notation(text):
-    from viewer.session import _number
+    from viewer.settings import parse_number
 
-    assert _number(text, "Mz [N m]") == float(text.strip().replace("−", "-"))
+    assert parse_number(text, "Mz [N m]") == float(text.strip().replace("−", "-"))
 
 
 @pytest.mark.parametrize("text", ["abc", "", "1e", "nan", "inf"])
 def test_invariant_gui_number_refusal_names_the_field(text):
-    from viewer.session import _number
+    from viewer.settings import parse_number
 
     with pytest.raises(ValueError, match=r"Duration \[s\]"):
-        _number(text, "Duration [s]")
+        parse_number(text, "Duration [s]")
 
 
 def _project(points, framing, aspect, fov_deg=75.0):

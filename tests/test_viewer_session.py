@@ -1,4 +1,5 @@
-"""viewer.session's pure parts: the settings a GUI change makes, and their refusals."""
+"""viewer.session and its pure parts (viewer.settings, viewer.display): the settings a GUI
+change makes, and their refusals."""
 
 from __future__ import annotations
 
@@ -12,9 +13,11 @@ from propagation.conversions import quat_to_dcm
 from propagation.quaternion import rotation_angle_between
 from propagation.scenarios import load_scenario
 from viewer.app import PortInUseError, check_port_free
+from viewer.display import plot_data, prepare_display
 from viewer.gui import LABELS
 from viewer.scene import SpacecraftModel
-from viewer.session import Session, _tolerance, plot_data, prepare_display, scenario_with
+from viewer.session import Session
+from viewer.settings import parse_tolerance, scenario_with
 
 
 @pytest.fixture(scope="module")
@@ -53,10 +56,10 @@ def test_invariant_bad_values_refused(seed):
     with pytest.raises(ValueError, match="^unknown setting"):
         scenario_with(seed, {"colour": 1})
     with pytest.raises(ValueError, match=r"^rtol must be > 0 \(or empty"):
-        _tolerance("-1", "rtol")
+        parse_tolerance("-1", "rtol")
     with pytest.raises(ValueError, match="^rtol must be a number such as 1e-12"):
-        _tolerance("tight", "rtol")
-    assert _tolerance("", "rtol") is None and _tolerance("1e-9", "rtol") == 1e-9
+        parse_tolerance("tight", "rtol")
+    assert parse_tolerance("", "rtol") is None and parse_tolerance("1e-9", "rtol") == 1e-9
 
 
 @pytest.mark.parametrize(

@@ -9,10 +9,10 @@ load byte for byte equal to ``assets/spacecraft.glb`` (not the fallback box), an
 Fast and offline: the wheel is built without build isolation (setuptools >= 77 comes with the
 ``test`` extras; with an older one pip falls back to its isolated build, which needs the
 network), and the fresh venv gets the third-party dependencies through a ``.pth`` line naming
-this interpreter's site-packages, appended after its own, so that the installed ``propagation``
-and ``viewer`` come from the wheel while numpy, scipy, trimesh, ... are not downloaded again.
-A ``.pth`` line adds a directory without running the ``.pth`` files inside it, so the editable
-finder of a development install is not activated.
+this interpreter's site-packages, appended after its own, so that the installed ``attitude``,
+``propagation`` and ``viewer`` come from the wheel while numpy, scipy, trimesh, ... are not
+downloaded again. A ``.pth`` line adds a directory without running the ``.pth`` files inside
+it, so the editable finder of a development install is not activated.
 """
 
 from __future__ import annotations
@@ -38,10 +38,11 @@ pytestmark = pytest.mark.timeout(300)
 PROBE = r"""
 import json, logging, sys
 logging.disable(logging.CRITICAL)
-import propagation, viewer
+import attitude, propagation, viewer
 from viewer import scene
 model = scene.load_spacecraft_model()
 print(json.dumps({
+    "attitude": attitude.__file__,
     "propagation": propagation.__file__,
     "viewer": viewer.__file__,
     "resource": str(scene.mesh_resource()),
@@ -143,7 +144,7 @@ def test_invariant_wheel_holds_the_mesh_and_presets_and_no_tests(installed):
     for preset in (ROOT / "propagation" / "presets").glob("*.toml"):
         assert f"propagation/presets/{preset.name}" in names
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
-    assert tops == {"propagation", "sweeps", "viewer"}, (
+    assert tops == {"attitude", "propagation", "sweeps", "viewer"}, (
         f"unexpected top-level entries: {sorted(tops)}"
     )
 
@@ -154,7 +155,7 @@ def test_cross_installed_viewer_loads_the_committed_mesh_not_the_box(installed):
     got = json.loads(out.stdout.strip().splitlines()[-1])
     site = installed["site"].resolve()
     # The packages come from the wheel, never from the source tree.
-    for key in ("propagation", "viewer", "resource"):
+    for key in ("attitude", "propagation", "viewer", "resource"):
         assert Path(got[key]).resolve().is_relative_to(site), (key, got[key])
     assert not any(Path(p).resolve() == ROOT for p in got["sys_path"] if p)
     expected = (ROOT / "assets" / "spacecraft.glb").read_bytes()

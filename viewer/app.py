@@ -21,7 +21,7 @@ benchmarks/bench_viewer.py; these names are stable)::
         def set_view(self, view) -> None   # "spacecraft" | "momentum" | "both"
         def set_camera_frame(self, frame) -> None  # "inertial" | "body" | "momentum"
         def apply(self, **changes) -> None # same path as a GUI callback, keys in
-                                           # session.APPLY_KEYS, e.g. principal_moments=(...),
+                                           # settings.APPLY_KEYS, e.g. principal_moments=(...),
                                            # rates_deg_s=(...), method="exact"
         def wait_ready(self, timeout=30.0) -> None  # newest settings computed, scene shown
         def screenshot_png(self, height=720, width=1280) -> bytes
@@ -93,6 +93,8 @@ log = logging.getLogger(__name__)
 
 #: Animation rate of the loop thread (pose updates per second to each tab).
 FRAME_RATE_HZ = 40.0
+#: GIL switch interval of a serving process [s] (CPython's default is 0.005).
+SWITCH_INTERVAL_S = 0.001
 #: Seconds after SIGINT/SIGTERM by which the process is gone, whatever still runs.
 SHUTDOWN_GRACE_S = 2.5
 #: Seconds :meth:`ViewerApp.stop` waits for cancelled computes and exports to return.
@@ -260,6 +262,10 @@ class ViewerApp:
             return
         check_port_free(self.host, self.port)
         configure_allocator()
+        # Many threads share the GIL here (the loop, viser's event loop, one compute per tab),
+        # and numpy releases and retakes it constantly: a shorter switch interval keeps a
+        # thread that gives it up from waiting 5 ms (CPython's default) to get it back.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._model = load_spacecraft_model()
         if self.port != 0:
             self._policy = OriginPolicy(self.host, self.port, self.allow_origins)

@@ -6,19 +6,20 @@ budget:
 
 * **CPU**: a compute whose estimated work
   (:func:`propagation.scenarios.estimate_scenario_work`, "CPU seconds on a laptop") exceeds
-  :data:`COMPUTE_BUDGET_S` (1.5 s) is refused before it starts. The heaviest allowed change thus
-  costs about 1.5 s of one core; the library's own ``max_steps`` limits stay as a backstop.
+  :data:`COMPUTE_BUDGET_S` (1.5 estimated CPU seconds) is refused before it starts; the
+  library's own ``max_steps`` limits stay as a backstop.
 * **Memory per tab**: :data:`TAB_MEMORY_BUDGET` (256 MiB) for one request: a compute is priced
   at :data:`COMPUTE_BYTES_PER_SAMPLE` per output sample (peak while propagating and preparing
-  the display, measured about 500 B), a CSV export at :data:`EXPORT_BYTES_PER_SAMPLE` (CSV text,
-  its bytes and the columns, measured about 650 B). Both allow about 290 000 samples
+  the display), a CSV export at :data:`EXPORT_BYTES_PER_SAMPLE` (CSV text, its bytes and the
+  columns). Both allow about 290 000 samples
   (:func:`max_samples`), so the largest computable case can always be exported.
 * **Memory server-wide**: :data:`SERVER_MEMORY_BUDGET` (1.5 GiB) for everything held at once:
-  each tab's shown trajectory (:data:`HELD_BYTES_PER_SAMPLE`, measured about 200 B per sample),
+  each tab's shown trajectory (:data:`HELD_BYTES_PER_SAMPLE`),
   its running compute and its running export (:class:`MemoryLedger`).
 
-The figures per sample are measured by ``benchmarks/bench_classroom.py --memory`` style runs
-(tracemalloc peaks of ``prepare_display`` and the CSV export on 200 000 samples) with a margin.
+The prices per sample are tracemalloc peaks of ``prepare_display``, the shown trajectory and
+the CSV export, with a margin; ``tests/test_memory.py`` checks that a server at these
+budgets gives its memory back.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ __all__ = [
     "max_samples",
 ]
 
-#: Estimated CPU seconds one compute may cost (about 1.5 s of one core on a laptop).
+#: Estimated CPU seconds one compute may cost (``estimate_scenario_work``).
 COMPUTE_BUDGET_S = 1.5
 #: Computes estimated below this run at normal priority; heavier ones are niced (Linux).
 LIGHT_COMPUTE_S = 0.2
@@ -56,11 +57,11 @@ HEAVY_NICENESS = 10
 TAB_MEMORY_BUDGET = 256 * 2**20
 #: Memory all tabs together may hold [bytes].
 SERVER_MEMORY_BUDGET = 1536 * 2**20
-#: Peak bytes per output sample of a compute (propagation + display data; measured ~500 B).
+#: Peak bytes per output sample of a compute (propagation + display data, with a margin).
 COMPUTE_BYTES_PER_SAMPLE = 900
-#: Bytes per sample a shown trajectory keeps (trajectory + display data; measured ~200 B).
+#: Bytes per sample a shown trajectory keeps (trajectory + display data, with a margin).
 HELD_BYTES_PER_SAMPLE = 250
-#: Peak bytes per sample of a CSV export (text, bytes, columns; measured ~650 B).
+#: Peak bytes per sample of a CSV export (text, bytes, columns, with a margin).
 EXPORT_BYTES_PER_SAMPLE = 900
 
 _MIB = 2**20

@@ -3,7 +3,8 @@
 :func:`csv_bytes` produces exactly ``Trajectory.to_csv_text(...).encode()`` (header row, then
 ``repr`` of every value, ``\\r\\n`` line ends as :mod:`csv` writes them) but a few thousand rows
 at a time, checking a cancel token between chunks, so a tab that closes stops its export within
-a chunk (milliseconds), and about 4x faster than formatting through :mod:`csv` value by value.
+one chunk; a chunk is formatted with one ``str.join`` rather than through :mod:`csv` value by
+value.
 """
 
 from __future__ import annotations

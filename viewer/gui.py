@@ -3,7 +3,8 @@
 :class:`GuiHandles` holds the handles; :func:`build_gui` creates them with the stable labels
 listed in :data:`LABELS` (browser tests find controls by these texts). Units are in the
 labels: rates in deg/s, angles in deg, inertia in kg m^2, torque in N m, times in s.
-Callbacks are wired by :mod:`viewer.session`; this module only lays the panel out.
+Callbacks are wired by :mod:`viewer.session` and values shown and read by
+:mod:`viewer.controls`; this module only lays the panel out.
 
 The panel is docked on the right edge, so the 3D canvas is the area it leaves free and the
 session frames the views in it. Values that can be very small or very large (torques,
@@ -14,17 +15,53 @@ parses, scientific notation included: viser's number boxes drop the ``e`` of ``1
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypedDict
 
 from propagation.conversions import EULER_SEQUENCES
 
 from .plots import PLOTS
 from .scene import CAMERA_FRAMES, ELEMENTS, VIEWS
 
-__all__ = ["LABELS", "GuiHandles", "build_gui"]
+__all__ = ["LABELS", "GuiHandles", "Labels", "build_gui"]
+
+Labels3 = tuple[str, str, str]
+
+
+class Labels(TypedDict):
+    """Labels of :data:`LABELS`: one text per control, a tuple per group of components."""
+
+    preset: str
+    upload: str
+    moments: Labels3
+    axes: Labels3
+    mesh_mass: str
+    mesh_inertia: str
+    rates: Labels3
+    attitude_input: str
+    euler_sequence: str
+    euler: Labels3
+    quat: tuple[str, str, str, str]
+    torque: Labels3
+    method: str
+    rtol: str
+    atol: str
+    duration: str
+    step: str
+    play: str
+    pause: str
+    speed: str
+    time: str
+    loop: str
+    view: str
+    camera_frame: str
+    unwrap: str
+    screenshot: str
+    csv: str
+    toml: str
+
 
 #: Stable labels of the key controls (the browser tests' contract).
-LABELS = {
+LABELS: Labels = {
     "preset": "Preset",
     "upload": "Load scenario file",
     "moments": ("I1 [kg m^2]", "I2 [kg m^2]", "I3 [kg m^2]"),
@@ -115,7 +152,7 @@ def build_gui(
     """Lay out the panel on ``gui`` (a client's ``GuiApi``); values are filled by the session.
 
     ``uplot`` is a callable ``(gui, spec) -> handle`` that adds one plot (see
-    :mod:`viewer.session`), so this module stays free of plot data.
+    :func:`viewer.display.add_plot`), so this module stays free of plot data.
     """
     gui.set_panel_label("Attitude Lab")
     main_panel = getattr(gui, "main_panel", None)
@@ -198,18 +235,18 @@ def build_gui(
         camera_frame=camera_frame,
         preset=preset_h,
         upload=upload,
-        moments=moments,  # type: ignore[arg-type]
-        axes=axes,  # type: ignore[arg-type]
+        moments=moments,
+        axes=axes,
         tensor_readout=tensor_readout,
         mesh_mass=mesh_mass,
         mesh_inertia=mesh_inertia,
-        rates=rates,  # type: ignore[arg-type]
+        rates=rates,
         attitude_input=attitude_input,
         euler_sequence=euler_sequence,
-        euler=euler,  # type: ignore[arg-type]
-        quat=quat,  # type: ignore[arg-type]
+        euler=euler,
+        quat=quat,
         attitude_note=attitude_note,
-        torque=torque,  # type: ignore[arg-type]
+        torque=torque,
         method=method,
         rtol=rtol,
         atol=atol,

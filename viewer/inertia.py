@@ -113,9 +113,12 @@ def mesh_inertia(
     density). The tensor is expressed in the mesh's axes (the body axes of our model).
     ``ValueError`` for a non-positive mass or density, or a mesh without volume.
     """
-    if (mass is None) == (density is None):
+    if mass is not None and density is None:
+        value = float(mass)
+    elif density is not None and mass is None:
+        value = float(density)
+    else:
         raise ValueError("give exactly one of mass [kg] or density [kg/m^3]")
-    value = float(mass if mass is not None else density)
     name = "Mesh mass [kg]" if mass is not None else "Mesh density [kg/m^3]"
     if not np.isfinite(value) or value <= 0.0:
         raise ValueError(f"{name} must be > 0; got {value:g}")

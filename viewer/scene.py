@@ -370,6 +370,8 @@ def frame_view(
 
     sc_box, mom_box = ortho_box(sc_pts), ortho_box(mom_pts)
     zero = np.zeros(2)
+    # (name, shift of the spacecraft, shift of the momentum view); None: that view is hidden.
+    layouts: list[tuple[str, NDArray | None, NDArray | None]]
     if view == "spacecraft":
         layouts = [("single", zero, None)]
     elif view == "momentum":

@@ -14,6 +14,7 @@ import contextlib
 import io
 import os
 import time as _time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +27,17 @@ from .browser import launch_browser, require_chromium, start_playwright
 if TYPE_CHECKING:
     from propagation.scenarios import Scenario
 
-__all__ = ["VIEWS", "add_caption", "flatten_rgba", "render_to_png", "take_screenshot"]
+__all__ = [
+    "VIEWS",
+    "Renderer",
+    "add_caption",
+    "caption_text",
+    "flatten_rgba",
+    "render_to_png",
+    "rendering_session",
+    "take_screenshot",
+    "trajectory_caption",
+]
 
 VIEWS = ("spacecraft", "momentum", "both")
 MAX_SIDE = 4096  # px; Chromium's headless canvas and SwiftShader get slow/unstable beyond this
@@ -146,9 +157,10 @@ def take_screenshot(
     """Render ``scenario`` at ``time`` [s] in headless Chromium and write a PNG to ``out``.
 
     The views are framed for the ``width`` x ``height`` frame as in the app (the render has no
-    panel, so the whole frame is the free area). ``caption``: write the time, the scenario's
-    name and the method in the lower left corner. ``verbose``: let the viser server print its
-    own messages (quiet by default: the caller prints one line).
+    panel, so the whole frame is the free area). ``caption``: write the scenario's name, the
+    method, the time, ``T`` and ``|h|`` (:func:`caption_text`) in the lower left corner.
+    ``verbose``: let the viser server print its own messages (quiet by default: the caller
+    prints one line).
 
     ``scenario``: a :class:`~propagation.scenarios.Scenario`, a preset name or a TOML path
     (``None``: the default preset). ``view``: ``"spacecraft"``, ``"momentum"`` or ``"both"``.
@@ -168,13 +180,11 @@ def take_screenshot(
     deadline = _time.monotonic() + float(timeout)
     quiet = contextlib.nullcontext() if verbose else _silenced()
     with quiet:
-        image = _capture(
+        image, text = _capture(
             scn, time=float(time), width=width, height=height, view=view, deadline=deadline
         )
     if caption:
-        image = add_caption(
-            flatten_rgba(image), f"t = {float(time):g} s   {scn.name}   method {scn.method}"
-        )
+        image = add_caption(flatten_rgba(image), text)
     return render_to_png(image, path)
 
 
@@ -186,6 +196,23 @@ def _silenced() -> Any:
         yield
 
 
+def caption_text(scenario_name: str, method: str, t: float, T: float, h_norm: float) -> str:
+    """The caption line of a frame: scenario, method, time [s], kinetic energy ``T`` [J] and
+    ``|h|`` [N m s] (shown to 6 significant digits: their variation is the run's quality)."""
+    return (
+        f"{scenario_name}   method {method}   t = {t:.2f} s   "
+        f"T = {T:.6g} J   |h| = {h_norm:.6g} N m s"
+    )
+
+
+def trajectory_caption(scenario_name: str, traj: Any, t: float) -> str:
+    """:func:`caption_text` of ``traj`` (a :class:`~propagation.trajectory.Trajectory`) at
+    time ``t`` [s], ``T`` and ``|h|`` linearly interpolated between samples."""
+    T = float(np.interp(t, traj.t, traj.T))
+    h = float(np.interp(t, traj.t, traj.h_norm))
+    return caption_text(scenario_name, traj.method, float(t), T, h)
+
+
 def add_caption(rgb: np.ndarray, text: str, *, size_px: int = 0) -> np.ndarray:
     """``(H, W, 3)`` uint8 copy of ``rgb`` with ``text`` on a white band in the lower left."""
     from PIL import Image, ImageDraw, ImageFont
@@ -194,8 +221,13 @@ def add_caption(rgb: np.ndarray, text: str, *, size_px: int = 0) -> np.ndarray:
     size = size_px or max(12, h // 40)
     image = Image.fromarray(np.ascontiguousarray(rgb[..., :3]))
     draw = ImageDraw.Draw(image)
+    w = rgb.shape[1]
     try:
         font = ImageFont.load_default(size=size)
+        x0, y0, x1, y1 = draw.textbbox((0, 0), text, font=font)
+        if x1 - x0 > 0.96 * w and not size_px:  # a narrow frame: shrink the text to fit
+            size = max(6, int(size * 0.96 * w / (x1 - x0)))
+            font = ImageFont.load_default(size=size)
     except TypeError:  # Pillow < 10.1: a fixed-size bitmap font
         font = ImageFont.load_default()
     pad = max(4, size // 3)
@@ -215,9 +247,59 @@ def _start_app(scenario: Scenario) -> Any:
     return app
 
 
-def _capture(
-    scenario: Scenario, *, time: float, width: int, height: int, view: str, deadline: float
-) -> np.ndarray:
+class Renderer:
+    """Frames of one scenario from one headless Chromium page (see :func:`rendering_session`).
+
+    ``render(t)`` poses the scene at simulation time ``t`` [s] and returns the browser's frame,
+    ``(height, width, 4)`` uint8 RGBA (straight alpha: :func:`flatten_rgba` composites it).
+    """
+
+    def __init__(self, session: Any, *, width: int, height: int, deadline: float) -> None:
+        self._session = session
+        self.width, self.height = width, height
+        self.deadline = deadline
+        self._warm = False
+
+    @property
+    def trajectory(self) -> Any:
+        """The :class:`~propagation.trajectory.Trajectory` on screen."""
+        return self._session.trajectory
+
+    def caption(self, scenario_name: str, t: float) -> str:
+        """:func:`trajectory_caption` of the trajectory on screen at ``t`` [s]."""
+        return trajectory_caption(scenario_name, self.trajectory, t)
+
+    def render(self, t: float) -> np.ndarray:
+        s = self._session
+        s.set_time(float(t))
+        if not self._warm:
+            # get_render flushes pending scene messages before its request, and the browser
+            # answers in order; a first (discarded) frame makes sure the pose, the view's
+            # camera and any shader compilation are done before the frames we keep.
+            s.client.get_render(
+                height=self.height,
+                width=self.width,
+                timeout=_remaining(self.deadline, "the first frame"),
+            )
+            self._warm = True
+        return s.client.get_render(
+            height=self.height,
+            width=self.width,
+            transport_format="png",
+            timeout=_remaining(self.deadline, "the frame was rendered"),
+        )
+
+
+@contextlib.contextmanager
+def rendering_session(
+    scenario: Scenario, *, width: int, height: int, view: str, deadline: float
+) -> Iterator[Renderer]:
+    """Start the app on a free 127.0.0.1 port and one headless Chromium page of ``width`` x
+    ``height`` px showing ``view`` (framed for that size: the render has no panel); yield a
+    :class:`Renderer`. Everything started is stopped again on exit, also on error.
+    ``deadline`` (``time.monotonic()``) bounds the start-up and every frame (``TimeoutError``).
+    ``attitude screenshot`` and ``attitude video`` (:mod:`viewer.video`) both render here.
+    """
     app = _start_app(scenario)
     playwright = browser = None
     try:
@@ -229,19 +311,14 @@ def _capture(
         session.wait_ready(timeout=_remaining(deadline, "the scene was ready"))
         session.set_view(view)
         session.frame_view(aspect=width / height)  # the render has no panel: all is free
-        session.set_time(time)
-        # get_render flushes pending scene messages before its request, and the browser
-        # answers in order; a first (discarded) frame makes sure the pose, the view's camera
-        # and any shader compilation are done before the frame we keep.
-        session.client.get_render(
-            height=height, width=width, timeout=_remaining(deadline, "the first frame")
-        )
-        return session.client.get_render(
-            height=height,
-            width=width,
-            transport_format="png",
-            timeout=_remaining(deadline, "the frame was rendered"),
-        )
+        yield Renderer(session, width=width, height=height, deadline=deadline)
+    except Exception as exc:
+        # Playwright's own errors (a binary that is not Chromium, a crashed page) derive from
+        # Exception only: say it as a RuntimeError, which the command reports with exit 2.
+        if type(exc).__module__.startswith("playwright"):
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise RuntimeError(f"headless Chromium failed: {first}") from exc
+        raise
     finally:
         if browser is not None:
             try:
@@ -258,3 +335,13 @@ def _capture(
         while app.sessions and _time.monotonic() < drain:
             _time.sleep(0.05)
         app.stop()
+
+
+def _capture(
+    scenario: Scenario, *, time: float, width: int, height: int, view: str, deadline: float
+) -> tuple[np.ndarray, str]:
+    """The frame at ``time`` and its caption text."""
+    with rendering_session(
+        scenario, width=width, height=height, view=view, deadline=deadline
+    ) as renderer:
+        return renderer.render(time), renderer.caption(scenario.name, time)

@@ -368,18 +368,20 @@ def guarded_websockets(policy: PolicySource) -> Iterator[None]:
 
     original = ws_server.serve
 
-    class GuardedServe(original):  # type: ignore[misc, valid-type]
+    class GuardedServe(ws_server.serve):
         def __init__(self, *args: Any, process_request: Any = None, **kwargs: Any) -> None:
             super().__init__(
                 *args, process_request=_guard_process_request(policy, process_request), **kwargs
             )
 
+    # setattr: a monkeypatch of a module attribute that is a class (mypy refuses plain
+    # assignment to a type).
     with _patch_lock:
-        ws_server.serve = GuardedServe  # type: ignore[misc]
+        setattr(ws_server, "serve", GuardedServe)  # noqa: B010
         try:
             yield
         finally:
-            ws_server.serve = original  # type: ignore[misc]
+            setattr(ws_server, "serve", original)  # noqa: B010
 
 
 # --------------------------------------------------------------------------------------------

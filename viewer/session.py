@@ -1,15 +1,26 @@
 """One browser tab's session: its scenario, its trajectory, its playback, its scene and panel.
 
+The class holds the tab's state and wires the panel's callbacks; the pure parts live in
+modules of their own: :mod:`viewer.settings` (GUI values parsed and validated into a
+scenario), :mod:`viewer.controls` (a scenario shown in the controls, the controls read back),
+:mod:`viewer.display` (a trajectory turned into scene geometry, plot series and readouts).
+
 Flow of a change (GUI callback or :meth:`Session.apply`): the callback reads the controls and
 calls :meth:`Session._record`, which builds the candidate :class:`~propagation.scenarios.Scenario`
 (cheap validation; an unphysical value is refused here with a message naming the field, and
 the last valid state stays on screen) and hands it to the session's
 :class:`~viewer.worker.LatestOnlyRunner`. A worker thread propagates it and prepares the
-display data (:func:`prepare_display`); if newer settings arrived meanwhile the result is
-dropped. The newest result is then pushed to the scene and plots, and
+display data (:func:`~viewer.display.prepare_display`); if newer settings arrived meanwhile the
+result is dropped. The newest result is then pushed to the scene and plots, and
 :attr:`Session.generation` increments. The app's loop thread calls :meth:`Session.tick` at
->= 30 Hz: it advances the playback clock (simulation time = wall time x speed factor) and sends
-the interpolated pose (slerp of ``q_BN``).
+>= 30 Hz: it advances the playback clock (simulation time = wall time x speed factor), sends
+the interpolated pose (slerp of ``q_BN``) and applies the display changes requested since the
+last tick (view, camera frame, visibility, scrubbing).
+
+Only two places write to the scene: result delivery and the loop's tick. A GUI callback or a
+public setter (:meth:`Session.set_view`, ...) records the request; the public setters then
+wait for the loop to show it, so they return with the scene updated as before. A session that
+no loop ticks (driven by hand, as in the unit tests) applies the request at once.
 """
 
 from __future__ import annotations
@@ -22,28 +33,22 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import viser
-import viser.uplot
-from numpy.typing import NDArray
 
-from propagation.conversions import EULER_SEQUENCES, dcm_to_euler, quat_to_dcm
-from propagation.limits import CancelToken, PropagationCancelled, check_cancel
+from propagation.limits import CancelToken, PropagationCancelled
 from propagation.propagate import METHODS, MethodNotApplicable
 from propagation.scenarios import (
-    InitialAttitude,
     Scenario,
     ScenarioError,
     list_presets,
     load_scenario_text,
     preset_text,
-    propagate_scenario,
 )
 from propagation.trajectory import Trajectory
 
+from . import controls
 from .budget import (
     COMPUTE_BYTES_PER_SAMPLE,
     HELD_BYTES_PER_SAMPLE,
@@ -53,304 +58,52 @@ from .budget import (
     compute_niceness,
     export_bytes,
 )
+from .display import (
+    PlotFrame,
+    Prepared,
+    add_plot,
+    alias_warning,
+    default_speed,
+    format_diagnostics,
+    plot_axes,
+    plot_frame,
+    plot_legend,
+    plot_scales,
+    plot_series_styles,
+    prepare_display,
+    with_plots,
+)
 from .export import csv_bytes
 from .gui import LABELS, GuiHandles, build_gui
-from .inertia import inertia_from_principal, mesh_inertia, principal_from_inertia
+from .inertia import mesh_inertia
 from .playback import PlaybackClock, state_at
-from .plots import (
-    COMPONENT_COLORS,
-    CURSOR_COLOR,
-    CURSOR_RANGE,
-    CURSOR_SCALE,
-    MAX_POINTS,
-    PLOTS,
-    PlotSpec,
-    axis_size_px,
-    axis_ticks,
-    decimate_minmax,
-    legend_label,
-    log_magnitude,
-    log_ticks,
-    plot_series,
-    with_cursor,
-)
+from .plots import PLOTS, with_cursor
 from .scene import (
     CAMERA_FRAMES,
     ELEMENTS,
     VIEWS,
-    DisplayGeometry,
     SceneHandles,
     SpacecraftModel,
     frame_view,
-    prepare_geometry,
 )
 from .security import UPLOAD_MAX_BYTES, RateLimitedLog, bounded_problems
+from .settings import file_label, parse_number, scenario_with
 from .worker import ComputeOutcome, LatestOnlyRunner, SingleJob
 
-__all__ = ["APPLY_KEYS", "Prepared", "Session", "prepare_display", "scenario_with"]
+__all__ = ["Session"]
 
 log = logging.getLogger(__name__)
 
-#: Points per plot series sent to the browser (<= plots.MAX_POINTS).
-PLOT_POINTS = 1000
 #: Plot cursor refresh interval while playing [s] (each refresh re-sends the visible plots).
 CURSOR_INTERVAL_S = 1.0
 #: Time-slider refresh interval while playing [s].
 SLIDER_INTERVAL_S = 0.1
 #: A compute running longer than this shows the progress bar [s].
 PROGRESS_AFTER_S = 0.15
-
-#: Keyword names accepted by :meth:`Session.apply` (units in the names, degrees at the edge).
-APPLY_KEYS = (
-    "principal_moments",  # (3,) kg m^2, with principal_axes_euler_deg (3,) deg (optional)
-    "principal_axes_euler_deg",
-    "inertia_B",  # (3, 3) kg m^2
-    "rates_deg_s",  # (3,) deg/s
-    "omega0_B",  # (3,) rad/s
-    "euler_deg",  # (3,) deg of euler_sequence (body attitude q_BN)
-    "euler_sequence",
-    "q0",  # (4,) [x, y, z, w]
-    "torque_B",  # (3,) N m
-    "method",
-    "rtol",
-    "atol",
-    "duration",
-    "step",
-)
-
-
-# --------------------------------------------------------------------------------------------
-# Pure pieces (tested without a browser)
-# --------------------------------------------------------------------------------------------
-
-
-def _gui_vector(
-    value: Any, labels: tuple[str, ...] | list[str], *, finite: bool = True
-) -> NDArray[np.float64]:
-    """``value`` as ``len(labels)`` (finite) floats; else a ``ValueError`` naming the fields.
-
-    ``finite=False`` leaves NaN/inf to a caller that names the one offending field.
-    """
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.full(0, np.nan)  # e.g. a string: refused below with the fields' names
-    if arr.shape != (len(labels),) or (finite and not np.all(np.isfinite(arr))):
-        raise ValueError(f"{', '.join(labels)} must be {len(labels)} finite numbers")
-    return arr
-
-
-def scenario_with(base: Scenario, changes: dict[str, Any]) -> Scenario:
-    """``base`` with the viewer's ``changes`` (keys of :data:`APPLY_KEYS`), validated.
-
-    Raises ``ValueError`` (``ScenarioError`` or a refusal from
-    :func:`viewer.inertia.inertia_from_principal`) whose message names the field and the rule.
-    An attitude edited in the GUI is the body attitude ``q_BN`` (any ``sensor_to_body`` of the
-    file was already applied to ``base.q0``). Changing the method drops method-specific options.
-    """
-    unknown = sorted(set(changes) - set(APPLY_KEYS))
-    if unknown:
-        raise ValueError(f"unknown setting(s) {', '.join(unknown)}; known: {', '.join(APPLY_KEYS)}")
-    fields: dict[str, Any] = {}
-    if "principal_moments" in changes or "principal_axes_euler_deg" in changes:
-        moments, angles = principal_from_inertia(base.inertia_B)
-        if "principal_moments" in changes:
-            moments = _gui_vector(changes["principal_moments"], LABELS["moments"], finite=False)
-        if "principal_axes_euler_deg" in changes:
-            angles = _gui_vector(changes["principal_axes_euler_deg"], LABELS["axes"])
-        fields["inertia_B"] = inertia_from_principal(moments, angles)
-    if "inertia_B" in changes:
-        fields["inertia_B"] = np.asarray(changes["inertia_B"], dtype=float)
-    if "rates_deg_s" in changes:
-        fields["omega0_B"] = np.radians(_gui_vector(changes["rates_deg_s"], LABELS["rates"]))
-    if "omega0_B" in changes:
-        fields["omega0_B"] = np.asarray(changes["omega0_B"], dtype=float)
-    if "euler_deg" in changes or "euler_sequence" in changes:
-        seq = changes.get("euler_sequence", "123")
-        if seq not in EULER_SEQUENCES:
-            raise ValueError(
-                f"{LABELS['euler_sequence']}: unknown Euler sequence {seq!r}; "
-                f"valid: {', '.join(EULER_SEQUENCES)}"
-            )
-        if "euler_deg" in changes:
-            angles = _gui_vector(changes["euler_deg"], LABELS["euler"])
-        else:  # only the sequence changes: the same attitude, re-expressed
-            angles = dcm_to_euler(quat_to_dcm(base.q0), sequence=seq, degrees=True)
-        fields["initial_attitude"] = InitialAttitude("euler", tuple(angles), euler_sequence=seq)
-    if "q0" in changes:
-        q = _gui_vector(changes["q0"], LABELS["quat"])
-        norm = float(np.linalg.norm(q))
-        if norm < 1e-9:
-            raise ValueError("qx, qy, qz, qw: the quaternion is zero and gives no attitude")
-        fields["q0"] = q / norm
-    if "torque_B" in changes:
-        m = _gui_vector(changes["torque_B"], LABELS["torque"])
-        fields["torque_B"] = m if np.any(m) else None
-    for name in ("method", "duration", "step", "rtol", "atol"):
-        if name in changes:
-            fields[name] = changes[name]
-    if "method" in changes and changes["method"] != base.method and base.options:
-        fields["options"] = {}
-    return base.replace(**fields) if fields else base
-
-
-def _number(value: Any, label: str) -> float:
-    """A GUI field's number: a float, or text such as ``12.5``, ``-3``, ``1e-3`` or ``2.5E+4``.
-
-    ``ValueError`` naming the field when the text is not a number (viser's own number boxes
-    blank such text silently, and drop the ``e`` of scientific notation).
-    """
-    if isinstance(value, str):
-        text = value.strip().replace("\u2212", "-")  # a typographic minus sign
-        try:
-            out = float(text)
-        except ValueError:
-            raise ValueError(
-                f"{label}: {value!r} is not a number (write e.g. 12.5, -3 or 1e-3)"
-            ) from None
-    else:
-        out = float(value)
-    if not math.isfinite(out):
-        raise ValueError(f"{label} must be a finite number; got {value!r}")
-    return out
-
-
-def format_number(value: float) -> str:
-    """Text shown in a GUI number field: short, exact enough to read back (``1e-12``, ``0.1``)."""
-    short = f"{float(value):.10g}"
-    return short if float(short) == float(value) else repr(float(value))
-
-
-def nice_ceil(value: float) -> float:
-    """The smallest of 1, 2, 2.5, 5 x 10^k that is >= ``value`` > 0 (a round slider limit)."""
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"value must be a positive finite number; got {value!r}")
-    exp = math.floor(math.log10(value))
-    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
-        limit = m * 10.0**exp
-        if limit >= value * (1 - 1e-12):
-            return float(f"{limit:.12g}")
-    return 10.0 ** (exp + 1)
-
-
-#: Most rotation [deg] per displayed frame before the animation aliases (spokes turn back).
-MAX_DEG_PER_FRAME = 10.0
-#: Frames per second the app sends (viewer.app.FRAME_RATE_HZ; not imported: app imports us).
-DISPLAY_RATE_HZ = 40.0
-
-
-def default_speed(omega_max_deg_s: float, *, frame_rate_hz: float = DISPLAY_RATE_HZ) -> float:
-    """Playback speed factor so the body turns at most :data:`MAX_DEG_PER_FRAME` per frame.
-
-    The largest round value (1, 2, 5 x 10^k, at most 1) with
-    ``speed * omega_max / frame_rate <= MAX_DEG_PER_FRAME``; 1 for a body at rest.
-    """
-    if not (math.isfinite(omega_max_deg_s) and omega_max_deg_s > 0):
-        return 1.0
-    cap = MAX_DEG_PER_FRAME * frame_rate_hz / omega_max_deg_s
-    if cap >= 1.0:
-        return 1.0
-    exp = math.floor(math.log10(cap))
-    best = 10.0**exp
-    for m in (2.0, 5.0):
-        if m * 10.0**exp <= cap:
-            best = m * 10.0**exp
-    return float(f"{best:.12g}")
-
-
-def degrees_per_frame(
-    speed: float, omega_max_deg_s: float, *, frame_rate_hz: float = DISPLAY_RATE_HZ
-) -> float:
-    """Rotation [deg] of the body between two displayed frames at playback ``speed``."""
-    return abs(float(speed)) * float(omega_max_deg_s) / frame_rate_hz
-
-
-def _tolerance(text: str, label: str) -> float | None:
-    """A GUI tolerance text: empty (the method's default) or a positive number."""
-    text = text.strip()
-    if not text or text.lower() == "default":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise ValueError(
-            f"{label} must be a number such as 1e-12, or empty for the default"
-        ) from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{label} must be > 0 (or empty for the method's default); got {text}")
-    return value
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """A trajectory plus everything the display needs, built in the worker thread."""
-
-    scenario: Scenario
-    trajectory: Trajectory
-    geometry: DisplayGeometry
-    plot_x: NDArray[np.float64]
-    plot_ys: dict[str, list[NDArray[np.float64]]]
-    compute_s: float
-    euler_sequence: str
-    unwrap: bool
-
-
-def plot_data(
-    traj: Trajectory,
-    *,
-    euler_sequence: str = "123",
-    unwrap: bool = True,
-    max_points: int = PLOT_POINTS,
-) -> tuple[NDArray[np.float64], dict[str, list[NDArray[np.float64]]]]:
-    """Decimated time axis and y series of every plot of :data:`viewer.plots.PLOTS`."""
-    rel = traj.relative_variation()
-    full = {
-        spec.key: plot_series(
-            spec.key,
-            t=traj.t,
-            omega_B=traj.omega_B,
-            h_B=traj.h_B,
-            q=traj.q,
-            euler_deg=traj.euler(euler_sequence, degrees=True, unwrap=unwrap)
-            if spec.key == "euler"
-            else traj.q[:, :3],
-            rel_T=rel["T"],
-            rel_h=rel["h"],
-        )
-        for spec in PLOTS
-    }
-    # One shared index set (uPlot aligned mode): per-series budgets keep everyone's extremes.
-    all_series = [y for ys in full.values() for y in ys]
-    budget = max(2, min(MAX_POINTS, max_points * 4))
-    idx = decimate_minmax(traj.t, all_series, max_points=budget)
-    if idx.shape[0] > MAX_POINTS:
-        idx = idx[np.linspace(0, idx.shape[0] - 1, MAX_POINTS).astype(np.intp)]
-    return traj.t[idx], {k: [y[idx] for y in ys] for k, ys in full.items()}
-
-
-def prepare_display(
-    scenario: Scenario,
-    *,
-    euler_sequence: str = "123",
-    unwrap: bool = True,
-    cancel: CancelToken | None = None,
-) -> Prepared:
-    """Propagate ``scenario`` and build the display data (runs in a worker thread).
-
-    ``cancel`` (a token with ``is_set()``) stops the propagation within ~0.1 s and is checked
-    between the display stages; a cancelled call raises
-    :class:`~propagation.limits.PropagationCancelled`.
-    """
-    start = time.perf_counter()
-    traj = propagate_scenario(scenario, cancel=cancel)
-    elapsed = time.perf_counter() - start
-    check_cancel(cancel)
-    geom = prepare_geometry(traj, prescribed=scenario.kinematics is not None)
-    check_cancel(cancel)
-    x, ys = plot_data(traj, euler_sequence=euler_sequence, unwrap=unwrap)
-    check_cancel(cancel)
-    return Prepared(scenario, traj, geom, x, ys, elapsed, euler_sequence, unwrap)
-
+#: A session not ticked for this long has no loop: display requests are applied at once [s].
+LOOP_IDLE_S = 0.5
+#: Longest a public setter waits for the loop to show its request [s] (it ticks at 40 Hz).
+SCENE_WAIT_S = 2.0
 
 #: Longest refusal shown in the status line and the pop-up [characters].
 _MAX_REFUSAL_CHARS = 2000
@@ -366,118 +119,6 @@ def _niceness(scenario: Scenario) -> int:
         return compute_niceness(admit_compute(scenario, budget_s=math.inf, tab_budget=2**62))
     except ValueError:
         return 0
-
-
-def _file_name(scenario: Scenario) -> str:
-    """The name a loaded scenario is shown under: its file's name, else its own name."""
-    source = getattr(scenario, "source", None)
-    if source:
-        name = str(source).replace("\\", "/").rsplit("/", 1)[-1]
-        if name and not name.startswith("<"):
-            return name
-    return scenario.name
-
-
-def format_diagnostics(traj: Trajectory, compute_s: float) -> str:
-    """Markdown readout of Vincenzi's conservation figures and the run's counters."""
-    d = traj.diagnostics
-    notes = d.get("notes") or []
-    lines = [
-        f"**Method** {traj.method}, {len(traj)} samples",
-        f"- percent variation T: {d.get('percent_variation_T', float('nan')):.3e} %",
-        f"- percent variation |h|: {d.get('percent_variation_h', float('nan')):.3e} %",
-        f"- max | ‖q‖ − 1 |: {d.get('max_quat_norm_error', float('nan')):.2e}",
-        f"- h_N drift: {d.get('h_N_drift', float('nan')):.2e}",
-        f"- compute time: {compute_s * 1e3:.1f} ms "
-        f"(method {d.get('wall_time_s', 0.0) * 1e3:.1f} ms)",
-        f"- steps: {d.get('n_steps', 0)}, RHS evaluations: {d.get('n_fev', 0)}",
-    ]
-    lines += [f"- note: {n}" for n in notes]
-    return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------------------------
-# The session
-# --------------------------------------------------------------------------------------------
-
-
-def _add_plot(gui: Any, spec: PlotSpec) -> Any:
-    n = len(spec.labels)
-    x = np.array([0.0, 1.0])
-    data = (x, *[np.zeros(2) for _ in range(n)], np.zeros(2))
-    series = (
-        viser.uplot.Series(label="t [s]"),
-        *[
-            viser.uplot.Series(label=lbl, stroke=COMPONENT_COLORS[i], width=1.5)
-            for i, lbl in enumerate(spec.labels)
-        ],
-        viser.uplot.Series(label="now", stroke=CURSOR_COLOR, width=2, scale=CURSOR_SCALE),
-    )
-    # live=False: the legend shows no "--" hover column; each label carries its value at the
-    # playback time instead (_push_plots).
-    return gui.add_uplot(
-        data=data,
-        series=series,
-        title=f"{spec.title} — {spec.y_label}",
-        scales=_plot_scales((-1.0, 1.0)),
-        axes=_plot_axes((-1.0, 0.0, 1.0), ("-1", "0", "1")),
-        legend=viser.uplot.Legend(show=True, live=False),
-        aspect=1.6,
-    )
-
-
-def _plot_scales(y_range: tuple[float, float]) -> dict[str, Any]:
-    return {
-        "x": viser.uplot.Scale(time=False, auto=True),
-        "y": viser.uplot.Scale(auto=False, range=y_range),
-        CURSOR_SCALE: viser.uplot.Scale(auto=False, range=CURSOR_RANGE),
-    }
-
-
-def _plot_axes(ticks: tuple[float, ...], labels: tuple[str, ...]) -> tuple[Any, ...]:
-    """x axis as uPlot draws it; y axis with our ticks, labels and width (viewer.plots)."""
-    return (
-        viser.uplot.Axis(),
-        viser.uplot.Axis(splits=ticks, values=labels, size=axis_size_px(labels)),
-    )
-
-
-def plot_frame(
-    spec: PlotSpec, ys: list[NDArray[np.float64]]
-) -> tuple[list[NDArray[np.float64]], tuple[float, float], tuple[float, ...], tuple[str, ...]]:
-    """The time-independent part of one plot: the series as drawn (log10 of the magnitude for
-    a log plot), y range, ticks and tick labels. Computed once per trajectory."""
-    shown = [log_magnitude(y) for y in ys] if spec.log else list(ys)
-    finite = np.concatenate([y[np.isfinite(y)] for y in shown]) if shown else np.zeros(0)
-    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (-1.0, 1.0)
-    y_range, ticks, labels = log_ticks(lo, hi) if spec.log else axis_ticks(lo, hi)
-    return shown, y_range, ticks, labels
-
-
-def plot_legend(
-    spec: PlotSpec, x: NDArray[np.float64], ys: list[NDArray[np.float64]], t: float
-) -> tuple[str, ...]:
-    """Legend labels: each series' value at playback time ``t`` (clamped to the run)."""
-    tc = float(min(max(t, x[0]), x[-1]))
-    return tuple(
-        legend_label(name, float(np.interp(tc, x, y)))
-        for name, y in zip(spec.labels, ys, strict=True)
-    )
-
-
-def plot_view(
-    spec: PlotSpec, x: NDArray[np.float64], ys: list[NDArray[np.float64]], t: float
-) -> tuple[
-    tuple[NDArray[np.float64], ...],
-    tuple[float, float],
-    tuple[float, ...],
-    tuple[str, ...],
-    tuple[str, ...],
-]:
-    """What one plot shows at playback time ``t``: uPlot data (with the cursor), y range, ticks,
-    tick labels and legend labels (each series' value at ``t``)."""
-    shown, y_range, ticks, labels = plot_frame(spec, ys)
-    return with_cursor(x, shown, t), y_range, ticks, labels, plot_legend(spec, x, ys, t)
 
 
 class Session:
@@ -529,8 +170,14 @@ class Session:
         self._last_tick = time.perf_counter()
         self._framed: tuple[str, str, float] | None = None  # (view, camera frame, aspect)
         self._pinned_aspect: float | None = None  # frame for this aspect, not the canvas
-        self._plot_axes_shown: dict[str, tuple] = {}  # plot key -> y range, ticks, labels
-        self._plot_frames: dict[str, tuple[Any, Any]] = {}  # plot key -> (Prepared, plot_frame)
+        # plot key -> y range, ticks, labels last sent; (Prepared, its plot_frame) computed
+        self._plot_axes_shown: dict[str, tuple[Any, ...]] = {}
+        self._plot_frames: dict[str, tuple[Prepared, PlotFrame]] = {}
+        # Display changes requested since the loop's last tick (applied by _apply_requests).
+        self._want_visible: dict[str, bool] = {}  # scene element -> visible
+        self._want_view = False  # view or camera frame changed: titles, framing, pose
+        self._want_time: bool | None = None  # show the pose: None no, False pose, True all
+        self._ticked_at = -math.inf  # time.monotonic() of the last tick
         self._closed = False
         self.pose_updates = 0  # animation frames sent (for the benchmark's rate figure)
         self.skipped_ticks = 0  # loop ticks skipped while this tab's lock was busy
@@ -538,7 +185,7 @@ class Session:
         self._presets = presets
         self._preset = preset
         # What the status calls the scenario: a preset, a file, "edited from ..." after edits.
-        self._origin = preset if preset is not None else _file_name(scenario)
+        self._origin = preset if preset is not None else file_label(scenario)
         self._edited = False
         self._auto_speed = True  # choose the playback speed when the next trajectory arrives
         self._omega_max_deg_s = 0.0  # largest |omega| of the trajectory shown [deg/s]
@@ -548,13 +195,13 @@ class Session:
                 presets=presets,
                 methods=list(METHODS),
                 preset=preset,
-                uplot=_add_plot,
+                uplot=add_plot,
             )
             self.scene = SceneHandles(client.scene, model)
-        self._sync_gui_from_scenario(scenario)
+        self._show_scenario(scenario)
         self._wire()
         self._apply_plot_visibility()
-        self._set_camera(self.view)
+        self._set_camera(self.view)  # construction builds the scene: no loop ticks it yet
         self._runner: LatestOnlyRunner[Scenario, Prepared] = LatestOnlyRunner(
             self._compute,
             self._on_result,
@@ -581,14 +228,13 @@ class Session:
         """
         if self._record(changes) is not None:
             with self._lock:
-                self._sync_gui_from_scenario(self._draft, changes=changes)
+                self._show_scenario(self._draft, changes=changes)
 
     def set_time(self, t: float) -> None:
         """Pause playback and show simulation time ``t`` [s] (clamped to the run)."""
         with self._lock:
-            self._set_playing(False)
-            self.clock.seek(t)
-            self._show_time(force=True)
+            self._request_time(t)
+            self._await_scene()
 
     def set_view(self, view: str) -> None:
         """Show "spacecraft", "momentum" or "both" and move the camera to frame it."""
@@ -597,8 +243,8 @@ class Session:
         with self._lock:
             self.view = view
             self.gui.view.value = view
-            self.scene.set_view(view)
-            self._set_camera(view)
+            self._want_view = True
+            self._await_scene()
 
     def set_camera_frame(self, frame: str) -> None:
         """Camera frame "inertial", "body" (body looks fixed) or "momentum" (h_N along +z)."""
@@ -609,9 +255,8 @@ class Session:
         with self._lock:
             self.camera_frame = frame
             self.gui.camera_frame.value = frame
-            self.scene.set_titles(frame)
-            self._set_camera(self.view)
-            self._show_time(force=False)
+            self._want_view = True
+            self._await_scene()
 
     def wait_ready(self, timeout: float = 30.0) -> None:
         """Return once the newest settings are computed and the scene and plots show them.
@@ -620,7 +265,9 @@ class Session:
         """
         deadline = time.monotonic() + timeout
         with self._ready:
-            while self._shown_seq < self._runner.latest_seq or self._plots_dirty:
+            while (
+                self._shown_seq < self._runner.latest_seq or self._plots_dirty or self._requested()
+            ):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0.0:
                     raise TimeoutError(
@@ -648,8 +295,9 @@ class Session:
         if key not in ELEMENTS:
             raise ValueError(f"scene element must be one of {', '.join(ELEMENTS)}; got {key!r}")
         with self._lock:
-            self.scene.set_visible(key, bool(visible))
-            self._set_quiet(self.gui.display[key], bool(visible))
+            controls.set_quiet(self.gui.display[key], bool(visible))
+            self._want_visible[key] = bool(visible)
+            self._await_scene()
 
     def close(self) -> None:
         """Stop this tab's work (called when the browser disconnects).
@@ -727,45 +375,21 @@ class Session:
                 return None
             self._draft = candidate
             self._edited = True
-            self._show_tensor(candidate)
+            controls.show_tensor(self.gui, candidate.inertia_B)
             return self._runner.submit(candidate)
 
     def _revert_controls(self) -> None:
         """After a refusal: every control shows the last valid settings again (the message,
         set by ``_refuse``, stays in the status line until the next valid change)."""
         try:
-            self._sync_gui_from_scenario(self._draft)
+            self._show_scenario(self._draft)
         except Exception:  # a closing tab must not break the callback
             log.debug("reverting the controls failed", exc_info=True)
 
-    def _record_gui(self, *keys: str) -> None:
-        """Read the controls named by ``keys`` and record them (a GUI callback's whole job)."""
-        g = self.gui
-        changes: dict[str, Any] = {}
+    def _record_gui(self, *groups: str) -> None:
+        """Read the controls of ``groups`` and record them (a GUI callback's whole job)."""
         try:
-            if "inertia" in keys:
-                changes["principal_moments"] = tuple(float(h.value) for h in g.moments)
-                changes["principal_axes_euler_deg"] = tuple(float(h.value) for h in g.axes)
-            if "rates" in keys:
-                changes["rates_deg_s"] = tuple(float(h.value) for h in g.rates)
-            if "attitude" in keys:
-                if g.attitude_input.value == "Quaternion":
-                    changes["q0"] = tuple(
-                        _number(h.value, lbl) for h, lbl in zip(g.quat, LABELS["quat"], strict=True)
-                    )
-                else:
-                    changes["euler_deg"] = tuple(float(h.value) for h in g.euler)
-                    changes["euler_sequence"] = g.euler_sequence.value
-            if "torque" in keys:
-                changes["torque_B"] = tuple(
-                    _number(h.value, lbl) for h, lbl in zip(g.torque, LABELS["torque"], strict=True)
-                )
-            if "integrator" in keys:
-                changes["method"] = g.method.value
-                changes["rtol"] = _tolerance(g.rtol.value, LABELS["rtol"])
-                changes["atol"] = _tolerance(g.atol.value, LABELS["atol"])
-                changes["duration"] = _number(g.duration.value, LABELS["duration"])
-                changes["step"] = _number(g.step.value, LABELS["step"])
+            changes = controls.read_changes(self.gui, groups)
         except ValueError as exc:
             with self._lock:
                 self._refuse(str(exc))
@@ -778,10 +402,10 @@ class Session:
         with self._lock:
             self._draft = scenario
             self._preset = preset
-            self._origin = preset if preset is not None else _file_name(scenario)
+            self._origin = preset if preset is not None else file_label(scenario)
             self._edited = False
             self._auto_speed = True
-            self._sync_gui_from_scenario(scenario)
+            self._show_scenario(scenario)
             self._runner.submit(scenario)
 
     # ---- computing -------------------------------------------------------------------------
@@ -862,8 +486,8 @@ class Session:
                 self.clock.speed = speed
                 if g.speed.min > speed:
                     g.speed.min = speed
-                self._set_quiet(g.speed, speed)
-            self._show_tensor(p.scenario)
+                controls.set_quiet(g.speed, speed)
+            controls.show_tensor(g, p.scenario.inertia_B)
             self._push_plots()
             self._show_time(force=True)
             g.diagnostics.content = format_diagnostics(traj, p.compute_s)
@@ -897,6 +521,7 @@ class Session:
     def _tick_locked(self, now: float) -> None:
         dt = now - self._last_tick
         self._last_tick = now
+        self._ticked_at = time.monotonic()
         if self._closed:
             return
         started = self._compute_started
@@ -907,6 +532,7 @@ class Session:
         if self._plots_dirty:
             self._replot()
         self._reframe_if_resized()
+        self._apply_requests()
         if self.trajectory is None:
             return
         if self.clock.playing:
@@ -930,32 +556,20 @@ class Session:
             self.scene.show_state(q=q, omega_B=omega, h_B=h, camera_frame=self.camera_frame)
             if force or now - self._last_slider >= SLIDER_INTERVAL_S:
                 self._last_slider = now
-                self._set_quiet(self.gui.time, float(t))
+                controls.set_quiet(self.gui.time, float(t))
                 self.gui.time_readout.content = (
                     f"t = {t:.2f} s  |ω| = {np.degrees(np.linalg.norm(omega)):.2f} deg/s"
-                    + self._alias_warning()
+                    + alias_warning(self.clock.speed, self._omega_max_deg_s)
                 )
             if force or now - self._last_cursor >= CURSOR_INTERVAL_S:
                 self._last_cursor = now
                 self._push_plots()
         self.pose_updates += 1
 
-    def _alias_warning(self) -> str:
-        """A warning line when the speed turns the body more than ~10 deg per frame."""
-        per_frame = degrees_per_frame(self.clock.speed, self._omega_max_deg_s)
-        if per_frame <= MAX_DEG_PER_FRAME * 1.0001:
-            return ""
-        safe = default_speed(self._omega_max_deg_s)
-        return (
-            f"\n\n⚠️ Speed {self.clock.speed:g}x turns the body up to {per_frame:.0f} deg per "
-            f"frame: the motion you see aliases (it can look slower or reversed). "
-            f"Use {safe:g}x or less."
-        )
-
     def _on_speed(self) -> None:
         with self._lock:
             self.clock.speed = float(self.gui.speed.value)
-            self._show_time(force=True)
+            self._want_time = True
 
     def _push_plots(self) -> None:
         p = self._prepared
@@ -977,18 +591,9 @@ class Session:
             axes = (y_range, ticks, labels)
             if self._plot_axes_shown.get(key) != axes:  # re-sent only when they change
                 self._plot_axes_shown[key] = axes
-                handle.scales = _plot_scales(y_range)
-                handle.axes = _plot_axes(ticks, labels)
-            handle.series = (
-                viser.uplot.Series(label="t [s]"),
-                *[
-                    viser.uplot.Series(label=lbl, stroke=COMPONENT_COLORS[i], width=1.5)
-                    for i, lbl in enumerate(legend)
-                ],
-                viser.uplot.Series(
-                    label=f"now: t = {t:.2f} s", stroke=CURSOR_COLOR, width=2, scale=CURSOR_SCALE
-                ),
-            )
+                handle.scales = plot_scales(y_range)
+                handle.axes = plot_axes(ticks, labels)
+            handle.series = plot_series_styles(legend, f"now: t = {t:.2f} s")
             handle.data = data
 
     def _replot(self) -> None:
@@ -997,25 +602,60 @@ class Session:
         p = self._prepared
         if p is None:
             return
-        seq = self.gui.euler_sequence.value
-        unwrap = bool(self.gui.unwrap.value)
-        x, ys = plot_data(p.trajectory, euler_sequence=seq, unwrap=unwrap)
-        self._prepared = Prepared(
-            p.scenario, p.trajectory, p.geometry, x, ys, p.compute_s, seq, unwrap
+        self._prepared = with_plots(
+            p, euler_sequence=self.gui.euler_sequence.value, unwrap=bool(self.gui.unwrap.value)
         )
         self._push_plots()
         self._ready.notify_all()
 
     # ---- GUI plumbing ----------------------------------------------------------------------
 
-    def _set_quiet(self, handle: Any, value: Any) -> None:
-        """Set a control's value without it counting as a user change (callbacks ignore it)."""
-        handle.value = value
-
     def _set_playing(self, playing: bool) -> None:
         self.clock.playing = playing
-        self.gui.play.label = LABELS["pause"] if playing else LABELS["play"]
-        self.gui.play.icon = "player-pause" if playing else "player-play"
+        controls.show_play_button(self.gui, playing=playing)
+
+    # ---- display requests (applied by the loop's tick) -------------------------------------
+
+    def _request_time(self, t: float) -> None:
+        """Pause at simulation time ``t`` [s]; the pose, slider and plots follow on the tick."""
+        self._set_playing(False)
+        self.clock.seek(t)
+        self._want_time = True
+
+    def _requested(self) -> bool:
+        """Display changes are waiting for the loop's tick."""
+        return bool(self._want_visible) or self._want_view or self._want_time is not None
+
+    def _apply_requests(self) -> None:
+        """Write the requested display changes to the scene (from the tick, lock held)."""
+        if not self._requested():
+            return
+        visible, self._want_visible = self._want_visible, {}
+        view, self._want_view = self._want_view, False
+        force, self._want_time = self._want_time, None
+        for key, shown in visible.items():
+            self.scene.set_visible(key, shown)
+        if view:
+            self.scene.set_view(self.view)
+            self.scene.set_titles(self.camera_frame)
+            self._set_camera(self.view)
+        if view or force is not None:
+            self._show_time(force=bool(force))
+        self._ready.notify_all()
+
+    def _await_scene(self) -> None:
+        """A public setter's request is shown when this returns (lock held by the caller).
+
+        With a loop ticking this session, wait for its next tick (at most
+        :data:`SCENE_WAIT_S`); a session no loop ticks applies the request here.
+        """
+        deadline = time.monotonic() + SCENE_WAIT_S
+        while self._requested() and not self._closed:
+            now = time.monotonic()
+            if now - self._ticked_at > LOOP_IDLE_S or now >= deadline:
+                self._apply_requests()  # no loop (or a stalled one): show it now
+                return
+            self._ready.wait(min(deadline - now, 0.05))
 
     def _set_camera(self, view: str, *, aspect: float | None = None) -> None:
         """Frame ``view`` for the canvas (the area the docked panel leaves free).
@@ -1052,7 +692,8 @@ class Session:
             raise ValueError(f"aspect must be a positive number; got {aspect!r}")
         with self._lock:
             self._pinned_aspect = None if aspect is None else float(aspect)
-            self._set_camera(self.view)
+            self._want_view = True
+            self._await_scene()
 
     def _reframe_if_resized(self) -> None:
         """The browser's canvas changed shape (window resized, panel docked): frame again."""
@@ -1075,85 +716,13 @@ class Session:
 
     def _show_scenario_label(self) -> None:
         """The preset dropdown shows the preset only while the scenario is that preset."""
-        g = self.gui
-        label = self.scenario_label
-        if self._preset is not None and not self._edited:
-            options = list(self._presets)
-            value = self._preset
-        else:
-            options = [label, *self._presets]
-            value = label
-        if tuple(g.preset.options) != tuple(options):
-            g.preset.options = options
-        self._set_quiet(g.preset, value)
+        preset = self._preset if not self._edited else None
+        controls.show_preset_choice(self.gui, self.scenario_label, self._presets, preset)
 
-    def _show_tensor(self, s: Scenario) -> None:
-        self.gui.tensor_readout.content = "Inertia tensor [kg m^2]:\n\n" + "\n".join(
-            f"    [{r[0]:10.4g} {r[1]:10.4g} {r[2]:10.4g}]" for r in np.asarray(s.inertia_B)
-        )
-
-    def _sync_gui_from_scenario(self, s: Scenario, changes: dict[str, Any] | None = None) -> None:
+    def _show_scenario(self, s: Scenario, changes: dict[str, Any] | None = None) -> None:
         """Show scenario ``s`` in the controls (programmatic sets: callbacks ignore them)."""
-        g = self.gui
-        moments, angles = principal_from_inertia(s.inertia_B)
-        if changes and "principal_moments" in changes:
-            moments = np.asarray(changes["principal_moments"], dtype=float)
-            angles = np.asarray(changes.get("principal_axes_euler_deg", angles), dtype=float)
-        top = float(np.max(moments))
-        hi = float(10 ** np.ceil(np.log10(3.0 * top)))
-        for h, v in zip(g.moments, moments, strict=True):
-            if h.max < v or h.max > 20 * top:
-                h.max = hi
-                h.step = hi / 10000.0
-            self._set_quiet(h, float(v))
-        for h, v in zip(g.axes, angles, strict=True):
-            self._set_quiet(h, float(np.clip(v, -180.0, 180.0)))
-        self._show_tensor(s)
-        rates = np.degrees(np.asarray(s.omega0_B))
-        lim = nice_ceil(float(max(30.0, 2.0 * np.max(np.abs(rates)))))
-        for h, v in zip(g.rates, rates, strict=True):
-            if h.max < abs(v) or h.max != lim:
-                h.min, h.max = -lim, lim
-            self._set_quiet(h, float(v))
-        seq = g.euler_sequence.value
-        if (
-            s.initial_attitude is not None
-            and s.initial_attitude.kind == "euler"
-            and (s.initial_attitude.sensor_to_body is None)
-        ):
-            seq = s.initial_attitude.euler_sequence
-            self._set_quiet(g.euler_sequence, seq)
-        self._sync_attitude_controls(s, seq)
-        note = ""
-        if s.initial_attitude is not None and s.initial_attitude.sensor_to_body is not None:
-            note = (
-                "The file gives the attitude of a sensor frame; "
-                "shown here is the body attitude q_BN."
-            )
-        g.attitude_note.content = note
-        torque = np.zeros(3) if s.torque_B is None else np.asarray(s.torque_B)
-        for h, v in zip(g.torque, torque, strict=True):
-            self._set_quiet(h, format_number(v))
-        self._set_quiet(g.method, s.method)
-        self._set_quiet(g.rtol, "" if s.rtol is None else f"{s.rtol:g}")
-        self._set_quiet(g.atol, "" if s.atol is None else f"{s.atol:g}")
-        self._set_quiet(g.duration, format_number(s.duration))
-        self._set_quiet(g.step, format_number(s.step))
+        controls.show_scenario(self.gui, s, changes)
         self._show_scenario_label()
-
-    def _sync_attitude_controls(self, s: Scenario, seq: str | None = None) -> None:
-        """Both attitude inputs (Euler sliders in ``seq``, quaternion fields) show ``s.q0``.
-
-        Each representation is read back whole by :meth:`_record_gui`, so the hidden one must
-        never keep stale values (editing it would silently undo the other's changes).
-        """
-        g = self.gui
-        seq = g.euler_sequence.value if seq is None else seq
-        euler = dcm_to_euler(quat_to_dcm(np.asarray(s.q0)), sequence=seq, degrees=True)
-        for h, v in zip(g.euler, euler, strict=True):
-            self._set_quiet(h, float(v))
-        for h, v in zip(g.quat, s.q0, strict=True):
-            self._set_quiet(h, format_number(v))
 
     def _wire(self) -> None:
         """Attach callbacks: each only records the change (or flips a flag)."""
@@ -1190,16 +759,39 @@ class Session:
         g.play.on_click(lambda _e: self._toggle_play())
         g.speed.on_update(user(self._on_speed))
         g.loop.on_update(user(lambda: setattr(self.clock, "loop", bool(g.loop.value))))
-        g.time.on_update(user(lambda: self.set_time(float(g.time.value))))
-        g.view.on_update(user(lambda: self.set_view(g.view.value)))
-        g.camera_frame.on_update(user(lambda: self.set_camera_frame(g.camera_frame.value)))
+        g.time.on_update(user(lambda: self._on_time(float(g.time.value))))
+        g.view.on_update(user(lambda: self._on_view(g.view.value)))
+        g.camera_frame.on_update(user(lambda: self._on_camera_frame(g.camera_frame.value)))
         for key, box in g.display.items():
-            box.on_update(
-                user(lambda key=key, box=box: self.scene.set_visible(key, bool(box.value)))
-            )
+            box.on_update(user(self._on_visible_for(key, box)))
         for box in g.plot_toggles.values():
             box.on_update(user(self._on_plot_toggle))
         g.unwrap.on_update(user(self._mark_plots_dirty))
+
+    # A callback only records its display request; the loop's next tick shows it.
+
+    def _on_time(self, t: float) -> None:
+        with self._lock:
+            self._request_time(t)
+
+    def _on_view(self, view: str) -> None:
+        if view in VIEWS:  # the message guard already refuses other values
+            with self._lock:
+                self.view = view
+                self._want_view = True
+
+    def _on_camera_frame(self, frame: str) -> None:
+        if frame in CAMERA_FRAMES:
+            with self._lock:
+                self.camera_frame = frame
+                self._want_view = True
+
+    def _on_visible_for(self, key: str, box: Any) -> Callable[[], None]:
+        def on_visible() -> None:
+            with self._lock:
+                self._want_visible[key] = bool(box.value)
+
+        return on_visible
 
     def _mark_plots_dirty(self) -> None:
         with self._lock:
@@ -1217,16 +809,14 @@ class Session:
             self.apply(euler_sequence=self.gui.euler_sequence.value)
         else:
             with self._lock:
-                self._sync_attitude_controls(self._draft)
+                controls.show_attitude(self.gui, np.asarray(self._draft.q0))
 
     def _on_attitude_input(self) -> None:
         quat = self.gui.attitude_input.value == "Quaternion"
         with self._lock:
-            self._sync_attitude_controls(self._draft)  # the input shown must hold the newest q0
-            for h in self.gui.quat:
-                h.visible = quat
-            for h in (*self.gui.euler, self.gui.euler_sequence):
-                h.visible = not quat
+            # The input shown must hold the newest q0.
+            controls.show_attitude(self.gui, np.asarray(self._draft.q0))
+            controls.show_attitude_input(self.gui, quaternion=quat)
 
     def _toggle_play(self) -> None:
         with self._lock:
@@ -1285,7 +875,7 @@ class Session:
         try:
             if mesh is None:
                 raise ValueError("no spacecraft mesh is loaded")
-            mass = _number(self.gui.mesh_mass.value, LABELS["mesh_mass"])
+            mass = parse_number(self.gui.mesh_mass.value, LABELS["mesh_mass"])
             tensor, _mass = mesh_inertia(mesh, mass=mass)
         except ValueError as exc:
             with self._lock:

@@ -14,8 +14,9 @@ import pytest
 from browser_helpers import class_counts, control_input, open_tab, rgb_of, type_value, wait_until
 
 from propagation.scenarios import load_scenario, preset_text
+from viewer.display import MAX_DEG_PER_FRAME
 from viewer.gui import LABELS
-from viewer.session import MAX_DEG_PER_FRAME, nice_ceil
+from viewer.settings import nice_ceil
 
 I3 = LABELS["moments"][2]
 
@@ -27,7 +28,22 @@ def _canvas_render(session, page) -> np.ndarray:
         " return [r.width, r.height]; }"
     )
     w, h = int(box[0]), int(box[1])
-    return rgb_of(session.client.get_render(height=h, width=w, transport_format="png", timeout=60))
+
+    def render() -> np.ndarray:
+        return rgb_of(
+            session.client.get_render(height=h, width=w, transport_format="png", timeout=60)
+        )
+
+    # The browser applies camera and visibility changes asynchronously (a loaded machine can
+    # render one frame before they land): take the frame once two in a row agree.
+    frame = render()
+    for _ in range(6):
+        again = render()
+        a, b = class_counts(frame), class_counts(again)
+        if all(abs(a[k] - b[k]) <= 0.05 * max(a[k], b[k], 200) for k in a):
+            return again
+        frame = again
+    return frame
 
 
 def _render_hidden(session, page, key: str) -> np.ndarray:

@@ -1,27 +1,36 @@
-"""The ``attitude`` command: propagate scenarios, convert attitudes, run the viewer.
+"""The ``attitude`` command: propagate scenarios, convert attitudes, run the viewer and sweeps.
 
 Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
 
-    attitude propagate SCENARIO_OR_PRESET --out FILE.csv|FILE.npz [--method M]
+    attitude propagate SCENARIO_OR_PRESET --out FILE.csv|FILE.npz|FILE.aem [--method M]
               [--duration S] [--step S] [--rtol R] [--atol A] [--max-steps N]
-              [--euler-sequence 123] [--unwrap]
+              [--euler-sequence 123] [--unwrap] [--ref-frame-a EME2000]
     attitude presets
     attitude convert (--quaternion X Y Z W | --dcm C11 C12 ... C33 | --euler A1 A2 A3)
               [--sequence 123] [--to-sequence 321] [--radians] [--json]
     attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080]
     attitude screenshot SCENARIO_OR_PRESET --time T --out shot.png [--width W] [--height H]
-              [--view spacecraft|momentum|both]
+              [--view spacecraft|momentum|both] [--caption]
+    attitude export-html SCENARIO_OR_PRESET --out lesson.html [--fps 25] [--playback-s 20]
+    attitude video SCENARIO_OR_PRESET --out run.mp4|run.gif [--fps 30] [--duration-s 20]
+              [--speed X] [--view both|spacecraft|momentum] [--width W] [--height H]
+    attitude sweep SWEEP.toml --out results.parquet [--scheduler ADDRESS] [--workers N]
+    attitude sweep-plot results.parquet --x PARAM [--y PARAM] [--color METRIC] --out map.png
 
 Conventions (docs/conventions.md): quaternions ``q_BN = [x, y, z, w]`` scalar last; the DCM is
 ``dcm_BN`` (inertial to body components), given row by row; Euler sequence ``"ijk"`` means
-``C = Rk(a3) Rj(a2) Ri(a1)``, angles in degrees unless ``--radians``.
+``C = Rk(a3) Rj(a2) Ri(a1)``, angles in degrees unless ``--radians``. A ``.aem`` output is a
+CCSDS Attitude Ephemeris Message (:func:`propagation.aem.write_aem`; docs/conventions.md,
+section "CCSDS AEM"), its time 0 the scenario's ``[propagation] epoch``.
 
 Every user error (unreadable or invalid scenario, unknown preset, bad output path, a method
 that cannot do the scenario, a busy port, no browser, a run over its work limit) prints one
 message starting with ``attitude: error:`` to stderr and exits with status 2; output files are
 written atomically. Ctrl-C prints ``attitude: interrupted`` and exits with status 130.
-The viewer and the screenshot tool are imported only by their subcommands, so
-``attitude propagate`` never loads viser.
+The viewer, the screenshot tool and the sweeps are imported only by their subcommands, so
+``attitude propagate`` never loads viser or dask. ``sweep`` and ``sweep-plot`` hand the
+arguments after their name to :func:`sweeps.cli.main_sweep` / :func:`sweeps.cli.main_sweep_plot`
+(their exit status: 0 done, 1 a sweep stopped part-way, 2 a user error).
 """
 
 from __future__ import annotations
@@ -102,11 +111,34 @@ def _fmt(x: Any) -> str:
     return f"{x:.6g}" if isinstance(x, float) else str(x)
 
 
+def _write_aem(out: Path, traj: Any, scenario: Any, *, ref_frame_a: str) -> None:
+    """The trajectory as a CCSDS AEM: ``q_BN`` unchanged as ``Q1 Q2 Q3 QC``, A = inertial."""
+    from propagation.aem import write_aem
+
+    try:
+        write_aem(
+            out,
+            traj.t,
+            traj.q,
+            epoch=scenario.epoch,
+            object_name=scenario.name.upper(),
+            object_id="UNKNOWN",  # the standard's value without an international designator
+            ref_frame_a=ref_frame_a,
+            comments=[f"Attitude Lab propagation, method {traj.method}"],
+        )
+    except ValueError as exc:
+        # Arguments come from the scenario (name, epoch) or --ref-frame-a: say which file.
+        raise CLIError(f"--out {out}: cannot write the AEM: {exc}") from exc
+
+
 def _cmd_propagate(args: argparse.Namespace) -> int:
     from propagation.scenarios import propagate_scenario
 
-    out = _check_output(args.out, (".csv", ".npz"), "--out")
+    out = _check_output(args.out, (".csv", ".npz", ".aem"), "--out")
     sequence = _check_sequence(args.euler_sequence, "--euler-sequence")
+    aem = out.suffix.lower() == ".aem"
+    if args.ref_frame_a is not None and not aem:
+        raise CLIError(f"--ref-frame-a: only used with an .aem output, not {out.suffix}")
     scenario = _load(args.scenario)
     overrides = {
         name: getattr(args, name)
@@ -118,7 +150,9 @@ def _cmd_propagate(args: argparse.Namespace) -> int:
     # The kernels refuse at their work limit (max_steps) with a message naming it; a hopeless
     # request is refused at once by the estimate inside propagate.
     traj = propagate_scenario(scenario, max_steps=args.max_steps)
-    if out.suffix.lower() == ".csv":
+    if aem:
+        _write_aem(out, traj, scenario, ref_frame_a=args.ref_frame_a or "EME2000")
+    elif out.suffix.lower() == ".csv":
         traj.to_csv(out, sequence=sequence, unwrap=args.unwrap)
     else:
         traj.to_npz(out)
@@ -283,6 +317,85 @@ def _cmd_screenshot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_export_html(args: argparse.Namespace) -> int:
+    out = _check_output(args.out, (".html", ".htm"), "--out")
+    scenario = _load(args.scenario)
+    lesson = _import_optional("viewer.lesson_page", "the lesson page export")
+    bar = _import_optional("viewer.video", "the lesson page export").TextProgress("recording")
+    try:
+        page = lesson.export_lesson_page(
+            scenario,
+            out=out,
+            fps=args.fps,
+            playback_s=args.playback_s,
+            view=args.view,
+            hidden=args.hide or (),
+            progress=bar,
+        )
+    except (RuntimeError, OSError) as exc:
+        raise CLIError(f"export-html failed: {exc}") from exc
+    finally:
+        bar.close()
+    print(
+        f"wrote: {page.path} ({page.size_bytes / 1e6:.2f} MB; {page.frames} frames at "
+        f"{page.fps:g} fps, {page.playback_s:g} s a pass, {page.speed:g}x real time)"
+    )
+    return EXIT_OK
+
+
+def _cmd_video(args: argparse.Namespace) -> int:
+    out = _check_output(args.out, (".mp4", ".gif"), "--out")
+    if out.suffix.lower() == ".mp4":
+        for option, value in (("--width", args.width), ("--height", args.height)):
+            if value % 2:
+                raise CLIError(f"{option} {value}: must be even for an .mp4 (H.264, 4:2:0)")
+    scenario = _load(args.scenario)
+    video = _import_optional("viewer.video", "the video export")
+    bar = video.TextProgress("rendering")
+    try:
+        result = video.render_video(
+            scenario,
+            out=out,
+            fps=args.fps,
+            duration_s=args.duration_s,
+            speed=args.speed,
+            view=args.view,
+            width=args.width,
+            height=args.height,
+            caption=args.caption,
+            progress=bar,
+            verbose=args.verbose,
+        )
+    except (RuntimeError, OSError) as exc:
+        raise CLIError(f"video failed: {exc}") from exc
+    finally:
+        bar.close()
+    print(
+        f"wrote: {result.path} ({result.size_bytes / 1e6:.2f} MB; {result.frames} frames of "
+        f"{result.width}x{result.height} at {result.fps:g} fps, {result.speed:g}x real time; "
+        f"rendered in {result.render_s:.0f} s)"
+    )
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# attitude sweep / attitude sweep-plot (sweeps.cli, imported lazily: dask only here)
+# --------------------------------------------------------------------------------------------
+
+#: Subcommand -> the function of :mod:`sweeps.cli` that takes the arguments after its name.
+_SWEEP_COMMANDS = {"sweep": "main_sweep", "sweep-plot": "main_sweep_plot"}
+
+
+def _run_sweeps(command: str, argv: Sequence[str]) -> int:
+    sweeps_cli = _import_optional("sweeps.cli", f"attitude {command}")
+    status: int = getattr(sweeps_cli, _SWEEP_COMMANDS[command])(list(argv))
+    return status
+
+
+def _cmd_sweeps(args: argparse.Namespace) -> int:
+    return _run_sweeps(args.command, args.args)
+
+
 # --------------------------------------------------------------------------------------------
 # Parser and entry point
 # --------------------------------------------------------------------------------------------
@@ -346,7 +459,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``attitude`` parser: subcommands propagate, presets, convert, view, screenshot."""
+    """The ``attitude`` parser: propagate, presets, convert, view, screenshot, export-html,
+    video, sweep, sweep-plot."""
     from propagation.propagate import METHODS
 
     parser = _Parser(
@@ -360,12 +474,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "propagate",
-        help="propagate a scenario and write its time series (.csv or .npz)",
+        help="propagate a scenario and write its time series (.csv, .npz or .aem)",
         description="Propagate a scenario and write t, q, omega, Euler angles, h and T to a "
-        ".csv table or every array to a .npz archive, then print the diagnostics.",
+        ".csv table, every array to a .npz archive, or q_BN to a CCSDS Attitude Ephemeris "
+        "Message (.aem, KVN, ADM 2.0; time 0 is the scenario's [propagation] epoch), then "
+        "print the diagnostics.",
     )
     p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
-    p.add_argument("--out", required=True, metavar="FILE", help="output file, .csv or .npz")
+    p.add_argument(
+        "--out", required=True, metavar="FILE", help="output file, .csv, .npz or .aem (CCSDS AEM)"
+    )
     p.add_argument("--method", choices=list(METHODS), help="override the scenario's method")
     p.add_argument("--duration", type=_positive_float, metavar="S", help="override duration [s]")
     p.add_argument("--step", type=_positive_float, metavar="S", help="override output step [s]")
@@ -386,6 +504,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--unwrap", action="store_true", help="unwrap the CSV's Euler angles (no 360 deg jumps)"
+    )
+    p.add_argument(
+        "--ref-frame-a",
+        type=str.upper,
+        metavar="FRAME",
+        help="the AEM's REF_FRAME_A, the inertial frame N of q_BN (default EME2000; e.g. ICRF)",
     )
     p.set_defaults(func=_cmd_propagate)
 
@@ -458,12 +582,98 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--caption",
         action="store_true",
-        help="write the time, scenario and method in the lower left corner",
+        help="write the scenario, method, time, T and |h| in the lower left corner",
     )
     p.add_argument(
         "--verbose", action="store_true", help="also show the viser server's own messages"
     )
     p.set_defaults(func=_cmd_screenshot)
+
+    p = sub.add_parser(
+        "export-html",
+        help="write a standalone HTML lesson page that plays the animation offline",
+        description="Record the scene (both views, the h_B path, a caption with the scenario, "
+        "method, time, T and |h|) and its poses at the display rate into one self-contained "
+        ".html file: it plays in a browser from file://, with no server and no network.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
+    p.add_argument("--out", required=True, metavar="FILE", help="output .html")
+    p.add_argument(
+        "--fps", type=_positive_float, default=25.0, help="frames per second (default 25)"
+    )
+    p.add_argument(
+        "--playback-s",
+        type=_positive_float,
+        default=20.0,
+        metavar="S",
+        help="wall-clock seconds one pass of the whole run takes (default 20)",
+    )
+    p.add_argument(
+        "--view",
+        choices=["both", "spacecraft", "momentum"],
+        default="both",
+        help="which scene to show (default both)",
+    )
+    p.add_argument(
+        "--hide",
+        action="append",
+        metavar="ELEMENT",
+        help="leave a scene element out, e.g. separatrices or labels (repeatable)",
+    )
+    p.set_defaults(func=_cmd_export_html)
+
+    p = sub.add_parser(
+        "video",
+        help="render the animation to an .mp4 or .gif (headless browser)",
+        description="Render frames headless (the renderer of 'attitude screenshot') and encode "
+        "them: .mp4 (H.264 through imageio-ffmpeg's bundled ffmpeg) or .gif (Pillow). Without "
+        "--speed the video spans the whole run.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
+    p.add_argument("--out", required=True, metavar="FILE", help="output .mp4 or .gif")
+    p.add_argument(
+        "--fps", type=_positive_float, default=30.0, help="frames per second (default 30)"
+    )
+    p.add_argument(
+        "--duration-s",
+        type=_positive_float,
+        default=20.0,
+        metavar="S",
+        help="length of the video [s] (default 20)",
+    )
+    p.add_argument(
+        "--speed",
+        type=_positive_float,
+        metavar="X",
+        help="simulated seconds per video second (default: the whole run in --duration-s)",
+    )
+    p.add_argument(
+        "--view",
+        choices=["both", "spacecraft", "momentum"],
+        default="both",
+        help="which scene to render (default both)",
+    )
+    p.add_argument("--width", type=_pixels, default=1280, help="pixels (default 1280)")
+    p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
+    p.add_argument(
+        "--caption",
+        action="store_true",
+        help="write the scenario, method, time, T and |h| on every frame",
+    )
+    p.add_argument(
+        "--verbose", action="store_true", help="also show the viser server's own messages"
+    )
+    p.set_defaults(func=_cmd_video)
+
+    # Listed here for 'attitude --help'; main() hands their arguments to sweeps.cli unparsed,
+    # so 'attitude sweep --help' is the sweeps parser's own help.
+    for name, text in (
+        ("sweep", "run a parameter sweep or Monte Carlo dispersion on Dask (Parquet results)"),
+        ("sweep-plot", "draw a stability map or histogram of sweep results (PNG)"),
+    ):
+        p = sub.add_parser(name, help=text, add_help=False)
+        p.add_argument("args", nargs=argparse.REMAINDER)
+        p.set_defaults(func=_cmd_sweeps)
     return parser
 
 
@@ -472,9 +682,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     from propagation.propagate import MethodNotApplicable
     from propagation.scenarios import ScenarioError
 
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        if argv and argv[0] in _SWEEP_COMMANDS:
+            # Exactly the arguments after the subcommand, options included, for sweeps.cli.
+            args = argparse.Namespace(command=argv[0], args=argv[1:], func=_cmd_sweeps)
+        else:
+            args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, already printed by argparse)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     try:

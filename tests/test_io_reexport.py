@@ -1,0 +1,41 @@
+"""``propagation.io`` re-exports the CCSDS AEM reader and writer, lazily (``propagation.aem``
+imports ``propagation.io`` for its atomic writes, so an eager import would be circular)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import propagation.aem as aem
+import propagation.io as io
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_invariant_io_names_are_the_aem_objects():
+    assert io.read_aem is aem.read_aem and io.write_aem is aem.write_aem
+    assert io.AemError is aem.AemError and issubclass(io.AemError, ValueError)
+    assert {"read_aem", "write_aem", "AemError"} <= set(io.__all__) <= set(dir(io))
+    with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):
+        io.no_such_name  # noqa: B018
+
+
+@pytest.mark.parametrize(
+    "first", ["import propagation.aem", "from propagation.io import read_aem", "import propagation"]
+)
+def test_invariant_no_circular_import_whichever_module_comes_first(first):
+    code = (
+        f"{first}\n"
+        "from propagation.io import AemError, read_aem, write_aem\n"
+        "import propagation.aem as aem\n"
+        "assert read_aem is aem.read_aem and write_aem is aem.write_aem\n"
+        "print(read_aem.__module__, AemError.__module__)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["propagation.aem", "propagation.aem"]
