@@ -96,12 +96,16 @@ __all__ = [
     "InitialAttitude",
     "Scenario",
     "ScenarioError",
+    "check_number",
     "estimate_scenario_work",
+    "is_number",
     "list_presets",
     "load_scenario",
     "load_scenario_text",
     "preset_text",
     "propagate_scenario",
+    "type_name",
+    "unknown_keys",
 ]
 
 #: The app's default scenario: Vincenzi's torque-free case.
@@ -181,7 +185,8 @@ def _show(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _type_name(value: Any) -> str:
+def type_name(value: Any) -> str:
+    """How a TOML value's type reads in a message ("a string", "a table", ...)."""
     return {str: "a string", bool: "a boolean", dict: "a table", list: "a list"}.get(
         type(value), type(value).__name__
     )
@@ -200,7 +205,8 @@ def _rekey(message: str, key: str) -> str:
     return f"{key}: {message}"
 
 
-def _is_number(x: Any) -> bool:
+def is_number(x: Any) -> bool:
+    """True for an int or float (numpy's too), never for a boolean."""
     return isinstance(x, int | float | np.integer | np.floating) and not isinstance(
         x, bool | np.bool_
     )
@@ -210,7 +216,7 @@ def _numeric_array(value: Any) -> NDArray[np.float64] | None:
     """``value`` as a float array if it is a (nested) list/array of numbers only, else None."""
     if isinstance(value, np.ndarray):
         return value.astype(float) if value.dtype.kind in "iuf" else None
-    if _is_number(value):
+    if is_number(value):
         return np.asarray(float(value))
     if isinstance(value, list | tuple):
         parts = [_numeric_array(v) for v in value]
@@ -223,9 +229,12 @@ def _numeric_array(value: Any) -> NDArray[np.float64] | None:
     return None
 
 
-def _number(value: Any, key: str, problems: list[str], *, positive: bool = False) -> float | None:
-    if not _is_number(value):
-        problems.append(f"{key}: must be a number, got {_type_name(value)} {_show(value)}")
+def check_number(
+    value: Any, key: str, problems: list[str], *, positive: bool = False
+) -> float | None:
+    """``value`` as a finite float (> 0 if ``positive``), else a problem naming ``key``."""
+    if not is_number(value):
+        problems.append(f"{key}: must be a number, got {type_name(value)} {_show(value)}")
         return None
     x = float(value)
     if not math.isfinite(x):
@@ -243,7 +252,7 @@ def _array(
     what = f"a list of {shape[0]} numbers" if len(shape) == 1 else "a 3x3 matrix (3 lists of 3)"
     arr = _numeric_array(value)
     if arr is None:
-        problems.append(f"{key}: must be {what}, got {_type_name(value)} {_show(value)}")
+        problems.append(f"{key}: must be {what}, got {type_name(value)} {_show(value)}")
         return None
     if arr.shape != shape:
         problems.append(f"{key}: must be {what}, got shape {arr.shape}: {_show(value)}")
@@ -256,7 +265,7 @@ def _array(
 
 def _string(value: Any, key: str, problems: list[str]) -> str | None:
     if not isinstance(value, str):
-        problems.append(f"{key}: must be a string, got {_type_name(value)} {_show(value)}")
+        problems.append(f"{key}: must be a string, got {type_name(value)} {_show(value)}")
         return None
     return value
 
@@ -264,7 +273,7 @@ def _string(value: Any, key: str, problems: list[str]) -> str | None:
 def _sequence(value: Any, key: str, problems: list[str]) -> str | None:
     from .conversions import EULER_SEQUENCES
 
-    if _is_number(value):
+    if is_number(value):
         problems.append(f'{key}: must be a string such as "123" (in quotes), got {_show(value)}')
         return None
     seq = _string(value, key, problems)
@@ -324,7 +333,7 @@ def _plain(value: Any) -> Any:
 def _check_options(value: Any, problems: list[str]) -> dict[str, Any] | None:
     key = "propagation.options"
     if not isinstance(value, Mapping):
-        problems.append(f"{key}: must be a table of method keywords, got {_type_name(value)}")
+        problems.append(f"{key}: must be a table of method keywords, got {type_name(value)}")
         return None
     bad = _non_finite_paths(value, key)
     problems.extend(bad)
@@ -691,7 +700,7 @@ def _check_epoch(value: Any, problems: list[str]) -> str | None:
         return None
     if not isinstance(value, str):
         problems.append(
-            f"{key}: must be a UTC time YYYY-MM-DDThh:mm:ss[.d...], got {_type_name(value)} "
+            f"{key}: must be a UTC time YYYY-MM-DDThh:mm:ss[.d...], got {type_name(value)} "
             f"{_show(value)}"
         )
         return None
@@ -750,9 +759,9 @@ def _check_run(
         )
     d = s = None
     if not (missing_ok and duration is None):
-        d = _number(duration, "propagation.duration", problems, positive=True)
+        d = check_number(duration, "propagation.duration", problems, positive=True)
     if not (missing_ok and step is None):
-        s = _number(step, "propagation.step", problems, positive=True)
+        s = check_number(step, "propagation.step", problems, positive=True)
     if d is not None and s is not None:
         if s > d:
             problems.append(f"propagation.step: must be <= duration ({d:g} s), got {s:g}")
@@ -767,7 +776,7 @@ def _check_run(
         out["step"] = s
     for name, value in (("rtol", rtol), ("atol", atol)):
         if value is not None:
-            x = _number(value, f"propagation.{name}", problems, positive=True)
+            x = check_number(value, f"propagation.{name}", problems, positive=True)
             if x is not None and x < MIN_TOLERANCE:
                 problems.append(
                     f"propagation.{name}: must be >= {MIN_TOLERANCE:g} (a smaller tolerance "
@@ -802,7 +811,7 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
 
     spec = s.initial_attitude
     if spec is not None and not isinstance(spec, InitialAttitude):
-        problems.append(f"initial: must be an InitialAttitude, got {_type_name(spec)}")
+        problems.append(f"initial: must be an InitialAttitude, got {type_name(spec)}")
     elif spec is None:
         q = _array(s.q0, key["q0"], (4,), problems) if s.q0 is not None else None
         if s.q0 is None:
@@ -910,7 +919,10 @@ def _check_motion(
 # --------------------------------------------------------------------------------------------
 
 
-def _unknown_keys(table: Mapping[str, Any], allowed: set[str], prefix: str) -> list[str]:
+def unknown_keys(
+    table: Mapping[str, Any], allowed: set[str] | Mapping[str, Any], prefix: str
+) -> list[str]:
+    """One problem per key of ``table`` not in ``allowed``, with a "did you mean" hint."""
     out = []
     for k in table:
         if k not in allowed:
@@ -924,19 +936,19 @@ def _table(doc: Mapping[str, Any], name: str, problems: list[str]) -> dict[str, 
     value = doc.get(name, {})
     if not isinstance(value, Mapping):
         problems.append(
-            f"{name}: must be a table ([{name}]), got {_type_name(value)} {_show(value)}"
+            f"{name}: must be a table ([{name}]), got {type_name(value)} {_show(value)}"
         )
         return {}
     allowed = _SCHEMA[name]
     if allowed is not None:
-        problems.extend(_unknown_keys(value, allowed, f"{name}."))
+        problems.extend(unknown_keys(value, allowed, f"{name}."))
     return dict(value)
 
 
 def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
     """Validate a parsed TOML document and build the Scenario (``ScenarioError`` otherwise)."""
     problems: list[str] = []
-    problems.extend(_unknown_keys(doc, set(_SCHEMA), ""))
+    problems.extend(unknown_keys(doc, set(_SCHEMA), ""))
     body = _table(doc, "body", problems)
     initial = _table(doc, "initial", problems)
     torque = _table(doc, "torque", problems)
@@ -1103,7 +1115,7 @@ def load_scenario_text(text: str, *, source: str = "<string>", name: str | None 
     ``"scenario"``). Raises :class:`ScenarioError` listing every problem.
     """
     if not isinstance(text, str):
-        raise ScenarioError([f"file: expected TOML text, got {_type_name(text)}"], source)
+        raise ScenarioError([f"file: expected TOML text, got {type_name(text)}"], source)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

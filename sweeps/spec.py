@@ -63,7 +63,15 @@ from propagation.dynamics import principal_axes
 from propagation.metrics import METRIC_COLUMNS, check_metric_names
 from propagation.propagate import METHODS
 from propagation.quaternion import quat_from_rotvec, quat_multiply
-from propagation.scenarios import Scenario, ScenarioError, load_scenario, load_scenario_text
+from propagation.scenarios import (
+    Scenario,
+    ScenarioError,
+    check_number,
+    load_scenario,
+    load_scenario_text,
+    type_name,
+    unknown_keys,
+)
 
 __all__ = [
     "MAX_REDRAWS",
@@ -238,40 +246,6 @@ class SweepPlan:
 # --------------------------------------------------------------------------------------------
 
 
-def _type_name(value: Any) -> str:
-    return {str: "a string", bool: "a boolean", dict: "a table", list: "a list"}.get(
-        type(value), type(value).__name__
-    )
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
-
-
-def _unknown(table: Mapping[str, Any], allowed: set[str] | Mapping, prefix: str) -> list[str]:
-    out = []
-    for k in table:
-        if k not in allowed:
-            close = difflib.get_close_matches(k, sorted(allowed), n=1)
-            hint = f" (did you mean '{prefix}{close[0]}'?)" if close else ""
-            out.append(f"{prefix}{k}: unknown key{hint}; allowed: {', '.join(sorted(allowed))}")
-    return out
-
-
-def _finite(value: Any, key: str, problems: list[str], *, positive: bool = False) -> float | None:
-    if not _is_number(value):
-        problems.append(f"{key}: must be a number, got {_type_name(value)} {value!r}")
-        return None
-    x = float(value)
-    if not math.isfinite(x):
-        problems.append(f"{key}: must be finite, got {value!r}")
-        return None
-    if positive and x <= 0.0:
-        problems.append(f"{key}: must be > 0, got {value!r}")
-        return None
-    return x
-
-
 def _int(value: Any, key: str, problems: list[str], *, low: int) -> int | None:
     if not isinstance(value, int) or isinstance(value, bool) or value < low:
         problems.append(f"{key}: must be an integer >= {low}, got {value!r}")
@@ -300,14 +274,14 @@ def _grid(sampler: str, value: Any, key: str, name: str, problems: list[str]) ->
             problems.append(f"{key}: must be a non-empty list of numbers, got {value!r}")
             return None
         n_before = len(problems)
-        out = [_finite(v, f"{key}[{i}]", problems) for i, v in enumerate(value)]
+        out = [check_number(v, f"{key}[{i}]", problems) for i, v in enumerate(value)]
         return None if len(problems) > n_before else tuple(out)
     if not (isinstance(value, list) and len(value) == 3):
         problems.append(f"{key}: must be [start, stop, num], got {value!r}")
         return None
     n_before = len(problems)
-    start = _finite(value[0], f"{key}[0] (start)", problems)
-    stop = _finite(value[1], f"{key}[1] (stop)", problems)
+    start = check_number(value[0], f"{key}[0] (start)", problems)
+    stop = check_number(value[1], f"{key}[1] (stop)", problems)
     num = _int(value[2], f"{key}[2] (num)", problems, low=1)
     if len(problems) > n_before:
         return None
@@ -329,15 +303,15 @@ def _random(
     if not isinstance(value, Mapping):
         problems.append(
             f"{key}: must be a table {{{names[0]} = ..., {names[1]} = ...}}, got "
-            f"{_type_name(value)} {value!r}"
+            f"{type_name(value)} {value!r}"
         )
         return None
     n_before = len(problems)
-    problems.extend(_unknown(value, set(names), f"{key}."))
+    problems.extend(unknown_keys(value, set(names), f"{key}."))
     args: dict[str, float] = {}
     for n in names:
         if n in value:
-            x = _finite(value[n], f"{key}.{n}", problems, positive=(n == "std"))
+            x = check_number(value[n], f"{key}.{n}", problems, positive=(n == "std"))
             if x is not None:
                 args[n] = x
         elif n == "mean" and base_value is not None:
@@ -398,7 +372,7 @@ def _load_base(value: Any, base_dir: Path | None, problems: list[str]) -> Scenar
     if not isinstance(value, str) or not value.strip():
         problems.append(
             f"base: must be a preset name, a scenario file or an inline [base] table, got "
-            f"{_type_name(value)} {value!r}"
+            f"{type_name(value)} {value!r}"
         )
         return None
     ref = value
@@ -438,14 +412,14 @@ def load_sweep_text(
     except tomllib.TOMLDecodeError as exc:
         raise SweepError([f"toml: not valid TOML: {exc}"], source) from None
     problems: list[str] = []
-    problems.extend(_unknown(doc, _TOP_KEYS, ""))
+    problems.extend(unknown_keys(doc, _TOP_KEYS, ""))
     stem = Path(source).stem if not source.startswith("<") else "sweep"
     name = doc.get("name", stem)
     if not isinstance(name, str) or not name.strip():
         problems.append(f"name: must be a non-empty string, got {name!r}")
     description = doc.get("description", "")
     if not isinstance(description, str):
-        problems.append(f"description: must be a string, got {_type_name(description)}")
+        problems.append(f"description: must be a string, got {type_name(description)}")
 
     base = None
     if "base" not in doc:
@@ -458,9 +432,9 @@ def load_sweep_text(
 
     sweep = doc.get("sweep", {})
     if not isinstance(sweep, Mapping):
-        problems.append(f"sweep: must be a table ([sweep]), got {_type_name(sweep)}")
+        problems.append(f"sweep: must be a table ([sweep]), got {type_name(sweep)}")
         sweep = {}
-    problems.extend(_unknown(sweep, _SWEEP_KEYS, "sweep."))
+    problems.extend(unknown_keys(sweep, _SWEEP_KEYS, "sweep."))
     samples = _int(sweep.get("samples", 1), "sweep.samples", problems, low=1) or 1
     seed = None
     if "seed" in sweep:
@@ -481,7 +455,7 @@ def load_sweep_text(
 
     vary = doc.get("vary", {})
     if not isinstance(vary, Mapping):
-        problems.append(f"vary: must be a table of [vary.NAME] tables, got {_type_name(vary)}")
+        problems.append(f"vary: must be a table of [vary.NAME] tables, got {type_name(vary)}")
         vary = {}
     params: list[Parameter] = []
     for pname, table in vary.items():
@@ -494,10 +468,10 @@ def load_sweep_text(
         if not isinstance(table, Mapping):
             problems.append(
                 f"{key}: must be a table with one of {', '.join(_SAMPLERS)}, e.g. "
-                f"[vary.{pname}] linspace = [0.5, 1.0, 11]; got {_type_name(table)} {table!r}"
+                f"[vary.{pname}] linspace = [0.5, 1.0, 11]; got {type_name(table)} {table!r}"
             )
             continue
-        problems.extend(_unknown(table, _VARY_KEYS, f"{key}."))
+        problems.extend(unknown_keys(table, _VARY_KEYS, f"{key}."))
         given = [s for s in _SAMPLERS if s in table]
         if len(given) != 1:
             problems.append(
@@ -513,8 +487,8 @@ def load_sweep_text(
                 continue
             bv = None if base is None else base_value(base, pname)
             args = _random(sampler, table[sampler], skey, bv, problems)
-            lo = _finite(table["min"], f"{key}.min", problems) if "min" in table else -math.inf
-            hi = _finite(table["max"], f"{key}.max", problems) if "max" in table else math.inf
+            lo = check_number(table["min"], f"{key}.min", problems) if "min" in table else -math.inf
+            hi = check_number(table["max"], f"{key}.max", problems) if "max" in table else math.inf
             if lo is not None and hi is not None and not lo < hi:
                 problems.append(f"{key}: min must be < max, got {lo!r}, {hi!r}")
             elif args is not None and lo is not None and hi is not None:
