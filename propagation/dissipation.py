@@ -135,6 +135,12 @@ class DissipativeTrajectory:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    @property
+    def rigid_omega_B(self) -> NDArray[np.float64]:
+        """(N, 3) the rigid rate ``I^-1 h_B`` [rad/s]: the rate whose ``T`` and ``h`` are the
+        run's (``omega_B`` differs from it by the dissipative term)."""
+        return np.linalg.solve(np.asarray(self.inertia_B, float), np.asarray(self.h_B).T).T
+
 
 def _grid(t: ArrayLike | None, duration: float | None, step: float | None) -> NDArray:
     """Output times ``(N,)``: ``t`` itself, or ``0, step, ...`` ending exactly at ``duration``."""

@@ -602,10 +602,8 @@ def stability_readout(
                 "traj must have the attributes t, omega_B and inertia_B (a Trajectory)"
             ) from exc
         torque_B = getattr(traj, "torque_B", None)
-        if getattr(traj, "dissipation", None) is not None:
-            # propagation.dissipation's run: its frame rate omega_B differs from the rigid rate
-            # I^-1 h_B by the dissipative term; T and h are those of h_B.
-            omega_B = np.linalg.solve(np.asarray(inertia_B, float), np.asarray(traj.h_B).T).T
+        # A dissipative run's frame rate is not the rigid rate its T and h belong to.
+        omega_B = getattr(traj, "rigid_omega_B", omega_B)
     if omega_B is None or inertia_B is None:
         raise ValueError("omega_B and inertia_B are required")
     sep_rtol = float(separatrix_rtol)
