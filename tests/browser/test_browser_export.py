@@ -141,6 +141,12 @@ def test_invariant_uploading_a_scenario_file_replaces_the_scenario(tab):
     assert session.scenario == expected
     assert session.scenario.duration == 12.5
     assert session.trajectory.t[-1] == pytest.approx(12.5)
+    # The page receives the controls' new values asynchronously: wait for them to land.
+    wait_until(
+        lambda: float(control_input(page, LABELS["duration"]).input_value()) == 12.5,
+        timeout=30,
+        what="duration 12.5 shown in the page",
+    )
     assert float(control_input(page, LABELS["duration"]).input_value()) == pytest.approx(12.5)
 
 
