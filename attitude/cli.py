@@ -8,12 +8,12 @@ Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
     attitude presets
     attitude convert (--quaternion X Y Z W | --dcm C11 C12 ... C33 | --euler A1 A2 A3)
               [--sequence 123] [--to-sequence 321] [--radians] [--json]
-    attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080]
+    attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080] [--lecturer]
     attitude screenshot SCENARIO_OR_PRESET --time T --out shot.png [--width W] [--height H]
-              [--view spacecraft|momentum|both] [--caption]
+              [--view spacecraft|momentum|both|poinsot] [--caption]
     attitude export-html SCENARIO_OR_PRESET --out lesson.html [--fps 25] [--playback-s 20]
     attitude video SCENARIO_OR_PRESET --out run.mp4|run.gif [--fps 30] [--duration-s 20]
-              [--speed X] [--view both|spacecraft|momentum] [--width W] [--height H]
+              [--speed X] [--view both|spacecraft|momentum|poinsot] [--width W] [--height H]
     attitude sweep SWEEP.toml --out results.parquet [--scheduler ADDRESS] [--workers N]
     attitude sweep-plot results.parquet --x PARAM [--y PARAM] [--color METRIC] --out map.png
 
@@ -47,10 +47,15 @@ from typing import Any
 
 import numpy as np
 
+# Shared with the sweep subcommands (sweeps.cli): the one-line error format and arg types.
+from propagation.cli_args import CommandParser as _Parser
+from propagation.cli_args import parse_or_status, usage_error  # status 2: every user error
+from propagation.cli_args import positive_float as _positive_float
+from propagation.cli_args import positive_int as _positive_int
+
 __all__ = ["main"]
 
 EXIT_OK = 0
-EXIT_USAGE = 2  # argparse's own status for bad arguments; used for every user error
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention for Ctrl-C
 
 
@@ -278,7 +283,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
     app = _import_optional("viewer.app", "the viewer")
     busy = getattr(app, "PortInUseError", OSError)
     try:
-        extra = {"allow_origins": args.allow_origin} if args.allow_origin else {}
+        extra: dict[str, Any] = {"allow_origins": args.allow_origin} if args.allow_origin else {}
+        if args.lecturer:
+            extra["lecturer"] = True
         app.serve(scenario, host=args.host, port=args.port, **extra)
     except KeyboardInterrupt:
         return EXIT_OK
@@ -401,26 +408,6 @@ def _cmd_sweeps(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _positive_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(x) or x <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
-    return x
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive whole number, got {n}")
-    return n
-
-
 def _port(text: str) -> int:
     try:
         port = int(text)
@@ -448,14 +435,6 @@ def _pixels(text: str) -> int:
     if not 16 <= n <= 4096:
         raise argparse.ArgumentTypeError(f"must be 16 .. 4096 pixels, got {n}")
     return n
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with the command's one-line error format (``attitude: error: ...``, exit 2)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"attitude: error: {message} (see '{self.prog} --help')", file=sys.stderr)
-        raise SystemExit(EXIT_USAGE)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -562,6 +541,12 @@ def build_parser() -> argparse.ArgumentParser:
         "https://lab.example.org (a reverse proxy); repeatable. By default only the "
         "server's own address is accepted",
     )
+    p.add_argument(
+        "--lecturer",
+        action="store_true",
+        help="print a one-time lecturer link: the tab that opens it can broadcast its "
+        "scenario, time and view to students' tabs (see the README, Lecturer broadcast)",
+    )
     p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser(
@@ -575,9 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
     p.add_argument(
         "--view",
-        choices=["spacecraft", "momentum", "both"],
+        choices=["spacecraft", "momentum", "both", "poinsot"],
         default="both",
-        help="which scene to capture (default both)",
+        help="which scene to capture (default both; poinsot: Poinsot's construction)",
     )
     p.add_argument(
         "--caption",
@@ -610,9 +595,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--view",
-        choices=["both", "spacecraft", "momentum"],
+        choices=["both", "spacecraft", "momentum", "poinsot"],
         default="both",
-        help="which scene to show (default both)",
+        help="which scene to show (default both; poinsot: Poinsot's construction)",
     )
     p.add_argument(
         "--hide",
@@ -649,9 +634,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--view",
-        choices=["both", "spacecraft", "momentum"],
+        choices=["both", "spacecraft", "momentum", "poinsot"],
         default="both",
-        help="which scene to render (default both)",
+        help="which scene to render (default both; poinsot: Poinsot's construction)",
     )
     p.add_argument("--width", type=_pixels, default=1280, help="pixels (default 1280)")
     p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
@@ -683,15 +668,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     from propagation.scenarios import ScenarioError
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    try:
-        if argv and argv[0] in _SWEEP_COMMANDS:
-            # Exactly the arguments after the subcommand, options included, for sweeps.cli.
-            args = argparse.Namespace(command=argv[0], args=argv[1:], func=_cmd_sweeps)
-        else:
-            args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a usage error (2, already printed by argparse)
-        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    if argv and argv[0] in _SWEEP_COMMANDS:
+        # Exactly the arguments after the subcommand, options included, for sweeps.cli.
+        args = argparse.Namespace(command=argv[0], args=argv[1:], func=_cmd_sweeps)
+    else:
+        parsed = parse_or_status(build_parser(), argv)  # --help: 0; a usage error: 2, printed
+        if isinstance(parsed, int):
+            return parsed
+        args = parsed
     try:
         return args.func(args)
     except KeyboardInterrupt:  # Ctrl-C: no traceback; atomic writes removed their .part file
@@ -704,8 +688,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # e.g. the output disappeared or filled up while writing
         where = f" {exc.filename}" if exc.filename else ""
         message = f"cannot write{where}: {exc.strerror or exc}"
-    print(f"attitude: error: {message}", file=sys.stderr)
-    return EXIT_USAGE
+    return usage_error(message)
 
 
 if __name__ == "__main__":

@@ -13,88 +13,39 @@ numpy ``solve_ivp`` RK45 reference on the seed case.
 from __future__ import annotations
 
 import sys
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
+for _path in (ROOT, ROOT / "tests"):  # run as a script from a checkout; the shared cases
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
+
+from cancel_cases import (  # noqa: E402  (tests/cancel_cases.py: the computes of the test)
+    INERTIA,
+    OMEGA0,
+    CancellableCall,
+    cancel_during,
+    heavy_calls,
+)
 
 from propagation import propagate  # noqa: E402
 from propagation.limits import DEFAULT_MAX_STEPS, PropagationCancelled  # noqa: E402
-from propagation.propagate import time_grid  # noqa: E402
-from propagation.rate_profiles import ConingProfile, propagate_prescribed  # noqa: E402
-
-INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-OMEGA0 = np.array([0.02, 0.35, -0.03])
-BIG = dict(inertia_B=INERTIA, max_steps=10**12)
-
-CASES = {
-    "rk45": lambda c: propagate(omega0_B=[0, 1e3, 0], duration=1e3, step=1.0, cancel=c, **BIG),
-    "scipy-rk45": lambda c: propagate(
-        omega0_B=OMEGA0, duration=1e3, step=1.0, method="scipy-rk45", cancel=c, **BIG
-    ),
-    "rk45 callable torque": lambda c: propagate(
-        omega0_B=OMEGA0,
-        torque_B=lambda t, q, w: [0.0, 0.5, 0.0],
-        duration=1e3,
-        step=1.0,
-        cancel=c,
-        **BIG,
-    ),  # fmt: skip
-    "exact": lambda c: propagate(
-        omega0_B=OMEGA0, duration=1.9e5, step=0.1, method="exact", cancel=c, **BIG
-    ),
-    "standard (increments)": lambda c: propagate(
-        omega0_B=OMEGA0,
-        duration=2e3,
-        step=1.0,
-        method="standard",
-        options={"frequency_hz": 1e5},
-        cancel=c,
-        **BIG,
-    ),  # fmt: skip
-    "prescribed kinematics": lambda c: propagate_prescribed(
-        ConingProfile(epsilon=0.3, w=(50.0, 0.0, 0.0, 0.0)),
-        t=time_grid(duration=1e3, step=1.0),
-        inertia_B=[1, 1, 1],
-        method="rk45",
-        max_steps=10**9,
-        cancel=c,
-    ),  # fmt: skip
-}
 
 
-def cancel_latency(call, delay: float = 0.5) -> float | str:
-    token = threading.Event()
-    done: dict[str, object] = {}
-
-    def worker() -> None:
-        try:
-            call(token)
-            done["how"] = "finished before the cancel"
-        except PropagationCancelled:
-            done["how"] = "cancelled"
-        done["t"] = time.perf_counter()
-
-    th = threading.Thread(target=worker)
-    th.start()
-    time.sleep(delay)
-    t_set = time.perf_counter()
-    token.set()
-    th.join()
-    if done["how"] != "cancelled":
-        return str(done["how"])
-    return float(done["t"]) - t_set
+def cancel_latency(call: CancellableCall, delay: float = 0.5) -> float | str:
+    """Seconds from setting the token to the compute ending, or how else it ended."""
+    run = cancel_during(call, delay=delay, join_timeout=600.0)
+    if not isinstance(run.error, PropagationCancelled) or run.latency_s is None:
+        return "finished before the cancel" if run.error is None else repr(run.error)
+    return run.latency_s
 
 
 def main() -> None:
     propagate(inertia_B=INERTIA, omega0_B=OMEGA0, duration=1.0, step=0.1)  # kernel load
     print("cancel latency (token set 0.5 s into the compute; issue 7: < 100 ms)")
-    for name, call in CASES.items():
+    for name, call in heavy_calls().items():
         lat = min((cancel_latency(call) for _ in range(3)), key=lambda x: (isinstance(x, str), x))
         shown = f"{lat * 1e3:7.1f} ms" if isinstance(lat, float) else lat
         print(f"  {name:24s} {shown}")

@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .io import atomic_write
+from .limits import CancelToken, check_cancel
 
 __all__ = [
     "AEM_VERSION",
@@ -103,6 +104,8 @@ _BODY_FRAME_RE = re.compile(
 )
 
 _MAX_LINE = 254  # characters per AEM line (6.6.1)
+#: Samples :func:`write_aem` formats between two checks of its ``cancel`` token.
+CANCEL_EVERY = 4096
 
 
 # --------------------------------------------------------------------------------------------
@@ -1092,6 +1095,7 @@ def write_aem(
     comments: Sequence[str] = (),
     creation_date: str | _dt.datetime | None = None,
     time_decimals: int = 14,
+    cancel: CancelToken | None = None,
 ) -> Path:
     """Write ``q_BN`` sampled at ``t`` as a KVN AEM, version 2.0, one segment; atomically.
 
@@ -1121,6 +1125,9 @@ def write_aem(
     time_decimals : fractional digits of the time tags (default 14, the most the standard's
         16-digit fixed-point limit leaves to ``ss.``, i.e. 1e-14 s); trailing zeros common to
         all lines are dropped, keeping at least 3.
+    cancel : a token with ``is_set()`` (e.g. ``threading.Event``), checked every
+        :data:`CANCEL_EVERY` samples; once set, :class:`~propagation.limits.PropagationCancelled`
+        is raised and no file is written.
 
     Raises ``ValueError`` naming the argument and the rule for every bad input.
     """
@@ -1226,7 +1233,9 @@ def write_aem(
     scale = 10**time_decimals
     u0_ticks = int(t0._uniform() * scale)  # exact: the epoch has at most time_decimals digits
     ticks = []
-    for x in t_arr.tolist():
+    for i, x in enumerate(t_arr.tolist()):
+        if i % CANCEL_EVERY == 0:
+            check_cancel(cancel)
         num, den = Decimal(repr(x)).as_integer_ratio()
         quo, rem = divmod(num * scale, den)
         if 2 * rem > den or (2 * rem == den and quo % 2):
@@ -1276,7 +1285,9 @@ def write_aem(
         "",
         "DATA_START",
     ]
-    for stamp, q in zip(stamps, q_arr, strict=True):
+    for i, (stamp, q) in enumerate(zip(stamps, q_arr, strict=True)):
+        if i % CANCEL_EVERY == 0:
+            check_cancel(cancel)
         lines.append(f"{stamp} " + " ".join(_format_component(c) for c in q))
     lines.append("DATA_STOP")
     for i, line in enumerate(lines, start=1):
@@ -1286,6 +1297,7 @@ def write_aem(
                 f"504.0-B-2 6.6.1: shorten it ({line[:40]!r}...)"
             )
     content = "\n".join(lines) + "\n"
+    check_cancel(cancel)
 
     def write(fh: IO) -> None:
         fh.write(content)

@@ -51,12 +51,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 from .dynamics import (
     matrix3,
@@ -68,19 +69,31 @@ from .dynamics import (
 from .limits import (
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
+    WorkEstimate,
     WorkLimitExceeded,
     check_cancel,
     resolve_max_steps,
 )
 from .quaternion import quat_continuous, quat_normalize, quat_rotate
+from .trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from .propagate import Problem
 
 __all__ = [
     "DEFAULT_ATOL",
     "DEFAULT_RTOL",
+    "DISSIPATIVE_METHODS",
     "EVALS_PER_STEP",
+    "DissipatedTrajectory",
     "DissipativeTrajectory",
+    "dissipation_problems",
+    "dissipation_value_problem",
     "dissipative_rate",
+    "estimate_dissipative_work",
+    "momentum_for_rate",
     "propagate_dissipative",
+    "run_dissipative",
 ]
 
 #: Default tolerances of the DOP853 integration (relative; absolute in q and h_B units).
@@ -90,6 +103,13 @@ DEFAULT_ATOL = 1e-12
 #: holding output times costs 3 more (dense output), a rejected one 11. The budget charges 12,
 #: so a run never takes more than ``max_steps`` steps (it may stop from ~0.8 ``max_steps`` on).
 EVALS_PER_STEP = 12
+#: The same for scipy's RK45 (6 stages, first same as last).
+_EVALS_PER_STEP = {"DOP853": EVALS_PER_STEP, "RK45": 6}
+#: Methods of :data:`propagation.propagate.METHODS` that run the dissipative model, and the
+#: scipy integrator each uses for it (uncompiled: the compiled kernels integrate the rigid
+#: body only). The closed forms (``exact``, ``slewing``) and Patera's increment product
+#: (``standard``) describe a rigid body and refuse ``dissipation > 0``.
+DISSIPATIVE_METHODS: dict[str, str] = {"dop853": "DOP853", "rk45": "RK45", "scipy-rk45": "RK45"}
 #: Evaluations between two looks at the cancel token (~10 us each: ~10 ms).
 _POLL = 1000
 #: Largest number of output samples accepted.
@@ -193,8 +213,9 @@ def propagate_dissipative(
     atol: float = DEFAULT_ATOL,
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
+    integrator: str = "DOP853",
 ) -> DissipativeTrajectory:
-    """Integrate the dissipative quasi-rigid body (module docstring) with DOP853.
+    """Integrate the dissipative quasi-rigid body (module docstring) with DOP853 (or RK45).
 
     Parameters
     ----------
@@ -211,6 +232,7 @@ def propagate_dissipative(
         exceeding it raises :class:`~propagation.limits.WorkLimitExceeded`.
     cancel : token with ``is_set()``; once set the run stops with
         :class:`~propagation.limits.PropagationCancelled`.
+    integrator : scipy's ``"DOP853"`` (default) or ``"RK45"``.
     """
     started = time.perf_counter()
     inertia = validate_inertia(inertia_B, name="inertia_B")
@@ -224,12 +246,16 @@ def propagate_dissipative(
         )
     rtol = _tolerance(rtol, "rtol")
     atol = _tolerance(atol, "atol")
+    if integrator not in _EVALS_PER_STEP:
+        raise ValueError(
+            f"integrator must be one of {', '.join(_EVALS_PER_STEP)}; got {integrator!r}"
+        )
     budget = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
     grid = _grid(t, duration, step)
     check_cancel(cancel)
 
     (a, b, c), (d, e, f), (g, hh, i) = matrix3(np.linalg.inv(inertia))
-    max_fev = EVALS_PER_STEP * budget
+    max_fev = _EVALS_PER_STEP[integrator] * budget
     n_fev = 0
 
     t_end = float(grid[-1])
@@ -242,7 +268,7 @@ def propagate_dissipative(
         if n_fev > max_fev:
             # Worded like propagation.limits' messages (kept local: that module is in flux).
             raise WorkLimitExceeded(
-                f"dissipation: work limit exceeded: max_steps = {budget} ({budget} DOP853 "
+                f"dissipation: work limit exceeded: max_steps = {budget} ({budget} {integrator} "
                 f"steps reached at t = {t_now:.6g} s of {t_end:.6g} s); shorten the duration, "
                 "lower the rates or the dissipation, loosen rtol/atol, or raise max_steps"
             )
@@ -263,18 +289,20 @@ def propagate_dissipative(
             ]
         )
 
+    from scipy.integrate import solve_ivp  # ~0.1 s to import: only when a run needs it
+
     y0 = np.concatenate([q_init, inertia @ omega0])
     sol = solve_ivp(
         rhs,
         (float(grid[0]), float(grid[-1])),
         y0,
-        method="DOP853",
+        method=integrator,
         t_eval=grid,
         rtol=rtol,
         atol=atol,
     )
     if sol.status != 0:
-        raise RuntimeError(f"dissipation: DOP853 failed: {sol.message}")
+        raise RuntimeError(f"dissipation: {integrator} failed: {sol.message}")
     q_raw = sol.y[:4].T
     h_B = sol.y[4:].T.copy()
     q_unit = quat_continuous(q_raw / np.linalg.norm(q_raw, axis=-1, keepdims=True))
@@ -302,3 +330,265 @@ def propagate_dissipative(
         dissipation=lam,
         diagnostics=diagnostics,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# The dissipative model behind the public entry points (propagate(dissipation=...), scenarios)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class DissipatedTrajectory(Trajectory):
+    """A :class:`~propagation.trajectory.Trajectory` of the dissipative model (module docstring).
+
+    What :func:`propagation.propagate.propagate` returns for ``dissipation > 0``, so the CLI,
+    the exports and the viewer read it like any run. ``omega_B`` (N, 3) is the frame's rate
+    ``omega`` [rad/s] (what turns ``q``); ``h_B`` (N, 3) [N m s] is the integrated momentum
+    (``stored_h_B``), not ``I omega_B``; ``T`` (N,) is ``1/2 h_B . I^-1 h_B`` [J];
+    ``rigid_omega_B`` (N, 3) the rigid rate ``I^-1 h_B`` whose ``T`` and ``h`` are the run's
+    (what the Poinsot and stability readouts use). ``dissipation`` is ``lambda`` [1/(N m s)].
+    """
+
+    stored_h_B: NDArray[np.float64] | None = None
+    dissipation: float = 0.0
+
+    @cached_property
+    def _derived(self) -> tuple[NDArray[np.float64], ...]:
+        h_B = np.asarray(self.stored_h_B, dtype=float)
+        h_N = quat_rotate(self.q, h_B)
+        h_norm = np.linalg.norm(h_B, axis=-1)
+        T = 0.5 * np.sum(h_B * self.rigid_omega_B, axis=-1)
+        return h_B, h_N, h_norm, T
+
+    @cached_property
+    def rigid_omega_B(self) -> NDArray[np.float64]:
+        """(N, 3) the rigid rate ``I^-1 h_B`` [rad/s] (``omega_B`` minus the dissipative term)."""
+        inertia = np.asarray(self.inertia_B, float)
+        return np.linalg.solve(inertia, np.asarray(self.stored_h_B, float).T).T
+
+
+def dissipation_value_problem(dissipation: Any) -> str | None:
+    """The rule ``dissipation`` (``lambda`` [1/(N m s)]) breaks as a value, or ``None``:
+    a finite number (not a boolean) ``>= 0`` (``dT/dt = -lambda |h x w|^2 <= 0``)."""
+    if isinstance(dissipation, bool | np.bool_) or not isinstance(
+        dissipation, int | float | np.integer | np.floating
+    ):
+        return f"must be a number [1/(N m s)], got {type(dissipation).__name__} {dissipation!r}"
+    lam = float(dissipation)
+    if not math.isfinite(lam):
+        return f"must be finite, got {dissipation!r}"
+    if lam < 0.0:
+        return (
+            f"must be >= 0 [1/(N m s)] (dT/dt = -lambda |h x w|^2 must not pump energy in), "
+            f"got {dissipation!r}"
+        )
+    return None
+
+
+def dissipation_problems(
+    dissipation: float,
+    *,
+    method: str,
+    torque_given: bool = False,
+    prescribed: bool = False,
+    options: Mapping[str, Any] | None = None,
+) -> list[str]:
+    """Why ``dissipation`` cannot run as asked: ``[]`` when it can.
+
+    ``dissipation`` : ``lambda`` [1/(N m s)]; rules: a finite number ``>= 0`` (``dT/dt =
+    -lambda |h x w|^2 <= 0``); when ``> 0`` also a method of :data:`DISSIPATIVE_METHODS`, no
+    torque (the model keeps ``h_N`` fixed), no prescribed rates, no method options (the
+    dissipative integration takes none). Each message states the rule; callers prefix the key.
+    """
+    bad_value = dissipation_value_problem(dissipation)
+    if bad_value is not None:
+        return [bad_value]
+    if float(dissipation) == 0.0:
+        return []
+    out = []
+    if method not in DISSIPATIVE_METHODS:
+        out.append(
+            f"method {method!r} describes a rigid body and cannot model dissipation; choose one "
+            f"of {', '.join(DISSIPATIVE_METHODS)} or set the dissipation to 0"
+        )
+    if torque_given:
+        out.append(
+            "the dissipative model is torque-free (h_N stays fixed); remove the torque or set "
+            "the dissipation to 0"
+        )
+    if prescribed:
+        out.append(
+            "prescribed rates ([kinematics]) are not integrated from the dynamics, so there is "
+            "nothing to dissipate; remove one of them"
+        )
+    if options:
+        out.append(
+            f"method options ({', '.join(sorted(options))}) are not used by the dissipative "
+            "integration; remove them or set the dissipation to 0"
+        )
+    return out
+
+
+def run_dissipative(
+    problem: Problem,
+    *,
+    dissipation: float,
+    method: str = "dop853",
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
+) -> DissipatedTrajectory:
+    """Run the dissipative model on a torque-free ``problem`` with ``method``'s integrator.
+
+    ``method`` a key of :data:`DISSIPATIVE_METHODS`; ``rtol``/``atol`` ``None``: this module's
+    :data:`DEFAULT_RTOL`/:data:`DEFAULT_ATOL` (the compiled kernels' 3e-14 would be slow in
+    Python). ``problem.omega0_B`` is the body's rate at ``t[0]`` (what the trajectory's
+    ``omega_B[0]`` shows): the initial momentum ``h_B0`` is the solution of
+    ``omega0 = I^-1 h + lambda h x I^-1 h`` (:func:`momentum_for_rate`). Raises
+    :class:`~propagation.propagate.MethodNotApplicable` naming the rule broken
+    (:func:`dissipation_problems`).
+    """
+    from .propagate import MethodNotApplicable
+
+    problems = dissipation_problems(
+        dissipation, method=method, torque_given=not problem.torque_free
+    )
+    if problems:
+        raise MethodNotApplicable("dissipation: " + "; ".join(problems))
+    integrator = DISSIPATIVE_METHODS[method]
+    h0 = momentum_for_rate(problem.omega0_B, problem.inertia_B, float(dissipation))
+    run = propagate_dissipative(
+        inertia_B=problem.inertia_B,
+        omega0_B=np.linalg.solve(problem.inertia_B, h0),  # the rigid rate of h_B0
+        q0=problem.q0,
+        dissipation=float(dissipation),
+        t=problem.t,
+        rtol=DEFAULT_RTOL if rtol is None else rtol,
+        atol=DEFAULT_ATOL if atol is None else atol,
+        max_steps=max_steps,
+        cancel=cancel,
+        integrator=integrator,
+    )
+    T = run.T
+    h = np.linalg.norm(run.h_B, axis=-1)
+    diag = dict(run.diagnostics)
+    diag.update(
+        {
+            "percent_variation_T": _percent_variation(T),
+            "percent_variation_h": _percent_variation(h),
+            "n_samples": len(run),
+            "n_steps": int(diag["n_fev"]) // _EVALS_PER_STEP[integrator],
+            "method": method,
+            "dissipation": run.dissipation,
+            "notes": [
+                f"dissipative quasi-rigid body, lambda = {run.dissipation:g} 1/(N m s): "
+                f"scipy {integrator} (uncompiled) at rtol {diag['rtol']:g}, atol "
+                f"{diag['atol']:g}; T falls by design, h_N stays fixed"
+            ],
+        }
+    )
+    return DissipatedTrajectory(
+        t=run.t,
+        q=run.q,
+        omega_B=run.omega_B,
+        inertia_B=run.inertia_B,
+        method=method,
+        diagnostics=diag,
+        torque_B=None,
+        stored_h_B=run.h_B,
+        dissipation=run.dissipation,
+    )
+
+
+def momentum_for_rate(
+    omega_B: ArrayLike, inertia_B: ArrayLike, dissipation: float
+) -> NDArray[np.float64]:
+    """The momentum ``h_B`` (3,) [N m s] whose body rate :func:`dissipative_rate` is ``omega_B``.
+
+    ``omega_B`` (3,) [rad/s], ``inertia_B`` (3, 3) [kg m^2], ``dissipation`` ``lambda``
+    [1/(N m s)]. Newton's method on ``F(h) = I^-1 h + lambda h x I^-1 h - omega`` from the rigid
+    guess ``h = I omega`` (exact for ``lambda = 0`` or a principal-axis spin, where
+    ``h x I^-1 h = 0``), to rounding. ``ValueError`` when it does not converge (``lambda |h|``
+    far above 1, where the dissipative term would dominate the rate).
+    """
+    inertia = np.asarray(inertia_B, dtype=float)
+    inv = np.linalg.inv(inertia)
+    omega = np.asarray(omega_B, dtype=float)
+    lam = float(dissipation)
+    h = inertia @ omega
+    scale = max(float(np.linalg.norm(omega)), 1e-300)
+
+    def skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+    for _ in range(50):
+        w = inv @ h
+        residual = w + lam * np.cross(h, w) - omega
+        if float(np.linalg.norm(residual)) <= 4.0 * np.finfo(float).eps * scale:
+            return h
+        jac = inv + lam * (skew(h) @ inv - skew(w))
+        h = h - np.linalg.solve(jac, residual)
+    w = inv @ h
+    if float(np.linalg.norm(w + lam * np.cross(h, w) - omega)) <= 1e-12 * scale:
+        return h
+    raise ValueError(
+        f"dissipation: no angular momentum gives the initial rate {omega.tolist()} rad/s at "
+        f"lambda = {lam:g} 1/(N m s) (lambda |h| = {lam * float(np.linalg.norm(h)):.3g} is far "
+        "above 1); lower the dissipation or the rates"
+    )
+
+
+def _percent_variation(x: NDArray[np.float64]) -> float:
+    """Vincenzi sec. 3: ``(max - min) / max * 100``."""
+    hi = float(np.max(x))
+    return 0.0 if hi == 0.0 else (hi - float(np.min(x))) / hi * 100.0
+
+
+# Work model of the dissipative integration (fitted on 45 runs of 3 bodies, 0.3-6 rad/s,
+# tol 1e-8..1e-13: accepted steps = c * angle / tol^(1/p) with c 0.09-0.11 (DOP853) and
+# 0.11-0.13 (RK45), ~100 us (DOP853) and ~60 us (RK45) per step on the 2-core machine).
+# The constants below are those figures made conservative (about 1.5-2x).
+_WORK_C = {"DOP853": 0.12, "RK45": 0.14}
+_WORK_ORDER = {"DOP853": 8, "RK45": 5}
+_WORK_S_PER_STEP = {"DOP853": 150e-6, "RK45": 90e-6}
+_WORK_S_PER_SAMPLE = 5e-6  # solve_ivp's dense output at each output time, in Python
+
+
+def estimate_dissipative_work(
+    *,
+    omega0_B: ArrayLike,
+    duration: float,
+    step: float,
+    method: str = "dop853",
+    rtol: float | None = None,
+    atol: float | None = None,
+) -> WorkEstimate:
+    """Predicted work of :func:`run_dissipative` (pure, microseconds; never raises).
+
+    ``omega0_B`` (3,) [rad/s], ``duration``, ``step`` [s], ``method`` a key of
+    :data:`DISSIPATIVE_METHODS`, tolerances ``None`` for this module's defaults. Model (fitted,
+    see the constants): ``steps = 1.5 (c |omega0| duration / (rtol + atol)^(1/p) + 20)``. The
+    rate only falls as the spin settles on the major axis, so ``|omega0|`` bounds it.
+    """
+    integrator = DISSIPATIVE_METHODS.get(method, "DOP853")
+    with np.errstate(all="ignore"):
+        w = float(np.linalg.norm(np.asarray(omega0_B, dtype=float)))
+        duration, step = float(duration), float(step)
+        tol = (DEFAULT_RTOL if rtol is None else float(rtol)) + (
+            DEFAULT_ATOL if atol is None else float(atol)
+        )
+        angle = w * duration
+        order = _WORK_ORDER[integrator]
+        steps = 1.5 * (_WORK_C[integrator] * angle / tol ** (1.0 / order) + 20.0)
+        n = duration / step + 2.0 if step > 0.0 else math.inf
+        seconds = steps * _WORK_S_PER_STEP[integrator] + n * _WORK_S_PER_SAMPLE
+    steps = math.inf if math.isnan(steps) else steps
+    seconds = math.inf if math.isnan(seconds) else seconds
+    samples = int(min(n, 2**62)) if math.isfinite(n) else 2**62
+    detail = (
+        f"{method} (dissipative model): ~{steps:.3g} scipy {integrator} steps for {angle:.3g} "
+        f"rad at tol {tol:.3g}; about {seconds:.3g} s; default max_steps "
+        f"{DEFAULT_MAX_STEPS_PYTHON}"
+    )
+    return WorkEstimate(steps=float(steps), samples=samples, seconds=float(seconds), detail=detail)

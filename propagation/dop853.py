@@ -18,7 +18,8 @@ sec. II.10, code DOP853) as scipy implements it in ``scipy.integrate.DOP853``:
 It therefore takes the same steps as ``solve_ivp(method="DOP853")`` and agrees with it to
 rounding (tests/test_dop853.py). Like ``"rk45"`` the quaternion is not renormalised inside the
 integrator; the finishing pass reports its drift as ``max_quat_norm_error``. The kernel runs in
-chunks, so ``max_steps`` (attempted steps) and ``cancel`` work as in ``"rk45"``.
+chunks, so ``max_steps`` (attempted steps) and ``cancel`` work as in ``"rk45"``: both methods
+run through one driver, :mod:`propagation.rk_driver` (checks, chunks, limits, step control).
 
 Defaults: ``rtol`` = :data:`DEFAULT_RTOL`, ``atol`` = :data:`DEFAULT_ATOL`, those of
 ``"rk45"``, so switching the method changes only the integrator: at equal tolerances DOP853
@@ -33,35 +34,30 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from .dynamics import fast_state_rhs
-from .limits import (
-    DEFAULT_MAX_STEPS_PYTHON,
-    CancelToken,
-    WorkLimitExceeded,
-    check_cancel,
-    limit_message,
-    resolve_max_steps,
-)
+from .jit import njit
+from .limits import CancelToken
 from .propagate import MethodResult, Problem
-from .rk45 import (
-    DEFAULT_ATOL,
-    DEFAULT_RTOL,
-    check_first_step,
-    check_tolerances,
-    kernel_arrays,
+from .rk45 import DEFAULT_ATOL, DEFAULT_RTOL
+from .rk_driver import (
+    STATUS_LIMIT,
+    STATUS_MORE,
+    STATUS_OK,
+    STATUS_TOO_SMALL_STEP,
+    CompiledKernel,
+    begin_integration,
+    clip_step,
+    control_step,
+    load_state,
+    next_step,
     rigid_rhs,
-    select_initial_step,
-    solve_scipy,
+    run_chunked,
+    store_state,
 )
 
 __all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "run"]
 
-# Step-size controller constants of scipy.integrate._ivp.rk.
-_SAFETY = 0.9
-_MIN_FACTOR = 0.2
-_MAX_FACTOR = 10.0
+# The controller's exponent (its constants are in propagation.rk_driver).
 _ERROR_EXPONENT = -1.0 / 8.0  # -1 / (error estimator order 7 + 1)
 
 # --- DOP853 coefficients, as in scipy.integrate._ivp.dop853_coefficients (Hairer's DOP853) ---
@@ -268,14 +264,6 @@ for _arr in (_A, _A_MAIN, _B, _C, _E3, _E5, _D):
     _arr.flags.writeable = False  # constants, frozen into the compiled kernel
 del _arr
 
-# Kernel state, as in rk45: fstate = [t, h_abs, t_new, h]; istate = [n_steps, n_rejected,
-# n_fev, i_out, phase] (phase 0: not started; 1: between steps; 2: writing a step's samples).
-_F_T, _F_H_ABS, _F_T_NEW, _F_H = 0, 1, 2, 3
-_I_STEPS, _I_REJECTED, _I_FEV, _I_OUT, _I_PHASE = 0, 1, 2, 3, 4
-_OK = 0
-_TOO_SMALL_STEP = 1
-_MORE = 2
-_LIMIT = 3
 # Work units (one per step attempt, one per sample) per kernel call: a DOP853 step costs ~2.5
 # RK45 steps, so half rk45's chunk keeps a cancel check every ~10-30 ms.
 _CHUNK_WORK = 32_768
@@ -317,29 +305,12 @@ def _dop853_chunk(
     y_stage = np.empty(n)
     work = 0
 
-    if istate[_I_PHASE] == 0:
-        fstate[_F_T] = t_eval[0]
-        rigid_rhs(y, inertia, inv_inertia, torque, f)
-        istate[_I_FEV] = 1
-        if first_step > 0.0:
-            fstate[_F_H_ABS] = first_step
-        else:
-            fstate[_F_H_ABS] = select_initial_step(
-                fstate[_F_T], y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque, 7
-            )
-            istate[_I_FEV] += 1
-        istate[_I_PHASE] = 1
-
-    t = fstate[_F_T]
-    h_abs = fstate[_F_H_ABS]
-    t_new = fstate[_F_T_NEW]
-    h = fstate[_F_H]
-    n_steps = istate[_I_STEPS]
-    n_rejected = istate[_I_REJECTED]
-    n_fev = istate[_I_FEV]
-    i_out = istate[_I_OUT]
-    phase = istate[_I_PHASE]
-    status = _MORE
+    begin_integration(
+        t_eval, y, f, fstate, istate, first_step, max_step, rtol, atol, inertia, inv_inertia,
+        torque, 7,
+    )  # fmt: skip
+    t, h_abs, t_new, h, n_steps, n_rejected, n_fev, i_out, phase = load_state(fstate, istate)
+    status = STATUS_MORE
     while True:
         if phase == 2:
             # Dop853DenseOutput: y = y_old + x (1-x) x (1-x) ... nested over F[6], ..., F[0].
@@ -368,19 +339,15 @@ def _dop853_chunk(
                 f[j] = k[12, j]
             phase = 1
             if t - t_bound >= 0.0:
-                status = _OK
+                status = STATUS_OK
                 break
         if work >= max_work:
             break
         if n_steps + n_rejected >= max_steps:
-            status = _LIMIT
+            status = STATUS_LIMIT
             break
 
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-        if h_abs > max_step:
-            h_abs = max_step
-        elif h_abs < min_step:
-            h_abs = min_step
+        h_abs, min_step = clip_step(t, h_abs, max_step)
 
         accepted = False
         rejected = False
@@ -391,12 +358,7 @@ def _dop853_chunk(
                 break
             if n_steps + n_rejected >= max_steps:
                 break
-            h = h_abs
-            t_new = t + h
-            if t_new - t_bound > 0.0:
-                t_new = t_bound
-            h = t_new - t
-            h_abs = abs(h)
+            t_new, h, h_abs = next_step(t, h_abs, t_bound)
 
             # rk_step: K[s] = f(y + (K[:s]^T A[s, :s]) h), y_new = y + h K[:12]^T B.
             for j in range(n):
@@ -438,27 +400,15 @@ def _dop853_chunk(
             else:
                 error_norm = abs(h) * err5_2 / math.sqrt((err5_2 + 0.01 * err3_2) * n)
 
-            if error_norm < 1.0:
-                if error_norm == 0.0:
-                    factor = _MAX_FACTOR
-                else:
-                    factor = min(_MAX_FACTOR, _SAFETY * error_norm**_ERROR_EXPONENT)
-                if rejected:
-                    factor = min(1.0, factor)
-                h_abs *= factor
-                accepted = True
-            else:
-                if math.isfinite(error_norm):
-                    h_abs *= max(_MIN_FACTOR, _SAFETY * error_norm**_ERROR_EXPONENT)
-                else:
-                    h_abs *= _MIN_FACTOR
+            h_abs, accepted = control_step(error_norm, h_abs, rejected, _ERROR_EXPONENT)
+            if not accepted:
                 rejected = True
                 n_rejected += 1
         if too_small:
-            status = _TOO_SMALL_STEP
+            status = STATUS_TOO_SMALL_STEP
             break
         if not accepted:
-            status = _LIMIT
+            status = STATUS_LIMIT
             break
         n_steps += 1
 
@@ -484,16 +434,18 @@ def _dop853_chunk(
                     fd[3 + r, j] = h * acc
         phase = 2
 
-    fstate[_F_T] = t
-    fstate[_F_H_ABS] = h_abs
-    fstate[_F_T_NEW] = t_new
-    fstate[_F_H] = h
-    istate[_I_STEPS] = n_steps
-    istate[_I_REJECTED] = n_rejected
-    istate[_I_FEV] = n_fev
-    istate[_I_OUT] = i_out
-    istate[_I_PHASE] = phase
+    store_state(fstate, istate, t, h_abs, t_new, h, n_steps, n_rejected, n_fev, i_out, phase)
     return status
+
+
+_KERNEL = CompiledKernel(
+    name="dop853",
+    chunk=_dop853_chunk,
+    n_stages=16,  # k (16, 7): 12 stages, the FSAL stage and 3 dense-output stages
+    dense_shape=(7, 7),  # fd: the 7 coefficients of the dense output per state component
+    scipy_method="DOP853",
+    note="compiled DOP853 kernel (numba), scipy DOP853 step control and dense output",
+)
 
 
 def run(
@@ -527,99 +479,14 @@ def run(
     MethodResult with raw ``q`` (N, 4), ``omega_B`` (N, 3), accepted steps ``n_steps``,
     right-hand-side evaluations ``n_fev`` and ``extra["n_rejected"]``.
     """
-    rtol, atol, max_step = check_tolerances(rtol, atol, max_step)
-    t = np.ascontiguousarray(problem.t, dtype=np.float64)
-    h0 = check_first_step(first_step, t)
-    check_cancel(cancel)
-    if callable(problem.torque_B):
-        return _run_callable(
-            problem,
-            rtol=rtol,
-            atol=atol,
-            max_step=max_step,
-            first_step=h0,
-            max_steps=resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON),
-            cancel=cancel,
-        )
-    limit = resolve_max_steps(max_steps)
-    inertia, inv_inertia, torque, y0 = kernel_arrays(problem)
-    n = y0.shape[0]
-    q_out = np.empty((t.shape[0], 4))
-    w_out = np.empty((t.shape[0], 3))
-    y, y_new, f = y0.copy(), np.empty(n), np.empty(n)
-    k = np.empty((16, n))
-    fd = np.empty((7, n))
-    fstate = np.zeros(4)
-    istate = np.zeros(5, dtype=np.int64)
-    while True:
-        status = _dop853_chunk(
-            t, inertia, inv_inertia, torque, rtol, atol, max_step, h0,
-            y, y_new, f, k, fd, fstate, istate, _CHUNK_WORK, limit, q_out, w_out,
-        )  # fmt: skip
-        if status != _MORE:
-            break
-        check_cancel(cancel)
-    n_steps, n_rejected, n_fev = (int(istate[i]) for i in (_I_STEPS, _I_REJECTED, _I_FEV))
-    if status == _LIMIT:
-        raise WorkLimitExceeded(
-            limit_message(
-                "dop853",
-                limit,
-                f"{n_steps + n_rejected} steps reached at t = {fstate[_F_T]:.6g} s of "
-                f"{t[-1]:.6g} s",
-            )
-        )
-    if status != _OK:
-        raise ValueError(
-            f"dop853 failed after {n_steps} steps: the required step size fell below the "
-            "spacing of floating-point times (the motion diverged, or rtol/atol are too tight)"
-        )
-    return MethodResult(
-        q=q_out,
-        omega_B=w_out,
-        n_steps=n_steps,
-        n_fev=n_fev,
-        notes=["compiled DOP853 kernel (numba), scipy DOP853 step control and dense output"],
-        extra={"rtol": rtol, "atol": atol, "n_rejected": n_rejected, "backend": "numba"},
-    )
-
-
-def _run_callable(
-    problem: Problem,
-    *,
-    rtol: float,
-    atol: float,
-    max_step: float,
-    first_step: float,
-    max_steps: int,
-    cancel: CancelToken | None,
-) -> MethodResult:
-    """Callable torque: scipy's DOP853 (the kernel's algorithm) with a lean numpy RHS."""
-    sol, solver = solve_scipy(
+    return run_chunked(
+        _KERNEL,
         problem,
-        fast_state_rhs(problem.inertia_B, problem.torque_B),
         rtol=rtol,
         atol=atol,
         max_step=max_step,
-        first_step=first_step or None,
+        first_step=first_step,
         max_steps=max_steps,
         cancel=cancel,
-        method_name="dop853 (callable torque)",
-        scipy_method="DOP853",
-    )
-    return MethodResult(
-        q=sol.y[:4].T.copy(),
-        omega_B=sol.y[4:].T.copy(),
-        n_steps=solver.n_accepted,
-        n_fev=int(sol.nfev),
-        notes=[
-            "callable torque: scipy DOP853 (the kernel's algorithm) stepping in Python with a "
-            "lean numpy right-hand side (dynamics.fast_state_rhs); not compiled"
-        ],
-        extra={
-            "rtol": rtol,
-            "atol": atol,
-            "n_rejected": solver.n_attempted - solver.n_accepted,
-            "backend": "scipy-python",
-        },
+        chunk_work=_CHUNK_WORK,
     )

@@ -24,10 +24,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from .dynamics import TorqueFunction, call_torque
+from .jit import njit
 from .trajectory import Trajectory
 
 __all__ = ["FinishFigures", "derived_series", "finish_trajectory", "fused_finish"]

@@ -297,10 +297,13 @@ def estimate_work(
             f"{method} (prescribed rates): ~{steps:.3g} {integrator} steps for {angle:.3g} rad "
             f"at tol {tol:.3g}"
         )
-    elif method in ("rk45", "scipy-rk45"):
+    elif method in ("rk45", "scipy-rk45", "dop853"):
+        # dop853 is priced as rk45 (same compiled driver and defaults): the 5th-order law
+        # over-counts its 8th-order steps 10-20x (measured on the presets), so it bounds them.
         tol = _tol(rtol, atol, _rk45_tol())
         steps = _rk_steps(angle, duration, tol, 5, _C_RK45, max_step)
-        kind = "rk45-callable" if method == "rk45" and callable_torque else method
+        kind = "rk45-callable" if method != "scipy-rk45" and callable_torque else method
+        kind = "rk45" if kind == "dop853" else kind
         seconds = steps * _S_PER_STEP[kind] + n_float * _S_PER_SAMPLE["rk45"]
         if kind != "rk45":
             budget = DEFAULT_MAX_STEPS_PYTHON

@@ -323,6 +323,7 @@ def propagate(
     options: Mapping[str, Any] | None = None,
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
+    dissipation: float = 0.0,
 ) -> Trajectory:
     """Propagate a rigid body's attitude and rates (Vincenzi secs. 1 and 3).
 
@@ -349,11 +350,20 @@ def propagate(
     cancel : optional token with ``is_set()`` (e.g. :class:`threading.Event`); once set, the
         propagation stops within about 0.1 s with
         :class:`~propagation.limits.PropagationCancelled`.
+    dissipation : ``lambda >= 0`` [1/(N m s)], internal energy dissipation of a quasi-rigid
+        body (:mod:`propagation.dissipation`: ``h_N`` fixed, ``T`` decays to a major-axis
+        spin). ``0`` (default) is the rigid body, run by ``method`` unchanged. ``> 0`` needs a
+        method of :data:`propagation.dissipation.DISSIPATIVE_METHODS` (``dop853``, ``rk45``,
+        ``scipy-rk45``: scipy's DOP853 / RK45 on the dissipative equations, uncompiled), no
+        torque and no ``options``; anything else raises :class:`MethodNotApplicable` naming
+        the method and the rule. ``omega0_B`` stays the body rate at ``t[0]`` (the initial
+        momentum solves ``omega0 = I^-1 h + lambda h x I^-1 h``).
 
     Returns
     -------
-    Trajectory with unit, sign-continuous ``q`` and Vincenzi's diagnostics. A cancelled or
-    limited propagation raises and returns nothing partial.
+    Trajectory with unit, sign-continuous ``q`` and Vincenzi's diagnostics (for
+    ``dissipation > 0`` a :class:`~propagation.dissipation.DissipatedTrajectory`). A cancelled
+    or limited propagation raises and returns nothing partial.
     """
     inertia = validate_inertia(inertia_B, name="inertia_B")
     omega0 = validate_vector(omega0_B, name="omega0_B")
@@ -378,6 +388,7 @@ def propagate(
         options=options,
         max_steps=max_steps,
         cancel=cancel,
+        dissipation=dissipation,
     )
 
 
@@ -480,11 +491,42 @@ def run_problem(
     options: Mapping[str, Any] | None = None,
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
+    dissipation: float = 0.0,
 ) -> Trajectory:
     """Run ``method`` on an already validated :class:`Problem` and build the :class:`Trajectory`.
 
-    ``max_steps`` and ``cancel`` as in :func:`propagate` (passed to the method's ``run``).
+    ``max_steps``, ``cancel`` and ``dissipation`` as in :func:`propagate` (the first two are
+    passed to the method's ``run``).
     """
+    if method not in METHODS:
+        resolve_method(method)  # the unknown-method message, before the dissipation rules
+    from .dissipation import dissipation_value_problem
+
+    bad_value = dissipation_value_problem(dissipation)
+    if bad_value is not None:
+        raise ValueError(f"dissipation: {bad_value}")
+    if float(dissipation) != 0.0:  # 0 is the rigid body: the method itself runs it
+        from .dissipation import dissipation_problems, run_dissipative
+
+        problems = dissipation_problems(
+            dissipation,
+            method=method,
+            torque_given=not problem.torque_free,
+            options=options,
+        )
+        if problems:
+            raise MethodNotApplicable("dissipation: " + "; ".join(problems))
+        if max_steps is not None:
+            resolve_max_steps(max_steps)
+        return run_dissipative(
+            problem,
+            dissipation=dissipation,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
+            cancel=cancel,
+        )
     kwargs: dict[str, Any] = dict(options or {})
     for name in ("max_steps", "cancel"):
         if name in kwargs:

@@ -40,6 +40,22 @@ Schema (every key below; anything else is reported as an unknown key)::
     [propagation.options]        # optional keywords of the method's run()
     [kinematics]                 # optional: a prescribed rate history omega_B(t)
     profile = "..."              # validated by propagation.rate_profiles.profile_from_mapping
+    [dissipation]                # optional: internal energy dissipation (quasi-rigid body)
+    rate = 0.0                   # lambda [1/(N m s) = s/(kg m^2)], finite, >= 0; 0 = rigid
+    [lesson]                     # optional: the lesson the viewer's Lesson panel shows
+    title = "..."                # optional, one line
+    text = '''...'''             # markdown: what to look at (required)
+    question = "..."             # markdown (required)
+    answer = '''...'''           # markdown (required)
+
+With ``[dissipation] rate = lambda > 0`` the body is quasi-rigid (:mod:`propagation.dissipation`:
+``omega = I^-1 h_B + lambda h_B x I^-1 h_B``, ``h_N`` fixed, ``dT/dt = -lambda |h x w|^2``),
+integrated by scipy's DOP853 (method ``dop853``) or RK45 (``rk45``, ``scipy-rk45``),
+uncompiled; other methods, a torque, ``[kinematics]`` and method options are refused with
+the rule. ``initial.rates`` stays the body rate at time 0 (the initial momentum ``h_B0``
+solves ``rates = I^-1 h + lambda h x I^-1 h``). The ``[lesson]`` table
+(:mod:`propagation.lessons`) lives in the scenario file itself rather than in a sibling file,
+so an uploaded or downloaded scenario keeps its lesson.
 
 With ``sensor_to_body`` the attitude given is that of a sensor frame S, and the body attitude
 is ``dcm_BN = C_sensor->body @ dcm_SN`` (Vincenzi sec. 3,
@@ -53,7 +69,10 @@ and its options are checked at load time by ``propagation.rate_profiles``.
 Shipped presets (``propagation/presets/*.toml``, each commented with its physics and sources):
 ``seed_torque_free`` (the default, Vincenzi sec. 3), ``seed_constant_torque`` (section 4),
 ``dzhanibekov``, ``axisymmetric_spinner``, ``patera_table2_case3`` (Patera Table 2) and
-``pure_coning`` (Patera sec. 5, eqs. 49-51).
+``pure_coning`` (Patera sec. 5, eqs. 49-51); and the lesson presets ``lesson_*`` (each with a
+``[lesson]``): spins about the major, intermediate and minor axes, the two sides of the
+separatrix, prolate and oblate axisymmetric bodies, Explorer 1's dissipation, and the
+constant-torque and coning cases of the two source documents.
 """
 
 from __future__ import annotations
@@ -69,13 +88,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .aem import DEFAULT_EPOCH, CcsdsTime, parse_epoch
+from .dissipation import dissipation_problems, estimate_dissipative_work
 from .dynamics import validate_inertia
+from .lessons import LESSON_KEYS, Lesson, check_lesson
 from .limits import CancelToken, WorkEstimate, estimate_work
 from .propagate import (
     MAX_MAGNITUDE,
@@ -135,6 +157,8 @@ _SCHEMA: dict[str, Any] = {
     "torque": {"body"},
     "propagation": {"method", "duration", "step", "rtol", "atol", "epoch", "options"},
     "kinematics": None,
+    "dissipation": {"rate"},
+    "lesson": set(LESSON_KEYS),
 }
 
 # Scenario field -> the TOML key a problem with it is reported under.
@@ -155,6 +179,8 @@ _FIELD_KEYS = {
     "options": "propagation.options",
     "kinematics": "kinematics",
     "source": "source",
+    "dissipation": "dissipation.rate",
+    "lesson": "lesson",
 }
 
 
@@ -424,6 +450,14 @@ def _tuplify(arr: Any) -> Any:
     return tuple(float(x) for x in a) if a.ndim == 1 else tuple(_tuplify(r) for r in a)
 
 
+# Attitude kind -> (its key in [initial], the shape of its values).
+_ATTITUDE_KEYS = {
+    "quaternion": ("initial.quaternion", (4,)),
+    "dcm": ("initial.dcm", (3, 3)),
+    "euler": ("initial.euler_deg", (3,)),
+}
+
+
 @dataclass(frozen=True)
 class InitialAttitude:
     """The initial attitude exactly as the file gave it, kept so a scenario file round-trips.
@@ -441,14 +475,24 @@ class InitialAttitude:
     sensor_to_body: tuple | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in ("quaternion", "dcm", "euler"):
+        if self.kind not in _ATTITUDE_KEYS:
             raise ScenarioError([f"initial: unknown attitude kind {self.kind!r}"])
-        try:
-            object.__setattr__(self, "values", _tuplify(self.values))
-            if self.sensor_to_body is not None:
-                object.__setattr__(self, "sensor_to_body", _tuplify(self.sensor_to_body))
-        except (TypeError, ValueError):
-            raise ScenarioError([f"initial: the {self.kind} values must be numbers"]) from None
+        # Only what storing needs (numbers, not nested unevenly); the values' rules (shape,
+        # unit norm, orthonormality, ...) are checked once, by _check, where the Scenario is
+        # validated.
+        problems: list[str] = []
+        given = [(self.values, *_ATTITUDE_KEYS[self.kind])]
+        if self.sensor_to_body is not None:
+            given.append((self.sensor_to_body, "initial.sensor_to_body", (3, 3)))
+        for value, key, shape in given:
+            arr = _numeric_array(value)
+            if arr is None or arr.ndim == 0:
+                _array(value, key, shape, problems)  # reports it: not a list of numbers
+        if problems:
+            raise ScenarioError(problems)
+        object.__setattr__(self, "values", _tuplify(self.values))
+        if self.sensor_to_body is not None:
+            object.__setattr__(self, "sensor_to_body", _tuplify(self.sensor_to_body))
 
     @classmethod
     def from_quaternion(cls, q: ArrayLike) -> InitialAttitude:
@@ -543,6 +587,8 @@ class Scenario:
     options : further keywords of the method's ``run`` (``[propagation.options]``).
     kinematics : ``None``, or the ``[kinematics]`` table of a prescribed rate history.
     source : where it came from: a file path, ``"preset:NAME"`` or ``"<string>"``.
+    dissipation : ``lambda >= 0`` [1/(N m s)] of ``[dissipation] rate``; 0 = rigid body.
+    lesson : ``None``, or the :class:`~propagation.lessons.Lesson` of ``[lesson]``.
 
     Construction validates everything (``ScenarioError`` listing every problem). Equality
     compares content field by field and ignores ``source``.
@@ -564,6 +610,8 @@ class Scenario:
     options: dict[str, Any] = field(default_factory=dict)
     kinematics: dict[str, Any] | None = None
     source: str = "<string>"
+    dissipation: float = 0.0
+    lesson: Lesson | None = None
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -572,6 +620,21 @@ class Scenario:
             raise ScenarioError(problems, self.source)
         for name, value in values.items():
             object.__setattr__(self, name, value)
+
+    @classmethod
+    def _from_checked(cls, fields: Mapping[str, Any]) -> Scenario:
+        """A Scenario of ``fields`` that :func:`_validate_fields` has just checked and
+        normalised (the loader's path: its values are not checked a second time)."""
+        obj = object.__new__(cls)
+        for f in dataclasses.fields(cls):
+            if f.name in fields:
+                value = fields[f.name]
+            elif f.default_factory is not dataclasses.MISSING:
+                value = f.default_factory()
+            else:
+                value = f.default
+            object.__setattr__(obj, f.name, value)
+        return obj
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
@@ -670,6 +733,10 @@ class Scenario:
         doc["propagation"] = prop
         if self.kinematics is not None:
             doc["kinematics"] = _plain(self.kinematics)
+        if self.dissipation:
+            doc["dissipation"] = {"rate": float(self.dissipation)}
+        if self.lesson is not None:
+            doc["lesson"] = self.lesson.to_table()
         header = (
             f"# Attitude Lab scenario {self.name!r} (TOML; schema in propagation/scenarios.py)\n"
         )
@@ -790,27 +857,49 @@ def _check_run(
     return out
 
 
-def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
-    """Check every field of a Scenario being constructed; return the normalised values."""
+def _validate_fields(
+    s: Any,
+    problems: list[str],
+    *,
+    keys: Mapping[str, str] = _FIELD_KEYS,
+    reported: frozenset[str] = frozenset(),
+) -> dict[str, Any]:
+    """Check every field of a Scenario; return the normalised values.
+
+    The one place where scenario values are checked: :class:`Scenario`'s constructor calls it
+    on itself, and the file loader (:func:`_parse`) on the values it read (``s`` then is any
+    object with the fields as attributes), after checking only the file's structure.
+    ``keys`` names the key a problem with each field is reported under (a file may give the
+    inertia as ``body.principal_moments``, the rates as ``initial.rates_deg_s``).
+    ``reported``: fields whose problem the loader already reported (a missing or doubly
+    given key); they are neither checked nor reported as missing again.
+    """
     out: dict[str, Any] = {}
-    key = _FIELD_KEYS
+    key = keys
     name = _string(s.name, key["name"], problems)
     if name is not None and not name.strip():
         problems.append("name: must not be empty")
     _string(s.description, key["description"], problems)
     _string(s.source, key["source"], problems)
 
-    raw = _numeric_array(s.inertia_B)
-    if raw is not None and raw.shape == (3,):  # principal moments given for convenience
-        raw = np.diag(raw)
-    inertia = _array(s.inertia_B if raw is None else raw, key["inertia_B"], (3, 3), problems)
+    inertia = None
+    if "inertia_B" not in reported:
+        raw = _numeric_array(s.inertia_B)
+        moments = raw.ndim == 1 if raw is not None else key["inertia_B"].endswith("moments")
+        if moments:  # principal moments (3,), given for convenience
+            inertia = _array(s.inertia_B, key["inertia_B"], (3,), problems)
+            inertia = None if inertia is None else np.diag(inertia)
+        else:
+            inertia = _array(s.inertia_B, key["inertia_B"], (3, 3), problems)
     if inertia is not None:
         inertia = _inertia(inertia, key["inertia_B"], problems)
     if inertia is not None:
         out["inertia_B"] = _readonly(inertia)
 
     spec = s.initial_attitude
-    if spec is not None and not isinstance(spec, InitialAttitude):
+    if "initial_attitude" in reported:
+        spec = None
+    elif spec is not None and not isinstance(spec, InitialAttitude):
         problems.append(f"initial: must be an InitialAttitude, got {type_name(spec)}")
     elif spec is None:
         q = _array(s.q0, key["q0"], (4,), problems) if s.q0 is not None else None
@@ -829,7 +918,7 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
             out["q0"] = _readonly(q_spec)
 
     omega = None
-    if s.omega0_B is not None:
+    if s.omega0_B is not None and "omega0_B" not in reported:
         omega = _array(s.omega0_B, key["omega0_B"], (3,), problems)
     if s.torque_B is not None:
         torque = _array(s.torque_B, key["torque_B"], (3,), problems)
@@ -844,6 +933,7 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
             atol=s.atol,
             options=s.options,
             problems=problems,
+            missing_ok=bool(reported & {"duration", "step"}),
         )
     )
     epoch = _check_epoch(s.epoch, problems)
@@ -854,7 +944,7 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
     kinematics, omega = _check_motion(
         s.kinematics,
         omega,
-        rates_given=s.omega0_B is not None,
+        rates_given=s.omega0_B is not None or "omega0_B" in reported,
         torque_given=s.torque_B is not None,
         inertia=inertia,
         method=s.method,
@@ -869,6 +959,28 @@ def _validate_fields(s: Scenario, problems: list[str]) -> dict[str, Any]:
             problems.append(f"{key[field_name]}: {message}")
     if omega is not None:
         out["omega0_B"] = _readonly(omega)
+    lam = check_number(s.dissipation, key["dissipation"], problems)
+    if lam is not None and lam < 0.0:
+        problems.append(
+            f"{key['dissipation']}: must be >= 0 [1/(N m s)] (dT/dt = -lambda |h x w|^2 must "
+            f"not pump energy in), got {_show(s.dissipation)}"
+        )
+    elif lam is not None:
+        out["dissipation"] = lam
+        problems.extend(
+            f"{key['dissipation']}: {p}"
+            for p in dissipation_problems(
+                lam,
+                method=s.method,
+                torque_given=s.torque_B is not None and bool(np.any(out.get("torque_B", 1.0))),
+                prescribed=s.kinematics is not None,
+                options=s.options if isinstance(s.options, Mapping) else None,
+            )
+        )
+    if s.lesson is not None:
+        lesson = check_lesson(s.lesson, problems, key=key["lesson"])
+        if lesson is not None:
+            out["lesson"] = lesson
     return out
 
 
@@ -946,38 +1058,48 @@ def _table(doc: Mapping[str, Any], name: str, problems: list[str]) -> dict[str, 
 
 
 def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
-    """Validate a parsed TOML document and build the Scenario (``ScenarioError`` otherwise)."""
+    """Check a parsed TOML document and build the Scenario (``ScenarioError`` otherwise).
+
+    Here only the file's structure is checked: unknown keys, missing tables, alternative keys
+    given both or neither, the keys that exist only in files (``principal_axes_*``). Every
+    value then goes, under the key the file gave it, to :func:`_validate_fields`, the one
+    place where scenario values are checked, and the Scenario is built from the values it
+    checked (:meth:`Scenario._from_checked`), so nothing is checked twice.
+    """
     problems: list[str] = []
     problems.extend(unknown_keys(doc, set(_SCHEMA), ""))
     body = _table(doc, "body", problems)
     initial = _table(doc, "initial", problems)
     torque = _table(doc, "torque", problems)
     prop = _table(doc, "propagation", problems)
-    kinematics = doc.get("kinematics")
+    dissipation_table = _table(doc, "dissipation", problems)
+    if "dissipation" in doc and "rate" not in dissipation_table:
+        problems.append("dissipation.rate: required in [dissipation] (lambda [1/(N m s)], >= 0)")
+    lesson = None
+    if "lesson" in doc:
+        # Unknown keys are reported by _table; the values by _validate_fields (check_lesson).
+        lesson_table = _table(doc, "lesson", problems)
+        lesson = {k: v for k, v in lesson_table.items() if k in LESSON_KEYS}
     for table_name in ("body", "initial", "propagation"):
         if table_name not in doc:
             problems.append(f"{table_name}: missing table [{table_name}]")
-
-    name = _string(doc.get("name", default_name), "name", problems)
-    description = _string(doc.get("description", ""), "description", problems)
+    keys = dict(_FIELD_KEYS)  # field -> the key this file gave it under
+    reported: set[str] = set()  # fields whose (structural) problem is reported above
 
     # [body]: exactly one of inertia / principal_moments.
-    inertia = None
+    inertia: Any = None
     given = [k for k in ("inertia", "principal_moments") if k in body]
-    if "body" in doc and len(given) != 1:
-        which = "both" if given else "neither"
-        problems.append(
-            f"body: give exactly one of body.inertia (3x3) or body.principal_moments (3), "
-            f"got {which}"
-        )
-    if "inertia" in body:
-        inertia = _array(body["inertia"], "body.inertia", (3, 3), problems)
-        if inertia is not None:
-            inertia = _inertia(inertia, "body.inertia", problems)
-    if "principal_moments" in body:
-        moments = _array(body["principal_moments"], "body.principal_moments", (3,), problems)
-        if moments is not None:
-            inertia = _inertia(np.diag(moments), "body.principal_moments", problems)
+    if len(given) != 1:
+        if "body" in doc:
+            which = "both" if given else "neither"
+            problems.append(
+                f"body: give exactly one of body.inertia (3x3) or body.principal_moments (3), "
+                f"got {which}"
+            )
+        reported.add("inertia_B")
+    else:
+        keys["inertia_B"] = f"body.{given[0]}"
+        inertia = body[given[0]]
     has_axes = "principal_axes_euler_deg" in body or "principal_axes_sequence" in body
     if has_axes and "principal_moments" not in body:
         problems.append(
@@ -994,118 +1116,99 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
         seq = _sequence(
             body.get("principal_axes_sequence", "123"), "body.principal_axes_sequence", problems
         )
-        if angles is not None and seq is not None and inertia is not None:
+        moments = _numeric_array(inertia)
+        if angles is not None and seq is not None and _finite_vector(moments):
             from .conversions import euler_to_dcm
 
+            # The tensor in body axes; its rules (positive, triangle inequality) do not depend
+            # on the axes, so _validate_fields checks it for the moments' key. Moments that
+            # are not 3 finite numbers are passed on as given, to be reported as given.
             dcm_PB = euler_to_dcm(angles, sequence=seq, degrees=True)  # v_P = dcm_PB v_B
-            inertia = dcm_PB.T @ inertia @ dcm_PB
-            inertia = 0.5 * (inertia + inertia.T)
+            tensor = dcm_PB.T @ np.diag(moments) @ dcm_PB
+            inertia = 0.5 * (tensor + tensor.T)
 
     # [initial]: exactly one attitude, optional sensor_to_body, rates.
     spec = None
     kinds = [k for k in ("quaternion", "dcm", "euler_deg") if k in initial]
-    if "initial" in doc and len(kinds) != 1:
-        which = ", ".join(f"initial.{k}" for k in kinds) if kinds else "none"
-        problems.append(
-            "initial: give exactly one of initial.quaternion, initial.dcm or initial.euler_deg, "
-            f"got {which}"
-        )
+    if len(kinds) != 1:
+        if "initial" in doc:
+            which = ", ".join(f"initial.{k}" for k in kinds) if kinds else "none"
+            problems.append(
+                "initial: give exactly one of initial.quaternion, initial.dcm or "
+                f"initial.euler_deg, got {which}"
+            )
+        reported.add("initial_attitude")
     if "euler_sequence" in initial and "euler_deg" not in initial:
         problems.append("initial.euler_sequence: only used with initial.euler_deg")
-    n_before = len(problems)
-    values: Any = None
-    kind = None
     if len(kinds) == 1:
         kind = kinds[0]
-        shape = {"quaternion": (4,), "dcm": (3, 3), "euler_deg": (3,)}[kind]
-        values = _array(initial[kind], f"initial.{kind}", shape, problems)
-    sequence: str | None = "123"
-    if "euler_sequence" in initial and "euler_deg" in initial:
-        sequence = _sequence(initial["euler_sequence"], "initial.euler_sequence", problems)
-    c_bs = None
-    if "sensor_to_body" in initial:
-        c_bs = _array(initial["sensor_to_body"], "initial.sensor_to_body", (3, 3), problems)
-    if values is not None and len(problems) == n_before:
-        spec = InitialAttitude(
-            "euler" if kind == "euler_deg" else kind,  # type: ignore[arg-type]
-            values,
-            euler_sequence=sequence or "123",
-            sensor_to_body=None if c_bs is None else _tuplify(c_bs),
-        )
-        if spec._check(problems) is None:
-            spec = None
+        try:
+            spec = InitialAttitude(
+                "euler" if kind == "euler_deg" else kind,
+                initial[kind],
+                euler_sequence=initial.get("euler_sequence", "123"),  # checked with euler_deg
+                sensor_to_body=initial.get("sensor_to_body"),
+            )
+        except ScenarioError as exc:  # not numbers: nothing to check further
+            problems.extend(exc.problems)
+            reported.add("initial_attitude")
 
-    omega = None
-    rates_given = "rates" in initial or "rates_deg_s" in initial
+    omega: Any = None
+    if "initial" not in doc:
+        reported.add("omega0_B")
     if "rates" in initial and "rates_deg_s" in initial:
         problems.append("initial: give initial.rates (rad/s) or initial.rates_deg_s, not both")
+        reported.add("omega0_B")
     elif "rates" in initial:
-        omega = _array(initial["rates"], "initial.rates", (3,), problems)
+        omega = initial["rates"]
     elif "rates_deg_s" in initial:
-        omega = _array(initial["rates_deg_s"], "initial.rates_deg_s", (3,), problems)
-        omega = None if omega is None else np.deg2rad(omega)
-
-    torque_B = None
-    if "body" in torque:
-        torque_B = _array(torque["body"], "torque.body", (3,), problems)
+        keys["omega0_B"] = "initial.rates_deg_s"
+        omega = initial["rates_deg_s"]
+        w = _numeric_array(omega)
+        if _finite_vector(w):  # else reported as given (in deg/s) by _validate_fields
+            omega = np.deg2rad(w)
 
     # [propagation]
-    method = prop.get("method", "rk45")
     duration = prop.get("duration")
     step = prop.get("step")
-    if "propagation" in doc:
+    if "propagation" not in doc:
+        reported.update(("duration", "step"))
+    else:
         for k, v in (("duration", duration), ("step", step)):
             if v is None:
                 problems.append(f"propagation.{k}: required (seconds)")
+                reported.add(k)
 
+    fields: dict[str, Any] = {
+        "name": doc.get("name", default_name),
+        "description": doc.get("description", ""),
+        "inertia_B": inertia,
+        "initial_attitude": spec,
+        "omega0_B": omega,
+        "torque_B": torque.get("body"),
+        "method": prop.get("method", "rk45"),
+        "duration": duration,
+        "step": step,
+        "rtol": prop.get("rtol"),
+        "atol": prop.get("atol"),
+        "epoch": prop.get("epoch", DEFAULT_EPOCH),
+        "options": prop.get("options", {}),
+        "kinematics": doc.get("kinematics"),
+        "source": source,
+        "dissipation": dissipation_table.get("rate", 0.0),
+        "lesson": lesson,
+    }
+    values = _validate_fields(
+        SimpleNamespace(q0=None, **fields), problems, keys=keys, reported=frozenset(reported)
+    )
     if problems:
-        # Run the field checks that do not depend on a broken value, so every problem shows.
-        extra: list[str] = []
-        _check_run(
-            method=method,
-            duration=duration,
-            step=step,
-            rtol=prop.get("rtol"),
-            atol=prop.get("atol"),
-            options=prop.get("options", {}),
-            problems=extra,
-            missing_ok=True,
-        )
-        if "epoch" in prop:
-            _check_epoch(prop["epoch"], extra)
-        if "initial" in doc:
-            _check_motion(
-                kinematics,
-                omega,
-                rates_given=rates_given,
-                torque_given="body" in torque,
-                inertia=inertia,
-                method=method,
-                options=prop.get("options", {}),
-                problems=extra,
-            )
-        problems.extend(p for p in extra if p not in problems)
         raise ScenarioError(problems, source)
-    try:
-        return Scenario(
-            name=name,  # type: ignore[arg-type]
-            description=description,  # type: ignore[arg-type]
-            inertia_B=inertia,  # type: ignore[arg-type]
-            initial_attitude=spec,
-            omega0_B=omega if rates_given else None,
-            torque_B=torque_B,
-            method=method,
-            duration=duration,  # type: ignore[arg-type]
-            step=step,  # type: ignore[arg-type]
-            rtol=prop.get("rtol"),
-            atol=prop.get("atol"),
-            epoch=prop.get("epoch", DEFAULT_EPOCH),
-            options=prop.get("options", {}),
-            kinematics=kinematics,
-            source=source,
-        )
-    except ScenarioError as exc:
-        raise ScenarioError(exc.problems, source) from None
+    return Scenario._from_checked({**fields, **values})
+
+
+def _finite_vector(arr: NDArray[np.float64] | None) -> TypeGuard[NDArray[np.float64]]:
+    """True for a (3,) array of finite numbers."""
+    return arr is not None and arr.shape == (3,) and bool(np.all(np.isfinite(arr)))
 
 
 def load_scenario_text(text: str, *, source: str = "<string>", name: str | None = None) -> Scenario:
@@ -1223,6 +1326,7 @@ def propagate_scenario(
             options=s.options,
             max_steps=max_steps,
             cancel=cancel,
+            dissipation=s.dissipation,
         )
     rate_profiles = _rate_profiles()
     if rate_profiles is None:
@@ -1257,6 +1361,15 @@ def estimate_scenario_work(scenario: Scenario) -> WorkEstimate:
     """
     s = scenario
     omega = np.asarray(s.omega0_B, dtype=float)
+    if s.dissipation > 0.0:
+        return estimate_dissipative_work(
+            omega0_B=omega,
+            duration=s.duration,
+            step=s.step,
+            method=s.method,
+            rtol=s.rtol,
+            atol=s.atol,
+        )
     prescribed = s.kinematics is not None
     if prescribed:
         rate_profiles = _rate_profiles()

@@ -23,43 +23,22 @@ import time
 from collections.abc import Sequence
 from typing import TextIO
 
+from propagation.cli_args import (
+    CommandParser,
+    parse_or_status,
+    positive_float,
+    positive_int,
+    usage_error,
+)
+
 __all__ = ["main", "main_sweep", "main_sweep_plot"]
 
-EXIT_USAGE = 2
 EXIT_FAILED = 1
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with the ``attitude: error: ...`` one-line format and exit status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"attitude: error: {message} (see '{self.prog} --help')", file=sys.stderr)
-        raise SystemExit(EXIT_USAGE)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {n}")
-    return n
-
-
-def _positive_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
-    if not x > 0.0 or x == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return x
 
 
 def sweep_parser() -> argparse.ArgumentParser:
     """The parser of ``attitude sweep``."""
-    p = _Parser(
+    p = CommandParser(
         prog="attitude sweep",
         description="Run a parameter sweep / Monte Carlo dispersion on a Dask cluster (a "
         "local one by default) and write one Parquet row per run.",
@@ -75,7 +54,7 @@ def sweep_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         help="local cluster size: worker threads (or processes); default the cores available",
     )
     kind = p.add_mutually_exclusive_group()
@@ -95,7 +74,7 @@ def sweep_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--connect-timeout",
-        type=_positive_float,
+        type=positive_float,
         default=10.0,
         metavar="S",
         help="seconds to reach --scheduler (default 10)",
@@ -106,7 +85,7 @@ def sweep_parser() -> argparse.ArgumentParser:
 
 def plot_parser() -> argparse.ArgumentParser:
     """The parser of ``attitude sweep-plot``."""
-    p = _Parser(
+    p = CommandParser(
         prog="attitude sweep-plot",
         description="Draw a stability map (--x, --y, --color) or a histogram (--x only) of "
         "sweep results.",
@@ -116,7 +95,7 @@ def plot_parser() -> argparse.ArgumentParser:
     p.add_argument("--y", metavar="PARAM", help="column on the y axis (omit for a histogram)")
     p.add_argument("--color", metavar="METRIC", help="column that colours the map")
     p.add_argument("--out", required=True, help="image file, e.g. map.png")
-    p.add_argument("--bins", type=_positive_int, default=30, help="histogram bins (default 30)")
+    p.add_argument("--bins", type=positive_int, default=30, help="histogram bins (default 30)")
     p.add_argument("--log-color", action="store_true", help="logarithmic colour scale")
     p.add_argument("--title", help="figure title")
     return p
@@ -155,21 +134,11 @@ class _Progress:
         self.stream.flush()
 
 
-def _error(message: str) -> int:
-    print(f"attitude: error: {message}", file=sys.stderr)
-    return EXIT_USAGE
-
-
-def _parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
-    return parser.parse_args(argv)
-
-
 def main_sweep(argv: Sequence[str] | None = None) -> int:
     """``attitude sweep ...`` with ``argv`` (the arguments after ``sweep``); the exit status."""
-    try:
-        args = _parse(sweep_parser(), argv)
-    except SystemExit as exc:
-        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    args = parse_or_status(sweep_parser(), argv)
+    if isinstance(args, int):
+        return args
     from .runner import (
         SweepConnectError,
         SweepOutputError,
@@ -183,7 +152,7 @@ def main_sweep(argv: Sequence[str] | None = None) -> int:
     try:
         plan = build_plan(load_sweep(args.sweep))
     except SweepError as exc:
-        return _error(str(exc))
+        return usage_error(str(exc))
     print(plan.describe(), file=sys.stderr)
     if args.dry_run:
         return 0
@@ -200,7 +169,7 @@ def main_sweep(argv: Sequence[str] | None = None) -> int:
             progress=_Progress(sys.stderr),
         )
     except (SweepOutputError, SweepConnectError) as exc:
-        return _error(str(exc))
+        return usage_error(str(exc))
     except SweepRunError as exc:
         print(f"attitude: sweep stopped: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -226,10 +195,9 @@ def main_sweep(argv: Sequence[str] | None = None) -> int:
 
 def main_sweep_plot(argv: Sequence[str] | None = None) -> int:
     """``attitude sweep-plot ...`` with ``argv`` (after ``sweep-plot``); the exit status."""
-    try:
-        args = _parse(plot_parser(), argv)
-    except SystemExit as exc:
-        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    args = parse_or_status(plot_parser(), argv)
+    if isinstance(args, int):
+        return args
     import pyarrow as pa
 
     from .plot import plot_results
@@ -238,7 +206,7 @@ def main_sweep_plot(argv: Sequence[str] | None = None) -> int:
     try:
         table = read_results(args.results)
     except (OSError, pa.ArrowException) as exc:
-        return _error(f"cannot read the results {args.results}: {' '.join(str(exc).split())}")
+        return usage_error(f"cannot read the results {args.results}: {' '.join(str(exc).split())}")
     try:
         out = plot_results(
             table,
@@ -251,7 +219,7 @@ def main_sweep_plot(argv: Sequence[str] | None = None) -> int:
             title=args.title,
         )
     except (ValueError, FileNotFoundError) as exc:
-        return _error(str(exc))
+        return usage_error(str(exc))
     print(f"wrote {out}")
     return 0
 
@@ -261,7 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     commands = {"sweep": main_sweep, "sweep-plot": main_sweep_plot}
     if not argv or argv[0] not in commands:
-        return _error(f"give a command: {' or '.join(commands)} (then --help)")
+        return usage_error(f"give a command: {' or '.join(commands)} (then --help)")
     return commands[argv[0]](argv[1:])
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "DEFAULT_MODE",
     "MANIFEST",
     "PERCENTILES",
+    "SCENARIO_COLUMN",
     "SweepConnectError",
     "SweepOutputError",
     "SweepResult",
@@ -71,6 +72,8 @@ __all__ = [
 #: worker processes may win: ``--processes`` (they also isolate a run that crashes).
 DEFAULT_MODE = "threads"
 MANIFEST = "_sweep.json"
+#: Column holding each run's whole scenario as TOML text (results written before it have none).
+SCENARIO_COLUMN = "scenario_toml"
 _PART = "part-{:06d}.parquet"
 
 
@@ -115,7 +118,12 @@ def run_batch(
     batch: int,
 ) -> dict[str, list]:
     """Run one batch; returns column lists (``run``, ``run_id``, ``batch``, parameters,
-    ``status``, metrics, ``run_time_s``), one entry per run.
+    ``status``, metrics, ``run_time_s``, ``scenario_toml``), one entry per run.
+
+    ``scenario_toml`` is the run's whole scenario (:meth:`Scenario.to_toml`, which
+    :func:`~propagation.scenarios.load_scenario_text` reads back to an equal one), so a row
+    reopens its run without the sweep file (the app's results map); null when the parameters
+    make no valid scenario.
 
     A run that cannot be done (an invalid parameter combination, a work limit, a method that
     cannot do the scenario) gets ``status = "error: ..."`` and null metrics; the batch goes on.
@@ -125,6 +133,7 @@ def run_batch(
     cols.update({n: [] for n in names})
     cols["status"] = []
     cols.update({m: [] for m in (*metrics, "run_time_s")})
+    cols[SCENARIO_COLUMN] = []
     for index, run_id, params in rows:
         cols["run"].append(int(index))
         cols["run_id"].append(run_id)
@@ -132,8 +141,11 @@ def run_batch(
         for n in names:
             cols[n].append(params[n])
         start = time.perf_counter()
+        text = None
         try:
-            values = scenario_metrics(apply_parameters(base, params), names=metrics)
+            scenario = apply_parameters(base, params)
+            text = scenario.to_toml()
+            values = scenario_metrics(scenario, names=metrics)
             status = "ok"
         except (ScenarioError, ValueError, ArithmeticError) as exc:
             values = {"run_time_s": time.perf_counter() - start}
@@ -141,6 +153,7 @@ def run_batch(
         cols["status"].append(status)
         for m in (*metrics, "run_time_s"):
             cols[m].append(values.get(m))
+        cols[SCENARIO_COLUMN].append(text)
     return cols
 
 
@@ -162,6 +175,7 @@ def output_schema(plan: SweepPlan) -> pa.Schema:
     fields.append(pa.field("status", pa.string()))
     fields.extend(pa.field(m, kinds[METRIC_COLUMNS[m][0]]) for m in plan.spec.metrics)
     fields.append(pa.field("run_time_s", pa.float64()))
+    fields.append(pa.field(SCENARIO_COLUMN, pa.string()))
     return pa.schema(fields)
 
 
@@ -415,7 +429,7 @@ def summary_table(table: pa.Table, columns: Iterable[str] | None = None) -> str:
     rows = [head]
     cats: list[str] = []
     for name in names:
-        if name in ("run", "run_id", "batch") or name not in table.column_names:
+        if name in ("run", "run_id", "batch", SCENARIO_COLUMN) or name not in table.column_names:
             continue
         col = table.column(name)
         if pa.types.is_string(col.type):

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from cancel_cases import cancel_during, heavy_calls
 
 from propagation import propagate
 from propagation import rk45 as rk45_module
@@ -124,71 +125,15 @@ def test_max_steps_validated(bad):
 # --------------------------------------------------------------------------------------------
 
 
-def _heavy_calls():
-    fast = dict(inertia_B=INERTIA, q0=[0, 0, 0, 1], max_steps=10**12)
-    profile = ConingProfile(epsilon=0.3, w=(50.0, 0.0, 0.0, 0.0))
-    return {
-        "rk45": lambda c: propagate(
-            omega0_B=[0.0, 1e3, 0.0], duration=1000.0, step=1.0, cancel=c, **fast
-        ),
-        "scipy-rk45": lambda c: propagate(
-            omega0_B=OMEGA0, duration=1000.0, step=1.0, method="scipy-rk45", cancel=c, **fast
-        ),
-        "rk45-callable": lambda c: propagate(
-            omega0_B=OMEGA0,
-            torque_B=lambda t, q, w: [0.0, 0.5, 0.0],
-            duration=1000.0,
-            step=1.0,
-            cancel=c,
-            **fast,
-        ),  # fmt: skip
-        "exact": lambda c: propagate(
-            omega0_B=OMEGA0, duration=1.9e5, step=0.1, method="exact", cancel=c, **fast
-        ),
-        "standard": lambda c: propagate(
-            omega0_B=OMEGA0,
-            duration=2000.0,
-            step=1.0,
-            method="standard",
-            options={"frequency_hz": 1e5},
-            cancel=c,
-            **fast,
-        ),  # fmt: skip
-        "prescribed": lambda c: propagate_prescribed(
-            profile,
-            t=time_grid(duration=1000.0, step=1.0),
-            inertia_B=[1, 1, 1],
-            method="rk45",
-            max_steps=10**9,
-            cancel=c,
-        ),  # fmt: skip
-    }
-
-
-@pytest.mark.parametrize("name", list(_heavy_calls()))
+@pytest.mark.parametrize("name", list(heavy_calls()))
 def test_cancel_from_another_thread_stops_quickly(name):
-    call = _heavy_calls()[name]
-    token = threading.Event()
-    outcome: dict[str, object] = {}
-
-    def worker() -> None:
-        try:
-            outcome["result"] = call(token)
-        except BaseException as exc:  # noqa: BLE001 - recorded for the assertion below
-            outcome["error"] = exc
-        outcome["end"] = time.perf_counter()
-
-    thread = threading.Thread(target=worker, daemon=True)
-    thread.start()
-    time.sleep(0.3)
-    assert thread.is_alive(), f"{name}: the compute is not heavy enough for this test"
-    set_at = time.perf_counter()
-    token.set()
-    thread.join(5.0)
-    assert not thread.is_alive()
-    assert isinstance(outcome.get("error"), PropagationCancelled)
-    assert "result" not in outcome  # nothing partial comes back
-    assert outcome["end"] - set_at < 0.5  # issue 7: within 100 ms (benchmarks measure it)
+    run = cancel_during(heavy_calls()[name], delay=0.3)
+    assert run.alive_when_set, f"{name}: the compute is not heavy enough for this test"
+    assert run.finished
+    assert isinstance(run.error, PropagationCancelled)
+    assert run.result is None  # nothing partial comes back
+    assert run.latency_s is not None
+    assert run.latency_s < 0.5  # issue 7: within 100 ms (benchmarks measure it)
 
 
 def test_cancel_before_start_and_through_scenario():

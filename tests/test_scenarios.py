@@ -153,7 +153,7 @@ def test_invariant_preset_propagates_a_short_time(name):
     assert abs(abs(traj.q[0] @ s.q0) - 1.0) < 1e-12
     np.testing.assert_allclose(traj.omega_B[0], s.omega0_B, rtol=1e-12, atol=1e-12)
     if s.kinematics is None:
-        if s.torque_B is None:
+        if s.torque_B is None and not s.dissipation:  # dissipation: T falls by design
             assert traj.diagnostics["percent_variation_T"] < 1e-8
             assert traj.diagnostics["percent_variation_h"] < 1e-8
 

@@ -5,7 +5,8 @@ benchmarks/bench_viewer.py; these names are stable)::
 
     class ViewerApp:
         def __init__(self, scenario: Scenario | None = None, *, host="127.0.0.1", port=8080,
-                     allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET)
+                     allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET,
+                     lecturer=False, on_lecturer_link=None)  # viewer/broadcast.py
         def start(self) -> None      # non-blocking: server + loop thread running
         def stop(self) -> None
         url: str                     # "http://127.0.0.1:PORT"
@@ -69,12 +70,13 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from propagation.scenarios import DEFAULT_PRESET, Scenario, load_scenario
 
 from . import budget
+from .broadcast import BroadcastHub, connection_path, presented_token, serve_lecturer_pages
 from .scene import SpacecraftModel, load_spacecraft_model
 from .security import OriginPolicy, guard_client_messages, guarded_websockets
 from .session import Session
@@ -216,7 +218,13 @@ class ViewerApp:
         port: int = 8080,
         allow_origins: Iterable[str] = (),
         memory_budget: int = budget.SERVER_MEMORY_BUDGET,
+        lecturer: bool = False,
+        on_lecturer_link: Callable[[str], None] | None = None,
     ) -> None:
+        # lecturer: the lecturer's broadcast (viewer.broadcast); on_lecturer_link(url) is told
+        # of each new lecturer link after the lecturer's tab closed (serve prints it).
+        self.broadcast = BroadcastHub(announce=self._new_lecturer_link) if lecturer else None
+        self.on_lecturer_link = on_lecturer_link
         self.scenario: Scenario = (
             scenario if scenario is not None else load_scenario(DEFAULT_PRESET)
         )
@@ -242,6 +250,16 @@ class ViewerApp:
     @property
     def url(self) -> str:
         return f"http://{self.host}:{self.port}"
+
+    @property
+    def lecturer_link(self) -> str | None:
+        """The unclaimed lecturer link (``--lecturer``), None once claimed or without it."""
+        return self.broadcast.link(self.url) if self.broadcast is not None else None
+
+    def _new_lecturer_link(self) -> None:
+        link = self.lecturer_link
+        if link is not None and self.on_lecturer_link is not None and not self._stop.is_set():
+            self.on_lecturer_link(link)
 
     @property
     def server(self) -> Any:
@@ -270,7 +288,8 @@ class ViewerApp:
         if self.port != 0:
             self._policy = OriginPolicy(self.host, self.port, self.allow_origins)
         # Until the bound port is known (port 0) every request is refused (policy None).
-        with guarded_websockets(lambda: self._policy):
+        pages = serve_lecturer_pages() if self.broadcast else contextlib.nullcontext()
+        with pages, guarded_websockets(lambda: self._policy):
             server = viser.ViserServer(
                 host=self.host, port=self.port, label="Attitude Lab", verbose=False
             )
@@ -344,6 +363,11 @@ class ViewerApp:
 
         # Before the session builds its controls: no message reaches them unchecked.
         guard_client_messages(client, on_refused=on_refused)
+        token = (
+            presented_token(connection_path(self._server, client.client_id))
+            if self.broadcast is not None
+            else None
+        )
         try:
             session = Session(
                 client,
@@ -351,6 +375,8 @@ class ViewerApp:
                 model=self._model,
                 preset=self._preset,
                 ledger=self.ledger,
+                broadcast=self.broadcast,
+                lecturer_token=token,
             )
         except Exception:
             log.exception("could not build the session of client %s", client.client_id)
@@ -450,8 +476,12 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
     allow_origins: Iterable[str] = (),
+    lecturer: bool = False,
 ) -> None:
     """Run the app until Ctrl-C or SIGTERM: prints ``Attitude Lab running at http://HOST:PORT``.
+
+    ``lecturer``: then prints the one-time lecturer link (:mod:`viewer.broadcast`) on the next
+    line, and a new one whenever the lecturer's tab closes; it is printed nowhere else.
 
     On SIGINT or SIGTERM it prints "Stopping Attitude Lab", stops every compute and export and
     returns normally (further signals are ignored meanwhile); the whole shutdown is bounded by
@@ -459,7 +489,16 @@ def serve(
     (see :mod:`viewer.security`).
     """
     _configure_logging()
-    app = ViewerApp(scenario, host=host, port=port, allow_origins=allow_origins)
+    app = ViewerApp(
+        scenario,
+        host=host,
+        port=port,
+        allow_origins=allow_origins,
+        lecturer=lecturer,
+        on_lecturer_link=lambda link: print(
+            f"The lecturer's tab closed; new lecturer link: {link}", flush=True
+        ),
+    )
     stopping = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -477,6 +516,11 @@ def serve(
         try:
             app.start()
             print(f"Attitude Lab running at {app.url}", flush=True)
+            if app.lecturer_link is not None:
+                print(
+                    f"Lecturer link (claims the lecturer role once): {app.lecturer_link}",
+                    flush=True,
+                )
             while True:
                 time.sleep(3600)
         except (KeyboardInterrupt, _Stop):

@@ -8,6 +8,7 @@ from its result delivery and the app's loop, the only places that write to the s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Sequence
@@ -40,6 +41,9 @@ from .plots import (
     plot_series,
     with_cursor,
 )
+from .poinsot_view import PoinsotDisplay, prepare_poinsot
+from .readouts import PhysicsData, compute_physics
+from .reference import ReferenceResult
 from .scene import DisplayGeometry, prepare_geometry
 
 __all__ = [
@@ -89,6 +93,13 @@ class Prepared:
     compute_s: float
     euler_sequence: str
     unwrap: bool
+    #: Physics readout figures (viewer.readouts), computed once per trajectory here.
+    readouts: PhysicsData | None = None
+    #: Reference solution and error/conservation series (viewer.reference), when switched on.
+    reference: ReferenceResult | None = None
+    #: Poinsot's construction scaled for the scene (viewer.poinsot_view; None: body at rest,
+    #: or not built because the tab does not show the view).
+    poinsot: PoinsotDisplay | None = None
 
 
 def plot_data(
@@ -131,12 +142,15 @@ def prepare_display(
     euler_sequence: str = "123",
     unwrap: bool = True,
     cancel: CancelToken | None = None,
+    poinsot: bool = True,
 ) -> Prepared:
     """Propagate ``scenario`` and build the display data (runs in a worker thread).
 
     ``cancel`` (a token with ``is_set()``) stops the propagation within ~0.1 s and is checked
     between the display stages; a cancelled call raises
-    :class:`~propagation.limits.PropagationCancelled`.
+    :class:`~propagation.limits.PropagationCancelled`. ``poinsot``: also build the Poinsot
+    view's data (:attr:`Prepared.poinsot`; a tab not showing that view passes False and the
+    view builds it when it is picked).
     """
     start = time.perf_counter()
     traj = propagate_scenario(scenario, cancel=cancel)
@@ -146,14 +160,33 @@ def prepare_display(
     check_cancel(cancel)
     x, ys = plot_data(traj, euler_sequence=euler_sequence, unwrap=unwrap)
     check_cancel(cancel)
-    return Prepared(scenario, traj, geom, x, ys, elapsed, euler_sequence, unwrap)
+    physics = compute_physics(traj, cancel=cancel)
+    # From <= 2000 samples, ~2-5 ms (bench_poinsot_view.py): only when the view is shown.
+    construction = (
+        prepare_poinsot(traj, prescribed=scenario.kinematics is not None, cancel=cancel)
+        if poinsot
+        else None
+    )
+    return Prepared(
+        scenario,
+        traj,
+        geom,
+        x,
+        ys,
+        elapsed,
+        euler_sequence,
+        unwrap,
+        readouts=physics,
+        poinsot=construction,
+    )
 
 
 def with_plots(p: Prepared, *, euler_sequence: str, unwrap: bool) -> Prepared:
     """``p`` with its plot series rebuilt for another Euler sequence or unwrap choice."""
     x, ys = plot_data(p.trajectory, euler_sequence=euler_sequence, unwrap=unwrap)
-    return Prepared(
-        p.scenario, p.trajectory, p.geometry, x, ys, p.compute_s, euler_sequence, unwrap
+    # replace() keeps every other field (the readouts and any later optional ones).
+    return dataclasses.replace(
+        p, plot_x=x, plot_ys=ys, euler_sequence=euler_sequence, unwrap=unwrap
     )
 
 
@@ -238,16 +271,21 @@ def plot_axes(ticks: tuple[float, ...], labels: tuple[str, ...]) -> tuple[viser.
 
 
 def plot_series_styles(
-    legend: Sequence[str], cursor_label: str = "now"
+    legend: Sequence[str], cursor_label: str = "now", *, width: float = 1.5
 ) -> tuple[viser.uplot.Series, ...]:
-    """uPlot series: the time axis, one coloured line per legend label, then the cursor."""
+    """uPlot series: the time axis, one coloured line per legend label, then the cursor.
+
+    ``width`` [px]: the series' line width (the presenter setting doubles it).
+    """
     return (
         viser.uplot.Series(label="t [s]"),
         *[
-            viser.uplot.Series(label=lbl, stroke=COMPONENT_COLORS[i], width=1.5)
+            viser.uplot.Series(label=lbl, stroke=COMPONENT_COLORS[i], width=width)
             for i, lbl in enumerate(legend)
         ],
-        viser.uplot.Series(label=cursor_label, stroke=CURSOR_COLOR, width=2, scale=CURSOR_SCALE),
+        viser.uplot.Series(
+            label=cursor_label, stroke=CURSOR_COLOR, width=width + 0.5, scale=CURSOR_SCALE
+        ),
     )
 
 

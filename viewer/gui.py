@@ -19,7 +19,13 @@ from typing import Any, TypedDict
 
 from propagation.conversions import EULER_SEQUENCES
 
+from .exports_panel import add_exports_panel
+from .lessons import add_dissipation_panel, add_lesson_panel
 from .plots import PLOTS
+from .presentation import add_presentation_panel
+from .readouts import add_readout_panels
+from .reference import add_reference_panel
+from .results_map import add_results_panel
 from .scene import CAMERA_FRAMES, ELEMENTS, VIEWS
 
 __all__ = ["LABELS", "GuiHandles", "Labels", "build_gui"]
@@ -171,12 +177,14 @@ def build_gui(
         camera_frame = gui.add_dropdown(
             LABELS["camera_frame"], CAMERA_FRAMES, initial_value="inertial"
         )
+    presentation = add_presentation_panel(gui)  # presenter, theme, trail (viewer.presentation)
     with gui.add_folder("Scenario"):
         options = presets if preset is None or preset in presets else [preset, *presets]
         preset_h = gui.add_dropdown(
             LABELS["preset"], options, initial_value=preset if preset in options else options[0]
         )
         upload = gui.add_upload_button(LABELS["upload"], icon="upload", mime_type=".toml,text/*")
+    lessons = add_lesson_panel(gui)  # the preset's lesson (viewer.lessons)
     with gui.add_folder("Inertia"):
         moments = tuple(
             gui.add_slider(lbl, min=0.0, max=1.0, step=0.001, initial_value=0.5)
@@ -201,12 +209,14 @@ def build_gui(
         attitude_note = gui.add_markdown("")
     with gui.add_folder("Torque"):
         torque = tuple(gui.add_text(lbl, "0") for lbl in LABELS["torque"])
+    add_dissipation_panel(gui, lessons)  # [dissipation] rate (viewer.lessons)
     with gui.add_folder("Integrator"):
         method = gui.add_dropdown(LABELS["method"], methods, initial_value=methods[0])
         rtol = gui.add_text(LABELS["rtol"], "")
         atol = gui.add_text(LABELS["atol"], "")
         duration = gui.add_text(LABELS["duration"], "100")
         step = gui.add_text(LABELS["step"], "0.1")
+    reference = add_reference_panel(gui)  # reference ghost and error plots (viewer.reference)
     with gui.add_folder("Display", expand_by_default=False):
         display = {key: gui.add_checkbox(label, True) for key, label in ELEMENTS.items()}
     with gui.add_folder("Plots"):
@@ -217,12 +227,19 @@ def build_gui(
         }
         unwrap = gui.add_checkbox(LABELS["unwrap"], True)
         plots = {spec.key: uplot(gui, spec) for spec in PLOTS}
+    readouts = add_readout_panels(gui)  # Physics, Conventions folders (viewer.readouts)
     with gui.add_folder("Diagnostics"):
         diagnostics = gui.add_markdown("")
     with gui.add_folder("Export"):
         screenshot = gui.add_button(LABELS["screenshot"], icon="camera")
         csv = gui.add_button(LABELS["csv"], icon="table")
         toml = gui.add_button(LABELS["toml"], icon="file-text")
+        exports = add_exports_panel(gui)  # AEM, lesson page, video (viewer.exports_panel)
+    results_map = add_results_panel(gui)  # Sweep results folder (viewer.results_map)
+    # Last: tooltips for every control above (viewer.hints imports this module's LABELS).
+    from .hints import apply_hints
+
+    apply_hints(gui)
     return GuiHandles(
         status=status,
         progress=progress,
@@ -260,4 +277,12 @@ def build_gui(
         screenshot=screenshot,
         csv=csv,
         toml=toml,
+        extra={
+            "reference": reference,
+            "exports": exports,
+            "results_map": results_map,
+            "readouts": readouts,
+            "presentation": presentation,
+            "lessons": lessons,
+        },
     )

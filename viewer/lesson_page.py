@@ -155,6 +155,11 @@ def build_lesson_html(
         server.scene.set_up_direction("+z")
         scene = SceneHandles(server.scene, model)
         scene.show_geometry(geom)
+        if view == "poinsot":  # Poinsot's construction (viewer.poinsot_view)
+            from .poinsot_view import prepare_poinsot
+
+            prescribed = scenario.kinematics is not None
+            scene.poinsot.show_geometry(prepare_poinsot(trajectory, prescribed=prescribed))
         for key in hidden:
             scene.set_visible(key, False)
         scene.set_view(view)

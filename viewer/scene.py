@@ -47,6 +47,8 @@ from propagation.trajectory import Trajectory
 
 from .frames import wxyz_of
 from .playback import rotate_vector
+from .poinsot_view import ELEMENTS as POINSOT_ELEMENTS
+from .poinsot_view import PoinsotView, hull_points
 
 __all__ = [
     "CAMERA_FRAMES",
@@ -67,7 +69,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-VIEWS = ("both", "spacecraft", "momentum")
+#: "poinsot": Poinsot's construction in the inertial frame (viewer.poinsot_view), alone.
+VIEWS = ("both", "spacecraft", "momentum", "poinsot")
 CAMERA_FRAMES = ("inertial", "body", "momentum")
 
 # Default placements (the 16:9 side-by-side layout); frame_view moves them per window.
@@ -186,6 +189,7 @@ class DisplayGeometry:
     sphere_first: bool = False  # the sphere lies mostly inside the ellipsoid: draw it first
     marker_radius: float = MARKER_RADIUS_RANGE[1]  # scene m, relative to the path's extent
     prescribed: bool = False  # a prescribed rate history: momentum space does not apply
+    path_t: NDArray[np.float64] | None = None  # (M + 1,) times [s] of the path's vertices
 
 
 def _segments(points: NDArray[np.float64]) -> NDArray[np.float32]:
@@ -228,8 +232,10 @@ def prepare_geometry(
     )
     stride = max(1, int(np.ceil(h_B.shape[0] / PATH_POINTS)))
     path_pts = h_B[::stride]
+    path_t = traj.t[::stride]
     if (h_B.shape[0] - 1) % stride:
         path_pts = np.vstack([path_pts, h_B[-1:]])
+        path_t = np.concatenate([path_t, traj.t[-1:]])
     w_max = float(np.max(np.linalg.norm(traj.omega_B, axis=-1)))
     h_max = float(np.max(traj.h_norm))
     # Transparent meshes at one origin are drawn in creation order, each writing depth: a
@@ -254,6 +260,7 @@ def prepare_geometry(
         sphere_first=sphere_first,
         marker_radius=float(np.clip(MARKER_FRACTION * extent, lo, hi)),
         prescribed=bool(prescribed),
+        path_t=np.asarray(path_t, dtype=np.float64) if path_pts.shape[0] > 1 else None,
     )
 
 
@@ -327,6 +334,8 @@ def _sphere_points(radius: float, n: int = 64) -> NDArray[np.float64]:
 def _object_points(kind: str, camera_frame: str) -> NDArray[np.float64]:
     """Points ``(k, 3)`` (relative to the object's origin) that must be inside the frame."""
     tip = INERTIAL_AXIS_LENGTH + 0.3  # axis and its label
+    if kind == "poinsot":  # inertial whatever the camera frame; scaled to a fixed hull
+        return hull_points()
     if kind == "momentum":  # surfaces within MOMENTUM_RADIUS, axes (+x, +y, +z) beyond
         axes = np.eye(3) * (MOMENTUM_AXIS_LENGTH + 0.3)
         if camera_frame == "momentum":  # the body axes turn
@@ -362,7 +371,8 @@ def frame_view(
     to_camera, right, up = camera_basis()
     tan_half = float(np.tan(np.radians(fov_deg) / 2.0))
     sc_pts = _object_points("spacecraft", camera_frame)
-    mom_pts = _object_points("momentum", camera_frame)
+    # The Poinsot view takes the momentum view's slot (mom_center, mom_caption).
+    mom_pts = _object_points("poinsot" if view == "poinsot" else "momentum", camera_frame)
 
     def ortho_box(pts: NDArray) -> NDArray:
         x, y = pts @ right, pts @ up
@@ -374,7 +384,7 @@ def frame_view(
     layouts: list[tuple[str, NDArray | None, NDArray | None]]
     if view == "spacecraft":
         layouts = [("single", zero, None)]
-    elif view == "momentum":
+    elif view in ("momentum", "poinsot"):
         layouts = [("single", None, zero)]
     else:
         layouts = [
@@ -496,6 +506,7 @@ ELEMENTS = {
     "separatrices": "Separatrices",
     "marker": "Current h_B marker",
     "labels": "Labels",
+    **POINSOT_ELEMENTS,
 }
 
 
@@ -593,6 +604,7 @@ class SceneHandles:
         self.geometry: DisplayGeometry | None = None
         self.view = "both"
         self.framing: Framing | None = None
+        self.poinsot = PoinsotView(s)  # the "poinsot" view's nodes (viewer.poinsot_view)
         self.apply_framing(frame_view("both"))
 
     def _add_surface(self, key: str) -> Any:
@@ -626,6 +638,7 @@ class SceneHandles:
         self.mom.position = framing.mom_center
         self.labels["sc_title"].position = framing.sc_caption
         self.labels["mom_title"].position = framing.mom_caption
+        self.poinsot.place(framing.mom_center, framing.mom_caption)
 
     def elements(self) -> dict[str, list[Any]]:
         """Toggle key (see :data:`ELEMENTS`) -> its scene nodes."""
@@ -641,10 +654,14 @@ class SceneHandles:
             "separatrices": [self.separatrices],
             "marker": [self.marker, self.h_body],
             "labels": list(self.labels.values()),
+            **{key: self.poinsot.nodes()[key] for key in POINSOT_ELEMENTS},
         }
 
     def set_visible(self, key: str, visible: bool) -> None:
         self._visible[key] = bool(visible)
+        self.poinsot.set_visible(key, visible)  # its own parts, and its omega, h and labels
+        if key in POINSOT_ELEMENTS:
+            return
         hidden_by_note = self.geometry is not None and self.geometry.prescribed
         for node in self.elements()[key]:
             node.visible = visible and not (hidden_by_note and key in MOMENTUM_ONLY)
@@ -657,6 +674,7 @@ class SceneHandles:
         self.view = view
         self.sc.visible = view in ("both", "spacecraft")
         self.mom.visible = view in ("both", "momentum")
+        self.poinsot.set_active(view == "poinsot")
         self._show_captions()
 
     def _show_captions(self) -> None:
@@ -733,6 +751,7 @@ class SceneHandles:
         h_scene = (h_B[0] * k, h_B[1] * k, h_B[2] * k)
         self.marker.position = h_scene
         self.h_body.points = np.array([[[0.0, 0.0, 0.0], h_scene]], np.float32)
+        self.poinsot.show_state(q, h_B)  # nothing unless the Poinsot view is shown
 
     def _set_wxyz(self, node: Any, key: str, q: Sequence[float]) -> None:
         """``node.wxyz`` from ``q = [x, y, z, w]``, skipped when it is what was last sent."""

@@ -39,7 +39,7 @@ __all__ = [
     "trajectory_caption",
 ]
 
-VIEWS = ("spacecraft", "momentum", "both")
+VIEWS = ("spacecraft", "momentum", "both", "poinsot")  # poinsot: viewer.poinsot_view
 MAX_SIDE = 4096  # px; Chromium's headless canvas and SwiftShader get slow/unstable beyond this
 _HOST = "127.0.0.1"
 
@@ -163,7 +163,8 @@ def take_screenshot(
     prints one line).
 
     ``scenario``: a :class:`~propagation.scenarios.Scenario`, a preset name or a TOML path
-    (``None``: the default preset). ``view``: ``"spacecraft"``, ``"momentum"`` or ``"both"``.
+    (``None``: the default preset). ``view``: ``"spacecraft"``, ``"momentum"``, ``"both"`` or
+    ``"poinsot"`` (Poinsot's construction, :mod:`viewer.poinsot_view`).
     ``width`` x ``height`` is both the browser viewport and the rendered frame [px]. ``timeout``
     bounds the whole capture [s] (``TimeoutError`` beyond it).
 

@@ -49,6 +49,7 @@ from propagation.scenarios import (
 from propagation.trajectory import Trajectory
 
 from . import controls
+from .broadcast import BroadcastHub, BroadcastLink
 from .budget import (
     COMPUTE_BYTES_PER_SAMPLE,
     HELD_BYTES_PER_SAMPLE,
@@ -74,10 +75,16 @@ from .display import (
     with_plots,
 )
 from .export import csv_bytes
+from .exports_panel import ExportsPanel
 from .gui import LABELS, GuiHandles, build_gui
 from .inertia import mesh_inertia
+from .lessons import LessonController
 from .playback import PlaybackClock, state_at
 from .plots import PLOTS, with_cursor
+from .presentation import PresentationController
+from .readouts import ReadoutController, with_extra_series
+from .reference import ReferenceController
+from .results_map import ResultsMap
 from .scene import (
     CAMERA_FRAMES,
     ELEMENTS,
@@ -139,6 +146,8 @@ class Session:
         executor: Executor | None = None,
         preset: str | None = None,
         ledger: MemoryLedger | None = None,
+        broadcast: BroadcastHub | None = None,
+        lecturer_token: str | None = None,
     ) -> None:
         # executor: accepted for compatibility and ignored: each tab computes on its own thread
         # (worker.LatestOnlyRunner), so one tab's computes never wait behind another's.
@@ -198,8 +207,29 @@ class Session:
                 uplot=add_plot,
             )
             self.scene = SceneHandles(client.scene, model)
+            # Reference solution: ghost (sent once), error and conservation plots.
+            self._reference = ReferenceController(
+                self, self.gui.extra.get("reference"), client.scene, model
+            )
+            # Lecturer's broadcast (viewer.broadcast): panel, claim of a lecturer link, follow.
+            self._broadcast = BroadcastLink(self, broadcast, lecturer_token)
+        self._readouts = ReadoutController(self.gui)  # Physics and Conventions readouts
+        # Presenter sizes, light/dark theme, polhode trail (viewer.presentation).
+        self.presentation = PresentationController(
+            client,
+            self.scene,
+            self.gui.extra["presentation"],
+            redraw=self._request_redraw,
+            path_visible=lambda: bool(self.gui.display["path"].value),
+        )
+        # Lesson panel and dissipation field (viewer.lessons): edits recorded like any control.
+        self._lessons = LessonController(
+            self.gui.extra.get("lessons"), record=self._record, refuse=self.refuse_input
+        )
         self._show_scenario(scenario)
         self._wire()
+        self.exports_panel = ExportsPanel(self)  # AEM, lesson page and video buttons
+        self.results_map = ResultsMap(self)  # Sweep results folder: map, click opens a run
         self._apply_plot_visibility()
         self._set_camera(self.view)  # construction builds the scene: no loop ticks it yet
         self._runner: LatestOnlyRunner[Scenario, Prepared] = LatestOnlyRunner(
@@ -237,7 +267,7 @@ class Session:
             self._await_scene()
 
     def set_view(self, view: str) -> None:
-        """Show "spacecraft", "momentum" or "both" and move the camera to frame it."""
+        """Show "spacecraft", "momentum", "both" or "poinsot"; move the camera to frame it."""
         if view not in VIEWS:
             raise ValueError(f"view must be one of {', '.join(VIEWS)}; got {view!r}")
         with self._lock:
@@ -309,10 +339,12 @@ class Session:
         self._closed = True
         self._runner.close()
         self._exports.close()
+        self._broadcast.close()  # a lecturer's tab ends the broadcast
         self._ledger.drop(self._tab)
         with self._ready:
             self._prepared = None
             self.trajectory = None
+            self._readouts.show_prepared(None)  # its data refers to the trajectory's arrays
             self._ready.notify_all()
 
     def wait_stopped(self, timeout: float = 5.0) -> bool:
@@ -357,7 +389,10 @@ class Session:
         """
         est = admit_compute(scenario, tab_budget=self._ledger.tab_budget)
         self._ledger.reserve(
-            self._tab, "compute", est.samples * COMPUTE_BYTES_PER_SAMPLE, what="this change"
+            self._tab,
+            "compute",
+            est.samples * COMPUTE_BYTES_PER_SAMPLE + self._reference.extra_bytes(scenario),
+            what="this change",
         )
 
     def _record(self, changes: dict[str, Any]) -> int | None:
@@ -411,12 +446,21 @@ class Session:
     # ---- computing -------------------------------------------------------------------------
 
     def _compute(self, scenario: Scenario, cancel: CancelToken) -> Prepared:
-        return prepare_display(
-            scenario,
-            euler_sequence=self.gui.euler_sequence.value,
-            unwrap=bool(self.gui.unwrap.value),
-            cancel=cancel,
-        )
+        # The reference solution (when switched on) runs beside the display preparation.
+        pending = self._reference.start(scenario, cancel)
+        try:
+            p = prepare_display(
+                scenario,
+                euler_sequence=self.gui.euler_sequence.value,
+                unwrap=bool(self.gui.unwrap.value),
+                cancel=cancel,
+                poinsot=self.view == "poinsot",  # else built when the view is picked
+            )
+        except BaseException:
+            if pending is not None:
+                pending.abort()
+            raise
+        return self._reference.extend(p, cancel, pending)
 
     def _on_start(self, seq: int) -> None:
         # From the first of a chain of superseding computes until a result is shown: changes
@@ -467,12 +511,17 @@ class Session:
             self._revert_controls()
 
     def _show_prepared(self, p: Prepared) -> None:
+        if self._broadcast.hold(p):  # following the lecturer: shown when the tab detaches
+            return
         traj = p.trajectory
         with self.client.atomic():
             self.scenario = p.scenario
             self.trajectory = traj
             self._prepared = p
             self.scene.show_geometry(p.geometry)
+            # Sent only while the view is shown (built then, if this compute did not).
+            self.scene.poinsot.show_geometry(p.poinsot, source=p)
+            self.presentation.on_geometry(p.geometry)
             t0, t1 = float(traj.t[0]), float(traj.t[-1])
             self.clock.set_span(t0, t1)
             g = self.gui
@@ -488,6 +537,8 @@ class Session:
                     g.speed.min = speed
                 controls.set_quiet(g.speed, speed)
             controls.show_tensor(g, p.scenario.inertia_B)
+            self._readouts.show_prepared(p)
+            self._reference.show_prepared(p)
             self._push_plots()
             self._show_time(force=True)
             g.diagnostics.content = format_diagnostics(traj, p.compute_s)
@@ -524,6 +575,8 @@ class Session:
         self._ticked_at = time.monotonic()
         if self._closed:
             return
+        if self._broadcast.tick(now):  # following: posed from the lecturer's frame
+            return
         started = self._compute_started
         if started is not None and now - started > PROGRESS_AFTER_S:
             if not self.gui.progress.visible:
@@ -533,6 +586,7 @@ class Session:
             self._replot()
         self._reframe_if_resized()
         self._apply_requests()
+        self.results_map.tick()  # draws the map and moves the camera as its folder asked
         if self.trajectory is None:
             return
         if self.clock.playing:
@@ -547,13 +601,16 @@ class Session:
         return state_at(traj.t, traj.q, traj.omega_B, traj.h_B, t)
 
     def _show_time(self, *, force: bool) -> None:
-        if self.trajectory is None:
+        if self.trajectory is None or self._broadcast.following:
             return
         t = self.clock.t
         q, omega, h = self._state_at(t)
         now = time.perf_counter()
         with self.client.atomic():
             self.scene.show_state(q=q, omega_B=omega, h_B=h, camera_frame=self.camera_frame)
+            self.presentation.show(t)  # theme, sizes, trail up to t (visibility changes only)
+            self._readouts.show_time(t, q, force=force)  # throttled, only changed text
+            self._reference.show_time(t)  # the ghost's wxyz
             if force or now - self._last_slider >= SLIDER_INTERVAL_S:
                 self._last_slider = now
                 controls.set_quiet(self.gui.time, float(t))
@@ -565,6 +622,7 @@ class Session:
                 self._last_cursor = now
                 self._push_plots()
         self.pose_updates += 1
+        self._broadcast.publish(t, q, omega, h)  # the lecturer's frame for its followers
 
     def _on_speed(self) -> None:
         with self._lock:
@@ -586,15 +644,20 @@ class Session:
                 cached = (p, plot_frame(spec, p.plot_ys[key]))
                 self._plot_frames[key] = cached
             shown, y_range, ticks, labels = cached[1]
-            data = with_cursor(p.plot_x, shown, t)
+            x, shown, extra = self._readouts.plot_extras(key, p, p.plot_x, list(shown))
+            data = with_cursor(x, shown, t)
             legend = plot_legend(spec, p.plot_x, p.plot_ys[key], t)
             axes = (y_range, ticks, labels)
             if self._plot_axes_shown.get(key) != axes:  # re-sent only when they change
                 self._plot_axes_shown[key] = axes
                 handle.scales = plot_scales(y_range)
                 handle.axes = plot_axes(ticks, labels)
-            handle.series = plot_series_styles(legend, f"now: t = {t:.2f} s")
+            styles = plot_series_styles(
+                legend, f"now: t = {t:.2f} s", width=self.presentation.plot_line_width
+            )
+            handle.series = with_extra_series(styles, extra)  # flips, gimbal-lock band
             handle.data = data
+        self._reference.push_plots(t)
 
     def _replot(self) -> None:
         """Rebuild plot data after the Euler sequence or unwrap toggle changed."""
@@ -606,6 +669,7 @@ class Session:
             p, euler_sequence=self.gui.euler_sequence.value, unwrap=bool(self.gui.unwrap.value)
         )
         self._push_plots()
+        self._readouts.show_time(self.clock.t, self._state_at(self.clock.t)[0], force=True)
         self._ready.notify_all()
 
     # ---- GUI plumbing ----------------------------------------------------------------------
@@ -615,6 +679,11 @@ class Session:
         controls.show_play_button(self.gui, playing=playing)
 
     # ---- display requests (applied by the loop's tick) -------------------------------------
+
+    def _request_redraw(self) -> None:
+        """A display setting changed (viewer.presentation): the next tick shows everything."""
+        with self._lock:
+            self._want_time = True
 
     def _request_time(self, t: float) -> None:
         """Pause at simulation time ``t`` [s]; the pose, slider and plots follow on the tick."""
@@ -635,6 +704,8 @@ class Session:
         force, self._want_time = self._want_time, None
         for key, shown in visible.items():
             self.scene.set_visible(key, shown)
+        if "path" in visible:
+            self.presentation.show(self.clock.t)  # the trail nodes follow the path toggle
         if view:
             self.scene.set_view(self.view)
             self.scene.set_titles(self.camera_frame)
@@ -657,7 +728,9 @@ class Session:
                 return
             self._ready.wait(min(deadline - now, 0.05))
 
-    def _set_camera(self, view: str, *, aspect: float | None = None) -> None:
+    def _set_camera(
+        self, view: str, *, aspect: float | None = None, camera_frame: str | None = None
+    ) -> None:
         """Frame ``view`` for the canvas (the area the docked panel leaves free).
 
         ``aspect`` (width / height) defaults to the browser's canvas; a screenshot passes the
@@ -673,8 +746,9 @@ class Session:
             log.debug("camera not ready", exc_info=True)
             fov_deg, aspect = 75.0, 16.0 / 9.0 if aspect is None else float(aspect)
             cam = None
-        framing = frame_view(view, aspect=aspect, fov_deg=fov_deg, camera_frame=self.camera_frame)
-        self._framed = (view, self.camera_frame, round(aspect, 3))
+        frame = self.camera_frame if camera_frame is None else camera_frame
+        framing = frame_view(view, aspect=aspect, fov_deg=fov_deg, camera_frame=frame)
+        self._framed = (view, frame, round(aspect, 3))
         self.scene.apply_framing(framing)
         if cam is None:
             return
@@ -718,6 +792,7 @@ class Session:
         """The preset dropdown shows the preset only while the scenario is that preset."""
         preset = self._preset if not self._edited else None
         controls.show_preset_choice(self.gui, self.scenario_label, self._presets, preset)
+        self._lessons.show(self._draft, origin=self._origin, edited=self._edited)
 
     def _show_scenario(self, s: Scenario, changes: dict[str, Any] | None = None) -> None:
         """Show scenario ``s`` in the controls (programmatic sets: callbacks ignore them)."""
@@ -767,6 +842,9 @@ class Session:
         for box in g.plot_toggles.values():
             box.on_update(user(self._on_plot_toggle))
         g.unwrap.on_update(user(self._mark_plots_dirty))
+        self.presentation.wire()
+        self._reference.wire()
+        self._lessons.wire()
 
     # A callback only records its display request; the loop's next tick shows it.
 

@@ -49,6 +49,8 @@ APPLY_KEYS = (
     "atol",
     "duration",
     "step",
+    "dissipation",  # lambda [1/(N m s)] of [dissipation] rate (viewer.lessons)
+    "frequency_hz",  # Hz: options.frequency_hz of method "standard" (viewer.reference)
 )
 
 
@@ -112,11 +114,14 @@ def scenario_with(base: Scenario, changes: dict[str, Any]) -> Scenario:
     if "torque_B" in changes:
         m = parse_vector(changes["torque_B"], LABELS["torque"])
         fields["torque_B"] = m if np.any(m) else None
-    for name in ("method", "duration", "step", "rtol", "atol"):
+    for name in ("method", "duration", "step", "rtol", "atol", "dissipation"):
         if name in changes:
             fields[name] = changes[name]
     if "method" in changes and changes["method"] != base.method and base.options:
         fields["options"] = {}
+    if "frequency_hz" in changes:  # validated with the method by the scenario (options)
+        options = dict(fields.get("options", base.options))
+        fields["options"] = {**options, "frequency_hz": changes["frequency_hz"]}
     return base.replace(**fields) if fields else base
 
 

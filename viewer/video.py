@@ -290,9 +290,9 @@ def render_video(
     ``scenario``: a :class:`~propagation.scenarios.Scenario`, a preset name or a TOML path
     (``None``: the default preset). ``fps`` x ``duration_s`` frames (see :func:`frame_times`
     for ``speed``) of ``width`` x ``height`` px showing ``view`` (``"both"``, ``"spacecraft"``,
-    ``"momentum"``). ``caption``: each frame carries the screenshot caption (scenario, method,
-    time, ``T``, ``|h|``). ``progress(done, total)`` is called after each frame (e.g. a
-    :class:`TextProgress`). ``verbose``: let the viser server print its messages.
+    ``"momentum"``, ``"poinsot"``). ``caption``: each frame carries the screenshot caption
+    (scenario, method, time, ``T``, ``|h|``). ``progress(done, total)`` is called after each
+    frame (e.g. a :class:`TextProgress`). ``verbose``: let the viser server print its messages.
 
     Raises ``ValueError`` naming the field before anything starts (bad option, ``out`` not
     .mp4/.gif or in a missing directory, odd size for .mp4, too many frames);

@@ -157,8 +157,11 @@ def test_invariant_uploading_an_invalid_file_is_refused_visibly(tab):
         "principal_moments = [1.0, 2.0, 3.0]", "principal_moments = [1.0, 2.0, 5.0]"
     )
     assert "[1.0, 2.0, 5.0]" in text  # I3 > I1 + I2: no physical body
-    # The hidden <input type=file> of the upload button, set directly.
-    file_input = page.locator("input[type='file'][id^='file_upload_']")
+    # The hidden <input type=file> of the scenario's upload button (the panel has another, for
+    # sweep results), set directly.
+    file_input = page.get_by_role("button", name=LABELS["upload"], exact=True).locator(
+        "xpath=preceding-sibling::input[@type='file']"
+    )
     assert file_input.count() == 1
     file_input.set_input_files(
         files=[{"name": "bad.toml", "mimeType": "text/plain", "buffer": text.encode()}]

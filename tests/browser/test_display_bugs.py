@@ -221,7 +221,10 @@ def test_invariant_status_says_edited_from_the_preset_and_the_uploaded_file(tab)
     assert control_input(page, LABELS["preset"]).input_value() == "edited from dzhanibekov"
     generation = session.generation
     text = preset_text("dzhanibekov").replace("duration = 60.0", "duration = 11.0")
-    page.locator("input[type='file'][id^='file_upload_']").set_input_files(
+    # The hidden <input type=file> of the scenario's upload button (the panel has another).
+    page.get_by_role("button", name=LABELS["upload"], exact=True).locator(
+        "xpath=preceding-sibling::input[@type='file']"
+    ).set_input_files(
         files=[{"name": "racket.toml", "mimeType": "text/plain", "buffer": text.encode()}]
     )
     wait_until(lambda: session.generation > generation, timeout=60, what="upload computed")

@@ -49,6 +49,9 @@ def test_invariant_take_screenshot_writes_a_non_blank_png_per_view(short_scenari
     elif view == "momentum":
         assert counts["green"] > 5_000, counts  # the ellipsoid fills the view
         assert gold < 0.1 * counts["green"], (gold, counts)  # no spacecraft bus
+    elif view == "poinsot":  # tests/browser/test_browser_poinsot_view.py looks at it in detail
+        assert counts["green"] > 5_000, counts  # the Poinsot ellipsoid
+        assert gold < 0.1 * counts["green"], (gold, counts)  # no spacecraft bus
     else:
         assert counts["green"] > 2_000 and gold > 200, (gold, counts)
 

@@ -1,0 +1,83 @@
+"""The Lesson panel and the dissipation field, driven through the page in real Chromium.
+
+Oracle: ``invariant``: what the page shows is the loaded preset's own ``[lesson]``
+(propagation/presets/lesson_explorer1.toml, read independently with ``load_scenario``); a value
+typed into the dissipation field becomes the scenario's ``dissipation`` and a new trajectory
+(``h_N`` fixed, ``T`` falling); a refused value is reverted in the page with the reason shown.
+"""
+
+from __future__ import annotations
+
+from browser_helpers import control_input, type_value, wait_until
+
+from propagation.dissipation import DissipatedTrajectory
+from propagation.scenarios import load_scenario
+from viewer.gui import LABELS
+from viewer.lessons import LESSON_LABELS
+
+MS = 60_000
+
+
+def _first_line(markdown: str) -> str:
+    """A plain-text phrase of a lesson's markdown (its first line, bold markers dropped)."""
+    return markdown.strip().splitlines()[0].replace("**", "").split(",")[0]
+
+
+def _pick_preset(tab, name: str) -> None:
+    session, page = tab.session, tab.page
+    generation = session.generation
+    control_input(page, LABELS["preset"]).click(timeout=MS)
+    page.get_by_role("option", name=name, exact=True).click(timeout=MS)
+    wait_until(lambda: session.generation > generation, timeout=90, what=f"{name} computed")
+    session.wait_ready(timeout=90)
+
+
+def test_invariant_lesson_preset_shows_its_lesson_in_the_page(tab):
+    session, page = tab.session, tab.page
+    lesson = load_scenario("lesson_explorer1").lesson
+    assert lesson is not None
+    _pick_preset(tab, "lesson_explorer1")
+    assert session.scenario.name == "lesson_explorer1"
+    page.get_by_text(lesson.title, exact=True).wait_for(state="visible", timeout=MS)
+    page.get_by_text(_first_line(lesson.text), exact=False).first.wait_for(
+        state="visible", timeout=MS
+    )
+    # The answer is behind the button until it is clicked.
+    answer_phrase = _first_line(lesson.answer)
+    answer = page.get_by_text(answer_phrase, exact=False)
+    assert answer.count() == 0 or not answer.first.is_visible()
+    page.get_by_role("button", name=LESSON_LABELS["show_answer"]).click(timeout=MS)
+    answer.first.wait_for(state="visible", timeout=MS)
+    page.get_by_role("button", name=LESSON_LABELS["hide_answer"]).click(timeout=MS)
+    answer.first.wait_for(state="hidden", timeout=MS)
+
+
+def test_invariant_dissipation_field_recomputes_and_refusal_reverts(tab):
+    session, page = tab.session, tab.page
+    if session.scenario.name != "lesson_explorer1" or session.scenario.dissipation != 0.00425:
+        _pick_preset(tab, "lesson_explorer1")
+    label = LESSON_LABELS["dissipation"]
+    page.get_by_text(LESSON_LABELS["dissipation_folder"], exact=True).first.click(timeout=MS)
+    field = control_input(page, label)
+    field.wait_for(state="visible", timeout=MS)
+    wait_until(lambda: field.input_value() == "0.00425", timeout=30, what="field shows lambda")
+
+    generation = session.generation
+    type_value(page, label, "0.002")
+    wait_until(lambda: session.generation > generation, timeout=90, what="recompute")
+    session.wait_ready(timeout=90)
+    assert session.scenario.dissipation == 0.002
+    traj = session.trajectory
+    assert isinstance(traj, DissipatedTrajectory) and traj.dissipation == 0.002
+    assert traj.diagnostics["h_N_drift"] < 1e-9 and traj.T[-1] < traj.T[0]
+    page.get_by_text("Edited from lesson_explorer1", exact=False).first.wait_for(
+        state="visible", timeout=MS
+    )
+
+    generation = session.generation
+    type_value(page, label, "-1")
+    page.get_by_text("dissipation.rate: must be >= 0", exact=False).first.wait_for(
+        state="visible", timeout=MS
+    )
+    wait_until(lambda: field.input_value() == "0.002", timeout=30, what="field reverted")
+    assert session.scenario.dissipation == 0.002 and session.generation == generation

@@ -1,0 +1,89 @@
+"""Every input control of the panel has a tooltip (issue 9 sec. 6): viewer/hints.py.
+
+Oracle: what a browser tab receives. A raw websocket client (tests/raw_viser_client.py)
+connects to a real app and records the GUI messages; every control whose props carry a
+``hint`` field (viser's inputs: slider, number, text, dropdown, checkbox, button, upload,
+vectors, colours, button groups) must arrive with a non-empty hint. A failure names the
+controls still without one: add their labels to ``viewer.hints.HINTS``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from raw_viser_client import RawClient  # noqa: E402
+
+from viewer.hints import HINTS, apply_hints, hint_for, register_hints  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def received() -> dict[str, dict]:
+    """uuid -> props of every GUI element a freshly connected tab was sent."""
+    from viewer.app import ViewerApp
+
+    app = ViewerApp(port=0)
+    app.start()
+
+    async def go() -> dict[str, dict]:
+        client = await RawClient(app.url).connect()
+        try:
+            await client.wait_ready(timeout=120.0)
+            await asyncio.sleep(0.5)  # controls a session adds after its first result
+            return {uid: dict(props) for uid, props in client.props.items()}
+        finally:
+            await client.close()
+
+    try:
+        return asyncio.run(asyncio.wait_for(go(), 180.0))
+    finally:
+        app.stop()
+
+
+def test_invariant_every_input_control_has_a_hint(received):
+    controls = {uid: p for uid, p in received.items() if "hint" in p and "label" in p}
+    assert len(controls) >= 40, f"expected the whole panel, got {len(controls)} controls"
+    missing = sorted(str(p["label"]) for p in controls.values() if not p.get("hint"))
+    assert not missing, (
+        f"{len(missing)} control(s) without a tooltip; add them to viewer.hints.HINTS: "
+        + "; ".join(repr(m) for m in missing)
+    )
+
+
+def test_invariant_a_hint_names_the_unit_of_its_label(received):
+    """A label with a unit in brackets ("ωx [deg/s]") has a hint saying the same unit."""
+    wrong = []
+    for p in received.values():
+        label, hint = p.get("label"), p.get("hint")
+        if not isinstance(label, str) or not hint:
+            continue
+        m = re.search(r"\[([^\]]+)\]", label)
+        if m and m.group(1) not in hint:
+            wrong.append(f"{label!r}: {hint!r}")
+    assert not wrong, "hints without their label's unit: " + "; ".join(wrong)
+
+
+def test_invariant_register_hints_refuses_an_empty_hint_naming_the_label():
+    with pytest.raises(ValueError, match="'New control'.*non-empty"):
+        register_hints({"New control": "  "})
+    assert "New control" not in HINTS
+
+
+def test_invariant_apply_hints_reports_unknown_labels_and_keeps_existing_hints():
+    class Control:
+        def __init__(self, label: str, hint: str | None = None) -> None:
+            self.label, self.hint = label, hint
+
+    known, unknown, preset = Control("Loop"), Control("Not a known control"), Control("x", "kept")
+    missing = apply_hints(object(), [known, unknown, preset])
+    assert missing == ["Not a known control"]
+    assert known.hint == hint_for("Loop") and known.hint
+    assert preset.hint == "kept"
+    # The play button's two labels share one hint.
+    assert hint_for("Pause") == hint_for("Play")

@@ -1,0 +1,106 @@
+"""The Lesson panel and the dissipation field on an in-process fake client (viewer.lessons).
+
+Oracles: ``invariant`` (the panel shows the loaded scenario's own ``[lesson]``; an edit of the
+field is the scenario's ``dissipation`` after the recompute; a refused value leaves the last
+valid state and says why). The real-browser version is ``tests/browser/test_lessons.py``.
+"""
+
+from __future__ import annotations
+
+import pytest
+import trimesh
+from fake_viser_client import FakeClient, wait_shown
+
+from propagation.dissipation import DissipatedTrajectory
+from propagation.scenarios import load_scenario, load_scenario_text
+from viewer.gui import LABELS
+from viewer.lessons import LESSON_LABELS, lesson_markdown
+from viewer.scene import SpacecraftModel
+from viewer.session import Session
+
+
+@pytest.fixture
+def session():
+    box = trimesh.creation.box(extents=(1.2, 1.0, 1.4))
+    client = FakeClient()
+    name = "lesson_minor_axis"
+    sess = Session(client, load_scenario(name), model=SpacecraftModel(b"", box, "box"), preset=name)
+    wait_shown(sess)
+    yield sess, client.gui.by_label, sess.gui.extra["lessons"]
+    sess.close()
+
+
+def test_invariant_panel_shows_the_preset_lesson_and_hides_the_answer(session):
+    sess, gui, panel = session
+    lesson = load_scenario("lesson_minor_axis").lesson
+    assert panel.heading.content == f"### {lesson.title}"
+    assert panel.text.content == lesson.text and lesson.question in panel.question.content
+    assert lesson.answer in panel.answer.content and not panel.answer.visible
+    gui[LESSON_LABELS["show_answer"]].user_sets(None)  # a click
+    assert panel.answer.visible and panel.answer_button.label == LESSON_LABELS["hide_answer"]
+    # Another preset: its own lesson, answer hidden again.
+    gui[LABELS["preset"]].user_sets("lesson_explorer1")
+    wait_shown(sess)
+    explorer = load_scenario("lesson_explorer1")
+    assert panel.text.content == explorer.lesson.text and not panel.answer.visible
+    assert gui[LESSON_LABELS["dissipation"]].value == "0.00425"
+    # A preset without a lesson says so, with no answer button.
+    gui[LABELS["preset"]].user_sets("dzhanibekov")
+    wait_shown(sess)
+    assert "no lesson" in panel.text.content and not panel.answer_button.visible
+
+
+def test_invariant_dissipation_field_recomputes_and_marks_the_lesson_edited(session):
+    sess, gui, panel = session
+    gen = sess.generation
+    gui[LABELS["method"]].user_sets("dop853")
+    wait_shown(sess)
+    gui[LESSON_LABELS["dissipation"]].user_sets("5e-3")
+    wait_shown(sess)
+    assert sess.generation >= gen + 2, sess.status_text
+    assert sess.scenario.dissipation == 5e-3 and isinstance(sess.trajectory, DissipatedTrajectory)
+    assert sess.trajectory.T[-1] < sess.trajectory.T[0]  # it dissipates now
+    assert "Edited from lesson_minor_axis" in panel.heading.content
+    assert "edited from lesson_minor_axis" in sess.status_text
+    # The TOML download writes the key (and the lesson) back; it loads to the same scenario.
+    gui[LABELS["toml"]].user_sets(None)  # a click
+    name, data = sess.client.downloads[-1]
+    assert name.endswith(".toml")
+    back = load_scenario_text(data.decode("utf-8"))
+    assert (
+        back.dissipation == 5e-3 and back.lesson == sess.scenario.lesson and back == sess.scenario
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [("-1", "dissipation.rate: must be >= 0"), ("abc", "is not a number"), ("inf", "finite")],
+)
+def test_invariant_refused_dissipation_reverts_and_says_why(session, text, why):
+    sess, gui, _ = session
+    field = gui[LESSON_LABELS["dissipation"]]
+    gen = sess.generation
+    field.user_sets(text)
+    wait_shown(sess)
+    assert sess.status_text.startswith("Refused:") and why in sess.status_text
+    assert field.value == "0" and sess.scenario.dissipation == 0.0 and sess.generation == gen
+
+
+def test_invariant_dissipation_with_a_rigid_only_method_is_refused(session):
+    sess, gui, _ = session
+    gui[LABELS["method"]].user_sets("exact")
+    wait_shown(sess)
+    gui[LESSON_LABELS["dissipation"]].user_sets("0.01")
+    wait_shown(sess)
+    assert "method 'exact' describes a rigid body" in sess.status_text
+    assert gui[LESSON_LABELS["dissipation"]].value == "0" and sess.scenario.method == "exact"
+
+
+def test_invariant_lesson_markdown_without_and_with_edits():
+    s = load_scenario("lesson_prolate")
+    parts = lesson_markdown(s, origin="lesson_prolate", edited=False)
+    assert parts["heading"] == f"### {s.lesson.title}" and "Edited" not in parts["heading"]
+    edited = lesson_markdown(s, origin="lesson_prolate", edited=True)
+    assert "Edited from lesson_prolate" in edited["heading"]
+    none = lesson_markdown(load_scenario("dzhanibekov"), origin="dzhanibekov", edited=False)
+    assert none["answer"] == "" and "no lesson" in none["text"]

@@ -1,0 +1,208 @@
+"""The Lesson panel and the dissipation control of one browser tab.
+
+* ``Dissipation`` folder: a text field for ``lambda`` [1/(N m s)] of the scenario's
+  ``[dissipation] rate`` (:mod:`propagation.dissipation`; 0 = rigid body). A text field rather
+  than a slider: useful values span decades (1e-4 .. 1), and viser's number boxes drop the
+  ``e`` of ``1e-3``. An edit is recorded like every scenario control (the session validates
+  it into a new scenario and recomputes); a refused value is reverted and the status line says
+  why.
+* ``Lesson`` folder: the current scenario's ``[lesson]`` (:mod:`propagation.lessons`): its
+  title, what to look at, the question, and the answer behind a "Show answer" button. It is
+  replaced when a preset or file loads, and says "edited from <preset>" once the scenario was
+  edited (the lesson was written for the preset's values).
+
+:func:`add_lesson_panel` and :func:`add_dissipation_panel` only lay the controls out (called
+from :func:`viewer.gui.build_gui`); :class:`LessonController` (created by the session) wires
+them and shows a scenario in them. Callbacks only record a change or toggle the answer's
+visibility (a panel element, not the scene).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from propagation.scenarios import Scenario
+
+# viewer.settings is imported inside the functions: it imports viewer.gui, which imports this.
+
+__all__ = [
+    "LESSON_LABELS",
+    "LessonController",
+    "LessonPanel",
+    "add_dissipation_panel",
+    "add_lesson_panel",
+    "lesson_markdown",
+]
+
+#: Stable labels (the browser tests' contract).
+LESSON_LABELS = {
+    "folder": "Lesson",
+    "dissipation_folder": "Dissipation",
+    "dissipation": "Dissipation λ [1/(N m s)]",
+    "show_answer": "Show answer",
+    "hide_answer": "Hide answer",
+}
+
+_NO_LESSON = (
+    "*This scenario has no lesson.* The `lesson_*` presets each carry one: what to look at, "
+    "a question and its answer."
+)
+_DISSIPATION_NOTE = (
+    "Internal energy dissipation of a quasi-rigid body: h_N stays fixed while T decays "
+    "(dT/dt = −λ |h × I⁻¹h|²) until the spin is about the major axis. 0 = rigid body; "
+    "λ > 0 needs method dop853, rk45 or scipy-rk45 and no torque."
+)
+
+
+@dataclass
+class LessonPanel:
+    """Handles of the Lesson folder (``heading``, ``text``, ``question``, ``answer`` markdown,
+    ``answer_button``) and of the Dissipation folder (``dissipation`` text field, ``note``).
+    ``dissipation`` is ``None`` until :func:`add_dissipation_panel` has run."""
+
+    heading: Any
+    text: Any
+    question: Any
+    answer_button: Any
+    answer: Any
+    dissipation: Any = None
+    note: Any = None
+
+
+def add_lesson_panel(gui: Any) -> LessonPanel:
+    """The ``Lesson`` folder on ``gui`` (a client's ``GuiApi``); filled by the controller."""
+    with gui.add_folder(LESSON_LABELS["folder"]):
+        heading = gui.add_markdown("")
+        text = gui.add_markdown(_NO_LESSON)
+        question = gui.add_markdown("")
+        answer_button = gui.add_button(
+            LESSON_LABELS["show_answer"],
+            icon="bulb",
+            visible=False,
+            hint="Show or hide the answer to the lesson's question",
+        )
+        answer = gui.add_markdown("", visible=False)
+    return LessonPanel(heading, text, question, answer_button, answer)
+
+
+def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
+    """The ``Dissipation`` folder on ``gui``; its handles are stored in ``panel`` (returned)."""
+    with gui.add_folder(LESSON_LABELS["dissipation_folder"], expand_by_default=False):
+        panel.dissipation = gui.add_text(
+            LESSON_LABELS["dissipation"],
+            "0",
+            hint=(
+                "λ of [dissipation] rate, in 1/(N m s) = s/(kg m^2): internal energy "
+                "dissipation (h_N fixed, T decays to a major-axis spin). 0 = rigid body; "
+                "must be a finite number >= 0"
+            ),
+        )
+        panel.note = gui.add_markdown(_DISSIPATION_NOTE)
+    return panel
+
+
+def lesson_markdown(scenario: Scenario, *, origin: str, edited: bool) -> dict[str, str]:
+    """The markdown of each part of the Lesson folder for ``scenario``.
+
+    Keys ``heading``, ``text``, ``question``, ``answer`` (empty strings when the scenario has
+    no lesson but ``text``, which then says so). ``origin`` is what the scenario was loaded
+    as (a preset or a file's name); ``edited`` adds the "edited from" context.
+    """
+    lesson = scenario.lesson
+    if lesson is None:
+        return {"heading": "", "text": _NO_LESSON, "question": "", "answer": ""}
+    title = lesson.title or origin
+    heading = f"### {title}"
+    if edited:
+        heading += (
+            f"\n\n*Edited from {origin}: the lesson below was written for the preset's values; "
+            "reload the preset to see what it describes.*"
+        )
+    return {
+        "heading": heading,
+        "text": lesson.text,
+        "question": f"**Question.** {lesson.question}",
+        "answer": f"**Answer.** {lesson.answer}",
+    }
+
+
+class LessonController:
+    """Wires a :class:`LessonPanel` and shows a scenario in it (one per session).
+
+    ``record(changes)`` records scenario changes (the session's ``_record``: it validates,
+    refuses and reverts, or queues a compute); ``refuse(message)`` shows a refusal (for text
+    that is not a number at all, which never reaches ``record``).
+    """
+
+    def __init__(
+        self,
+        panel: LessonPanel | None,
+        *,
+        record: Callable[[dict[str, Any]], object],
+        refuse: Callable[[str], None],
+    ) -> None:
+        self.panel = panel
+        self._record = record
+        self._refuse = refuse
+        self._shown: dict[str, str] = {}
+        self._dissipation_text = "0"
+        self.answer_shown = False
+
+    def wire(self) -> None:
+        """Attach the callbacks (user changes only: programmatic sets have no client)."""
+        p = self.panel
+        if p is None:
+            return
+        if p.dissipation is not None:
+            p.dissipation.on_update(self._on_dissipation)
+        p.answer_button.on_click(lambda _event: self.toggle_answer())
+
+    def _on_dissipation(self, event: Any) -> None:
+        if getattr(event, "client", None) is None or self.panel is None:
+            return
+        from .settings import parse_number
+
+        field = self.panel.dissipation
+        label = LESSON_LABELS["dissipation"]
+        try:
+            value = parse_number(field.value, label)
+        except ValueError as exc:
+            self._refuse(str(exc))
+            field.value = self._dissipation_text  # back to the last valid value
+            return
+        self._record({"dissipation": value})
+
+    def toggle_answer(self, shown: bool | None = None) -> None:
+        """Show or hide the answer (``None``: the other way round)."""
+        p = self.panel
+        if p is None:
+            return
+        self.answer_shown = (not self.answer_shown) if shown is None else bool(shown)
+        p.answer.visible = self.answer_shown
+        p.answer_button.label = LESSON_LABELS["hide_answer" if self.answer_shown else "show_answer"]
+
+    def show(self, scenario: Scenario, *, origin: str, edited: bool) -> None:
+        """Show ``scenario``'s lesson and dissipation (only the parts that changed are sent).
+
+        A new lesson starts with its answer hidden.
+        """
+        p = self.panel
+        if p is None:
+            return
+        if p.dissipation is not None:
+            from .settings import format_number
+
+            text = format_number(float(scenario.dissipation))
+            self._dissipation_text = text
+            if p.dissipation.value != text:
+                p.dissipation.value = text
+        parts = lesson_markdown(scenario, origin=origin, edited=edited)
+        if parts["answer"] != self._shown.get("answer"):
+            self.toggle_answer(False)
+        for key in ("heading", "text", "question", "answer"):
+            if self._shown.get(key) != parts[key]:
+                getattr(p, key).content = parts[key]
+                self._shown[key] = parts[key]
+        p.answer_button.visible = bool(parts["answer"])
