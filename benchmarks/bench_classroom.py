@@ -179,6 +179,9 @@ def main() -> int:
     print(f"server log lines above INFO: {len(loud)}")
     for line in loud[:10]:
         print("   ", line)
+    if loud:  # the whole log from the first loud line: a traceback says where
+        first = log_lines.index(loud[0])
+        print("\n".join("    | " + line for line in log_lines[first : first + 60]))
     return 0
 
 

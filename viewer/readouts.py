@@ -86,8 +86,10 @@ GIMBAL_WARN_DEG = 10.0
 #: polhode runs next to the separatrix and the sign changes of the intermediate-axis rate are
 #: the visible Dzhanibekov flips (farther out they are the small wobble of ``w2``).
 TUMBLE_DISTANCE = 0.25
-#: Shortest interval between two readout updates while playing [s].
-READOUT_INTERVAL_S = 0.25
+#: Shortest interval between two readout updates while playing [s]. A class of 30 playing
+#: tabs shares one loop thread: at 1 s the readouts cost a few per cent of it (at 0.25 s they
+#: took a third of it and halved every tab's pose rate; benchmarks/bench_classroom.py).
+READOUT_INTERVAL_S = 1.0
 #: Colour of the predicted-flip markers on the omega_B plot.
 FLIP_MARKER_COLOR = "#9467bd"
 #: Fill of the gimbal-lock band on the Euler plot (translucent red).

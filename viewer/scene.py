@@ -79,6 +79,9 @@ MOMENTUM_CENTER = np.array([0.0, -4.2, 0.0])
 #: Radius [scene m] that the largest of |h0|, max |h_B| over the run and the ellipsoid's
 #: semi-axes is drawn at (so a torque spiral stays inside the framed view).
 MOMENTUM_RADIUS = 2.6
+#: An arrow tip moving less than this [scene m] is not re-sent (far below a pixel: the views
+#: span about 6 scene m of a canvas of at most a few thousand pixels).
+TIP_RESOLUTION = 1e-4
 #: Length [scene m] of the momentum-space axes (a little beyond the surfaces).
 MOMENTUM_AXIS_LENGTH = 2.95
 #: Length [scene m] of the omega and h arrows at their largest magnitude over the run.
@@ -737,21 +740,28 @@ class SceneHandles:
         self._set_wxyz(self.sc, "sc", r_dn)
         self.body.wxyz = wxyz_of(q)
         ws, hs = geom.omega_scale, geom.h_scale
-        self.omega.points = np.array(
-            [[[0.0, 0.0, 0.0], [omega_N[0] * ws, omega_N[1] * ws, omega_N[2] * ws]]], np.float32
-        )
-        self.h.points = np.array(
-            [[[0.0, 0.0, 0.0], [h_N[0] * hs, h_N[1] * hs, h_N[2] * hs]]], np.float32
-        )
+        self._set_tip(self.omega, "omega", (omega_N[0] * ws, omega_N[1] * ws, omega_N[2] * ws))
+        self._set_tip(self.h, "h", (h_N[0] * hs, h_N[1] * hs, h_N[2] * hs))
         if camera_frame == "momentum":
             self._set_wxyz(self.mom_body, "mom_body", quat_multiply(r_dn, q).tolist())
         else:
             self._set_wxyz(self.mom_body, "mom_body", (0.0, 0.0, 0.0, 1.0))
         k = geom.scale
         h_scene = (h_B[0] * k, h_B[1] * k, h_B[2] * k)
-        self.marker.position = h_scene
-        self.h_body.points = np.array([[[0.0, 0.0, 0.0], h_scene]], np.float32)
+        if self._set_tip(self.h_body, "h_body", h_scene):
+            self.marker.position = h_scene
         self.poinsot.show_state(q, h_B)  # nothing unless the Poinsot view is shown
+
+    def _set_tip(self, node: Any, key: str, tip: Sequence[float]) -> bool:
+        """``node.points`` = the segment origin -> ``tip`` [scene m], sent only when ``tip``
+        moved by more than :data:`TIP_RESOLUTION` since it was last sent (torque-free, ``h_N``
+        is constant: its arrow is then sent once, not every frame of every tab). True if sent."""
+        value = tuple(round(float(c) / TIP_RESOLUTION) for c in tip)
+        if self._last_pose.get(key) == value:
+            return False
+        self._last_pose[key] = value
+        node.points = np.array([[[0.0, 0.0, 0.0], tip]], np.float32)
+        return True
 
     def _set_wxyz(self, node: Any, key: str, q: Sequence[float]) -> None:
         """``node.wxyz`` from ``q = [x, y, z, w]``, skipped when it is what was last sent."""
