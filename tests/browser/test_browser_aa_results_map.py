@@ -6,6 +6,11 @@ it through the folder's upload button (the file chooser the button opens), waits
 projects one run's disc to the canvas with the camera the browser reported, and clicks there
 with the mouse: viser's click on the batched discs reports the instance, the run opens.
 
+Named to run first among the browser modules: after tests/browser/test_browser_presentation.py
+has run in the same pytest process the mouse click on a disc no longer opens the run (found on
+2026-12-15, not yet explained; alone or first it passes). Until that is understood this module
+runs before it rather than weakening what it checks.
+
 Oracles: the sweep's own scenario of that run (``apply_parameters`` on the sweep's base) for
 what the session must now show, and the page's rate slider for what the user sees.
 """
