@@ -56,6 +56,7 @@ from propagation.poinsot import poinsot_geometry
 from propagation.quaternion import quat_from_axis_angle
 
 from .frames import wxyz_of
+from .playback import rotate_vector
 
 __all__ = [
     "CAPTION",
@@ -341,15 +342,6 @@ def _qmul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, 
     )
 
 
-def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
-    """``R(q) v`` for ``q = [x, y, z, w]`` unit (``v + 2 w (u x v) + 2 u x (u x v)``)."""
-    x, y, z, w = q
-    vx, vy, vz = v
-    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
-    ex, ey, ez = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
-    return (vx + 2.0 * (w * cx + ex), vy + 2.0 * (w * cy + ey), vz + 2.0 * (w * cz + ez))
-
-
 def poinsot_pose(display: PoinsotDisplay, q: Sequence[float], h_B: Sequence[float]) -> PoinsotPose:
     """The drawn construction at one instant: ``q_BN`` (4,) and ``h_B`` (3,) [N m s].
 
@@ -367,9 +359,9 @@ def poinsot_pose(display: PoinsotDisplay, q: Sequence[float], h_B: Sequence[floa
         m2[0] * hx + m2[1] * hy + m2[2] * hz,
     )
     k = display.scale
-    w_N = _rotate(q, w_B)
+    w_N = rotate_vector(q, w_B)
     contact = (w_N[0] * k, w_N[1] * k, w_N[2] * k)
-    h_N = _rotate(q, (hx, hy, hz))
+    h_N = rotate_vector(q, (hx, hy, hz))
     hn = math.sqrt(h_N[0] ** 2 + h_N[1] ** 2 + h_N[2] ** 2)
     n = (h_N[0] / hn, h_N[1] / hn, h_N[2] / hn) if hn > 0 else display.normal0
     if not display.plane_moves:
@@ -396,7 +388,8 @@ def poinsot_pose(display: PoinsotDisplay, q: Sequence[float], h_B: Sequence[floa
     cw = 1.0 + a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
     norm = math.sqrt(cx * cx + cy * cy + cz * cz + cw * cw)
     if cw < 1e-9:  # n = -n0: a half turn about the frame's own u axis
-        qmin: tuple[float, float, float, float] = (*_rotate(display.plane_xyzw0, (1, 0, 0)), 0.0)
+        u0 = rotate_vector(display.plane_xyzw0, (1.0, 0.0, 0.0))
+        qmin: tuple[float, float, float, float] = (*u0, 0.0)
     else:
         qmin = (cx / norm, cy / norm, cz / norm, cw / norm)
     plane_q = _qmul(qmin, display.plane_xyzw0)
