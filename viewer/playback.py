@@ -21,6 +21,7 @@ __all__ = [
     "rotate_vector",
     "sample_position",
     "slerp",
+    "slerp_floats",
     "state_at",
 ]
 
@@ -116,7 +117,7 @@ class PlaybackClock:
         return t
 
 
-def _slerp_floats(a: Sequence[float], b: Sequence[float], s: float) -> Quat:
+def slerp_floats(a: Sequence[float], b: Sequence[float], s: float) -> Quat:
     """:func:`slerp` on plain floats (the per-frame path of every tab; numpy's per-call overhead
     dominates on 4-vectors)."""
     ax, ay, az, aw = a
@@ -151,7 +152,7 @@ def state_at(
     r = 1.0 - s
     omega = (r * wa[0] + s * wb[0], r * wa[1] + s * wb[1], r * wa[2] + s * wb[2])
     h = (r * ha[0] + s * hb[0], r * ha[1] + s * hb[1], r * ha[2] + s * hb[2])
-    return _slerp_floats(qa, qb, s), omega, h
+    return slerp_floats(qa, qb, s), omega, h
 
 
 def rotate_vector(q: Sequence[float], v: Sequence[float]) -> Vec:

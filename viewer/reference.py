@@ -54,7 +54,7 @@ from propagation.trajectory import Trajectory
 
 from .budget import COMPUTE_BUDGET_S, COMPUTE_BYTES_PER_SAMPLE, TAB_MEMORY_BUDGET, BudgetExceeded
 from .frames import wxyz_of
-from .playback import sample_position, slerp
+from .playback import sample_position, slerp_floats
 from .plots import (
     CURSOR_COLOR,
     CURSOR_SCALE,
@@ -815,7 +815,7 @@ class ReferenceController:
         if not ghost_on or self.ghost is None or r is None or r.q_ref is None:
             return
         i, s = sample_position(r.t, t)
-        wxyz = wxyz_of(slerp(r.q_ref[i], r.q_ref[i + 1], s).tolist())
+        wxyz = wxyz_of(slerp_floats(r.q_ref[i].tolist(), r.q_ref[i + 1].tolist(), s))
         if wxyz != self._last_wxyz:
             self._last_wxyz = wxyz
             self.ghost.wxyz = wxyz
