@@ -57,6 +57,9 @@ __all__ = ["main"]
 
 EXIT_OK = 0
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention for Ctrl-C
+#: The views of --view: viewer.scene.VIEWS, spelled out so that building the parser does not
+#: import viser (tests/test_cli.py checks that the two agree).
+VIEWS = ("both", "spacecraft", "momentum", "poinsot")
 
 
 class CLIError(Exception):
@@ -560,7 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
     p.add_argument(
         "--view",
-        choices=["spacecraft", "momentum", "both", "poinsot"],
+        choices=VIEWS,
         default="both",
         help="which scene to capture (default both; poinsot: Poinsot's construction)",
     )
@@ -595,7 +598,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--view",
-        choices=["both", "spacecraft", "momentum", "poinsot"],
+        choices=VIEWS,
         default="both",
         help="which scene to show (default both; poinsot: Poinsot's construction)",
     )
@@ -634,7 +637,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--view",
-        choices=["both", "spacecraft", "momentum", "poinsot"],
+        choices=VIEWS,
         default="both",
         help="which scene to render (default both; poinsot: Poinsot's construction)",
     )

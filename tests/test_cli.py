@@ -711,3 +711,12 @@ def test_invariant_python_dash_m_attitude_runs_a_sweep_subcommand():
         timeout=120,
     )
     assert done.returncode == 0 and done.stdout.startswith("usage: attitude sweep-plot")
+
+
+def test_invariant_cli_view_choices_are_the_viewers_views():
+    """The CLI's --view choices (kept in attitude.cli so the parser never imports viser) are
+    exactly the views the viewer draws."""
+    from attitude.cli import VIEWS
+    from viewer.scene import VIEWS as SCENE_VIEWS
+
+    assert VIEWS == SCENE_VIEWS
