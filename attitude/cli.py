@@ -121,19 +121,10 @@ def _fmt(x: Any) -> str:
 
 def _write_aem(out: Path, traj: Any, scenario: Any, *, ref_frame_a: str) -> None:
     """The trajectory as a CCSDS AEM: ``q_BN`` unchanged as ``Q1 Q2 Q3 QC``, A = inertial."""
-    from propagation.aem import write_aem
+    from propagation.aem import write_run_aem
 
     try:
-        write_aem(
-            out,
-            traj.t,
-            traj.q,
-            epoch=scenario.epoch,
-            object_name=scenario.name.upper(),
-            object_id="UNKNOWN",  # the standard's value without an international designator
-            ref_frame_a=ref_frame_a,
-            comments=[f"Attitude Lab propagation, method {traj.method}"],
-        )
+        write_run_aem(out, scenario, traj, ref_frame_a=ref_frame_a)
     except ValueError as exc:
         # Arguments come from the scenario (name, epoch) or --ref-frame-a: say which file.
         raise CLIError(f"--out {out}: cannot write the AEM: {exc}") from exc
@@ -440,6 +431,52 @@ def _pixels(text: str) -> int:
     return n
 
 
+# The options several subcommands share, written once so that their spelling, checks and
+# help stay the same everywhere.
+_SCENARIO_HELP = "a scenario .toml file or a preset name (see 'attitude presets')"
+
+
+def _add_scenario_and_out(p: argparse.ArgumentParser, out_help: str) -> None:
+    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=_SCENARIO_HELP)
+    p.add_argument("--out", required=True, metavar="FILE", help=out_help)
+
+
+def _add_positive(
+    p: argparse.ArgumentParser,
+    option: str,
+    help: str,
+    *,
+    default: float | None = None,
+    metavar: str | None = None,
+) -> None:
+    p.add_argument(option, type=_positive_float, default=default, metavar=metavar, help=help)
+
+
+def _add_view(p: argparse.ArgumentParser, verb: str) -> None:
+    p.add_argument(
+        "--view",
+        choices=VIEWS,
+        default="both",
+        help=f"which scene to {verb} (default both; poinsot: Poinsot's construction)",
+    )
+
+
+def _add_size(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--width", type=_pixels, default=1280, help="pixels (default 1280)")
+    p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
+
+
+def _add_caption_and_verbose(p: argparse.ArgumentParser, where: str) -> None:
+    p.add_argument(
+        "--caption",
+        action="store_true",
+        help=f"write the scenario, method, time, T and |h| {where}",
+    )
+    p.add_argument(
+        "--verbose", action="store_true", help="also show the viser server's own messages"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``attitude`` parser: propagate, presets, convert, view, screenshot, export-html,
     video, sweep, sweep-plot."""
@@ -452,7 +489,6 @@ def build_parser() -> argparse.ArgumentParser:
         "components; SI units, angles in degrees unless stated.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    scenario_help = "a scenario .toml file or a preset name (see 'attitude presets')"
 
     p = sub.add_parser(
         "propagate",
@@ -462,15 +498,15 @@ def build_parser() -> argparse.ArgumentParser:
         "Message (.aem, KVN, ADM 2.0; time 0 is the scenario's [propagation] epoch), then "
         "print the diagnostics.",
     )
-    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
-    p.add_argument(
-        "--out", required=True, metavar="FILE", help="output file, .csv, .npz or .aem (CCSDS AEM)"
-    )
+    _add_scenario_and_out(p, "output file, .csv, .npz or .aem (CCSDS AEM)")
     p.add_argument("--method", choices=list(METHODS), help="override the scenario's method")
-    p.add_argument("--duration", type=_positive_float, metavar="S", help="override duration [s]")
-    p.add_argument("--step", type=_positive_float, metavar="S", help="override output step [s]")
-    p.add_argument("--rtol", type=_positive_float, metavar="R", help="override rtol")
-    p.add_argument("--atol", type=_positive_float, metavar="A", help="override atol")
+    for option, metavar, what in (
+        ("--duration", "S", "duration [s]"),
+        ("--step", "S", "output step [s]"),
+        ("--rtol", "R", "rtol"),
+        ("--atol", "A", "atol"),
+    ):
+        _add_positive(p, option, f"override {what}", metavar=metavar)
     p.add_argument(
         "--max-steps",
         type=_positive_int,
@@ -527,7 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario",
         nargs="?",
         metavar="SCENARIO_OR_PRESET",
-        help=scenario_help + " (default: seed_torque_free)",
+        help=_SCENARIO_HELP + " (default: seed_torque_free)",
     )
     p.add_argument(
         "--host",
@@ -556,25 +592,12 @@ def build_parser() -> argparse.ArgumentParser:
         "screenshot",
         help="render the viewer at one time to a PNG (headless browser)",
     )
-    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
+    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=_SCENARIO_HELP)
     p.add_argument("--time", type=float, required=True, metavar="T", help="time [s]")
     p.add_argument("--out", required=True, metavar="FILE", help="output .png")
-    p.add_argument("--width", type=_pixels, default=1280, help="pixels (default 1280)")
-    p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
-    p.add_argument(
-        "--view",
-        choices=VIEWS,
-        default="both",
-        help="which scene to capture (default both; poinsot: Poinsot's construction)",
-    )
-    p.add_argument(
-        "--caption",
-        action="store_true",
-        help="write the scenario, method, time, T and |h| in the lower left corner",
-    )
-    p.add_argument(
-        "--verbose", action="store_true", help="also show the viser server's own messages"
-    )
+    _add_size(p)
+    _add_view(p, "capture")
+    _add_caption_and_verbose(p, "in the lower left corner")
     p.set_defaults(func=_cmd_screenshot)
 
     p = sub.add_parser(
@@ -584,24 +607,16 @@ def build_parser() -> argparse.ArgumentParser:
         "method, time, T and |h|) and its poses at the display rate into one self-contained "
         ".html file: it plays in a browser from file://, with no server and no network.",
     )
-    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
-    p.add_argument("--out", required=True, metavar="FILE", help="output .html")
-    p.add_argument(
-        "--fps", type=_positive_float, default=25.0, help="frames per second (default 25)"
-    )
-    p.add_argument(
+    _add_scenario_and_out(p, "output .html")
+    _add_positive(p, "--fps", "frames per second (default 25)", default=25.0)
+    _add_positive(
+        p,
         "--playback-s",
-        type=_positive_float,
+        "wall-clock seconds one pass of the whole run takes (default 20)",
         default=20.0,
         metavar="S",
-        help="wall-clock seconds one pass of the whole run takes (default 20)",
     )
-    p.add_argument(
-        "--view",
-        choices=VIEWS,
-        default="both",
-        help="which scene to show (default both; poinsot: Poinsot's construction)",
-    )
+    _add_view(p, "show")
     p.add_argument(
         "--hide",
         action="append",
@@ -617,40 +632,20 @@ def build_parser() -> argparse.ArgumentParser:
         "them: .mp4 (H.264 through imageio-ffmpeg's bundled ffmpeg) or .gif (Pillow). Without "
         "--speed the video spans the whole run.",
     )
-    p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=scenario_help)
-    p.add_argument("--out", required=True, metavar="FILE", help="output .mp4 or .gif")
-    p.add_argument(
-        "--fps", type=_positive_float, default=30.0, help="frames per second (default 30)"
+    _add_scenario_and_out(p, "output .mp4 or .gif")
+    _add_positive(p, "--fps", "frames per second (default 30)", default=30.0)
+    _add_positive(
+        p, "--duration-s", "length of the video [s] (default 20)", default=20.0, metavar="S"
     )
-    p.add_argument(
-        "--duration-s",
-        type=_positive_float,
-        default=20.0,
-        metavar="S",
-        help="length of the video [s] (default 20)",
-    )
-    p.add_argument(
+    _add_positive(
+        p,
         "--speed",
-        type=_positive_float,
+        "simulated seconds per video second (default: the whole run in --duration-s)",
         metavar="X",
-        help="simulated seconds per video second (default: the whole run in --duration-s)",
     )
-    p.add_argument(
-        "--view",
-        choices=VIEWS,
-        default="both",
-        help="which scene to render (default both; poinsot: Poinsot's construction)",
-    )
-    p.add_argument("--width", type=_pixels, default=1280, help="pixels (default 1280)")
-    p.add_argument("--height", type=_pixels, default=720, help="pixels (default 720)")
-    p.add_argument(
-        "--caption",
-        action="store_true",
-        help="write the scenario, method, time, T and |h| on every frame",
-    )
-    p.add_argument(
-        "--verbose", action="store_true", help="also show the viser server's own messages"
-    )
+    _add_view(p, "render")
+    _add_size(p)
+    _add_caption_and_verbose(p, "on every frame")
     p.set_defaults(func=_cmd_video)
 
     # Listed here for 'attitude --help'; main() hands their arguments to sweeps.cli unparsed,

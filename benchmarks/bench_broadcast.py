@@ -22,21 +22,17 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
-import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import print_loud_lines  # the checkout first on sys.path
+from raw_viser_client import RawClient
+from server_process import ServerProcess
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from raw_viser_client import RawClient  # noqa: E402
-from server_process import ServerProcess  # noqa: E402
-
-from viewer.broadcast import LABELS  # noqa: E402
-from viewer.gui import LABELS as GUI_LABELS  # noqa: E402
+from viewer.broadcast import LABELS
+from viewer.gui import LABELS as GUI_LABELS
 
 
 def cpu_seconds(pid: int) -> float:
@@ -136,14 +132,7 @@ def main() -> int:
         f"trajectories sent to each follower after following: {sorted(set(r['sent']))} "
         "(1: the lecturer's, no propagation of its own)"
     )
-    loud = [
-        text
-        for text in log_lines
-        if any(w in text for w in ("WARNING", "ERROR", "CRITICAL", "Traceback"))
-    ]
-    print(f"server log lines above INFO: {len(loud)}")
-    for text in loud[:10]:
-        print("   ", text)
+    print_loud_lines(log_lines)
     return 0
 
 

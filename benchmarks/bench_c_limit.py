@@ -112,7 +112,7 @@ def main() -> None:
         # arrays), in one uninterrupted chunk.
         y, y_new, f, k, q_dense, fstate, istate = rk45_module._kernel_state(y0)
         status = rk45_module._dopri45_chunk(
-            t, INERTIA, inv, torque, TOL, TOL, np.inf, 0.0,
+            t, INERTIA, inv, torque, 0.0, TOL, TOL, np.inf, 0.0,
             y, y_new, f, k, q_dense, fstate, istate, big, big, q_nb, w_nb,
         )  # fmt: skip
         return status, int(istate[0])

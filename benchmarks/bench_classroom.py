@@ -23,22 +23,17 @@ from __future__ import annotations
 import argparse
 import asyncio
 import statistics
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
+from _common import print_loud_lines  # the checkout first on sys.path
+from raw_viser_client import RawClient
+from server_process import ServerProcess, heaviest_rate_scale
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from raw_viser_client import RawClient  # noqa: E402
-from server_process import ServerProcess, heaviest_rate_scale  # noqa: E402
-
-from propagation.scenarios import DEFAULT_PRESET, load_scenario  # noqa: E402
-from viewer.budget import COMPUTE_BUDGET_S  # noqa: E402
-from viewer.gui import LABELS  # noqa: E402
+from propagation.scenarios import DEFAULT_PRESET, load_scenario
+from viewer.budget import COMPUTE_BUDGET_S
+from viewer.gui import LABELS
 
 RATE = LABELS["rates"]
 
@@ -108,12 +103,15 @@ async def run(args: argparse.Namespace, server: ServerProcess) -> dict:
     latencies: list[float] = []
     rss: list[tuple[float, float]] = []
     start = time.perf_counter()
+    cpu0, own0 = server.cpu_s(), time.process_time()
     tasks = [asyncio.create_task(abusive(c, stop, heavy)) for c in abusers]
     tasks += [asyncio.create_task(normal(c, stop, args.change_every, latencies)) for c in clients]
     while time.perf_counter() - start < args.seconds:
         rss.append((time.perf_counter() - start, server.rss_mb()))
         await asyncio.sleep(5.0)
     end = time.perf_counter()
+    cpu1, own1 = server.cpu_s(), time.process_time()
+    poses = sum(len(c.pose_times) for c in clients + abusers)
     stop.set()
     await asyncio.gather(*tasks)
     rates = pose_rates(clients, start + 2.0, end)
@@ -126,6 +124,9 @@ async def run(args: argparse.Namespace, server: ServerProcess) -> dict:
         "lat": latencies,
         "rss": rss,
         "seconds": end - start,
+        "server_cpu_s": cpu1 - cpu0,
+        "own_cpu_s": own1 - own0,
+        "poses": poses,
     }
 
 
@@ -164,6 +165,13 @@ def main() -> int:
         f"changes (target <= 250 ms); baseline alone {r['base_lat'] * 1e3:.0f} ms; ratio "
         f"median/baseline {np.median(lat) / r['base_lat']:.2f}"
     )
+    print(
+        f"server CPU {r['server_cpu_s']:.1f} s in {r['seconds']:.0f} s "
+        f"({r['server_cpu_s'] / r['seconds']:.2f} cores), "
+        f"{r['server_cpu_s'] / max(r['poses'], 1) * 1e6:.0f} us per pose update sent "
+        f"({r['poses']} to all clients; computes included); this benchmark's clients "
+        f"{r['own_cpu_s'] / r['seconds']:.2f} cores"
+    )
     series = r["rss"]
     warm = [m for t, m in series if t >= 0.2 * r["seconds"]] or [series[-1][1]]
     print(
@@ -171,17 +179,7 @@ def main() -> int:
         f"warm-up {min(warm):.0f}..{max(warm):.0f} ({(max(warm) / warm[0] - 1) * 100:+.1f} % "
         "of the first value after warm-up)"
     )
-    loud = [
-        line
-        for line in log_lines
-        if any(w in line for w in ("WARNING", "ERROR", "CRITICAL", "Traceback"))
-    ]
-    print(f"server log lines above INFO: {len(loud)}")
-    for line in loud[:10]:
-        print("   ", line)
-    if loud:  # the whole log from the first loud line: a traceback says where
-        first = log_lines.index(loud[0])
-        print("\n".join("    | " + line for line in log_lines[first : first + 60]))
+    print_loud_lines(log_lines, context=60)
     return 0
 
 

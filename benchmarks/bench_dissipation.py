@@ -1,89 +1,93 @@
 """Cost of a dissipation change in the viewer: the lesson_explorer1 preset end to end.
 
-Run: ``.venv/bin/python benchmarks/bench_dissipation.py [--repeat N]`` (~10 s).
+Run: ``.venv/bin/python benchmarks/bench_dissipation.py [--repeat N]`` (~15 s).
 
-Times, each as the best of ``--repeat`` calls in this process: ``propagate_scenario`` on the
-``lesson_explorer1`` preset (400 s, 4001 samples, lambda = 0.00425, scipy DOP853 on the
-dissipative equations) and ``viewer.display.prepare_display`` on it (what one edit of the
-Dissipation field costs the tab's worker), each against the same-process baseline of the same
-scenario with ``dissipation = 0`` (the compiled ``dop853`` kernel on the rigid body, after a
-warm-up call). Also the work estimate the viewer prices the change with
-(``estimate_scenario_work``) next to the measured time and steps, and the cost the routing adds
-to the rigid default scenario (``propagate_scenario`` with and without the ``dissipation``
-key's check, i.e. ``run_problem`` against the method's ``run`` called directly).
+The dissipative model runs through the compiled kernels of the rigid body
+(``propagation.rk_driver.model_rhs``). Times, each the best of ``--repeat`` calls in this
+process, on ``lesson_explorer1`` (400 s, 4001 samples, lambda = 0.00425):
+
+* ``propagate_scenario`` with the compiled ``dop853`` and ``rk45`` (default tolerances,
+  rtol 3e-14, atol 3e-15), against the same-process baseline ``solve_ivp(DOP853)`` on the
+  same equations (``propagation.dissipation.state_rhs``), same initial state, output times and
+  tolerances; and against the path the viewer took before (scipy DOP853 at rtol 1e-11,
+  atol 1e-12);
+* ``viewer.display.prepare_display`` on the dissipative scenario (what one edit of the
+  Dissipation control costs the tab's worker) against the same scenario with
+  ``dissipation = 0`` (the rigid body, the same kernel);
+* the work estimate the viewer prices the change with (``estimate_scenario_work``) next to
+  the measured time and steps.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
-from pathlib import Path
+import numpy as np
+from _common import best_of, repeat_parser  # the checkout first on sys.path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
-
-from propagation.scenarios import (  # noqa: E402
-    estimate_scenario_work,
-    load_scenario,
-    propagate_scenario,
-)
-from viewer.display import prepare_display  # noqa: E402
-
-
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    """Best wall time [s] of ``repeat`` calls, and the last result."""
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
+from propagation.dissipation import momentum_for_rate, state_rhs
+from propagation.quaternion import rotation_angle_between
+from propagation.scenarios import estimate_scenario_work, load_scenario, propagate_scenario
+from viewer.display import prepare_display
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
+    args = repeat_parser(__doc__, default=3).parse_args()
     n = max(1, args.repeat)
+    from scipy.integrate import solve_ivp
 
     diss = load_scenario("lesson_explorer1")
     rigid = diss.replace(dissipation=0.0)
-    propagate_scenario(rigid)  # warm-up: numba's compilation / cache load
+    for s in (diss, diss.replace(method="rk45"), rigid):
+        propagate_scenario(s)  # warm-up: numba's compilation / cache load
     prepare_display(rigid)
 
+    t_dop, traj = best_of(lambda: propagate_scenario(diss), n)
+    t_rk45, traj45 = best_of(lambda: propagate_scenario(diss.replace(method="rk45")), n)
     t_rigid, _ = best_of(lambda: propagate_scenario(rigid), n)
-    t_diss, traj = best_of(lambda: propagate_scenario(diss), n)
+    rtol, atol = traj.diagnostics["rtol"], traj.diagnostics["atol"]
+
+    problem = diss.to_problem()
+    lam = float(diss.dissipation)
+    h0 = momentum_for_rate(problem.omega0_B, problem.inertia_B, lam)
+    y0 = np.concatenate([problem.q0, np.linalg.solve(problem.inertia_B, h0)])
+    span = (float(problem.t[0]), float(problem.t[-1]))
+    fun = state_rhs(problem.inertia_B, lam)
+
+    def scipy_run(r: float, a: float):
+        return solve_ivp(fun, span, y0, method="DOP853", t_eval=problem.t, rtol=r, atol=a)
+
+    t_scipy, sol = best_of(lambda: scipy_run(rtol, atol), n)
+    t_old, sol_old = best_of(lambda: scipy_run(1e-11, 1e-12), n)
+    q_scipy = sol.y[:4].T / np.linalg.norm(sol.y[:4].T, axis=-1, keepdims=True)
+    gap = float(np.max(rotation_angle_between(q_scipy, traj.q)))
+
     p_rigid, _ = best_of(lambda: prepare_display(rigid), n)
     p_diss, _ = best_of(lambda: prepare_display(diss), n)
     est = estimate_scenario_work(diss)
-    steps = traj.diagnostics["n_steps"]  # type: ignore[attr-defined]
+    steps = traj.diagnostics["n_steps"]
 
-    print(f"lesson_explorer1: {len(traj)} samples, lambda = {diss.dissipation:g} 1/(N m s)")  # type: ignore[arg-type]
-    print(f"{'what':44s} {'best ms':>9s} {'x rigid':>8s}")
-    print(f"{'propagate_scenario, rigid (dop853 kernel)':44s} {t_rigid * 1e3:9.2f} {1.0:8.2f}")
-    print(f"{'propagate_scenario, dissipative (scipy)':44s} {t_diss * 1e3:9.2f} "
-          f"{t_diss / t_rigid:8.1f}")  # fmt: skip
-    print(f"{'prepare_display, rigid':44s} {p_rigid * 1e3:9.2f} {1.0:8.2f}")
-    print(f"{'prepare_display, dissipative':44s} {p_diss * 1e3:9.2f} {p_diss / p_rigid:8.1f}")
+    print(f"lesson_explorer1: {len(traj)} samples, lambda = {lam:g} 1/(N m s)")
+    print(f"{'what':62s} {'best ms':>9s} {'x scipy':>8s}")
+    rows = [
+        (f"solve_ivp(DOP853), rtol {rtol:g}, atol {atol:g} ({sol.nfev} fev)", t_scipy),
+        (f"solve_ivp(DOP853), rtol 1e-11, atol 1e-12 (before; {sol_old.nfev} fev)", t_old),
+        (f"propagate_scenario dop853 kernel ({steps} steps)", t_dop),
+        (f"propagate_scenario rk45 kernel ({traj45.diagnostics['n_steps']} steps)", t_rk45),
+        ("propagate_scenario rigid (dissipation = 0), dop853 kernel", t_rigid),
+    ]
+    for label, value in rows:
+        print(f"{label:62s} {value * 1e3:9.2f} {value / t_scipy:8.4f}")
+    print(
+        f"compiled dop853 vs solve_ivp(DOP853) at the same tolerances: x{t_scipy / t_dop:.0f} "
+        f"faster (attitudes {gap:.1e} rad apart); vs the former viewer path: "
+        f"x{t_old / t_dop:.0f}; dissipative / rigid kernel run: x{t_dop / t_rigid:.2f}"
+    )
+    print(
+        f"prepare_display: rigid {p_rigid * 1e3:.2f} ms, dissipative {p_diss * 1e3:.2f} ms "
+        f"(x{p_diss / p_rigid:.2f})"
+    )
     print(
         f"estimate: {est.steps:.0f} steps (measured {steps}, x{est.steps / steps:.2f}), "
-        f"{est.seconds * 1e3:.0f} ms (measured {t_diss * 1e3:.0f} ms, "
-        f"x{est.seconds / t_diss:.2f})"
-    )
-
-    default = load_scenario("seed_torque_free")
-    from propagation.propagate import resolve_method
-
-    run = resolve_method(default.method)
-    problem = default.to_problem()
-    propagate_scenario(default)
-    t_full, _ = best_of(lambda: propagate_scenario(default), max(n, 5))
-    t_bare, _ = best_of(lambda: run(problem), max(n, 5))
-    print(
-        f"seed_torque_free: propagate_scenario {t_full * 1e3:.2f} ms, the method's run alone "
-        f"{t_bare * 1e3:.2f} ms (x{t_full / t_bare:.2f}: validation, finishing, routing)"
+        f"{est.seconds * 1e3:.1f} ms (measured {t_dop * 1e3:.1f} ms, x{est.seconds / t_dop:.1f})"
     )
 
 

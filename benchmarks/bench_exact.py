@@ -25,30 +25,24 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
-from pathlib import Path
 
+import _common  # noqa: F401  (first: puts the checkout and tests/ on sys.path)
 import numpy as np
-from scipy.integrate import solve_ivp
+from oracles import SEED_INERTIA, SEED_OMEGA0, dop853_reference
+from oracles import SEED_Q0 as _SEED_Q0_PRINTED
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
-
-from propagation import propagate  # noqa: E402
-from propagation.dynamics import (  # noqa: E402
+from propagation import propagate
+from propagation.dynamics import (
     angular_momentum_B,
     fast_state_rhs,
     kinetic_energy,
     state_rhs,
 )
-from propagation.exact import classify_motion, torque_free_state  # noqa: E402
-from propagation.quaternion import quat_normalize, quat_rotate, rotation_angle_between  # noqa: E402
+from propagation.exact import classify_motion, torque_free_state
+from propagation.quaternion import quat_normalize, quat_rotate, rotation_angle_between
 
-SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
-SEED_Q0 = quat_normalize(np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935]))
+SEED_Q0 = quat_normalize(_SEED_Q0_PRINTED)
 
 
 def near_separatrix_omega(one_minus_m: float) -> np.ndarray:
@@ -62,20 +56,8 @@ def near_separatrix_omega(one_minus_m: float) -> np.ndarray:
 def dop853(t, q0, omega0, inertia, use_state_rhs: bool):
     fun, args = (state_rhs, (inertia,)) if use_state_rhs else (fast_state_rhs(inertia), ())
     start = time.perf_counter()
-    sol = solve_ivp(
-        fun,
-        (t[0], t[-1]),
-        np.concatenate([q0, omega0]),
-        method="DOP853",
-        rtol=1e-13,
-        atol=1e-15,
-        t_eval=t,
-        args=args,
-    )
-    wall = time.perf_counter() - start
-    if not sol.success:
-        raise RuntimeError(sol.message)
-    return quat_normalize(sol.y[:4].T), sol.y[4:].T, wall
+    q, w, _ = dop853_reference(t, q0, omega0, fun, args=args)
+    return q, w, time.perf_counter() - start
 
 
 def best_time(fn, budget_s: float = 1.0, max_runs: int = 50):

@@ -18,36 +18,17 @@ and with it (a tab showing the Poinsot view), and their ratio; and the per-frame
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
-from pathlib import Path
+from _common import best_of, repeat_parser  # the checkout first on sys.path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
-
-from propagation.scenarios import load_scenario, propagate_scenario  # noqa: E402
-from viewer.display import prepare_display  # noqa: E402
-from viewer.poinsot_view import poinsot_pose, prepare_poinsot  # noqa: E402
+from propagation.scenarios import load_scenario, propagate_scenario
+from viewer.display import prepare_display
+from viewer.poinsot_view import poinsot_pose, prepare_poinsot
 
 FRAME_S = 1.0 / 40.0
 
 
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    """Best wall time [s] of ``repeat`` calls, and the last result."""
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=7, help="calls per figure (best taken)")
-    args = parser.parse_args()
+    args = repeat_parser(__doc__).parse_args()
     repeat = max(1, args.repeat)
     print(
         f"{'scenario':30s} {'propagate ms':>12s} {'poinsot ms':>10s} {'x prop':>7s} "

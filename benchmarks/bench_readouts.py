@@ -16,21 +16,13 @@ preset (6001 samples), all in this process, each figure the best of ``--repeat``
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
-from pathlib import Path
+import numpy as np
+from _common import best_of, repeat_parser  # the checkout first on sys.path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
-
-import numpy as np  # noqa: E402
-
-from propagation.scenarios import load_scenario  # noqa: E402
-from viewer.display import prepare_display  # noqa: E402
-from viewer.plots import with_cursor  # noqa: E402
-from viewer.readouts import (  # noqa: E402
+from propagation.scenarios import load_scenario
+from viewer.display import prepare_display
+from viewer.plots import with_cursor
+from viewer.readouts import (
     compute_physics,
     conventions_markdown,
     flip_marker_series,
@@ -39,20 +31,8 @@ from viewer.readouts import (  # noqa: E402
 )
 
 
-def best_of(fn, repeat: int) -> float:
-    """Best wall time [s] of ``repeat`` calls."""
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=7, help="calls per figure (best taken)")
-    args = parser.parse_args()
+    args = repeat_parser(__doc__).parse_args()
     repeat = max(1, args.repeat)
     print(f"{'scenario':24s} {'step':34s} {'best ms':>9s} {'ratio':>8s}  baseline")
     for name in ("seed_torque_free", "dzhanibekov"):
@@ -64,20 +44,20 @@ def bench(name: str, repeat: int) -> None:
     scenario = load_scenario(name)
     p = prepare_display(scenario)  # warm-up (JIT, caches)
     traj = p.trajectory
-    t_prep = best_of(lambda s=scenario: prepare_display(s), repeat)
-    t_phys = best_of(lambda tr=traj: compute_physics(tr), repeat)
+    t_prep, _ = best_of(lambda s=scenario: prepare_display(s), repeat)
+    t_phys, _ = best_of(lambda tr=traj: compute_physics(tr), repeat)
     t_mid = 0.5 * float(traj.t[-1])
     q = traj.q[len(traj) // 2]
     x, ys = p.plot_x, p.plot_ys["omega"]
-    t_cursor = best_of(lambda: with_cursor(x, ys, t_mid), repeat * 10)
-    t_text = best_of(
+    t_cursor, _ = best_of(lambda: with_cursor(x, ys, t_mid), repeat * 10)
+    t_text, _ = best_of(
         lambda: (physics_markdown(p.readouts, t_mid), conventions_markdown(q, "321", t_mid)),
         repeat * 10,
     )
     flips = p.readouts.flip_times
-    t_flips = best_of(lambda: flip_marker_series(x, ys, flips), repeat * 10)
+    t_flips, _ = best_of(lambda: flip_marker_series(x, ys, flips), repeat * 10)
     idx = np.searchsorted(traj.t, x)
-    t_band = best_of(lambda: gimbal_zone_series(traj.q[idx], "321"), repeat)
+    t_band, _ = best_of(lambda: gimbal_zone_series(traj.q[idx], "321"), repeat)
     label = f"{name} ({len(traj)})"
     for step, seconds, base, base_name in (
         ("compute_physics (per change)", t_phys, t_prep, "prepare_display"),

@@ -26,28 +26,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "browser"))
+from _common import best_of, wait_until  # the checkout first on sys.path
+from browser_helpers import control_input, open_tab
 
-from browser_helpers import control_input, open_tab  # noqa: E402
-
-from viewer.gui import LABELS  # noqa: E402
+from viewer.gui import LABELS
 
 I3 = LABELS["moments"][2]
-
-
-def _best(fn: Any, samples: int) -> float:
-    times = []
-    for _ in range(samples):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def bench_cost(samples: int) -> None:
@@ -61,9 +48,9 @@ def bench_cost(samples: int) -> None:
         traj = propagate_scenario(s)  # warm-up: numba caches
         compute_reference(s, traj)
         prepare_display(s)
-        own = _best(lambda s=s: propagate_scenario(s), samples)
-        display = _best(lambda s=s: prepare_display(s), samples)
-        ref = _best(lambda s=s, traj=traj: compute_reference(s, traj), samples)
+        own = best_of(lambda s=s: propagate_scenario(s), samples)[0]
+        display = best_of(lambda s=s: prepare_display(s), samples)[0]
+        ref = best_of(lambda s=s, traj=traj: compute_reference(s, traj), samples)[0]
         spec = compute_reference(s, traj).spec
 
         def session_compute(s: Any = s) -> None:  # as Session._compute: the two overlapped
@@ -71,7 +58,7 @@ def bench_cost(samples: int) -> None:
             p = prepare_display(s)
             compute_reference(s, p.trajectory, pending=pending)
 
-        both = _best(session_compute, samples)
+        both = best_of(session_compute, samples)[0]
         print(
             f"    {name:22s} {s.method} ({len(traj)} samples), reference {spec.method}: "
             f"{ref * 1e3:6.2f} ms = {ref / own:4.2f}x the method's propagation "
@@ -79,15 +66,6 @@ def bench_cost(samples: int) -> None:
             f"({display * 1e3:.2f} ms); the tab's compute with it (overlapped) "
             f"{both * 1e3:.2f} ms = {both / display:4.2f}x the compute without"
         )
-
-
-def _poll(predicate: Any, timeout: float = 60.0) -> float:
-    deadline = time.perf_counter() + timeout
-    while not predicate():
-        if time.perf_counter() > deadline:
-            raise TimeoutError("benchmark condition not reached")
-        time.sleep(0.001)
-    return time.perf_counter()
 
 
 def bench_latency(samples: int) -> None:
@@ -117,7 +95,7 @@ def bench_latency(samples: int) -> None:
                     box.click()  # focus: outside the timing
                     t0 = time.perf_counter()
                     box.fill(str(value))
-                    t1 = _poll(lambda gen=gen: session.generation > gen)
+                    t1 = wait_until(lambda gen=gen: session.generation > gen)
                     wall.append(t1 - t0)
                     latency.append(session.last_update_latency_s)
                     box.press("Enter")

@@ -22,27 +22,23 @@ rate history and in the recipe.
 from __future__ import annotations
 
 import argparse
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
+from _common import best_of  # the checkout first on sys.path
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
-
-from propagation import propagate  # noqa: E402
-from propagation import slewing as sl  # noqa: E402
-from propagation.exact import torque_free_state  # noqa: E402
-from propagation.limits import PropagationCancelled  # noqa: E402
-from propagation.quaternion import quat_normalize, rotation_angle_between  # noqa: E402
+from propagation import propagate
+from propagation import slewing as sl
+from propagation.exact import torque_free_state
+from propagation.limits import PropagationCancelled
+from propagation.quaternion import quat_normalize, rotation_angle_between
 
 SEED = {
-    "inertia_B": np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]),
-    "omega0_B": np.array([0.02, 0.35, -0.03]),
-    "q0": quat_normalize([-0.02085965, -0.75043611, 0.32660553, 0.57422935]),
+    "inertia_B": SEED_INERTIA,
+    "omega0_B": SEED_OMEGA0,
+    "q0": quat_normalize(SEED_Q0),
     "duration": 1000.0,
     "step": 0.1,
 }
@@ -67,15 +63,6 @@ RUNS = [
     ("rk45 (default 3e-14/3e-15)", "rk45", {}),
     ("rk45 (old 1e-12/1e-12)", "rk45", {"rtol": 1e-12, "atol": 1e-12}),
 ]
-
-
-def best_of(fn, repeats: int) -> tuple[float, object]:
-    best, out = np.inf, None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
 
 
 def part1(repeats: int) -> None:

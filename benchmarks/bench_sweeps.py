@@ -18,7 +18,10 @@ Run: ``.venv/bin/python benchmarks/bench_sweeps.py [--runs 200] [--memory-runs 1
    which ``distributed`` depends on) sampled after each partition; with a short run per
    sample (the ``dzhanibekov`` body for 2 s, only the cheap metrics) so the sweep takes a
    minute. Printed: RSS after 10 %, 50 % and 100 % of the runs, the growth per 1000 runs
-   between 10 % and 100 %, and the size of the results table read back.
+   between 10 % and 100 %, and the size of the results table read back; then the same sweep
+   again in this process with Dask's default message logs (1000 sent messages per comm
+   instead of ``sweeps.runner.MESSAGE_LOG_LENGTH``: each holds a batch's task, which is what
+   the client's growth was) and the ratio of the two growths.
 """
 
 from __future__ import annotations
@@ -124,7 +127,22 @@ def throughput(n: int, batch: int) -> None:
         )
 
 
-def memory(n: int) -> None:
+def memory(n: int, *, log_length: int | None = None) -> float:
+    """One memory sweep of ``n`` runs; ``log_length`` overrides the sweep's Dask message log
+    length (``None``: ``sweeps.runner.MESSAGE_LOG_LENGTH``). Returns the growth [MiB per
+    1000 runs]."""
+    import sweeps.runner as runner
+
+    saved = runner.MESSAGE_LOG_LENGTH
+    if log_length is not None:
+        runner.MESSAGE_LOG_LENGTH = log_length
+    try:
+        return _memory(n, runner.MESSAGE_LOG_LENGTH)
+    finally:
+        runner.MESSAGE_LOG_LENGTH = saved
+
+
+def _memory(n: int, log_length: int) -> float:
     plan = build_plan(load_sweep_text(MEMORY_SWEEP.format(n=n)))
     proc = psutil.Process()
     samples: list[tuple[int, float]] = []
@@ -148,13 +166,15 @@ def memory(n: int) -> None:
     growth = (r100 - r10) / max(1, d100 - d10) * 1000
     print(
         f"client memory, {n}-run sweep (dzhanibekov 2 s per run, 4 metrics, batches of "
-        f"{plan.batch_size}, local processes, {elapsed:.0f} s):"
+        f"{plan.batch_size}, local processes, Dask message logs of {log_length}, "
+        f"{elapsed:.0f} s):"
     )
     print(f"  RSS {r10:.1f} MiB at {d10} runs, {r50:.1f} at {d50}, {r100:.1f} at {d100}")
     print(
         f"  growth {growth:.2f} MiB per 1000 runs between 10 % and 100 %; results table "
         f"{table.nbytes / 2**20:.2f} MiB ({table.num_rows} rows)"
     )
+    return growth
 
 
 def main() -> None:
@@ -172,7 +192,12 @@ def main() -> None:
     logging.getLogger("distributed").setLevel(logging.ERROR)
     throughput(args.runs, args.batch)
     if not args.skip_memory:
-        memory(args.memory_runs)
+        ours = memory(args.memory_runs)
+        dask_default = memory(args.memory_runs, log_length=1000)  # second: a warmed process
+        print(
+            f"  growth with the sweep's message logs / with Dask's default: "
+            f"{ours / dask_default if dask_default > 0 else float('nan'):.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -14,38 +14,17 @@ same scenario's ``rk45`` propagation, for scale.
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
-from pathlib import Path
-
 import numpy as np
+from _common import best_of, repeat_parser  # the checkout first on sys.path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
-
-from propagation import propagate_scenario  # noqa: E402
-from propagation.dissipation import propagate_dissipative  # noqa: E402
-from propagation.poinsot import poinsot_geometry  # noqa: E402
-from propagation.scenarios import load_scenario  # noqa: E402
-from propagation.stability import stability_readout  # noqa: E402
-
-
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    """Best wall time [s] of ``repeat`` calls, and the last result."""
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
+from propagation import propagate, propagate_scenario
+from propagation.poinsot import poinsot_geometry
+from propagation.scenarios import load_scenario
+from propagation.stability import stability_readout
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=7, help="calls per figure (best taken)")
-    args = parser.parse_args()
+    args = repeat_parser(__doc__).parse_args()
     repeat = max(1, args.repeat)
 
     print(f"{'scenario':26s} {'step':24s} {'best ms':>9s} {'x propagation':>14s}")
@@ -77,13 +56,18 @@ def main() -> None:
     h = float(np.linalg.norm(inertia @ w0))
     lam = 0.05 / (h * h * (1 / 10 - 1 / 15))
     t_diss, run = best_of(
-        lambda: propagate_dissipative(
-            inertia_B=inertia, omega0_B=w0, dissipation=lam, duration=300.0, step=0.1
+        lambda: propagate(
+            inertia_B=inertia,
+            omega0_B=w0,
+            dissipation=lam,
+            duration=300.0,
+            step=0.1,
+            method="dop853",
         ),
         max(1, repeat // 3),
     )
     print(
-        f"{'explorer1 (3001)':26s} {'propagate_dissipative':24s} {t_diss * 1e3:9.2f} "
+        f"{'explorer1 (3001)':26s} {'propagate(dissipation=)':24s} {t_diss * 1e3:9.2f} "
         f"{t_diss / t_prop:14.2f}  (vs the default scenario's rk45 run; "
         f"{run.diagnostics['n_fev']} evaluations)"
     )

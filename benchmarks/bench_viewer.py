@@ -39,19 +39,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import wait_until  # the checkout first on sys.path
+from browser_helpers import control_input, open_tab
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "browser"))
-
-from browser_helpers import control_input, open_tab  # noqa: E402
-
-from viewer.gui import LABELS  # noqa: E402
+from viewer.gui import LABELS
 
 TARGET_HZ = 30.0
 BODY_NODE = "/sc/body"
@@ -83,16 +78,6 @@ POSE_COUNTER_JS = """
 })();
 """.replace("BODY_NODE", BODY_NODE)
 READ_COUNTS_JS = "() => [window.__attitude.batches, window.__attitude.poses, performance.now()]"
-
-
-def _poll(predicate: Any, timeout: float = 60.0) -> float:
-    """Wait for ``predicate()`` (1 ms polling); return the perf_counter time it became true."""
-    deadline = time.perf_counter() + timeout
-    while not predicate():
-        if time.perf_counter() > deadline:
-            raise TimeoutError("benchmark condition not reached")
-        time.sleep(0.001)
-    return time.perf_counter()
 
 
 def bench_latency(app: Any, browser: Any, samples: int) -> None:
@@ -133,7 +118,7 @@ def bench_latency(app: Any, browser: Any, samples: int) -> None:
                 box.click()  # focus the number box: outside the timing
                 t0 = time.perf_counter()
                 box.fill(str(value))  # one input event with the whole value, as a paste
-            t1 = _poll(lambda gen=gen: session.generation > gen)
+            t1 = wait_until(lambda gen=gen: session.generation > gen)
             wall.append(t1 - t0)
             latency.append(session.last_update_latency_s)
             if path != "session.apply":
@@ -150,7 +135,7 @@ def bench_latency(app: Any, browser: Any, samples: int) -> None:
         f"ratio browser/apply = {rows[1][1] / rows[0][1]:.1f})"
     )
     page.close()
-    _poll(lambda: tab.client_id not in app.sessions, timeout=10)
+    wait_until(lambda: tab.client_id not in app.sessions, timeout=10)
 
 
 async def _open_paused_tabs(app: Any, context: Any, n: int) -> tuple[list[Any], list[Any]]:

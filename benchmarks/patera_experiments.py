@@ -41,6 +41,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import ROOT  # the checkout first on sys.path
+from oracles import patera_table2_rhs
 from scipy.integrate import solve_ivp
 
 from propagation import propagate
@@ -49,8 +51,6 @@ from propagation.io import atomic_path, atomic_write
 from propagation.quaternion import rotation_angle_between
 from propagation.slewing import BODY_TO_INERTIAL, INERTIAL_TO_BODY
 from propagation.standard import increment_product
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _table1(freqs: list[float], samples: int) -> list[dict[str, Any]]:
@@ -105,22 +105,7 @@ def _verify_table2(samples: int) -> dict[int, float]:
     out = {}
     for case in sorted(rp.PATERA_TABLE2):
         theta, w0, w1, w2, w3, i_t, i_s = rp.PATERA_TABLE2[case]
-        th = math.radians(theta)
-        kappa = math.cos(th) * (i_s / i_t - 1.0)
-        st, ct = math.sin(th), math.cos(th)
-
-        def rhs(t, q, w0=w0, w1=w1, w2=w2, w3=w3, kappa=kappa, st=st, ct=ct):
-            m = w0 + w1 * t + w2 * math.sin(w3 * t)
-            p = kappa * (w0 * t + 0.5 * w1 * t * t + (w2 / w3) * (1.0 - math.cos(w3 * t)))
-            wx, wy, wz = m * st * math.cos(p), m * st * math.sin(p), m * ct
-            x, y, z, s = q
-            return [
-                0.5 * (s * wx + y * wz - z * wy),
-                0.5 * (s * wy + z * wx - x * wz),
-                0.5 * (s * wz + x * wy - y * wx),
-                -0.5 * (x * wx + y * wy + z * wz),
-            ]
-
+        rhs = patera_table2_rhs(math.radians(theta), (w0, w1, w2, w3), i_t, i_s)
         t = np.linspace(0.0, rp.TABLE2_DURATION, samples + 1)
         sol = solve_ivp(
             rhs,

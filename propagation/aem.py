@@ -38,13 +38,17 @@ from dataclasses import dataclass, field
 from decimal import Decimal
 from fractions import Fraction
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .io import atomic_write
 from .limits import CancelToken, check_cancel
+
+if TYPE_CHECKING:  # scenarios imports this module: the types only, for the checker
+    from .scenarios import Scenario
+    from .trajectory import Trajectory
 
 __all__ = [
     "AEM_VERSION",
@@ -58,6 +62,7 @@ __all__ = [
     "parse_epoch",
     "read_aem",
     "write_aem",
+    "write_run_aem",
 ]
 
 #: Version written by :func:`write_aem` (CCSDS 504.0-B-2).
@@ -1303,3 +1308,29 @@ def write_aem(
         fh.write(content)
 
     return atomic_write(path, write)
+
+
+def write_run_aem(
+    path: str | os.PathLike[str],
+    scenario: Scenario,
+    trajectory: Trajectory,
+    *,
+    ref_frame_a: str = "EME2000",
+    cancel: CancelToken | None = None,
+) -> Path:
+    """Write a propagated scenario as the AEM that ``attitude propagate --out run.aem`` and the
+    viewer's AEM download both give: ``trajectory.q`` ``(N, 4)`` unchanged, time 0 at the
+    scenario's epoch, ``OBJECT_NAME`` the scenario's name in upper case, the method in a
+    comment. A name, epoch or ``ref_frame_a`` the AEM cannot carry raises ``ValueError``.
+    """
+    return write_aem(
+        path,
+        trajectory.t,
+        trajectory.q,
+        epoch=scenario.epoch,
+        object_name=scenario.name.upper(),
+        object_id="UNKNOWN",  # the standard's value without an international designator
+        ref_frame_a=ref_frame_a,
+        comments=[f"Attitude Lab propagation, method {trajectory.method}"],
+        cancel=cancel,
+    )

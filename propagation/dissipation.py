@@ -5,8 +5,9 @@ Conventions (docs/conventions.md): ``q = q_BN = [x, y, z, w]`` scalar last, Hami
 
 Model
 -----
-State ``[q_BN (4), h_B (3)]``; with ``w = I^-1 h_B`` (the rate a rigid body with this momentum
-would have) and a dissipation constant ``lambda >= 0``::
+Attitude ``q_BN`` and momentum ``h_B`` (integrated as ``[q_BN, w]``, below); with
+``w = I^-1 h_B`` (the rate a rigid body with this momentum would have) and a dissipation
+constant ``lambda >= 0``::
 
     omega   = w + lambda h_B x w            body-frame rate [rad/s]
     h_B_dot = h_B x omega                   (Euler's equations, torque-free, for the momentum)
@@ -41,17 +42,24 @@ leaves any polhode towards lower energy, crosses the separatrix and ends at the 
 ``T = |h|^2 / (2 I3)`` on the sphere, a spin about the major axis (Explorer 1, 1958: spun about
 its long minor axis, it went into a flat spin within one orbit).
 
-Integration: ``scipy.integrate.solve_ivp`` with ``DOP853`` at explicit ``rtol``/``atol``; the
-step budget ``max_steps`` (:mod:`propagation.limits`) is enforced on right-hand-side
-evaluations (``EVALS_PER_STEP`` per step; solve_ivp does not expose its step count) and
-``cancel`` is polled every ``_POLL`` evaluations.
+Integration: the compiled kernels of the rigid body (:mod:`propagation.rk_driver`, methods
+``rk45`` and ``dop853``) integrate the 7-state ``[q_BN, w]`` with ``w = I^-1 h_B`` the rigid
+rate; :func:`propagation.rk_driver.model_rhs` turns ``q`` at ``omega = w + lambda (I w) x w``
+and moves ``w`` by ``w_dot = I^-1 ((I w) x omega)`` (the equations above, divided by ``I``).
+At ``lambda = 0`` that right-hand side is the rigid body's, operation for operation, so one
+path runs both. Steps, dense output, ``max_steps`` and ``cancel`` are the kernels' (chunks of
+~10-30 ms, a cancel check between them); ``rtol``/``atol`` default to the methods' own
+(:data:`propagation.rk45.DEFAULT_RTOL`, :data:`~propagation.rk45.DEFAULT_ATOL`).
+``scipy-rk45`` runs scipy's ``RK45`` on the same equations (:func:`state_rhs`), stepping in
+Python, as it does for the rigid body.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -59,61 +67,42 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .dynamics import (
-    matrix3,
-    momentum_rate_components,
-    quat_rate_components,
-    validate_inertia,
-    validate_vector,
-)
+from .dynamics import matrix3, momentum_rate_components, quat_rate_components
 from .limits import (
+    DEFAULT_MAX_STEPS,
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
     WorkEstimate,
-    WorkLimitExceeded,
     check_cancel,
     resolve_max_steps,
 )
-from .quaternion import quat_continuous, quat_normalize, quat_rotate
 from .trajectory import Trajectory
 
 if TYPE_CHECKING:
-    from .propagate import Problem
+    from .propagate import MethodResult, Problem
 
 __all__ = [
-    "DEFAULT_ATOL",
-    "DEFAULT_RTOL",
     "DISSIPATIVE_METHODS",
-    "EVALS_PER_STEP",
     "DissipatedTrajectory",
-    "DissipativeTrajectory",
     "dissipation_problems",
     "dissipation_value_problem",
     "dissipative_rate",
     "estimate_dissipative_work",
     "momentum_for_rate",
-    "propagate_dissipative",
     "run_dissipative",
+    "state_rhs",
 ]
 
-#: Default tolerances of the DOP853 integration (relative; absolute in q and h_B units).
-DEFAULT_RTOL = 1e-11
-DEFAULT_ATOL = 1e-12
-#: Right-hand-side evaluations per DOP853 step: 12 (its 12 stages, first same as last); a step
-#: holding output times costs 3 more (dense output), a rejected one 11. The budget charges 12,
-#: so a run never takes more than ``max_steps`` steps (it may stop from ~0.8 ``max_steps`` on).
-EVALS_PER_STEP = 12
-#: The same for scipy's RK45 (6 stages, first same as last).
-_EVALS_PER_STEP = {"DOP853": EVALS_PER_STEP, "RK45": 6}
-#: Methods of :data:`propagation.propagate.METHODS` that run the dissipative model, and the
-#: scipy integrator each uses for it (uncompiled: the compiled kernels integrate the rigid
-#: body only). The closed forms (``exact``, ``slewing``) and Patera's increment product
-#: (``standard``) describe a rigid body and refuse ``dissipation > 0``.
-DISSIPATIVE_METHODS: dict[str, str] = {"dop853": "DOP853", "rk45": "RK45", "scipy-rk45": "RK45"}
-#: Evaluations between two looks at the cancel token (~10 us each: ~10 ms).
-_POLL = 1000
-#: Largest number of output samples accepted.
-_MAX_SAMPLES = 2_000_000
+#: Methods of :data:`propagation.propagate.METHODS` that run the dissipative model, and how.
+#: The closed forms (``exact``, ``slewing``) and Patera's increment product (``standard``)
+#: describe a rigid body and refuse ``dissipation > 0``.
+DISSIPATIVE_METHODS: dict[str, str] = {
+    "dop853": "compiled DOP853 kernel (numba)",
+    "rk45": "compiled Dormand-Prince 5(4) kernel (numba)",
+    "scipy-rk45": "scipy RK45 stepping in Python (uncompiled)",
+}
+#: The module of each compiled method's kernel (``KERNEL``, ``CHUNK_WORK``).
+_KERNEL_MODULES = {"dop853": "propagation.dop853", "rk45": "propagation.rk45"}
 
 
 def dissipative_rate(
@@ -128,210 +117,6 @@ def dissipative_rate(
     return w + float(dissipation) * np.cross(h, w)
 
 
-@dataclass(frozen=True, eq=False)
-class DissipativeTrajectory:
-    """A run of the dissipative model (module docstring), ``N`` samples.
-
-    t : (N,) [s]; q : (N, 4) unit, sign-continuous ``q_BN``; omega_B : (N, 3) body-frame rate
-    ``omega`` [rad/s]; h_B : (N, 3) [N m s]; h_N : (N, 3) ``R(q) h_B``; T : (N,) energy
-    ``1/2 h . I^-1 h`` [J]; inertia_B : (3, 3); dissipation : ``lambda`` [1/(N m s)];
-    diagnostics : ``n_fev`` (right-hand-side evaluations), ``max_quat_norm_error``, ``h_N_drift``
-    (``max |h_N - h_N[0]| / |h_N[0]|``), ``rtol``, ``atol``, ``wall_time_s``.
-
-    Not a :class:`~propagation.trajectory.Trajectory`: that class derives ``h_B = I omega_B``,
-    which is wrong here by the ``lambda`` term (``omega != I^-1 h``).
-    """
-
-    t: NDArray[np.float64]
-    q: NDArray[np.float64]
-    omega_B: NDArray[np.float64]
-    h_B: NDArray[np.float64]
-    h_N: NDArray[np.float64]
-    T: NDArray[np.float64]
-    inertia_B: NDArray[np.float64]
-    dissipation: float
-    diagnostics: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def rigid_omega_B(self) -> NDArray[np.float64]:
-        """(N, 3) the rigid rate ``I^-1 h_B`` [rad/s]: the rate whose ``T`` and ``h`` are the
-        run's (``omega_B`` differs from it by the dissipative term)."""
-        return np.linalg.solve(np.asarray(self.inertia_B, float), np.asarray(self.h_B).T).T
-
-
-def _grid(t: ArrayLike | None, duration: float | None, step: float | None) -> NDArray:
-    """Output times ``(N,)``: ``t`` itself, or ``0, step, ...`` ending exactly at ``duration``."""
-    if t is not None:
-        if duration is not None or step is not None:
-            raise ValueError("give either t or duration and step, not both")
-        grid = np.asarray(t, dtype=float)
-        if grid.ndim != 1 or grid.shape[0] < 2:
-            raise ValueError("t must be a 1-D array of at least two output times")
-        if not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0.0):
-            raise ValueError("t must be finite and strictly increasing")
-    else:
-        if duration is None or step is None:
-            raise ValueError("give the output times t, or both duration and step")
-        duration, step = float(duration), float(step)
-        if not (math.isfinite(duration) and duration > 0.0):
-            raise ValueError(f"duration must be a positive number of seconds; got {duration}")
-        if not (math.isfinite(step) and 0.0 < step <= duration):
-            raise ValueError(f"step must be a positive number of seconds <= duration; got {step}")
-        n = int(math.floor(duration / step * (1.0 + 1e-12)))
-        if n + 2 > _MAX_SAMPLES:
-            raise ValueError(f"duration/step gives {n + 1} samples; at most {_MAX_SAMPLES}")
-        grid = step * np.arange(n + 1, dtype=float)
-        if duration - n * step > 1e-9 * max(step, 1.0):
-            grid = np.append(grid, duration)
-        else:
-            grid[-1] = duration
-    if grid.shape[0] > _MAX_SAMPLES:
-        raise ValueError(f"t has {grid.shape[0]} samples; at most {_MAX_SAMPLES} are allowed")
-    return grid
-
-
-def _tolerance(value: Any, name: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and 0.0 < v < 1.0):
-        raise ValueError(f"{name} must be a number in (0, 1); got {value!r}")
-    return v
-
-
-def propagate_dissipative(
-    *,
-    inertia_B: ArrayLike,
-    omega0_B: ArrayLike,
-    q0: ArrayLike = (0.0, 0.0, 0.0, 1.0),
-    dissipation: float,
-    t: ArrayLike | None = None,
-    duration: float | None = None,
-    step: float | None = None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
-    max_steps: int | None = None,
-    cancel: CancelToken | None = None,
-    integrator: str = "DOP853",
-) -> DissipativeTrajectory:
-    """Integrate the dissipative quasi-rigid body (module docstring) with DOP853 (or RK45).
-
-    Parameters
-    ----------
-    inertia_B : (3, 3) [kg m^2] or (3,) principal moments; physical.
-    omega0_B : (3,) [rad/s], read as the rigid rate ``I^-1 h_B0`` (so ``h_B0 = I omega0_B``,
-        the same momentum, ``h_N`` and ``T0`` as the rigid run from the same inputs).
-    q0 : (4,) ``q_BN`` at ``t[0]``, scalar last (normalised here).
-    dissipation : ``lambda >= 0`` [1/(N m s)]; 0 is the rigid body.
-    t, duration, step : output times (``t`` (N,) strictly increasing, or ``0..duration`` by
-        ``step``, the last sample exactly at ``duration``).
-    rtol, atol : DOP853 tolerances, each in (0, 1) (defaults :data:`DEFAULT_RTOL`,
-        :data:`DEFAULT_ATOL`; ``atol`` applies to ``q`` and to ``h_B`` [N m s] alike).
-    max_steps : step budget (``None``: :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON`);
-        exceeding it raises :class:`~propagation.limits.WorkLimitExceeded`.
-    cancel : token with ``is_set()``; once set the run stops with
-        :class:`~propagation.limits.PropagationCancelled`.
-    integrator : scipy's ``"DOP853"`` (default) or ``"RK45"``.
-    """
-    started = time.perf_counter()
-    inertia = validate_inertia(inertia_B, name="inertia_B")
-    omega0 = validate_vector(omega0_B, name="omega0_B")
-    q_init = quat_normalize(validate_vector(q0, name="q0", size=4), name="q0")
-    lam = float(dissipation)
-    if not math.isfinite(lam) or lam < 0.0:
-        raise ValueError(
-            f"dissipation must be a finite number >= 0 [1/(N m s)] (dT/dt = -lambda |h x w|^2 "
-            f"<= 0 needs lambda >= 0); got {dissipation!r}"
-        )
-    rtol = _tolerance(rtol, "rtol")
-    atol = _tolerance(atol, "atol")
-    if integrator not in _EVALS_PER_STEP:
-        raise ValueError(
-            f"integrator must be one of {', '.join(_EVALS_PER_STEP)}; got {integrator!r}"
-        )
-    budget = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
-    grid = _grid(t, duration, step)
-    check_cancel(cancel)
-
-    (a, b, c), (d, e, f), (g, hh, i) = matrix3(np.linalg.inv(inertia))
-    max_fev = _EVALS_PER_STEP[integrator] * budget
-    n_fev = 0
-
-    t_end = float(grid[-1])
-
-    def rhs(t_now: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        nonlocal n_fev
-        n_fev += 1
-        if n_fev % _POLL == 0:
-            check_cancel(cancel)
-        if n_fev > max_fev:
-            # Worded like propagation.limits' messages (kept local: that module is in flux).
-            raise WorkLimitExceeded(
-                f"dissipation: work limit exceeded: max_steps = {budget} ({budget} {integrator} "
-                f"steps reached at t = {t_now:.6g} s of {t_end:.6g} s); shorten the duration, "
-                "lower the rates or the dissipation, loosen rtol/atol, or raise max_steps"
-            )
-        qx, qy, qz, qw, h1, h2, h3 = x.tolist()
-        w1 = a * h1 + b * h2 + c * h3
-        w2 = d * h1 + e * h2 + f * h3
-        w3 = g * h1 + hh * h2 + i * h3
-        w = (
-            w1 + lam * (h2 * w3 - h3 * w2),
-            w2 + lam * (h3 * w1 - h1 * w3),
-            w3 + lam * (h1 * w2 - h2 * w1),
-        )
-        # Kinematics and torque-free Euler's equations h_dot = -omega x h (dynamics' forms).
-        return np.array(
-            [
-                *quat_rate_components((qx, qy, qz, qw), w),
-                *momentum_rate_components(w, (h1, h2, h3)),
-            ]
-        )
-
-    from scipy.integrate import solve_ivp  # ~0.1 s to import: only when a run needs it
-
-    y0 = np.concatenate([q_init, inertia @ omega0])
-    sol = solve_ivp(
-        rhs,
-        (float(grid[0]), float(grid[-1])),
-        y0,
-        method=integrator,
-        t_eval=grid,
-        rtol=rtol,
-        atol=atol,
-    )
-    if sol.status != 0:
-        raise RuntimeError(f"dissipation: {integrator} failed: {sol.message}")
-    q_raw = sol.y[:4].T
-    h_B = sol.y[4:].T.copy()
-    q_unit = quat_continuous(q_raw / np.linalg.norm(q_raw, axis=-1, keepdims=True))
-    omega = dissipative_rate(h_B, inertia, lam)
-    T = 0.5 * np.sum(h_B * np.linalg.solve(inertia, h_B.T).T, axis=-1)
-    h_N = quat_rotate(q_unit, h_B)
-    h0 = float(np.linalg.norm(h_N[0]))
-    drift = float(np.max(np.linalg.norm(h_N - h_N[0], axis=-1)) / h0) if h0 > 0.0 else 0.0
-    diagnostics = {
-        "n_fev": int(sol.nfev),
-        "max_quat_norm_error": float(np.max(np.abs(np.linalg.norm(q_raw, axis=-1) - 1.0))),
-        "h_N_drift": drift,
-        "rtol": rtol,
-        "atol": atol,
-        "wall_time_s": time.perf_counter() - started,
-    }
-    return DissipativeTrajectory(
-        t=grid,
-        q=q_unit,
-        omega_B=omega,
-        h_B=h_B,
-        h_N=h_N,
-        T=T,
-        inertia_B=inertia,
-        dissipation=lam,
-        diagnostics=diagnostics,
-    )
-
-
 # --------------------------------------------------------------------------------------------
 # The dissipative model behind the public entry points (propagate(dissipation=...), scenarios)
 # --------------------------------------------------------------------------------------------
@@ -343,28 +128,29 @@ class DissipatedTrajectory(Trajectory):
 
     What :func:`propagation.propagate.propagate` returns for ``dissipation > 0``, so the CLI,
     the exports and the viewer read it like any run. ``omega_B`` (N, 3) is the frame's rate
-    ``omega`` [rad/s] (what turns ``q``); ``h_B`` (N, 3) [N m s] is the integrated momentum
-    (``stored_h_B``), not ``I omega_B``; ``T`` (N,) is ``1/2 h_B . I^-1 h_B`` [J];
-    ``rigid_omega_B`` (N, 3) the rigid rate ``I^-1 h_B`` whose ``T`` and ``h`` are the run's
-    (what the Poinsot and stability readouts use). ``dissipation`` is ``lambda`` [1/(N m s)].
+    ``omega`` [rad/s] (what turns ``q``); ``rigid_omega_B`` (N, 3) the integrated rigid rate
+    ``w = I^-1 h_B`` [rad/s] whose ``T`` and ``h`` are the run's (what the Poinsot and
+    stability readouts use); ``h_B = I w`` (N, 3) [N m s] is the run's momentum, not
+    ``I omega_B``; ``T = 1/2 w . h_B`` (N,) [J]. ``dissipation`` is ``lambda`` [1/(N m s)].
     """
 
-    stored_h_B: NDArray[np.float64] | None = None
+    rigid_omega_B: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3)))
     dissipation: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if np.shape(self.rigid_omega_B) != (len(self), 3):
+            raise ValueError(
+                f"rigid_omega_B must be an ({len(self)}, 3) array of the rigid rate I^-1 h_B "
+                f"[rad/s]; got shape {np.shape(self.rigid_omega_B)}"
+            )
 
     @cached_property
     def _derived(self) -> tuple[NDArray[np.float64], ...]:
-        h_B = np.asarray(self.stored_h_B, dtype=float)
-        h_N = quat_rotate(self.q, h_B)
-        h_norm = np.linalg.norm(h_B, axis=-1)
-        T = 0.5 * np.sum(h_B * self.rigid_omega_B, axis=-1)
-        return h_B, h_N, h_norm, T
+        from .finish import derived_series  # numba; only when a derived series is asked for
 
-    @cached_property
-    def rigid_omega_B(self) -> NDArray[np.float64]:
-        """(N, 3) the rigid rate ``I^-1 h_B`` [rad/s] (``omega_B`` minus the dissipative term)."""
-        inertia = np.asarray(self.inertia_B, float)
-        return np.linalg.solve(inertia, np.asarray(self.stored_h_B, float).T).T
+        # h_B = I w, h_N = R(q) h_B, |h|, T = 1/2 w . h_B: the run's, from the rigid rate.
+        return derived_series(self.q, self.rigid_omega_B, self.inertia_B)
 
 
 def dissipation_value_problem(dissipation: Any) -> str | None:
@@ -429,6 +215,73 @@ def dissipation_problems(
     return out
 
 
+def state_rhs(
+    inertia_B: ArrayLike, dissipation: float
+) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
+    """``f(t, x) -> x_dot (7,)`` of the state ``x = [q_BN (4), w (3)]``, ``w = I^-1 h_B``.
+
+    The equations of :func:`propagation.rk_driver.model_rhs` in numpy (for scipy's
+    ``solve_ivp``, method ``scipy-rk45``): ``omega = w + lambda (I w) x w``, ``q_dot =
+    1/2 q ⊗ [omega, 0]``, ``w_dot = I^-1 ((I w) x omega)``. ``inertia_B`` (3, 3) [kg m^2],
+    ``dissipation`` ``lambda`` [1/(N m s)]; torque-free.
+    """
+    inertia = np.asarray(inertia_B, dtype=float)
+    (a, b, c), (d, e, f), (g, hh, i) = matrix3(inertia)
+    (ia, ib, ic), (id_, ie, if_), (ig, ih, ii) = matrix3(np.linalg.inv(inertia))
+    lam = float(dissipation)
+
+    def rhs(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        qx, qy, qz, qw, w1, w2, w3 = x.tolist()
+        h1 = a * w1 + b * w2 + c * w3
+        h2 = d * w1 + e * w2 + f * w3
+        h3 = g * w1 + hh * w2 + i * w3
+        omega = (
+            w1 + lam * (h2 * w3 - h3 * w2),
+            w2 + lam * (h3 * w1 - h1 * w3),
+            w3 + lam * (h1 * w2 - h2 * w1),
+        )
+        # Torque-free Euler's equations for h (dynamics' form), then w_dot = I^-1 h_dot.
+        r1, r2, r3 = momentum_rate_components(omega, (h1, h2, h3))
+        return np.array(
+            [
+                *quat_rate_components((qx, qy, qz, qw), omega),
+                ia * r1 + ib * r2 + ic * r3,
+                id_ * r1 + ie * r2 + if_ * r3,
+                ig * r1 + ih * r2 + ii * r3,
+            ]
+        )
+
+    return rhs
+
+
+def _run_scipy(
+    problem: Problem,
+    lam: float,
+    *,
+    rtol: float,
+    atol: float,
+    max_steps: int | None,
+    cancel: CancelToken | None,
+) -> MethodResult:
+    """``scipy-rk45`` on the dissipative equations: scipy's RK45 behind the step counter of
+    :func:`propagation.rk_driver.solve_scipy` (same limits as the rigid ``scipy-rk45``)."""
+    from .rk_driver import check_tolerances, scipy_result, solve_scipy
+
+    rtol, atol, max_step = check_tolerances(rtol, atol, np.inf)
+    sol, solver = solve_scipy(
+        problem,
+        state_rhs(problem.inertia_B, lam),
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        max_steps=resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON),
+        cancel=cancel,
+        method_name="scipy-rk45 (dissipative model)",
+    )
+    note = "scipy.integrate.solve_ivp(method='RK45') on the dissipative equations (numpy RHS)"
+    return scipy_result(sol, solver, note=note, rtol=rtol, atol=atol, backend="scipy")
+
+
 def run_dissipative(
     problem: Problem,
     *,
@@ -441,63 +294,107 @@ def run_dissipative(
 ) -> DissipatedTrajectory:
     """Run the dissipative model on a torque-free ``problem`` with ``method``'s integrator.
 
-    ``method`` a key of :data:`DISSIPATIVE_METHODS`; ``rtol``/``atol`` ``None``: this module's
-    :data:`DEFAULT_RTOL`/:data:`DEFAULT_ATOL` (the compiled kernels' 3e-14 would be slow in
-    Python). ``problem.omega0_B`` is the body's rate at ``t[0]`` (what the trajectory's
+    The one integration entry point of the model (:func:`propagation.propagate.propagate`
+    with ``dissipation=`` calls it). ``method`` a key of :data:`DISSIPATIVE_METHODS`:
+    ``rk45``/``dop853`` run the compiled kernels (module docstring), ``scipy-rk45`` scipy's
+    RK45. ``rtol``/``atol`` ``None``: the methods' defaults (3e-14, 3e-15). ``max_steps``
+    (attempted steps; ``None``: :data:`~propagation.limits.DEFAULT_MAX_STEPS`, or
+    :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON` for ``scipy-rk45``) and ``cancel``
+    as for the rigid body: :class:`~propagation.limits.WorkLimitExceeded`,
+    :class:`~propagation.limits.PropagationCancelled`. ``dissipation = 0`` runs the rigid
+    body through the same path (what :func:`propagate` does without this function).
+
+    ``problem.omega0_B`` is the body's rate at ``t[0]`` (what the trajectory's
     ``omega_B[0]`` shows): the initial momentum ``h_B0`` is the solution of
     ``omega0 = I^-1 h + lambda h x I^-1 h`` (:func:`momentum_for_rate`). Raises
     :class:`~propagation.propagate.MethodNotApplicable` naming the rule broken
     (:func:`dissipation_problems`).
     """
+    from .finish import finish_trajectory
     from .propagate import MethodNotApplicable
+    from .propagate import Problem as RigidRateProblem
+    from .rk45 import DEFAULT_ATOL, DEFAULT_RTOL
 
     problems = dissipation_problems(
         dissipation, method=method, torque_given=not problem.torque_free
     )
     if problems:
         raise MethodNotApplicable("dissipation: " + "; ".join(problems))
-    integrator = DISSIPATIVE_METHODS[method]
-    h0 = momentum_for_rate(problem.omega0_B, problem.inertia_B, float(dissipation))
-    run = propagate_dissipative(
-        inertia_B=problem.inertia_B,
-        omega0_B=np.linalg.solve(problem.inertia_B, h0),  # the rigid rate of h_B0
-        q0=problem.q0,
-        dissipation=float(dissipation),
+    if method not in DISSIPATIVE_METHODS:  # lambda = 0 passes the checks with any method
+        raise MethodNotApplicable(
+            f"dissipation: method {method!r} does not run the dissipative model; choose one "
+            f"of {', '.join(DISSIPATIVE_METHODS)}"
+        )
+    lam = float(dissipation)
+    rtol = DEFAULT_RTOL if rtol is None else rtol
+    atol = DEFAULT_ATOL if atol is None else atol
+    check_cancel(cancel)
+    inertia = problem.inertia_B
+    # The integrated state is the rigid rate of h_B0 (omega0 itself at lambda = 0, unrounded).
+    w0 = problem.omega0_B
+    if lam != 0.0:
+        h0 = momentum_for_rate(problem.omega0_B, inertia, lam)
+        w0 = np.asarray(np.linalg.solve(inertia, h0), dtype=np.float64)
+    rigid = RigidRateProblem(problem.t, problem.q0, w0, inertia, None)
+    started = time.perf_counter()
+    if method in _KERNEL_MODULES:
+        from .rk_driver import run_chunked
+
+        module = importlib.import_module(_KERNEL_MODULES[method])
+        result = run_chunked(
+            module.KERNEL,
+            rigid,
+            rtol=rtol,
+            atol=atol,
+            max_step=np.inf,
+            first_step=None,
+            max_steps=max_steps,
+            cancel=cancel,
+            chunk_work=module.CHUNK_WORK,
+            dissipation=lam,
+        )
+    else:
+        result = _run_scipy(rigid, lam, rtol=rtol, atol=atol, max_steps=max_steps, cancel=cancel)
+    wall = time.perf_counter() - started
+    check_cancel(cancel)
+    extra = {
+        "n_steps": int(result.n_steps),
+        "n_fev": int(result.n_fev),
+        "wall_time_s": wall,
+        "method": method,
+        "dissipation": lam,
+        "notes": [
+            f"dissipative quasi-rigid body, lambda = {lam:g} 1/(N m s): "
+            f"{DISSIPATIVE_METHODS[method]} at rtol {result.extra['rtol']:g}, atol "
+            f"{result.extra['atol']:g}; T falls by design, h_N stays fixed",
+            *result.notes,
+        ],
+        **result.extra,
+    }
+    # The finishing pass of every method, on the rigid rate: its T, |h| and h_N drift are the
+    # model's (h = I w), and it normalises q in place.
+    base = finish_trajectory(
         t=problem.t,
-        rtol=DEFAULT_RTOL if rtol is None else rtol,
-        atol=DEFAULT_ATOL if atol is None else atol,
-        max_steps=max_steps,
-        cancel=cancel,
-        integrator=integrator,
-    )
-    T = run.T
-    h = np.linalg.norm(run.h_B, axis=-1)
-    diag = dict(run.diagnostics)
-    diag.update(
-        {
-            "percent_variation_T": _percent_variation(T),
-            "percent_variation_h": _percent_variation(h),
-            "n_samples": len(run),
-            "n_steps": int(diag["n_fev"]) // _EVALS_PER_STEP[integrator],
-            "method": method,
-            "dissipation": run.dissipation,
-            "notes": [
-                f"dissipative quasi-rigid body, lambda = {run.dissipation:g} 1/(N m s): "
-                f"scipy {integrator} (uncompiled) at rtol {diag['rtol']:g}, atol "
-                f"{diag['atol']:g}; T falls by design, h_N stays fixed"
-            ],
-        }
-    )
-    return DissipatedTrajectory(
-        t=run.t,
-        q=run.q,
-        omega_B=run.omega_B,
-        inertia_B=run.inertia_B,
+        q_raw=result.q,
+        omega_B=result.omega_B,
+        inertia_B=inertia,
+        q_ref=problem.q0,
         method=method,
-        diagnostics=diag,
+        extra=extra,
+        copy=False,
+    )
+    w = base.omega_B
+    frame_rate = w if lam == 0.0 else w + lam * np.cross(w @ inertia.T, w)
+    return DissipatedTrajectory(
+        t=base.t,
+        q=base.q,
+        omega_B=frame_rate,
+        inertia_B=inertia,
+        method=method,
+        diagnostics=base.diagnostics,
         torque_B=None,
-        stored_h_B=run.h_B,
-        dissipation=run.dissipation,
+        rigid_omega_B=w,
+        dissipation=lam,
     )
 
 
@@ -539,20 +436,16 @@ def momentum_for_rate(
     )
 
 
-def _percent_variation(x: NDArray[np.float64]) -> float:
-    """Vincenzi sec. 3: ``(max - min) / max * 100``."""
-    hi = float(np.max(x))
-    return 0.0 if hi == 0.0 else (hi - float(np.min(x))) / hi * 100.0
-
-
-# Work model of the dissipative integration (fitted on 45 runs of 3 bodies, 0.3-6 rad/s,
-# tol 1e-8..1e-13: accepted steps = c * angle / tol^(1/p) with c 0.09-0.11 (DOP853) and
-# 0.11-0.13 (RK45), ~100 us (DOP853) and ~60 us (RK45) per step on the 2-core machine).
+# Work model of the dissipative integration: accepted steps = c * angle / tol^(1/p), fitted
+# with scipy on 45 runs of 3 bodies (0.3-6 rad/s, tol 1e-8..1e-13; c 0.09-0.11 DOP853, 0.11-0.13
+# RK45); the compiled kernels take the same steps. Seconds per step measured on the shared
+# 2-core machine: ~3.5 us (compiled DOP853), ~0.6 us (compiled RK45), ~60 us (scipy RK45).
 # The constants below are those figures made conservative (about 1.5-2x).
-_WORK_C = {"DOP853": 0.12, "RK45": 0.14}
-_WORK_ORDER = {"DOP853": 8, "RK45": 5}
-_WORK_S_PER_STEP = {"DOP853": 150e-6, "RK45": 90e-6}
-_WORK_S_PER_SAMPLE = 5e-6  # solve_ivp's dense output at each output time, in Python
+_WORK_C = {"dop853": 0.12, "rk45": 0.14, "scipy-rk45": 0.14}
+_WORK_ORDER = {"dop853": 8, "rk45": 5, "scipy-rk45": 5}
+_WORK_S_PER_STEP = {"dop853": 6e-6, "rk45": 1.2e-6, "scipy-rk45": 90e-6}
+#: Per output sample: the kernels' dense output and finishing pass; solve_ivp's in Python.
+_WORK_S_PER_SAMPLE = {"dop853": 0.5e-6, "rk45": 0.5e-6, "scipy-rk45": 5e-6}
 
 
 def estimate_dissipative_work(
@@ -567,11 +460,14 @@ def estimate_dissipative_work(
     """Predicted work of :func:`run_dissipative` (pure, microseconds; never raises).
 
     ``omega0_B`` (3,) [rad/s], ``duration``, ``step`` [s], ``method`` a key of
-    :data:`DISSIPATIVE_METHODS`, tolerances ``None`` for this module's defaults. Model (fitted,
-    see the constants): ``steps = 1.5 (c |omega0| duration / (rtol + atol)^(1/p) + 20)``. The
-    rate only falls as the spin settles on the major axis, so ``|omega0|`` bounds it.
+    :data:`DISSIPATIVE_METHODS` (another name is priced as ``dop853``), tolerances ``None``
+    for the methods' defaults. Model (fitted, see the constants): ``steps = 1.5 (c |omega0|
+    duration / (rtol + atol)^(1/p) + 20)``. The rate only falls as the spin settles on the
+    major axis, so ``|omega0|`` bounds it.
     """
-    integrator = DISSIPATIVE_METHODS.get(method, "DOP853")
+    from .rk45 import DEFAULT_ATOL, DEFAULT_RTOL
+
+    key = method if method in _WORK_C else "dop853"
     with np.errstate(all="ignore"):
         w = float(np.linalg.norm(np.asarray(omega0_B, dtype=float)))
         duration, step = float(duration), float(step)
@@ -579,16 +475,16 @@ def estimate_dissipative_work(
             DEFAULT_ATOL if atol is None else float(atol)
         )
         angle = w * duration
-        order = _WORK_ORDER[integrator]
-        steps = 1.5 * (_WORK_C[integrator] * angle / tol ** (1.0 / order) + 20.0)
+        steps = 1.5 * (_WORK_C[key] * angle / tol ** (1.0 / _WORK_ORDER[key]) + 20.0)
         n = duration / step + 2.0 if step > 0.0 else math.inf
-        seconds = steps * _WORK_S_PER_STEP[integrator] + n * _WORK_S_PER_SAMPLE
+        seconds = steps * _WORK_S_PER_STEP[key] + n * _WORK_S_PER_SAMPLE[key]
     steps = math.inf if math.isnan(steps) else steps
     seconds = math.inf if math.isnan(seconds) else seconds
     samples = int(min(n, 2**62)) if math.isfinite(n) else 2**62
+    budget = DEFAULT_MAX_STEPS_PYTHON if key == "scipy-rk45" else DEFAULT_MAX_STEPS
     detail = (
-        f"{method} (dissipative model): ~{steps:.3g} scipy {integrator} steps for {angle:.3g} "
-        f"rad at tol {tol:.3g}; about {seconds:.3g} s; default max_steps "
-        f"{DEFAULT_MAX_STEPS_PYTHON}"
+        f"{method} (dissipative model): ~{steps:.3g} steps of the {DISSIPATIVE_METHODS[key]} "
+        f"for {angle:.3g} rad at tol {tol:.3g}; about {seconds:.3g} s; default max_steps "
+        f"{budget}"
     )
     return WorkEstimate(steps=float(steps), samples=samples, seconds=float(seconds), detail=detail)

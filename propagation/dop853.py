@@ -48,6 +48,7 @@ from .rk_driver import (
     begin_integration,
     clip_step,
     control_step,
+    dissipative_rhs,
     load_state,
     next_step,
     rigid_rhs,
@@ -55,7 +56,7 @@ from .rk_driver import (
     store_state,
 )
 
-__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "run"]
+__all__ = ["CHUNK_WORK", "DEFAULT_ATOL", "DEFAULT_RTOL", "KERNEL", "run"]
 
 # The controller's exponent (its constants are in propagation.rk_driver).
 _ERROR_EXPONENT = -1.0 / 8.0  # -1 / (error estimator order 7 + 1)
@@ -266,7 +267,7 @@ del _arr
 
 # Work units (one per step attempt, one per sample) per kernel call: a DOP853 step costs ~2.5
 # RK45 steps, so half rk45's chunk keeps a cancel check every ~10-30 ms.
-_CHUNK_WORK = 32_768
+CHUNK_WORK = 32_768
 
 
 @njit(cache=True, nogil=True)
@@ -275,6 +276,7 @@ def _dop853_chunk(
     inertia,
     inv_inertia,
     torque,
+    lam,
     rtol,
     atol,
     max_step,
@@ -307,7 +309,7 @@ def _dop853_chunk(
 
     begin_integration(
         t_eval, y, f, fstate, istate, first_step, max_step, rtol, atol, inertia, inv_inertia,
-        torque, 7,
+        torque, lam, 7,
     )  # fmt: skip
     t, h_abs, t_new, h, n_steps, n_rejected, n_fev, i_out, phase = load_state(fstate, istate)
     status = STATUS_MORE
@@ -369,13 +371,19 @@ def _dop853_chunk(
                     for m in range(s):
                         acc += k[m, j] * _A_MAIN[s, m]
                     y_stage[j] = y[j] + acc * h
-                rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                if lam == 0.0:  # the rigid body: exactly rigid_rhs (rk_driver.model_rhs)
+                    rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                else:
+                    dissipative_rhs(y_stage, inertia, inv_inertia, torque, lam, k[s])
             for j in range(n):
                 acc = 0.0
                 for m in range(12):
                     acc += k[m, j] * _B[m]
                 y_new[j] = y[j] + h * acc
-            rigid_rhs(y_new, inertia, inv_inertia, torque, k[12])
+            if lam == 0.0:
+                rigid_rhs(y_new, inertia, inv_inertia, torque, k[12])
+            else:
+                dissipative_rhs(y_new, inertia, inv_inertia, torque, lam, k[12])
             n_fev += 12
             work += 1
 
@@ -420,7 +428,10 @@ def _dop853_chunk(
                     for m in range(s):
                         acc += k[m, j] * _A[s, m]
                     y_stage[j] = y[j] + acc * h
-                rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                if lam == 0.0:  # the rigid body: exactly rigid_rhs (rk_driver.model_rhs)
+                    rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                else:
+                    dissipative_rhs(y_stage, inertia, inv_inertia, torque, lam, k[s])
             n_fev += 3
             for j in range(n):
                 dy = y_new[j] - y[j]
@@ -438,7 +449,7 @@ def _dop853_chunk(
     return status
 
 
-_KERNEL = CompiledKernel(
+KERNEL = CompiledKernel(
     name="dop853",
     chunk=_dop853_chunk,
     n_stages=16,  # k (16, 7): 12 stages, the FSAL stage and 3 dense-output stages
@@ -480,7 +491,7 @@ def run(
     right-hand-side evaluations ``n_fev`` and ``extra["n_rejected"]``.
     """
     return run_chunked(
-        _KERNEL,
+        KERNEL,
         problem,
         rtol=rtol,
         atol=atol,
@@ -488,5 +499,5 @@ def run(
         first_step=first_step,
         max_steps=max_steps,
         cancel=cancel,
-        chunk_work=_CHUNK_WORK,
+        chunk_work=CHUNK_WORK,
     )

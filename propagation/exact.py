@@ -242,9 +242,12 @@ def _analyse(inertia_B: ArrayLike, omega0_B: ArrayLike, axisym_rtol: float) -> _
     i1, i2, i3 = (float(x) for x in moments)
     h_norm = float(np.linalg.norm(moments * w))
 
-    def simple(regime: str) -> _Motion:
-        # Regimes with closed-form circular motion need only the shared constants.
-        return _Motion(regime=regime, moments=moments, axes=axes, omega_P=w, h_norm=h_norm)
+    def simple(regime: str, **elliptic: Any) -> _Motion:
+        # Regimes with closed-form circular motion need only the shared constants; the
+        # triaxial ones add their elliptic constants.
+        return _Motion(
+            regime=regime, moments=moments, axes=axes, omega_P=w, h_norm=h_norm, **elliptic
+        )
 
     tol = rtol * i3
     if i3 - i1 <= tol:
@@ -309,43 +312,32 @@ def _analyse(inertia_B: ArrayLike, omega0_B: ArrayLike, axisym_rtol: float) -> _
     u_abs = abs(s) * float(elliprf(c * c, d * d, 1.0))
     if not all(math.isfinite(x) for x in (s, c, d, lam, nu, coef, u_abs)) or lam == 0.0:
         return simple("pure-spin")  # safety net; _TINY should prevent this
-    if regime == "separatrix":
-        return _Motion(
-            regime=regime,
-            moments=moments,
-            axes=axes,
-            omega_P=w,
-            h_norm=h_norm,
-            m=1.0,
-            m1=0.0,
+
+    def triaxial(u: float, **more: Any) -> _Motion:
+        # The elliptic constants of both triaxial cases; u = |u0|, its sign that of sn u0.
+        return simple(
+            regime,
             lam=lam,
             udot=udot_sign * lam,
             amp=amp,
             signs=signs,
-            u0=math.copysign(u_abs, s),
+            u0=math.copysign(u, s),
             nu=nu,
             coef=coef,
+            **more,
         )
+
+    if regime == "separatrix":
+        return triaxial(u_abs, m=1.0, m1=0.0)
     la, lb = _landen_levels(m1)
     k_half = math.pi / (2.0 * la[-1])
     if c < 0.0:
         u_abs = 2.0 * k_half - u_abs
-    return _Motion(
-        regime=regime,
-        moments=moments,
-        axes=axes,
-        omega_P=w,
-        h_norm=h_norm,
+    return triaxial(
+        u_abs,
         m=float(m_f),
         m1=m1,
         K=k_half,
-        lam=lam,
-        udot=udot_sign * lam,
-        amp=amp,
-        signs=signs,
-        u0=math.copysign(u_abs, s),
-        nu=nu,
-        coef=coef,
         J_K=float(elliprj(0.0, m1, 1.0, 1.0 + nu)) / 3.0,
         landen_a=la,
         landen_b=lb,

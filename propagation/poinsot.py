@@ -548,7 +548,7 @@ def poinsot_geometry(
 
     Give a :class:`~propagation.trajectory.Trajectory` (or any object with ``t``, ``q``,
     ``omega_B``, ``inertia_B`` and optionally ``torque_B``; for a
-    :class:`~propagation.dissipation.DissipativeTrajectory` the rigid rate ``I^-1 h_B`` is the
+    :class:`~propagation.dissipation.DissipatedTrajectory` the rigid rate ``I^-1 h_B`` is the
     rate drawn, so the plane keeps its normal and closes in as ``T`` decays), or the arrays:
     ``t (N,)`` [s] (optional, default ``0..N-1``), ``q_BN (N, 4)`` unit scalar-last,
     ``omega_B (N, 3)`` [rad/s], ``inertia_B (3, 3)`` [kg m^2], ``torque_B (N, 3)`` or ``(3,)``

@@ -353,8 +353,8 @@ def propagate(
     dissipation : ``lambda >= 0`` [1/(N m s)], internal energy dissipation of a quasi-rigid
         body (:mod:`propagation.dissipation`: ``h_N`` fixed, ``T`` decays to a major-axis
         spin). ``0`` (default) is the rigid body, run by ``method`` unchanged. ``> 0`` needs a
-        method of :data:`propagation.dissipation.DISSIPATIVE_METHODS` (``dop853``, ``rk45``,
-        ``scipy-rk45``: scipy's DOP853 / RK45 on the dissipative equations, uncompiled), no
+        method of :data:`propagation.dissipation.DISSIPATIVE_METHODS` (``dop853``, ``rk45``:
+        the same compiled kernels; ``scipy-rk45``: scipy's RK45 on the same equations), no
         torque and no ``options``; anything else raises :class:`MethodNotApplicable` naming
         the method and the rule. ``omega0_B`` stays the body rate at ``t[0]`` (the initial
         momentum solves ``omega0 = I^-1 h + lambda h x I^-1 h``).

@@ -30,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from types import MappingProxyType
@@ -175,6 +175,41 @@ def _check_angle(value: Any, *, name: str) -> float:
     return x
 
 
+def _check_angle_and_w(profile: Any, angle: str) -> None:
+    """Validate a profile's angle field ``angle`` and its ``w`` in place (frozen dataclass)."""
+    object.__setattr__(profile, angle, _check_angle(getattr(profile, angle), name=angle))
+    object.__setattr__(profile, "w", _check_w(profile.w, name="w"))
+
+
+def _law_text(w: tuple[float, ...]) -> str:
+    """Eq. 79's law with its coefficients, for :meth:`describe`."""
+    w0, w1, w2, w3 = w
+    return f"{w0:g} + {w1:g} t + {w2:g} sin({w3:g} t) rad/s"
+
+
+#: ``direction(phase) -> (v, dv/dphase)``, each ``(N, 3)``: a profile's rate direction.
+_Direction = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
+
+
+def _law_rates(
+    w: tuple[float, ...],
+    t: ArrayLike,
+    direction: _Direction,
+    *,
+    kappa: float = 1.0,
+    derivative: bool = False,
+) -> NDArray[np.float64]:
+    """``m(t) v(phase)`` ``(N, 3)``, or with ``derivative`` its time derivative
+    ``m'(t) v + kappa m(t)^2 dv/dphase``, where ``m`` is eq. 79's law and
+    ``phase = kappa ∫_0^t m`` (eq. 80): the form every profile's rates share."""
+    tt = _times(t)
+    m = _magnitude(w, tt)
+    v, dv = direction(kappa * _magnitude_integral(w, tt))
+    if not derivative:
+        return m[:, None] * v
+    return _magnitude_rate(w, tt)[:, None] * v + (kappa * m * m)[:, None] * dv
+
+
 # --------------------------------------------------------------------------------------------
 # Profiles
 # --------------------------------------------------------------------------------------------
@@ -196,15 +231,13 @@ class ConingProfile:
     name = "coning"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "epsilon", _check_angle(self.epsilon, name="epsilon"))
-        object.__setattr__(self, "w", _check_w(self.w, name="w"))
+        _check_angle_and_w(self, "epsilon")
 
     def describe(self) -> str:
         """One line for notes and labels."""
-        w0, w1, w2, w3 = self.w
         return (
             f"pure coning (Patera sec. 5), epsilon {math.degrees(self.epsilon):g} deg, "
-            f"alpha(t) = {w0:g} + {w1:g} t + {w2:g} sin({w3:g} t) rad/s"
+            f"alpha(t) = {_law_text(self.w)}"
         )
 
     def slew_rate(self, t: ArrayLike) -> NDArray[np.float64]:
@@ -223,26 +256,20 @@ class ConingProfile:
         """``lambda = ∫ |omega| dt = 2 sin(epsilon/2) Omega`` (eq. 51) ``(N,)`` [rad]."""
         return 2.0 * math.sin(0.5 * self.epsilon) * self.Omega(t)
 
+    def _direction(self, phi: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        # Eq. 49 over alpha, and its derivative in phi.
+        se, ce = math.sin(self.epsilon), math.cos(self.epsilon)
+        c, s = np.cos(phi), np.sin(phi)
+        v = np.stack([se * c, -se * s, np.full_like(phi, 1.0 - ce)], axis=-1)
+        return v, np.stack([-se * s, -se * c, np.zeros_like(phi)], axis=-1)
+
     def omega_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """Body rates ``(N, 3)`` [rad/s], eq. 49."""
-        tt = _times(t)
-        a = _magnitude(self.w, tt)
-        phi = _magnitude_integral(self.w, tt)
-        se, ce = math.sin(self.epsilon), math.cos(self.epsilon)
-        return a[:, None] * np.stack(
-            [se * np.cos(phi), -se * np.sin(phi), np.full_like(phi, 1.0 - ce)], axis=-1
-        )
+        return _law_rates(self.w, t, self._direction)
 
     def omega_dot_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """``d omega_B / dt`` ``(N, 3)`` [rad/s^2] (derivative of eq. 49)."""
-        tt = _times(t)
-        a = _magnitude(self.w, tt)
-        a_dot = _magnitude_rate(self.w, tt)
-        phi = _magnitude_integral(self.w, tt)
-        se, ce = math.sin(self.epsilon), math.cos(self.epsilon)
-        v = np.stack([se * np.cos(phi), -se * np.sin(phi), np.full_like(phi, 1.0 - ce)], -1)
-        dv = np.stack([-se * np.sin(phi), -se * np.cos(phi), np.zeros_like(phi)], -1)
-        return a_dot[:, None] * v + (a * a)[:, None] * dv
+        return _law_rates(self.w, t, self._direction, derivative=True)
 
     def alpha_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """Slew-rate vector ``[0, 0, -alpha]`` ``(N, 3)`` [rad/s] (eq. 50)."""
@@ -287,8 +314,7 @@ class AxisymmetricProfile:
     name = "patera_axisymmetric"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "theta", _check_angle(self.theta, name="theta"))
-        object.__setattr__(self, "w", _check_w(self.w, name="w"))
+        _check_angle_and_w(self, "theta")
         if (self.I_T is None) != (self.I_S is None):
             raise ValueError("I_T, I_S: give both moments or neither")
         for key in ("I_T", "I_S"):
@@ -314,13 +340,12 @@ class AxisymmetricProfile:
 
     def describe(self) -> str:
         """One line for notes and labels."""
-        w0, w1, w2, w3 = self.w
         moments = (
             f"I_T {self.I_T:g}, I_S {self.I_S:g} kg m^2" if self.complete else "I_T, I_S of body"
         )
         return (
             f"axisymmetric (Patera sec. 4, Table 2), theta {math.degrees(self.theta):g} deg, "
-            f"omega(t) = {w0:g} + {w1:g} t + {w2:g} sin({w3:g} t) rad/s, {moments}"
+            f"omega(t) = {_law_text(self.w)}, {moments}"
         )
 
     def with_inertia(
@@ -389,26 +414,20 @@ class AxisymmetricProfile:
         r = i_s / i_t
         return self.lam(t) * math.sqrt(math.sin(self.theta) ** 2 + (r * math.cos(self.theta)) ** 2)
 
+    def _direction(self, om: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        # Eq. 27 in frame F over omega(t), and its derivative in Omega.
+        st, ct = math.sin(self.theta), math.cos(self.theta)
+        c, s = np.cos(om), np.sin(om)
+        v = np.stack([st * c, st * s, np.full_like(om, ct)], axis=-1)
+        return v, np.stack([-st * s, st * c, np.zeros_like(om)], axis=-1)
+
     def omega_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """Body rates ``(N, 3)`` [rad/s] (eqs. 27, 79)."""
-        tt = _times(t)
-        mag = _magnitude(self.w, tt)
-        om = self.kappa * _magnitude_integral(self.w, tt)
-        st, ct = math.sin(self.theta), math.cos(self.theta)
-        v = np.stack([st * np.cos(om), st * np.sin(om), np.full_like(om, ct)], axis=-1)
-        return to_frame(self.frame_B, mag[:, None] * v)
+        return to_frame(self.frame_B, _law_rates(self.w, t, self._direction, kappa=self.kappa))
 
     def omega_dot_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """``d omega_B / dt`` ``(N, 3)`` [rad/s^2]."""
-        tt = _times(t)
-        mag = _magnitude(self.w, tt)
-        mag_dot = _magnitude_rate(self.w, tt)
-        kappa = self.kappa
-        om = kappa * _magnitude_integral(self.w, tt)
-        st, ct = math.sin(self.theta), math.cos(self.theta)
-        v = np.stack([st * np.cos(om), st * np.sin(om), np.full_like(om, ct)], axis=-1)
-        dv = np.stack([-st * np.sin(om), st * np.cos(om), np.zeros_like(om)], axis=-1)
-        out = mag_dot[:, None] * v + (kappa * mag * mag)[:, None] * dv
+        out = _law_rates(self.w, t, self._direction, kappa=self.kappa, derivative=True)
         return to_frame(self.frame_B, out)
 
     def alpha_B(self, t: ArrayLike) -> NDArray[np.float64]:
@@ -450,15 +469,13 @@ class FixedAxisSlewProfile:
     name = "fixed_axis_slew"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "theta", _check_angle(self.theta, name="theta"))
-        object.__setattr__(self, "w", _check_w(self.w, name="w"))
+        _check_angle_and_w(self, "theta")
 
     def describe(self) -> str:
         """One line for notes and labels."""
-        w0, w1, w2, w3 = self.w
         return (
             f"fixed-axis slewing (Patera sec. 6, Table 1), theta {math.degrees(self.theta):g} "
-            f"deg, omega(t) = {w0:g} + {w1:g} t + {w2:g} sin({w3:g} t) rad/s"
+            f"deg, omega(t) = {_law_text(self.w)}"
         )
 
     def phi(self, t: ArrayLike) -> NDArray[np.float64]:
@@ -477,16 +494,16 @@ class FixedAxisSlewProfile:
         """``-omega_N`` ``(N, 3)`` (see the class docstring)."""
         return -self.omega_N(t)
 
+    def _direction(self, p: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        # Eq. 72 over omega(t), and its derivative in phi.
+        st, ct = math.sin(self.theta), math.cos(self.theta)
+        c, s = np.cos(p), np.sin(p)
+        v = np.stack([-ct * st * c, -ct * st * s, np.full_like(p, st * st)], axis=-1)
+        return v, np.stack([ct * st * s, -ct * st * c, np.zeros_like(p)], axis=-1)
+
     def omega_dot_B(self, t: ArrayLike) -> NDArray[np.float64]:
         """``d omega_B / dt`` ``(N, 3)`` [rad/s^2]."""
-        tt = _times(t)
-        w = _magnitude(self.w, tt)
-        w_dot = _magnitude_rate(self.w, tt)
-        p = _magnitude_integral(self.w, tt)
-        st, ct = math.sin(self.theta), math.cos(self.theta)
-        v = np.stack([-ct * st * np.cos(p), -ct * st * np.sin(p), np.full_like(p, st * st)], -1)
-        dv = np.stack([ct * st * np.sin(p), -ct * st * np.cos(p), np.zeros_like(p)], -1)
-        return -(w_dot[:, None] * v + (w * w)[:, None] * dv)
+        return -_law_rates(self.w, t, self._direction, derivative=True)
 
     def transformation(self, t: ArrayLike, *, form: str = "77c") -> NDArray[np.float64]:
         """Eq. 77 ``(N, 4)``: ``"77c"``: ``R(k, -phi) R[c, phi cos(theta)]``, ``"77b"``:

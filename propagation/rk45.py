@@ -101,6 +101,7 @@ from .rk_driver import (
     check_tolerances,
     clip_step,
     control_step,
+    dissipative_rhs,
     initial_state,
     kernel_arrays,
     kernel_state,
@@ -116,8 +117,10 @@ from .rk_driver import (
 )
 
 __all__ = [
+    "CHUNK_WORK",
     "DEFAULT_ATOL",
     "DEFAULT_RTOL",
+    "KERNEL",
     "check_first_step",
     "check_tolerances",
     "initial_state",
@@ -190,7 +193,7 @@ del _arr
 
 # Work units (one per step attempt, one per dense-output sample) per kernel call: ~10-30 ms,
 # so a cancel token checked between calls stops the run well within 0.1 s.
-_CHUNK_WORK = 65_536
+CHUNK_WORK = 65_536
 # Stage array k (7, 7) and dense-output coefficients q_dense (7, 4) of the kernel state.
 _STATE_SHAPES = (7, (7, 4))
 
@@ -201,6 +204,7 @@ def _dopri45_chunk(
     inertia,
     inv_inertia,
     torque,
+    lam,
     rtol,
     atol,
     max_step,
@@ -223,7 +227,8 @@ def _dopri45_chunk(
     ``t_eval`` loop, cut into chunks: all state lives in the arrays ``y`` (7,), ``y_new``
     (7,), ``f`` (7,), ``k`` (7, 7), ``q_dense`` (7, 4), ``fstate`` (4,), ``istate`` (5,), so a
     sequence of calls performs exactly the floating-point operations of one uninterrupted
-    run. ``first_step <= 0`` selects the initial step automatically. Attempted steps
+    run. ``lam`` is the dissipation of :func:`propagation.rk_driver.model_rhs` (0.0: the rigid
+    body). ``first_step <= 0`` selects the initial step automatically. Attempted steps
     (accepted + rejected) beyond ``max_steps`` stop with ``STATUS_LIMIT``. The samples go
     straight into the trajectory's arrays ``q_out`` (N, 4) and ``w_out`` (N, 3) (no (N, 7)
     buffer and copies). Returns a status code (``propagation.rk_driver``).
@@ -237,7 +242,7 @@ def _dopri45_chunk(
 
     begin_integration(
         t_eval, y, f, fstate, istate, first_step, max_step, rtol, atol, inertia, inv_inertia,
-        torque, 4,
+        torque, lam, 4,
     )  # fmt: skip
     t, h_abs, t_new, h, n_steps, n_rejected, n_fev, i_out, phase = load_state(fstate, istate)
     status = STATUS_MORE
@@ -314,13 +319,19 @@ def _dopri45_chunk(
                     for m in range(s):
                         acc += k[m, j] * _A[s, m]
                     y_stage[j] = y[j] + acc * h
-                rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                if lam == 0.0:  # the rigid body: exactly rigid_rhs (model_rhs)
+                    rigid_rhs(y_stage, inertia, inv_inertia, torque, k[s])
+                else:
+                    dissipative_rhs(y_stage, inertia, inv_inertia, torque, lam, k[s])
             for j in range(n):
                 acc = 0.0
                 for m in range(6):
                     acc += k[m, j] * _B[m]
                 y_new[j] = y[j] + h * acc
-            rigid_rhs(y_new, inertia, inv_inertia, torque, k[6])
+            if lam == 0.0:
+                rigid_rhs(y_new, inertia, inv_inertia, torque, k[6])
+            else:
+                dissipative_rhs(y_new, inertia, inv_inertia, torque, lam, k[6])
             n_fev += 6
             work += 1
 
@@ -380,6 +391,7 @@ def _dopri45(
         inertia,
         inv_inertia,
         torque,
+        0.0,  # the rigid body
         rtol,
         atol,
         max_step,
@@ -399,7 +411,7 @@ def _dopri45(
     return status, istate[I_STEPS], istate[I_REJECTED], istate[I_FEV]
 
 
-_KERNEL = CompiledKernel(
+KERNEL = CompiledKernel(
     name="rk45",
     chunk=_dopri45_chunk,
     n_stages=_STATE_SHAPES[0],
@@ -446,7 +458,7 @@ def run(
     ``n_steps``, right-hand-side evaluations ``n_fev`` and ``extra["n_rejected"]``.
     """
     return run_chunked(
-        _KERNEL,
+        KERNEL,
         problem,
         rtol=rtol,
         atol=atol,
@@ -454,7 +466,7 @@ def run(
         first_step=first_step,
         max_steps=max_steps,
         cancel=cancel,
-        chunk_work=_CHUNK_WORK,  # read at call time (tests shrink it to resume everywhere)
+        chunk_work=CHUNK_WORK,  # read at call time (tests shrink it to resume everywhere)
     )
 
 

@@ -2,9 +2,15 @@
 
 Both methods integrate the 7-state ``x = [q_BN (4), omega_B (3)]`` of Vincenzi sec. 1 with a
 compiled embedded Runge-Kutta pair and scipy's step control; they differ only in their
-tableau, error estimate and dense output. Everything else lives here, once:
+tableau, error estimate and dense output. The same kernels run the dissipative quasi-rigid
+body of :mod:`propagation.dissipation` (``dissipation = lambda > 0``): the state is then
+``[q_BN, w]`` with ``w = I^-1 h_B`` the rigid rate, and every right-hand-side call is
+:func:`rigid_rhs` at ``lambda = 0`` (the rigid body's operations, unchanged) and
+:func:`dissipative_rhs` otherwise (:func:`model_rhs` is that choice as a function).
+Everything else lives here, once:
 
-* the compiled pieces both kernels call: the right-hand side :func:`rigid_rhs`, scipy's
+* the compiled pieces both kernels call: the right-hand sides :func:`rigid_rhs`,
+  :func:`dissipative_rhs` and :func:`model_rhs`, scipy's
   initial step selection :func:`select_initial_step`, the start of a run
   (:func:`begin_integration`), the step-size clipping and controller of scipy's Runge-Kutta
   base class (:func:`clip_step`, :func:`next_step`, :func:`control_step`), and the resumable
@@ -54,10 +60,12 @@ __all__ = [
     "check_tolerances",
     "clip_step",
     "control_step",
+    "dissipative_rhs",
     "initial_state",
     "kernel_arrays",
     "kernel_state",
     "load_state",
+    "model_rhs",
     "next_step",
     "rigid_rhs",
     "rms_norm",
@@ -116,6 +124,52 @@ def rigid_rhs(y, inertia, inv_inertia, torque, out):  # pragma: no cover - compi
 
 
 @njit(cache=True, nogil=True)
+def dissipative_rhs(y, inertia, inv_inertia, torque, lam, out):  # pragma: no cover - compiled
+    """x_dot into ``out`` (7,) of the quasi-rigid body of :mod:`propagation.dissipation`.
+
+    The state is ``[q_BN, w]`` with ``w = I^-1 h_B`` the rigid rate; the frame turns at
+    ``omega = w + lam h x w`` (``h = I w``)::
+
+        q_dot = 1/2 q ⊗ [omega, 0],    w_dot = I^-1 (M - omega x h)
+
+    (``h_dot = h x omega`` torque-free, so ``h_N = R(q) h`` stays fixed). At ``lam = 0`` this
+    is the rigid body, but the kernels then call :func:`rigid_rhs` itself (:func:`model_rhs`).
+    """
+    qx, qy, qz, qw = y[0], y[1], y[2], y[3]
+    wx, wy, wz = y[4], y[5], y[6]
+    hx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
+    hy = inertia[1, 0] * wx + inertia[1, 1] * wy + inertia[1, 2] * wz
+    hz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
+    ox = wx + lam * (hy * wz - hz * wy)
+    oy = wy + lam * (hz * wx - hx * wz)
+    oz = wz + lam * (hx * wy - hy * wx)
+    out[0] = 0.5 * (qw * ox + qy * oz - qz * oy)
+    out[1] = 0.5 * (qw * oy + qz * ox - qx * oz)
+    out[2] = 0.5 * (qw * oz + qx * oy - qy * ox)
+    out[3] = -0.5 * (qx * ox + qy * oy + qz * oz)
+    rx = torque[0] - (oy * hz - oz * hy)
+    ry = torque[1] - (oz * hx - ox * hz)
+    rz = torque[2] - (ox * hy - oy * hx)
+    out[4] = inv_inertia[0, 0] * rx + inv_inertia[0, 1] * ry + inv_inertia[0, 2] * rz
+    out[5] = inv_inertia[1, 0] * rx + inv_inertia[1, 1] * ry + inv_inertia[1, 2] * rz
+    out[6] = inv_inertia[2, 0] * rx + inv_inertia[2, 1] * ry + inv_inertia[2, 2] * rz
+
+
+@njit(cache=True, nogil=True)
+def model_rhs(y, inertia, inv_inertia, torque, lam, out):  # pragma: no cover - compiled
+    """x_dot into ``out`` (7,): :func:`rigid_rhs` at ``lam == 0`` (the same operations, so a
+    rigid run is bit-identical to one without this switch), else :func:`dissipative_rhs`.
+
+    The kernels' stage loops make this choice at each call site themselves (a call through
+    this function costs the rigid kernel ~2x: numba then no longer inlines the rigid one).
+    """
+    if lam == 0.0:
+        rigid_rhs(y, inertia, inv_inertia, torque, out)
+    else:
+        dissipative_rhs(y, inertia, inv_inertia, torque, lam, out)
+
+
+@njit(cache=True, nogil=True)
 def rms_norm(x):  # pragma: no cover - compiled
     s = 0.0
     for i in range(x.shape[0]):
@@ -125,9 +179,10 @@ def rms_norm(x):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def select_initial_step(
-    t0, y0, f0, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque, order
+    t0, y0, f0, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque, lam, order
 ):  # pragma: no cover - compiled
-    """scipy.integrate._ivp.common.select_initial_step for an error estimator of ``order``."""
+    """scipy.integrate._ivp.common.select_initial_step for an error estimator of ``order``
+    (``lam``: the dissipation of :func:`model_rhs`)."""
     n = y0.shape[0]
     interval = abs(t_bound - t0)
     tmp = np.empty(n)
@@ -146,7 +201,7 @@ def select_initial_step(
     for i in range(n):
         y1[i] = y0[i] + h0 * f0[i]
     f1 = np.empty(n)
-    rigid_rhs(y1, inertia, inv_inertia, torque, f1)
+    model_rhs(y1, inertia, inv_inertia, torque, lam, f1)
     for i in range(n):
         tmp[i] = (f1[i] - f0[i]) / (atol + abs(y0[i]) * rtol)
     d2 = rms_norm(tmp) / h0
@@ -171,9 +226,10 @@ def begin_integration(
     inertia,
     inv_inertia,
     torque,
+    lam,
     order,
 ):  # pragma: no cover - compiled
-    """Phase 0 -> 1 (once per run): ``f = x_dot(y)`` and the first step.
+    """Phase 0 -> 1 (once per run): ``f = x_dot(y)`` (:func:`model_rhs`) and the first step.
 
     ``first_step > 0`` is used as given, else scipy's selection for an error estimator of
     ``order`` (4 for RK45, 7 for DOP853). A no-op after the first chunk.
@@ -181,14 +237,25 @@ def begin_integration(
     if istate[I_PHASE] != 0:
         return
     fstate[F_T] = t_eval[0]
-    rigid_rhs(y, inertia, inv_inertia, torque, f)
+    model_rhs(y, inertia, inv_inertia, torque, lam, f)
     istate[I_FEV] = 1
     if first_step > 0.0:
         fstate[F_H_ABS] = first_step
     else:
         t_bound = t_eval[t_eval.shape[0] - 1]
         fstate[F_H_ABS] = select_initial_step(
-            fstate[F_T], y, f, t_bound, max_step, rtol, atol, inertia, inv_inertia, torque, order
+            fstate[F_T],
+            y,
+            f,
+            t_bound,
+            max_step,
+            rtol,
+            atol,
+            inertia,
+            inv_inertia,
+            torque,
+            lam,
+            order,
         )
         istate[I_FEV] += 1
     istate[I_PHASE] = 1
@@ -329,9 +396,10 @@ class CompiledKernel:
     """A compiled method as :func:`run_chunked` drives it.
 
     name : the method's name in messages (``"rk45"``).
-    chunk : the njit kernel ``chunk(t, inertia, inv_inertia, torque, rtol, atol, max_step,
-        first_step, y, y_new, f, k, dense, fstate, istate, max_work, max_steps, q_out, w_out)``
-        returning a status code.
+    chunk : the njit kernel ``chunk(t, inertia, inv_inertia, torque, lam, rtol, atol,
+        max_step, first_step, y, y_new, f, k, dense, fstate, istate, max_work, max_steps,
+        q_out, w_out)`` returning a status code (``lam``: the dissipation of
+        :func:`model_rhs`, 0.0 for the rigid body).
     n_stages : rows of the stage array ``k`` (n_stages, 7).
     dense_shape : shape of the dense-output coefficients ``dense``.
     scipy_method : scipy's class of the same algorithm (``"RK45"``, ``"DOP853"``), which runs
@@ -373,6 +441,7 @@ def run_chunked(
     max_steps: int | None,
     cancel: CancelToken | None,
     chunk_work: int,
+    dissipation: float = 0.0,
 ) -> MethodResult:
     """Run ``kernel`` on ``problem`` in chunks of ``chunk_work`` work units (one per step
     attempt, one per output sample), checking ``cancel`` between chunks.
@@ -380,13 +449,24 @@ def run_chunked(
     Options as in :func:`propagation.rk45.run`. ``max_steps`` (attempted steps) defaults to
     :data:`~propagation.limits.DEFAULT_MAX_STEPS` in the kernel and to
     :data:`~propagation.limits.DEFAULT_MAX_STEPS_PYTHON` for a callable torque, which runs
-    scipy's ``kernel.scipy_method`` instead (:func:`run_callable`).
+    scipy's ``kernel.scipy_method`` instead (:func:`run_callable`). ``dissipation`` (``lambda``
+    [1/(N m s)], finite; default 0.0, the rigid body) selects the dissipative model of
+    :func:`model_rhs`: ``problem.omega0_B`` and the returned ``omega_B`` are then the rigid
+    rate ``w = I^-1 h_B`` (:func:`propagation.dissipation.run_dissipative` converts).
     """
     rtol, atol, max_step = check_tolerances(rtol, atol, max_step)
+    lam = _as_float(dissipation, "dissipation")
+    if not math.isfinite(lam):
+        raise ValueError(f"dissipation must be a finite number [1/(N m s)]; got {dissipation!r}")
     t = np.ascontiguousarray(problem.t, dtype=np.float64)
     h0 = check_first_step(first_step, t)
     check_cancel(cancel)
     if callable(problem.torque_B):
+        if lam != 0.0:
+            raise ValueError(
+                "dissipation: a callable torque cannot run in the compiled kernel, and the "
+                "dissipative model is torque-free; remove one of them"
+            )
         return run_callable(
             problem,
             scipy_method=kernel.scipy_method,
@@ -405,7 +485,7 @@ def run_chunked(
     y, y_new, f, k, dense, fstate, istate = kernel_state(y0, kernel.n_stages, kernel.dense_shape)
     while True:
         status = kernel.chunk(
-            t, inertia, inv_inertia, torque, rtol, atol, max_step, h0,
+            t, inertia, inv_inertia, torque, lam, rtol, atol, max_step, h0,
             y, y_new, f, k, dense, fstate, istate, chunk_work, limit, q_out, w_out,
         )  # fmt: skip
         if status != STATUS_MORE:

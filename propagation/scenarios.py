@@ -50,8 +50,8 @@ Schema (every key below; anything else is reported as an unknown key)::
 
 With ``[dissipation] rate = lambda > 0`` the body is quasi-rigid (:mod:`propagation.dissipation`:
 ``omega = I^-1 h_B + lambda h_B x I^-1 h_B``, ``h_N`` fixed, ``dT/dt = -lambda |h x w|^2``),
-integrated by scipy's DOP853 (method ``dop853``) or RK45 (``rk45``, ``scipy-rk45``),
-uncompiled; other methods, a torque, ``[kinematics]`` and method options are refused with
+integrated by the rigid body's compiled kernels (methods ``dop853``, ``rk45``) or scipy's
+RK45 (``scipy-rk45``); other methods, a torque, ``[kinematics]`` and method options are refused with
 the rule. ``initial.rates`` stays the body rate at time 0 (the initial momentum ``h_B0``
 solves ``rates = I^-1 h + lambda h x I^-1 h``). The ``[lesson]`` table
 (:mod:`propagation.lessons`) lives in the scenario file itself rather than in a sibling file,

@@ -579,7 +579,7 @@ def stability_readout(
     """The stability readout of a state or a trajectory (module docstring for the definitions).
 
     Give a :class:`~propagation.trajectory.Trajectory` (``t``, ``omega_B``, ``inertia_B``,
-    ``torque_B``; for a :class:`~propagation.dissipation.DissipativeTrajectory` the rigid rate
+    ``torque_B``; for a :class:`~propagation.dissipation.DissipatedTrajectory` the rigid rate
     ``I^-1 h_B``, whose ``T`` and ``h`` are the run's), or ``omega_B (3,)`` (a state) /
     ``(N, 3)`` [rad/s] with ``inertia_B (3, 3)`` [kg m^2], optional ``t (N,)`` [s] and
     ``torque_B (N, 3)`` / ``(3,)`` [N m].

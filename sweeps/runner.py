@@ -75,6 +75,14 @@ MANIFEST = "_sweep.json"
 #: Column holding each run's whole scenario as TOML text (results written before it have none).
 SCENARIO_COLUMN = "scenario_toml"
 _PART = "part-{:06d}.parquet"
+#: Sent messages each Dask comm opened by :func:`run_sweep` keeps for debugging (Dask's
+#: ``distributed.admin.low-level-log-length``, default 1000). Each batch's task message holds
+#: a copy of the base scenario and the batch's parameters (~22 KiB in memory for 50 runs),
+#: and the in-process scheduler of a local cluster kept the last 1000 per worker (the
+#: client's own comm kept its submissions too): a 10 000-run sweep's client grew ~0.66 MiB
+#: per 1000 runs, every batch it sent, until ~1000 batches per worker (measured with
+#: benchmarks/bench_sweeps.py and tracemalloc). 10 bounds that to a few hundred KiB.
+MESSAGE_LOG_LENGTH = 10
 
 
 class SweepOutputError(ValueError):
@@ -311,6 +319,7 @@ def run_sweep(
     :class:`SweepConnectError` or :class:`SweepRunError` (written partitions are kept: running
     again resumes).
     """
+    import dask
     from dask.distributed import Client, KilledWorker, as_completed
 
     start = time.perf_counter()
@@ -325,13 +334,16 @@ def run_sweep(
         return SweepResult(out_path, plan.n_runs, plan.n_batches, skipped, 0, 0, 0.0, "none")
     schema = output_schema(plan)
     cluster = None
-    if scheduler:
-        client = _connect(scheduler, connect_timeout)
-        used = f"scheduler {scheduler}"
-    else:
-        used = mode or DEFAULT_MODE
-        cluster = local_cluster(used, workers)
-        client = Client(cluster, set_as_default=False)
+    # Comms read the log length when they open: the client's, the local scheduler's streams to
+    # its workers (a worker that a nanny restarts later gets Dask's default).
+    with dask.config.set({"distributed.admin.low-level-log-length": MESSAGE_LOG_LENGTH}):
+        if scheduler:
+            client = _connect(scheduler, connect_timeout)
+            used = f"scheduler {scheduler}"
+        else:
+            used = mode or DEFAULT_MODE
+            cluster = local_cluster(used, workers)
+            client = Client(cluster, set_as_default=False)
     written = failed = 0
     try:
         threads = sum(client.nthreads().values()) or 1

@@ -1,7 +1,13 @@
 """Independent oracles shared by several test files (never computed by the code under test).
 
+* :data:`SEED_INERTIA`, :data:`SEED_OMEGA0`, :data:`SEED_Q0`: Vincenzi's torque-free
+  validation case (Vincenzi sec. 3), typed in from the document, independently of the
+  ``seed_torque_free`` preset's copy (``SEED_Q0`` as printed, 8 digits: normalise it).
 * :data:`PATERA_TABLE1`, :data:`PATERA_TABLE2`: Patera's Tables 1 and 2 (Sections 6
   and 7), typed in here from the paper, independently of ``propagation.rate_profiles``' copy.
+* :func:`patera_table2_rhs`: ``q_dot`` of Table 2's rate history written out in scalars.
+* :func:`dop853_reference`: scipy's DOP853 at tight tolerances on a given 7-state
+  right-hand side (the integrator is scipy's, not the project's).
 * :func:`classical_axisymmetric`: the textbook torque-free motion of an axisymmetric body,
   written from its derivation with the quaternion algebra (itself checked against scipy in
   tests/test_quaternion.py) and checked against DOP853 in tests/test_slewing.py.
@@ -9,9 +15,19 @@
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from propagation.quaternion import quat_from_axis_angle, quat_multiply, quat_rotate
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from propagation.quaternion import quat_from_axis_angle, quat_multiply, quat_normalize, quat_rotate
+
+#: Vincenzi sec. 3: inertia [kg m^2], body rates [rad/s], q_BN [x, y, z, w] as printed.
+SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
+SEED_Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])
+for _arr in (SEED_INERTIA, SEED_OMEGA0, SEED_Q0):
+    _arr.setflags(write=False)  # shared by several test files: none may change them
 
 #: Table 1 (Section 6): case -> (time s, Theta deg, w0 rad/s, w1 rad/s^2).
 PATERA_TABLE1 = {
@@ -29,6 +45,50 @@ PATERA_TABLE2 = {
     4: (75, 75, 2, 2, 80, 10, 30),
     5: (50, 25, 4, 0.5, 60, 30, 10),
 }
+
+
+def dop853_reference(t, q0, omega0, fun, *, args=(), dense=False):
+    """scipy's DOP853 at rtol 1e-13, atol 1e-15 on the 7-state ``[q, omega]`` with the
+    right-hand side ``fun(t, y, *args)``: ``(q (N, 4) normalised, omega (N, 3), solution)``
+    at the times ``t``; ``RuntimeError`` with scipy's message when it fails."""
+    sol = solve_ivp(
+        fun,
+        (t[0], t[-1]),
+        np.concatenate([q0, omega0]),
+        method="DOP853",
+        rtol=1e-13,
+        atol=1e-15,
+        t_eval=t,
+        args=args,
+        dense_output=dense,
+    )
+    if not sol.success:
+        raise RuntimeError(sol.message)
+    return quat_normalize(sol.y[:4].T), sol.y[4:].T, sol
+
+
+def patera_table2_rhs(theta, w, i_t, i_s):
+    """``q_dot = 1/2 q ⊗ omega`` for Table 2's rates (Patera eqs. 27, 30, 79-80) written out in
+    scalars from the paper, fast enough for DOP853 at rtol 1e-13: ``theta`` [rad], ``w`` the
+    four coefficients of ``omega(t) = w0 + w1 t + w2 sin(w3 t)``, ``i_t``/``i_s`` [kg m^2]."""
+    w0, w1, w2, w3 = w
+    kappa = math.cos(theta) * (i_s / i_t - 1.0)
+    st, ct = math.sin(theta), math.cos(theta)
+
+    def rhs(t, q):
+        m = w0 + w1 * t + w2 * math.sin(w3 * t)
+        lam = w0 * t + 0.5 * w1 * t * t + (w2 / w3) * (1.0 - math.cos(w3 * t))
+        p = kappa * lam
+        wx, wy, wz = m * st * math.cos(p), m * st * math.sin(p), m * ct
+        x, y, z, s = q
+        return [
+            0.5 * (s * wx + y * wz - z * wy),
+            0.5 * (s * wy + z * wx - x * wz),
+            0.5 * (s * wz + x * wy - y * wx),
+            -0.5 * (x * wx + y * wy + z * wz),
+        ]
+
+    return rhs
 
 
 def classical_axisymmetric(inertia, omega0, q0, t):

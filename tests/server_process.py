@@ -68,6 +68,11 @@ class ServerProcess:
                 return int(line.split()[1]) / 1024.0
         raise RuntimeError("no VmRSS")
 
+    def cpu_s(self) -> float:
+        """CPU time the server process has used so far [s], all threads (Linux /proc)."""
+        fields = Path(f"/proc/{self.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str, str, float]:
         """Send ``sig``; (status, stdout, stderr, seconds until the process was gone)."""
         start = time.perf_counter()

@@ -186,6 +186,17 @@ def _expected_pose(traj, t):
     return tuple(quat_xyzw_to_wxyz(np.asarray(q)))
 
 
+def _broadcast_and_follow(pair) -> None:
+    """The lecturer starts broadcasting, the student follows (both through their toggles)."""
+    _hub, lecturer, student, lgui, sgui = pair
+    lgui[LABELS["broadcast"]].user_sets(True)
+    lecturer.tick(0.0)
+    student.tick(0.0)
+    sgui[LABELS["follow"]].user_sets(True)
+    student.tick(0.0)
+    assert student._broadcast.following
+
+
 def test_invariant_follow_shows_the_lecturer_and_detach_restores_own(pair):
     hub, lecturer, student, lgui, sgui = pair
     assert hub.lecturer == 1
@@ -252,12 +263,7 @@ def test_invariant_broadcast_end_detaches_followers(pair):
     hub, lecturer, student, lgui, sgui = pair
     student.set_time(2.0)
     lecturer.set_time(9.0)
-    lgui[LABELS["broadcast"]].user_sets(True)
-    lecturer.tick(0.0)
-    student.tick(0.0)
-    sgui[LABELS["follow"]].user_sets(True)
-    student.tick(0.0)
-    assert student._broadcast.following
+    _broadcast_and_follow(pair)
     lgui[LABELS["broadcast"]].user_sets(False)
     student.tick(0.0)
     assert not student._broadcast.following
@@ -267,12 +273,7 @@ def test_invariant_broadcast_end_detaches_followers(pair):
 
 def test_invariant_lecturer_tab_closing_ends_broadcast(pair):
     hub, lecturer, student, lgui, sgui = pair
-    lgui[LABELS["broadcast"]].user_sets(True)
-    lecturer.tick(0.0)
-    student.tick(0.0)
-    sgui[LABELS["follow"]].user_sets(True)
-    student.tick(0.0)
-    assert student._broadcast.following
+    _broadcast_and_follow(pair)
     lecturer.close()
     student.tick(0.0)
     assert not student._broadcast.following and hub.lecturer is None

@@ -7,7 +7,6 @@ scipy ``Rotation`` for every attitude conversion (docs/conventions.md: ``dcm_BN 
 
 from __future__ import annotations
 
-import csv
 import errno
 import json
 import os
@@ -19,33 +18,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from cli_helpers import read_csv, run_cli
+from oracles import SEED_INERTIA
 from scipy.spatial.transform import Rotation
 
 from attitude import cli
-from attitude.cli import main
 from propagation.propagate import MethodNotApplicable
 from propagation.scenarios import DEFAULT_PRESET, list_presets, load_scenario
 from propagation.trajectory import CSV_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
-SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 SCIPY_SEQ = {str(i): "XYZ"[i - 1] for i in (1, 2, 3)}
 
 
 def _scipy_seq(sequence: str) -> str:
     return "".join(SCIPY_SEQ[c] for c in sequence)
-
-
-def _run(argv, capsys):
-    rc = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
-    return rows[0], np.array(rows[1:], dtype=float)
 
 
 def _write_scenario(path: Path, **changes) -> Path:
@@ -68,11 +55,11 @@ def _write_scenario(path: Path, **changes) -> Path:
 
 def test_invariant_propagate_csv_header_and_columns(tmp_path, capsys):
     out = tmp_path / "seed.csv"
-    rc, stdout, err = _run(
+    rc, stdout, err = run_cli(
         ["propagate", DEFAULT_PRESET, "--duration", 5, "--step", 0.5, "--out", out], capsys
     )
     assert rc == 0, err
-    header, data = _read_csv(out)
+    header, data = read_csv(out)
     assert header == list(CSV_COLUMNS)
     col = {name: data[:, i] for i, name in enumerate(header)}
     np.testing.assert_allclose(col["t"], np.arange(11) * 0.5, atol=1e-12)
@@ -101,10 +88,12 @@ def test_invariant_propagate_csv_header_and_columns(tmp_path, capsys):
 def test_cross_scipy_propagate_csv_other_sequence_and_unwrap(tmp_path, capsys):
     wrapped, unwrapped = tmp_path / "w.csv", tmp_path / "u.csv"
     base = ["propagate", DEFAULT_PRESET, "--duration", 60, "--step", 0.5]
-    assert _run([*base, "--euler-sequence", "321", "--out", wrapped], capsys)[0] == 0
-    assert _run([*base, "--euler-sequence", "321", "--unwrap", "--out", unwrapped], capsys)[0] == 0
-    _, a = _read_csv(wrapped)
-    _, b = _read_csv(unwrapped)
+    assert run_cli([*base, "--euler-sequence", "321", "--out", wrapped], capsys)[0] == 0
+    assert (
+        run_cli([*base, "--euler-sequence", "321", "--unwrap", "--out", unwrapped], capsys)[0] == 0
+    )
+    _, a = read_csv(wrapped)
+    _, b = read_csv(unwrapped)
     expected = Rotation.from_quat(a[:, 1:5]).as_euler("ZYX", degrees=True)
     np.testing.assert_allclose(a[:, 8:11], expected, atol=1e-8)
     assert np.max(np.abs(np.diff(b[:, 8:11], axis=0))) < 180.0  # continuous
@@ -114,7 +103,9 @@ def test_cross_scipy_propagate_csv_other_sequence_and_unwrap(tmp_path, capsys):
 
 def test_invariant_propagate_npz_keys(tmp_path, capsys):
     out = tmp_path / "run.npz"
-    rc, _, err = _run(["propagate", "seed_constant_torque", "--duration", 3, "--out", out], capsys)
+    rc, _, err = run_cli(
+        ["propagate", "seed_constant_torque", "--duration", 3, "--out", out], capsys
+    )
     assert rc == 0, err
     with np.load(out) as z:
         keys = set(z.files)
@@ -133,15 +124,17 @@ def test_invariant_every_preset_propagates_from_the_command_line(name, tmp_path,
     s = load_scenario(name)
     out = tmp_path / "p.csv"
     step = min(s.step, 0.05)
-    rc, _, err = _run(["propagate", name, "--duration", 0.5, "--step", step, "--out", out], capsys)
+    rc, _, err = run_cli(
+        ["propagate", name, "--duration", 0.5, "--step", step, "--out", out], capsys
+    )
     assert rc == 0, err
-    header, data = _read_csv(out)
+    header, data = read_csv(out)
     assert header == list(CSV_COLUMNS) and data.shape[0] == round(0.5 / step) + 1
 
 
 def _aem_run(tmp_path, capsys, scenario, *extra):
     out = tmp_path / "run.aem"
-    rc, stdout, err = _run(["propagate", scenario, *extra, "--out", out], capsys)
+    rc, stdout, err = run_cli(["propagate", scenario, *extra, "--out", out], capsys)
     assert rc == 0, err
     assert f"wrote: {out}" in stdout
     return out
@@ -196,7 +189,7 @@ def test_invalid_propagate_aem_epoch_is_reported_with_its_key(tmp_path, capsys):
         tmp_path / "bad.toml",
         propagation={"epoch": "2024-03-01 10:20:30", "step": -1.0},
     )
-    rc, stdout, err = _run(["propagate", path, "--out", tmp_path / "run.aem"], capsys)
+    rc, stdout, err = run_cli(["propagate", path, "--out", tmp_path / "run.aem"], capsys)
     assert rc == 2 and stdout == ""
     lines = err.splitlines()
     assert lines[0].startswith("attitude: error: invalid scenario") and "2 problems" in lines[0]
@@ -322,7 +315,7 @@ def test_invalid_propagate_one_message_status_2_no_file(case, tmp_path, capsys):
         (tmp_path / "inputs" / "x.csv").mkdir()
         expected = "is a directory"
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
-    rc, stdout, err = _run(["propagate", *args], capsys)
+    rc, stdout, err = run_cli(["propagate", *args], capsys)
     assert rc == 2, (name, err)
     assert err.startswith("attitude: error: ") and err.count("attitude: error:") == 1, err
     assert expected in err, (name, err)
@@ -338,7 +331,7 @@ def test_invalid_every_scenario_problem_on_its_own_line(tmp_path, capsys):
         initial={"rates": [0.1, "x", 0.3]},
         propagation={"method": "rk4", "duration": -1.0, "step": float("inf")},
     )
-    rc, _, err = _run(["propagate", path, "--out", tmp_path / "x.csv"], capsys)
+    rc, _, err = run_cli(["propagate", path, "--out", tmp_path / "x.csv"], capsys)
     assert rc == 2
     lines = err.rstrip("\n").splitlines()
     assert lines[0].startswith("attitude: error: invalid scenario") and "(5 problems)" in lines[0]
@@ -358,7 +351,7 @@ def test_invalid_method_not_applicable_is_a_user_error(tmp_path, capsys, monkeyp
 
     monkeypatch.setattr("propagation.scenarios.propagate_scenario", refuse)
     out = tmp_path / "x.csv"
-    rc, _, err = _run(["propagate", "seed_constant_torque", "--out", out], capsys)
+    rc, _, err = run_cli(["propagate", "seed_constant_torque", "--out", out], capsys)
     assert rc == 2
     assert (
         err == "attitude: error: method 'exact' needs a torque-free body; this one has a torque\n"
@@ -367,7 +360,7 @@ def test_invalid_method_not_applicable_is_a_user_error(tmp_path, capsys, monkeyp
 
 
 def test_invalid_exact_method_with_torque(tmp_path, capsys):
-    rc, _, err = _run(
+    rc, _, err = run_cli(
         ["propagate", "seed_constant_torque", "--method", "exact", "--out", tmp_path / "x.csv"],
         capsys,
     )
@@ -392,7 +385,7 @@ def test_invalid_unwritable_output_directory(tmp_path, capsys, monkeypatch):
         return False
 
     monkeypatch.setattr(cli.os, "access", access)
-    rc, stdout, err = _run(["propagate", DEFAULT_PRESET, "--out", locked / "x.csv"], capsys)
+    rc, stdout, err = run_cli(["propagate", DEFAULT_PRESET, "--out", locked / "x.csv"], capsys)
     assert rc == 2 and stdout == ""
     assert err == (
         f"attitude: error: --out {locked / 'x.csv'}: the directory {locked} is not writable\n"
@@ -407,7 +400,7 @@ def test_invalid_unwritable_output_directory(tmp_path, capsys, monkeypatch):
 
 
 def test_invariant_presets_lists_every_preset(capsys):
-    rc, out, _ = _run(["presets"], capsys)
+    rc, out, _ = run_cli(["presets"], capsys)
     assert rc == 0
     lines = out.splitlines()
     presets = list_presets()
@@ -418,7 +411,7 @@ def test_invariant_presets_lists_every_preset(capsys):
 
 
 def _convert(argv, capsys) -> dict:
-    rc, out, err = _run(["convert", *argv, "--json"], capsys)
+    rc, out, err = run_cli(["convert", *argv, "--json"], capsys)
     assert rc == 0, err
     return json.loads(out)
 
@@ -451,7 +444,7 @@ def test_cross_scipy_convert_euler_and_dcm_round_trip(sequence, capsys):
 
 
 def test_invariant_convert_text_output(capsys):
-    rc, out, _ = _run(["convert", "--euler", "0", "0", "90"], capsys)
+    rc, out, _ = run_cli(["convert", "--euler", "0", "0", "90"], capsys)
     assert rc == 0
     assert "quaternion q_BN [x, y, z, w]: [0.000000000000, 0.000000000000, 0.707106781187" in out
     assert "dcm_BN" in out and "Euler angles, sequence 123 [deg]: 0.0000000000" in out
@@ -473,7 +466,7 @@ def test_invariant_convert_text_output(capsys):
     ],
 )
 def test_invalid_convert_inputs(argv, expected, capsys):
-    rc, out, err = _run(["convert", *argv], capsys)
+    rc, out, err = run_cli(["convert", *argv], capsys)
     assert rc == 2 and out == ""
     assert err.startswith("attitude: error: ") and expected in err and "Traceback" not in err
 
@@ -503,11 +496,11 @@ def _fake_app(monkeypatch, behaviour):
 
 def test_invariant_view_serves_default_scenario(monkeypatch, capsys):
     calls = _fake_app(monkeypatch, lambda: None)
-    rc, _, err = _run(["view"], capsys)
+    rc, _, err = run_cli(["view"], capsys)
     assert rc == 0, err
     ((scenario, host, port),) = calls
     assert scenario.name == DEFAULT_PRESET and (host, port) == ("127.0.0.1", 8080)
-    rc, _, _ = _run(["view", "dzhanibekov", "--host", "0.0.0.0", "--port", "9000"], capsys)
+    rc, _, _ = run_cli(["view", "dzhanibekov", "--host", "0.0.0.0", "--port", "9000"], capsys)
     assert rc == 0 and calls[1][0].name == "dzhanibekov" and calls[1][1:] == ("0.0.0.0", 9000)
 
 
@@ -516,7 +509,7 @@ def test_invariant_view_ctrl_c_exits_cleanly(monkeypatch, capsys):
         raise KeyboardInterrupt
 
     _fake_app(monkeypatch, interrupt)
-    assert _run(["view"], capsys)[0] == 0
+    assert run_cli(["view"], capsys)[0] == 0
 
 
 @pytest.mark.parametrize(
@@ -528,15 +521,15 @@ def test_invalid_view_busy_port(exc, monkeypatch, capsys):
         raise exc
 
     _fake_app(monkeypatch, busy)
-    rc, _, err = _run(["view", "--port", "8080"], capsys)
+    rc, _, err = run_cli(["view", "--port", "8080"], capsys)
     assert rc == 2 and err.startswith("attitude: error: cannot serve on 127.0.0.1:8080")
     assert "in use" in err and err.count("\n") == 1
 
 
 def test_invalid_view_bad_scenario_and_port(monkeypatch, capsys):
     calls = _fake_app(monkeypatch, lambda: None)
-    assert _run(["view", "no_such_preset"], capsys)[0] == 2
-    assert _run(["view", "--port", "70000"], capsys)[0] == 2
+    assert run_cli(["view", "no_such_preset"], capsys)[0] == 2
+    assert run_cli(["view", "--port", "70000"], capsys)[0] == 2
     assert calls == []
 
 
@@ -563,7 +556,7 @@ def test_invariant_screenshot_passes_its_arguments(tmp_path, monkeypatch, capsys
     calls = _fake_screenshot(monkeypatch, lambda cls: None)
     out = tmp_path / "shot.png"
     argv = ["screenshot", "dzhanibekov", "--time", 12.5, "--out", out, "--view", "momentum"]
-    rc, stdout, err = _run([*argv, "--width", 640, "--height", 480], capsys)
+    rc, stdout, err = run_cli([*argv, "--width", 640, "--height", 480], capsys)
     assert rc == 0, err
     assert calls == [("dzhanibekov", 12.5, out, 640, 480, "momentum")]
     assert f"wrote: {out}" in stdout
@@ -575,7 +568,7 @@ def test_invalid_screenshot_errors(tmp_path, monkeypatch, capsys):
 
     calls = _fake_screenshot(monkeypatch, no_browser)
     out = tmp_path / "shot.png"
-    rc, _, err = _run(["screenshot", DEFAULT_PRESET, "--time", 1, "--out", out], capsys)
+    rc, _, err = run_cli(["screenshot", DEFAULT_PRESET, "--time", 1, "--out", out], capsys)
     assert rc == 2 and "Chromium is not installed" in err and err.count("\n") == 1
     n = len(calls)
     for argv, expected in (
@@ -583,7 +576,7 @@ def test_invalid_screenshot_errors(tmp_path, monkeypatch, capsys):
         (["--time", 5000, "--out", out], "--time 5000: must be within"),
         (["--time", "nan", "--out", out], "--time nan"),
     ):
-        rc, _, err = _run(["screenshot", DEFAULT_PRESET, *argv], capsys)
+        rc, _, err = run_cli(["screenshot", DEFAULT_PRESET, *argv], capsys)
         assert rc == 2 and expected in err, err
     assert len(calls) == n  # refused before the screenshot tool is called
     assert os.listdir(tmp_path) == []
@@ -651,7 +644,7 @@ def test_invariant_cli_module_has_no_heavy_imports():
 
 
 def test_invariant_help_lists_the_sweep_commands(capsys):
-    rc, out, _ = _run(["--help"], capsys)
+    rc, out, _ = run_cli(["--help"], capsys)
     assert rc == 0
     listed = {line.split()[0] for line in out.splitlines() if line.startswith("    ")}
     assert {"propagate", "presets", "convert", "view", "screenshot"} <= listed
@@ -674,18 +667,18 @@ def test_invariant_sweep_commands_get_exactly_the_arguments_after_their_name(
 
     monkeypatch.setattr(sweeps.cli, function, fake)
     argv = ["file.toml", "--out", "r.parquet", "--workers", "2", "--help", "--", "-x"]
-    rc, _, _ = _run([command, *argv], capsys)
+    rc, _, _ = run_cli([command, *argv], capsys)
     assert rc == 1 and calls == [argv]
 
 
 def test_invariant_sweep_dry_run_and_sweep_help(tmp_path, capsys):
     sweep = ROOT / "examples" / "sweeps" / "seed_dispersion.toml"
-    rc, _, err = _run(["sweep", sweep, "--out", tmp_path / "r.parquet", "--dry-run"], capsys)
+    rc, _, err = run_cli(["sweep", sweep, "--out", tmp_path / "r.parquet", "--dry-run"], capsys)
     assert rc == 0, err
     assert "runs in" in err and list(tmp_path.iterdir()) == []  # the plan only, on stderr
-    rc, out, _ = _run(["sweep", "--help"], capsys)
+    rc, out, _ = run_cli(["sweep", "--help"], capsys)
     assert rc == 0 and out.startswith("usage: attitude sweep")
-    rc, out, _ = _run(["sweep-plot", "--help"], capsys)
+    rc, out, _ = run_cli(["sweep-plot", "--help"], capsys)
     assert rc == 0 and out.startswith("usage: attitude sweep-plot")
 
 
@@ -695,7 +688,7 @@ def test_invalid_sweep_commands_one_message_status_2(tmp_path, capsys):
         ["sweep", tmp_path / "missing.toml", "--out", tmp_path / "r.parquet"],
         ["sweep-plot", tmp_path / "missing.parquet", "--x", "a", "--out", tmp_path / "m.png"],
     ):
-        rc, stdout, err = _run(argv, capsys)
+        rc, stdout, err = run_cli(argv, capsys)
         assert rc == 2, (argv, err)
         assert err.startswith("attitude: error: ") and err.count("attitude: error:") == 1, err
         assert "Traceback" not in err

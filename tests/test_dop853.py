@@ -114,7 +114,7 @@ def test_invariant_chunked_kernel_bit_identical(monkeypatch):
     t = time_grid(duration=200.0, step=0.05)
     problem = Problem(t, SEED_Q0, SEED_OMEGA0, SEED_INERTIA, SEED_TORQUE)
     whole = dop853_module.run(problem)
-    monkeypatch.setattr(dop853_module, "_CHUNK_WORK", 7)  # resume inside steps and samples
+    monkeypatch.setattr(dop853_module, "CHUNK_WORK", 7)  # resume inside steps and samples
     chunked = dop853_module.run(problem)
     assert (chunked.n_steps, chunked.n_fev) == (whole.n_steps, whole.n_fev)
     np.testing.assert_array_equal(chunked.q, whole.q)
@@ -134,7 +134,7 @@ def test_work_limit_and_cancel(monkeypatch):
             self.calls += 1
             return self.calls > 1
 
-    monkeypatch.setattr(dop853_module, "_CHUNK_WORK", 50)
+    monkeypatch.setattr(dop853_module, "CHUNK_WORK", 50)
     token = AfterFirstCheck()
     with pytest.raises(PropagationCancelled):
         dop853_module.run(problem, cancel=token)

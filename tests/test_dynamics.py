@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import SEED_INERTIA
 from scipy.spatial.transform import Rotation
 
 from propagation import dynamics as dyn
 from propagation.quaternion import quat_multiply
-
-SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 
 
 def test_published_euler_equations_axisymmetric_textbook():

@@ -14,7 +14,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0, dop853_reference
 from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 from scipy.special import ellipk, ellipkm1
@@ -35,9 +35,6 @@ from propagation.quaternion import (
     rotation_angle_between,
 )
 
-SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
-SEED_Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])
 Q0 = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
 I123 = np.diag([1.0, 2.0, 3.0])
 
@@ -77,19 +74,7 @@ def _dop853(t, q0, omega0, inertia, *, use_state_rhs=False, dense=False):
         fun, args = state_rhs, (inertia,)
     else:
         fun, args = _scalar_rhs(inertia), ()
-    sol = solve_ivp(
-        fun,
-        (t[0], t[-1]),
-        np.concatenate([q0, omega0]),
-        method="DOP853",
-        rtol=1e-13,
-        atol=1e-15,
-        t_eval=t,
-        args=args,
-        dense_output=dense,
-    )
-    assert sol.success
-    return quat_normalize(sol.y[:4].T), sol.y[4:].T, sol
+    return dop853_reference(t, q0, omega0, fun, args=args, dense=dense)
 
 
 def _near_separatrix_major(one_minus_m: float) -> np.ndarray:

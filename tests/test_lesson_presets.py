@@ -109,7 +109,7 @@ def test_published_explorer1_final_spin_within_1_degree_of_the_major_axis(explor
 def test_invariant_explorer1_h_N_constant_and_T_non_increasing(explorer):
     _, traj = explorer
     drift = np.linalg.norm(traj.h_N - traj.h_N[0], axis=-1) / np.linalg.norm(traj.h_N[0])
-    assert drift.max() < 1e-9  # the integrator's tolerance (rtol 1e-11, atol 1e-12)
+    assert drift.max() < 1e-9  # the integrator's tolerance (method defaults: rtol 3e-14)
     assert traj.diagnostics["h_N_drift"] == pytest.approx(drift.max(), rel=1e-6, abs=1e-15)
     assert np.all(np.diff(traj.T) <= 4.0 * EPS * traj.T[0])
     assert traj.T[0] > 3.0 * traj.T[-1]  # it really dissipated (8.0 J -> 2.14 J)

@@ -1,4 +1,4 @@
-"""The Lesson panel and the dissipation field on an in-process fake client (viewer.lessons).
+"""The Lesson panel and the dissipation controls on an in-process fake client (viewer.lessons).
 
 Oracles: ``invariant`` (the panel shows the loaded scenario's own ``[lesson]``; an edit of the
 field is the scenario's ``dissipation`` after the recompute; a refused value leaves the last
@@ -7,6 +7,7 @@ valid state and says why). The real-browser version is ``tests/browser/test_less
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import trimesh
 from fake_viser_client import FakeClient, wait_shown
@@ -14,7 +15,13 @@ from fake_viser_client import FakeClient, wait_shown
 from propagation.dissipation import DissipatedTrajectory
 from propagation.scenarios import load_scenario, load_scenario_text
 from viewer.gui import LABELS
-from viewer.lessons import LESSON_LABELS, lesson_markdown
+from viewer.lessons import (
+    LESSON_LABELS,
+    SLIDER_OFF,
+    dissipation_to_slider,
+    lesson_markdown,
+    slider_to_dissipation,
+)
 from viewer.scene import SpacecraftModel
 from viewer.session import Session
 
@@ -104,3 +111,54 @@ def test_invariant_lesson_markdown_without_and_with_edits():
     assert "Edited from lesson_prolate" in edited["heading"]
     none = lesson_markdown(load_scenario("dzhanibekov"), origin="dzhanibekov", edited=False)
     assert none["answer"] == "" and "no lesson" in none["text"]
+
+
+# --------------------------------------------------------------------------------------------
+# The log-scale dissipation slider
+# --------------------------------------------------------------------------------------------
+
+
+def test_invariant_slider_positions_and_lambda_map_both_ways():
+    """Every position of the slider is a tenth of a decade from 1e-4 to 0.1, plus 0 at the
+    leftmost; a position's lambda maps back to that position; lambda grows with position."""
+    positions = [SLIDER_OFF, *np.round(np.arange(-4.0, -0.95, 0.1), 1)]
+    values = [slider_to_dissipation(x) for x in positions]
+    assert values[0] == 0.0 and values[1] == 1e-4 and values[-1] == 0.1
+    assert slider_to_dissipation(-2.0) == 0.01 and slider_to_dissipation(-2.3) == 0.005
+    assert all(b > a for a, b in zip(values, values[1:], strict=False))
+    assert [dissipation_to_slider(v) for v in values] == [float(x) for x in positions]
+    # The exact value need not be a position: the nearest one is shown (the field is exact).
+    assert dissipation_to_slider(0.00425) == -2.4 and dissipation_to_slider(7.0) == -1.0
+    assert dissipation_to_slider(1e-9) == -4.0 and slider_to_dissipation(float("nan")) == 0.0
+
+
+def test_invariant_slider_recomputes_shows_the_exact_value_and_reverts_a_refusal(session):
+    sess, gui, _ = session
+    slider = gui[LESSON_LABELS["dissipation_slider"]]
+    field = gui[LESSON_LABELS["dissipation"]]
+    assert slider.value == SLIDER_OFF and field.value == "0"
+    gui[LABELS["method"]].user_sets("dop853")
+    wait_shown(sess)
+    gen = sess.generation
+    slider.user_sets(-2.0)
+    wait_shown(sess)
+    assert sess.generation > gen and sess.scenario.dissipation == 0.01
+    assert field.value == "0.01" and isinstance(sess.trajectory, DissipatedTrajectory)
+    assert sess.trajectory.T[-1] < sess.trajectory.T[0]
+    # The field's exact value moves the slider to the nearest position.
+    field.user_sets("0.00425")
+    wait_shown(sess)
+    assert sess.scenario.dissipation == 0.00425 and slider.value == -2.4
+    # Leftmost: the rigid body.
+    slider.user_sets(SLIDER_OFF)
+    wait_shown(sess)
+    assert sess.scenario.dissipation == 0.0 and field.value == "0"
+    assert not isinstance(sess.trajectory, DissipatedTrajectory)
+    # A rigid-only method refuses the slider's value; both controls go back.
+    gui[LABELS["method"]].user_sets("exact")
+    wait_shown(sess)
+    gen = sess.generation
+    slider.user_sets(-1.5)
+    wait_shown(sess)
+    assert "method 'exact' describes a rigid body" in sess.status_text
+    assert slider.value == SLIDER_OFF and field.value == "0" and sess.generation == gen

@@ -159,7 +159,7 @@ def test_chunked_kernel_bit_identical_to_one_pass(monkeypatch, omega, torque, st
     problem = Problem(t, np.array([0.0, 0.0, 0.0, 1.0]), np.array(omega, float), INERTIA, None)
     if torque is not None:
         problem = Problem(t, problem.q0, problem.omega0_B, INERTIA, np.array(torque))
-    monkeypatch.setattr(rk45_module, "_CHUNK_WORK", 7)  # resume inside steps and samples
+    monkeypatch.setattr(rk45_module, "CHUNK_WORK", 7)  # resume inside steps and samples
     chunked = rk45_module.run(problem)
     out = np.empty((t.shape[0], 7))
     inv = np.linalg.inv(INERTIA)

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 import pytest
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.spatial.transform import Rotation
 
 import propagation as pr
@@ -33,8 +34,7 @@ from viewer.poinsot_view import (
     prepare_poinsot,
 )
 
-DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-DEFAULT_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
+DEFAULT_INERTIA, DEFAULT_Q0 = SEED_INERTIA, SEED_Q0
 
 
 def _rot(q) -> np.ndarray:
@@ -42,33 +42,29 @@ def _rot(q) -> np.ndarray:
     return Rotation.from_quat(np.asarray(q, float)).as_matrix()
 
 
+#: The propagated cases: Vincenzi's torque-free seed (200 s), a Dzhanibekov flip, and the
+#: seed body under a constant torque.
+_RUNS = {
+    "default": {"omega0_B": SEED_OMEGA0, "q0": DEFAULT_Q0, "duration": 200.0, "step": 0.1},
+    "dzhanibekov": {
+        "inertia_B": np.diag([1.0, 2.0, 3.0]),
+        "omega0_B": [0.01, 2.0, 0.01],
+        "q0": [0, 0, 0, 1.0],
+        "duration": 30.0,
+        "step": 0.01,
+    },
+    "torque": {
+        "omega0_B": SEED_OMEGA0,
+        "q0": DEFAULT_Q0,
+        "duration": 300.0,
+        "step": 0.1,
+        "torque_B": [0.3, -0.2, 0.5],
+    },
+}
+
+
 def _traj(name: str) -> pr.Trajectory:
-    if name == "default":
-        return pr.propagate(
-            inertia_B=DEFAULT_INERTIA,
-            omega0_B=[0.02, 0.35, -0.03],
-            q0=DEFAULT_Q0,
-            duration=200.0,
-            step=0.1,
-        )
-    if name == "dzhanibekov":
-        return pr.propagate(
-            inertia_B=np.diag([1.0, 2.0, 3.0]),
-            omega0_B=[0.01, 2.0, 0.01],
-            q0=[0, 0, 0, 1.0],
-            duration=30.0,
-            step=0.01,
-        )
-    if name == "torque":
-        return pr.propagate(
-            inertia_B=DEFAULT_INERTIA,
-            omega0_B=[0.02, 0.35, -0.03],
-            q0=DEFAULT_Q0,
-            duration=300.0,
-            step=0.1,
-            torque_B=[0.3, -0.2, 0.5],
-        )
-    raise KeyError(name)
+    return pr.propagate(**{"inertia_B": DEFAULT_INERTIA, **_RUNS[name]})
 
 
 CASES = ("default", "dzhanibekov", "torque")

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from oracles import PATERA_TABLE1, PATERA_TABLE2, classical_axisymmetric
+from oracles import PATERA_TABLE1, PATERA_TABLE2, classical_axisymmetric, patera_table2_rhs
 from scipy.integrate import quad, solve_ivp
 
 from propagation import rate_profiles as rp
@@ -26,28 +26,6 @@ EPS = np.finfo(float).eps
 
 # The paper's tables, typed in independently of the module's copy (tests/oracles.py).
 TABLE1, TABLE2 = PATERA_TABLE1, PATERA_TABLE2
-
-
-def lean_rhs(theta, w, i_t, i_s):
-    """``q_dot`` for Table 2's rates written out in scalars (fast enough for DOP853 at 1e-13)."""
-    w0, w1, w2, w3 = w
-    kappa = math.cos(theta) * (i_s / i_t - 1.0)
-    st, ct = math.sin(theta), math.cos(theta)
-
-    def rhs(t, q):
-        m = w0 + w1 * t + w2 * math.sin(w3 * t)
-        lam = w0 * t + 0.5 * w1 * t * t + (w2 / w3) * (1.0 - math.cos(w3 * t))
-        p = kappa * lam
-        wx, wy, wz = m * st * math.cos(p), m * st * math.sin(p), m * ct
-        x, y, z, s = q
-        return [
-            0.5 * (s * wx + y * wz - z * wy),
-            0.5 * (s * wy + z * wx - x * wz),
-            0.5 * (s * wz + x * wy - y * wx),
-            -0.5 * (x * wx + y * wy + z * wz),
-        ]
-
-    return rhs
 
 
 def roundoff(angle_max: float) -> float:
@@ -90,7 +68,7 @@ def test_published_table2_time_varying_cases_match_dop853(case):
     prof = rp.table2_profile(case)
     t = np.linspace(0.0, 4.0, 41)
     sol = solve_ivp(
-        lean_rhs(math.radians(theta), (w0, w1, w2, w3), i_t, i_s),
+        patera_table2_rhs(math.radians(theta), (w0, w1, w2, w3), i_t, i_s),
         (0.0, 4.0),
         [0.0, 0.0, 0.0, 1.0],
         method="DOP853",
@@ -284,7 +262,7 @@ def test_invariant_profile_from_mapping_custom_where():
 
 
 def test_cross_propagate_prescribed_all_methods():
-    # Oracle: DOP853 at rtol 1e-13 on Table 2 case 3's rates written out here (lean_rhs), not
+    # Oracle: DOP853 at rtol 1e-13 on Table 2 case 3's rates written out in tests/oracles.py, not
     # the profile's own closed form (which the "slewing"/"exact" paths evaluate).
     theta, w0, w1, w2, w3, i_t, i_s = TABLE2[3]
     prof = rp.table2_profile(3)
@@ -292,7 +270,7 @@ def test_cross_propagate_prescribed_all_methods():
     q0 = quat_normalize([0.1, 0.0, 0.2, 1.0])
     inertia = np.diag([20.0, 20.0, 10.0])
     sol = solve_ivp(
-        lean_rhs(math.radians(theta), (w0, w1, w2, w3), i_t, i_s),
+        patera_table2_rhs(math.radians(theta), (w0, w1, w2, w3), i_t, i_s),
         (0.0, 1.0),
         q0,
         method="DOP853",

@@ -22,12 +22,12 @@ from scipy.spatial.transform import Rotation
 
 import propagation as pr
 from propagation.conversions import EULER_SEQUENCES, GIMBAL_LOCK_THRESHOLD
-from propagation.dissipation import propagate_dissipative
 from propagation.exact import flip_period
 from propagation.stability import stability_readout
 from viewer.display import prepare_display, with_plots
 from viewer.readouts import (
     GIMBAL_WARN_DEG,
+    READOUT_SAMPLES,
     PhysicsData,
     ReadoutController,
     compute_physics,
@@ -80,10 +80,14 @@ def scipy_quat(sequence: str, angles_deg) -> np.ndarray:
 @pytest.mark.parametrize("t", [0.0, 7.3, 33.33, 60.0])
 def test_physics_T_h_D_family_independent(dzhanibekov, t) -> None:
     """independent: T, |h|, D and the moments in the text equal the test's own computation at
-    the sample nearest t; the family follows the sign of D - I2."""
+    the sample it names, which is within half a readout spacing of t (at most READOUT_SAMPLES
+    evenly spaced samples have a readout); the family follows the sign of D - I2."""
     traj = dzhanibekov.trajectory
     text = physics_markdown(dzhanibekov.readouts, t)
-    i = int(np.argmin(np.abs(traj.t - t)))
+    shown = number_after(text, "at t =")
+    i = int(np.argmin(np.abs(traj.t - shown)))
+    spacing = (traj.t[-1] - traj.t[0]) / (min(READOUT_SAMPLES, traj.t.size) - 1)
+    assert abs(traj.t[i] - t) <= 0.5 * spacing + float(np.max(np.diff(traj.t)))
     w = traj.omega_B[i]
     inertia = np.asarray(traj.inertia_B)
     T = 0.5 * w @ inertia @ w
@@ -117,7 +121,7 @@ def test_physics_matches_the_vectorised_stability_readout_cross_implementation(n
     assert p.readouts.conservative == ref.torque_free  # no dissipation in these presets
     for i in (0, 1234, len(p.trajectory) - 1):
         text = physics_markdown(p.readouts, float(p.trajectory.t[i]))
-        at = ref.at(i)
+        at = ref.at(int(np.argmin(np.abs(p.trajectory.t - number_after(text, "at t =")))))
         assert f"family: **{at['family']}**" in text
         s = number_after(text, "separatrix distance s =")
         assert s == pytest.approx(at["separatrix_distance"], rel=1e-3)
@@ -135,12 +139,13 @@ def test_dissipative_run_predicts_no_flip_times() -> None:
     inertia = np.diag([10.0, 12.0, 15.0])
     w0 = np.array([2.0, 0.01, 0.01])
     h0 = float(np.linalg.norm(inertia @ w0))
-    traj = propagate_dissipative(
+    traj = pr.propagate(
         inertia_B=inertia,
         omega0_B=w0,
         dissipation=0.05 / (h0 * h0 * (1 / 10 - 1 / 15)),
         duration=60.0,
         step=0.1,
+        method="dop853",
     )
     data = compute_physics(traj)
     assert not data.conservative and data.flip_times.size == 0

@@ -312,24 +312,6 @@ def test_invariant_standard_frequency_in_the_panel_moves_the_error(session):
     assert "must be > 0" in sess.status_text and field.value == "1000"
 
 
-def test_cross_plots_decimation_keeps_what_decimate_minmax_keeps():
-    from viewer.plots import decimate_minmax
-    from viewer.reference import decimate_extremes
-
-    rng = np.random.default_rng(7)
-    t = np.linspace(0.0, 1.0, 10_001)
-    ys = [rng.standard_normal(t.size).cumsum() for _ in range(4)]
-    ys[1][[5, 777]] = np.nan  # ignored for the extremes, as decimate_minmax does
-    idx = decimate_extremes(ys, max_points=2000)
-    ref = decimate_minmax(t, ys, max_points=2000)
-    assert idx.size <= 2000 and np.all(np.diff(idx) > 0)
-    assert idx[0] == ref[0] == 0 and idx[-1] == ref[-1] == t.size - 1
-    for y in ys:
-        for pick in (np.nanargmin, np.nanargmax):
-            assert pick(y) in set(idx.tolist()) and pick(y) in set(ref.tolist())
-    np.testing.assert_array_equal(decimate_extremes(ys, max_points=20_000), np.arange(t.size))
-
-
 def test_invariant_reference_on_its_own_thread_is_the_same_and_cancels():
     import threading
 

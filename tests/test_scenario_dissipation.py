@@ -9,13 +9,10 @@ actually taken).
 
 from __future__ import annotations
 
-import csv
-from pathlib import Path
-
 import numpy as np
 import pytest
+from cli_helpers import read_csv, run_cli
 
-from attitude.cli import main
 from propagation.dissipation import dissipative_rate, estimate_dissipative_work, momentum_for_rate
 from propagation.lessons import Lesson
 from propagation.quaternion import quat_rotate
@@ -26,18 +23,6 @@ from propagation.scenarios import (
     load_scenario_text,
     propagate_scenario,
 )
-
-
-def _run(argv, capsys):
-    rc = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def _csv(path: Path) -> tuple[list[str], np.ndarray]:
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
-    return rows[0], np.array(rows[1:], dtype=float)
 
 
 def test_invariant_field_defaults_validation_and_toml_round_trip():
@@ -105,10 +90,10 @@ def test_cross_estimate_bounds_the_steps_taken():
 
 def test_invariant_cli_propagate_picks_up_the_dissipation(tmp_path, capsys):
     out = tmp_path / "explorer.csv"
-    rc, stdout, err = _run(["propagate", "lesson_explorer1", "--out", out], capsys)
+    rc, stdout, err = run_cli(["propagate", "lesson_explorer1", "--out", out], capsys)
     assert rc == 0, err
     assert "dissipative quasi-rigid body, lambda = 0.00425" in stdout
-    header, data = _csv(out)
+    header, data = read_csv(out)
     col = {k: i for i, k in enumerate(header)}
     q = data[:, [col["qx"], col["qy"], col["qz"], col["qw"]]]
     h_B = data[:, [col["hx"], col["hy"], col["hz"]]]
@@ -118,5 +103,7 @@ def test_invariant_cli_propagate_picks_up_the_dissipation(tmp_path, capsys):
     # ... while T falls from the minor-axis value to the major-axis minimum.
     T = data[:, col["T"]]
     assert T[0] > 3.0 * T[-1]
-    rc, _, err = _run(["propagate", "lesson_explorer1", "--method", "exact", "--out", out], capsys)
+    rc, _, err = run_cli(
+        ["propagate", "lesson_explorer1", "--method", "exact", "--out", out], capsys
+    )
     assert rc == 2 and "dissipation.rate: method 'exact'" in err

@@ -35,14 +35,6 @@ PRESET = LABELS["preset"]
 UPLOAD = LABELS["upload"]
 
 
-@pytest.fixture(scope="module")
-def viewer():
-    app = ViewerApp(port=0)
-    app.start()
-    yield app
-    app.stop()
-
-
 def run(coro):
     return asyncio.run(asyncio.wait_for(coro, 120.0))
 

@@ -468,23 +468,34 @@ def test_cross_recipe_second_order_convergence_triaxial():
     assert err[-1] < 1e-3
 
 
+#: A triaxial body (off-diagonal inertia) with a constant torque, over 10 s.
+TORQUED_INERTIA = np.array([[3.0, 0.1, 0.0], [0.1, 4.0, -0.2], [0.0, -0.2, 5.0]])
+TORQUED_W0 = np.array([0.4, -0.3, 0.8])
+TORQUED_Q0 = quat_normalize([0.0, 0.3, 0.0, 0.95])
+TORQUE = np.array([0.05, -0.02, 0.03])
+RECIPE_NOTE = "torqued body: Section 7 sub-interval recipe"
+
+
+def _torqued_slewing(samples: int, torque=TORQUE):
+    """``"slewing"`` on the torqued body at ``samples`` times over 10 s, and DOP853's
+    ``(q, omega)`` at the same times (the oracle)."""
+    body = {"inertia_B": TORQUED_INERTIA, "omega0_B": TORQUED_W0, "q0": TORQUED_Q0}
+    t = np.linspace(0.0, 10.0, samples)
+    q_ref, w_ref = dop853_dynamics(TORQUED_INERTIA, TORQUED_W0, TORQUED_Q0, t, torque)
+    traj = propagate(**body, torque_B=torque, t=t, method="slewing")
+    return traj, q_ref, w_ref
+
+
 def test_cross_recipe_with_torques_against_dop853():
-    inertia = np.array([[3.0, 0.1, 0.0], [0.1, 4.0, -0.2], [0.0, -0.2, 5.0]])
-    w0 = np.array([0.4, -0.3, 0.8])
-    q0 = quat_normalize([0.0, 0.3, 0.0, 0.95])
-    t = np.linspace(0.0, 10.0, 101)
-    m = np.array([0.05, -0.02, 0.03])
-    q_ref, w_ref = dop853_dynamics(inertia, w0, q0, t, m)
-    traj = propagate(inertia_B=inertia, omega0_B=w0, q0=q0, torque_B=m, t=t, method="slewing")
-    assert traj.diagnostics["notes"][0].startswith("torqued body: Section 7 sub-interval recipe")
+    traj, q_ref, w_ref = _torqued_slewing(101)
+    assert traj.diagnostics["notes"][0].startswith(RECIPE_NOTE)
     assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-9  # Richardson error control
     assert np.max(np.abs(traj.omega_B - w_ref)) < 1e-9
 
     def torque(tt, q, w):  # attitude-dependent: the rate history needs the 7-state
         return quat_rotate(quat_conjugate(q), np.array([0.0, 0.0, 0.05]))
 
-    q_ref, _ = dop853_dynamics(inertia, w0, q0, t, torque)
-    traj = propagate(inertia_B=inertia, omega0_B=w0, q0=q0, torque_B=torque, t=t, method="slewing")
+    traj, q_ref, _ = _torqued_slewing(101, torque)
     assert "7-state" in traj.diagnostics["notes"][1]
     assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-6
 
@@ -619,14 +630,8 @@ def test_invariant_adaptive_error_scales_with_rtol():
 
 
 def test_invariant_adaptive_recipe_torqued_body():
-    inertia = np.array([[3.0, 0.1, 0.0], [0.1, 4.0, -0.2], [0.0, -0.2, 5.0]])
-    w0 = np.array([0.4, -0.3, 0.8])
-    q0 = quat_normalize([0.0, 0.3, 0.0, 0.95])
-    t = np.linspace(0.0, 10.0, 11)
-    m = np.array([0.05, -0.02, 0.03])
-    q_ref, _ = dop853_dynamics(inertia, w0, q0, t, m)
-    traj = propagate(inertia_B=inertia, omega0_B=w0, q0=q0, torque_B=m, t=t, method="slewing")
-    assert traj.diagnostics["notes"][0].startswith("torqued body: Section 7 sub-interval recipe")
+    traj, q_ref, _ = _torqued_slewing(11)
+    assert traj.diagnostics["notes"][0].startswith(RECIPE_NOTE)
     assert np.max(rotation_angle_between(traj.q, q_ref)) < 1e-10
 
 

@@ -13,6 +13,11 @@ from propagation.scenarios import load_scenario
 from sweeps.spec import SweepError, apply_parameters, build_plan, load_sweep, load_sweep_text
 
 
+def plan_of(text: str):
+    """The run plan of the sweep file ``text``."""
+    return build_plan(load_sweep_text(text))
+
+
 def problems_of(text: str) -> list[str]:
     with pytest.raises(SweepError) as info:
         load_sweep_text(text)
@@ -113,18 +118,16 @@ def test_base_file_relative_to_the_sweep_file(tmp_path):
 
 
 def test_grids_are_a_cartesian_product_first_slowest():
-    plan = build_plan(
-        load_sweep_text(
-            """
-            base = "dzhanibekov"
-            [vary.rate_y]
-            linspace = [1.0, 2.0, 3]
-            [vary.duration]
-            logspace = [1.0, 100.0, 3]
-            [vary.method]
-            values = ["rk45", "exact"]
-            """
-        )
+    plan = plan_of(
+        """
+        base = "dzhanibekov"
+        [vary.rate_y]
+        linspace = [1.0, 2.0, 3]
+        [vary.duration]
+        logspace = [1.0, 100.0, 3]
+        [vary.method]
+        values = ["rk45", "exact"]
+        """
     )
     assert plan.n_runs == 18
     assert np.array_equal(plan.columns["rate_y"], np.repeat(np.linspace(1, 2, 3), 6))
@@ -149,9 +152,9 @@ def test_dispersions_seeded_reproducible_and_distributed():
         min = -2.0
         max = 2.0
         """
-    a = build_plan(load_sweep_text(text.format(seed=7)))
-    b = build_plan(load_sweep_text(text.format(seed=7)))
-    c = build_plan(load_sweep_text(text.format(seed=8)))
+    a = plan_of(text.format(seed=7))
+    b = plan_of(text.format(seed=7))
+    c = plan_of(text.format(seed=8))
     for k in a.columns:
         assert np.array_equal(a.columns[k], b.columns[k])
     assert list(a.run_ids) == list(b.run_ids)
@@ -171,19 +174,17 @@ def test_dispersions_seeded_reproducible_and_distributed():
 
 def test_inertia_dispersion_stays_physical():
     # Wide dispersions of I1 and I3: many raw draws break I1 + I2 >= I3; all runs must not.
-    plan = build_plan(
-        load_sweep_text(
-            """
-            base = "seed_torque_free"
-            [sweep]
-            samples = 500
-            seed = 3
-            [vary.I1]
-            normal = {std = 250.0}
-            [vary.I3]
-            normal = {std = 400.0}
-            """
-        )
+    plan = plan_of(
+        """
+        base = "seed_torque_free"
+        [sweep]
+        samples = 500
+        seed = 3
+        [vary.I1]
+        normal = {std = 250.0}
+        [vary.I3]
+        normal = {std = 400.0}
+        """
     )
     assert any("redrawn" in note for note in plan.notes)
     base = load_scenario("seed_torque_free")
@@ -212,16 +213,14 @@ def test_hopeless_inertia_dispersion_refused_naming_keys():
 
 
 def test_ratio_grid_drops_points_outside_the_triangle():
-    plan = build_plan(
-        load_sweep_text(
-            """
-            base = "dzhanibekov"
-            [vary.I1_over_I3]
-            linspace = [0.1, 1.0, 10]
-            [vary.I2_over_I3]
-            linspace = [0.1, 1.0, 10]
-            """
-        )
+    plan = plan_of(
+        """
+        base = "dzhanibekov"
+        [vary.I1_over_I3]
+        linspace = [0.1, 1.0, 10]
+        [vary.I2_over_I3]
+        linspace = [0.1, 1.0, 10]
+        """
     )
     k1, k2 = plan.columns["I1_over_I3"], plan.columns["I2_over_I3"]
     # Independent count: grid points with k1 + k2 >= 1 (I3 is the largest moment here).

@@ -15,16 +15,7 @@ from raw_viser_client import RawClient
 from test_errors import SCENARIO_CASES
 
 from propagation.scenarios import preset_text
-from viewer.app import ViewerApp
 from viewer.gui import LABELS
-
-
-@pytest.fixture(scope="module")
-def viewer():
-    app = ViewerApp(port=0)
-    app.start()
-    yield app
-    app.stop()
 
 
 def run(coro):

@@ -32,6 +32,29 @@ def test_invariant_decimation_keeps_extremes_and_ends():
     assert 12345 in idx
 
 
+@pytest.mark.parametrize("n", [10_001, 4_099, 2_001])
+def test_invariant_decimation_ignores_nan_and_keeps_every_buckets_extremes(n):
+    # Oracle: a plain loop over buckets of consecutive samples, each at most ceil(n / buckets)
+    # long: every bucket's nan-ignoring argmin and argmax of every series is kept.
+    rng = np.random.default_rng(7)
+    x = np.linspace(0.0, 1.0, n)
+    ys = [rng.standard_normal(n).cumsum() for _ in range(4)]
+    ys[1][[5, n // 2]] = np.nan
+    idx = decimate_minmax(x, ys, max_points=2000)
+    assert idx.size <= 2000 and np.all(np.diff(idx) > 0)
+    assert idx[0] == 0 and idx[-1] == n - 1
+    kept = set(idx.tolist())
+    for y in ys:
+        assert np.nanargmin(y) in kept and np.nanargmax(y) in kept
+        assert not np.isnan(y[idx]).all()
+    size = -(-n // (2000 // 10))
+    for start in range(0, n, size):
+        for y in ys:
+            seg = y[start : start + size]
+            assert start + int(np.nanargmin(seg)) in kept
+            assert start + int(np.nanargmax(seg)) in kept
+
+
 def test_invariant_decimation_short_series_untouched():
     x = np.arange(10.0)
     np.testing.assert_array_equal(decimate_minmax(x, [x**2], max_points=100), np.arange(10))

@@ -29,6 +29,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
+from test_repository import repo_files
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,17 +63,6 @@ def _version_tuple(text: str) -> tuple[int, ...]:
     return tuple(parts)
 
 
-def _commit_files() -> list[str]:
-    """Paths a commit of the work tree would hold: tracked and untracked-but-not-ignored."""
-    out = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=ROOT,
-        capture_output=True,
-        check=True,
-    ).stdout
-    return [p for p in out.decode().split("\0") if p and (ROOT / p).is_file()]
-
-
 def _clean_env(extra_path: str | None = None) -> dict[str, str]:
     env = {
         k: v
@@ -99,7 +89,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         pytest.fail("this test builds the wheel from a git checkout; git or .git is missing")
     base = tmp_path_factory.mktemp("wheel")
     src, dist, venv, work = base / "src", base / "dist", base / "venv", base / "work"
-    for rel in _commit_files():
+    for rel in repo_files():  # what a commit of the work tree would hold
         target = src / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / rel, target)

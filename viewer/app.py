@@ -75,7 +75,7 @@ from typing import Any
 
 from propagation.scenarios import DEFAULT_PRESET, Scenario, load_scenario
 
-from . import budget
+from . import budget, loopsafe
 from .broadcast import BroadcastHub, connection_path, presented_token, serve_lecturer_pages
 from .scene import SpacecraftModel, load_spacecraft_model
 from .security import OriginPolicy, guard_client_messages, guarded_websockets
@@ -284,6 +284,7 @@ class ViewerApp:
         # and numpy releases and retakes it constantly: a shorter switch interval keeps a
         # thread that gives it up from waiting 5 ms (CPython's default) to get it back.
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+        loopsafe.install()  # viser's buffers are written from this app's threads
         self._model = load_spacecraft_model()
         if self.port != 0:
             self._policy = OriginPolicy(self.host, self.port, self.allow_origins)

@@ -126,21 +126,11 @@ def aem_bytes(
     (:class:`~propagation.limits.PropagationCancelled`). A name or epoch the AEM cannot carry
     raises ``ValueError`` naming it.
     """
-    from propagation.aem import write_aem
+    from propagation.aem import write_run_aem
 
     with tempfile.TemporaryDirectory(prefix="attitude-aem-") as tmp:
         path = Path(tmp) / "run.aem"
-        write_aem(
-            path,
-            trajectory.t,
-            trajectory.q,
-            epoch=scenario.epoch,
-            object_name=scenario.name.upper(),
-            object_id="UNKNOWN",  # the standard's value without an international designator
-            ref_frame_a=ref_frame_a,
-            comments=[f"Attitude Lab propagation, method {trajectory.method}"],
-            cancel=cancel,
-        )
+        write_run_aem(path, scenario, trajectory, ref_frame_a=ref_frame_a, cancel=cancel)
         return path.read_bytes()
 
 

@@ -1,11 +1,13 @@
 """The Lesson panel and the dissipation control of one browser tab.
 
-* ``Dissipation`` folder: a text field for ``lambda`` [1/(N m s)] of the scenario's
-  ``[dissipation] rate`` (:mod:`propagation.dissipation`; 0 = rigid body). A text field rather
-  than a slider: useful values span decades (1e-4 .. 1), and viser's number boxes drop the
-  ``e`` of ``1e-3``. An edit is recorded like every scenario control (the session validates
-  it into a new scenario and recomputes); a refused value is reverted and the status line says
-  why.
+* ``Dissipation`` folder: ``lambda`` [1/(N m s)] of the scenario's ``[dissipation] rate``
+  (:mod:`propagation.dissipation`; 0 = rigid body), twice: a slider on a log scale
+  (``log10 lambda`` from -4 to -1 in tenths of a decade, the leftmost position -4.1 meaning
+  0; :func:`slider_to_dissipation`), since useful values span decades, and a text field with
+  the exact value (scientific notation such as ``2e-3`` works; viser's number boxes drop the
+  ``e``). An edit of either is recorded like every scenario control (the session validates
+  it into a new scenario and recomputes); a refused value is reverted and the status line
+  says why.
 * ``Lesson`` folder: the current scenario's ``[lesson]`` (:mod:`propagation.lessons`): its
   title, what to look at, the question, and the answer behind a "Show answer" button. It is
   replaced when a preset or file loads, and says "edited from <preset>" once the scenario was
@@ -19,6 +21,7 @@ visibility (a panel element, not the scene).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -33,7 +36,9 @@ __all__ = [
     "LessonPanel",
     "add_dissipation_panel",
     "add_lesson_panel",
+    "dissipation_to_slider",
     "lesson_markdown",
+    "slider_to_dissipation",
 ]
 
 #: Stable labels (the browser tests' contract).
@@ -41,6 +46,7 @@ LESSON_LABELS = {
     "folder": "Lesson",
     "dissipation_folder": "Dissipation",
     "dissipation": "Dissipation λ [1/(N m s)]",
+    "dissipation_slider": "Dissipation log₁₀ λ",
     "show_answer": "Show answer",
     "hide_answer": "Hide answer",
 }
@@ -56,11 +62,46 @@ _DISSIPATION_NOTE = (
 )
 
 
+#: The log-scale slider: log10 lambda from -4 (1e-4) to -1 (0.1) by tenths of a decade; one
+#: tenth below, the leftmost position, is lambda = 0 (the rigid body).
+SLIDER_LOG_MIN, SLIDER_LOG_MAX, SLIDER_LOG_STEP = -4.0, -1.0, 0.1
+SLIDER_OFF = round(SLIDER_LOG_MIN - SLIDER_LOG_STEP, 1)
+
+
+def slider_to_dissipation(position: float) -> float:
+    """``lambda`` [1/(N m s)] of a slider ``position`` (``log10 lambda``): 0 at the leftmost
+    position (<= :data:`SLIDER_OFF` + half a step), else ``10**position`` to 2 significant
+    digits (``-2.3 -> 0.005``), clamped to the slider's range."""
+    x = float(position)
+    if not x > SLIDER_OFF + 0.5 * SLIDER_LOG_STEP:  # also NaN
+        return 0.0
+    x = min(max(x, SLIDER_LOG_MIN), SLIDER_LOG_MAX)
+    return float(f"{10.0**x:.2g}")
+
+
+def dissipation_to_slider(dissipation: float) -> float:
+    """The slider position (``log10 lambda`` to a tenth, clamped to the range) nearest to
+    ``dissipation`` [1/(N m s)]; :data:`SLIDER_OFF` for 0 (or anything not > 0)."""
+    lam = float(dissipation)
+    if not lam > 0.0:
+        return SLIDER_OFF
+    x = round(math.log10(lam) / SLIDER_LOG_STEP) * SLIDER_LOG_STEP if math.isfinite(lam) else 0.0
+    return round(min(max(x, SLIDER_LOG_MIN), SLIDER_LOG_MAX), 1)
+
+
+_SLIDER_HINT = (
+    "λ on a log scale: log10 of λ in 1/(N m s), from -4 (λ = 1e-4) to -1 (λ = 0.1) in tenths "
+    "of a decade; the leftmost position (-4.1) is λ = 0, the rigid body. The exact value is "
+    "the field below (type any value >= 0 there)"
+)
+
+
 @dataclass
 class LessonPanel:
     """Handles of the Lesson folder (``heading``, ``text``, ``question``, ``answer`` markdown,
-    ``answer_button``) and of the Dissipation folder (``dissipation`` text field, ``note``).
-    ``dissipation`` is ``None`` until :func:`add_dissipation_panel` has run."""
+    ``answer_button``) and of the Dissipation folder (``dissipation`` text field, ``note``,
+    ``dissipation_slider`` log-scale slider). The last three are ``None`` until
+    :func:`add_dissipation_panel` has run."""
 
     heading: Any
     text: Any
@@ -69,6 +110,7 @@ class LessonPanel:
     answer: Any
     dissipation: Any = None
     note: Any = None
+    dissipation_slider: Any = None
 
 
 def add_lesson_panel(gui: Any) -> LessonPanel:
@@ -89,7 +131,17 @@ def add_lesson_panel(gui: Any) -> LessonPanel:
 
 def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
     """The ``Dissipation`` folder on ``gui``; its handles are stored in ``panel`` (returned)."""
+    from .hints import register_hints  # here: viewer.hints imports viewer.gui, which imports us
+
+    register_hints({LESSON_LABELS["dissipation_slider"]: _SLIDER_HINT})
     with gui.add_folder(LESSON_LABELS["dissipation_folder"], expand_by_default=False):
+        panel.dissipation_slider = gui.add_slider(
+            LESSON_LABELS["dissipation_slider"],
+            min=SLIDER_OFF,
+            max=SLIDER_LOG_MAX,
+            step=SLIDER_LOG_STEP,
+            initial_value=SLIDER_OFF,
+        )
         panel.dissipation = gui.add_text(
             LESSON_LABELS["dissipation"],
             "0",
@@ -148,6 +200,7 @@ class LessonController:
         self._refuse = refuse
         self._shown: dict[str, str] = {}
         self._dissipation_text = "0"
+        self._dissipation_value = 0.0
         self.answer_shown = False
 
     def wire(self) -> None:
@@ -157,6 +210,8 @@ class LessonController:
             return
         if p.dissipation is not None:
             p.dissipation.on_update(self._on_dissipation)
+        if p.dissipation_slider is not None:
+            p.dissipation_slider.on_update(self._on_dissipation_slider)
         p.answer_button.on_click(lambda _event: self.toggle_answer())
 
     def _on_dissipation(self, event: Any) -> None:
@@ -172,6 +227,14 @@ class LessonController:
             self._refuse(str(exc))
             field.value = self._dissipation_text  # back to the last valid value
             return
+        self._record({"dissipation": value})
+
+    def _on_dissipation_slider(self, event: Any) -> None:
+        if getattr(event, "client", None) is None or self.panel is None:
+            return
+        value = slider_to_dissipation(self.panel.dissipation_slider.value)
+        if value == self._dissipation_value:
+            return  # e.g. dragged within the position the scenario's own value rounds to
         self._record({"dissipation": value})
 
     def toggle_answer(self, shown: bool | None = None) -> None:
@@ -196,8 +259,13 @@ class LessonController:
 
             text = format_number(float(scenario.dissipation))
             self._dissipation_text = text
+            self._dissipation_value = float(scenario.dissipation)
             if p.dissipation.value != text:
                 p.dissipation.value = text
+        if p.dissipation_slider is not None:
+            position = dissipation_to_slider(float(scenario.dissipation))
+            if p.dissipation_slider.value != position:
+                p.dissipation_slider.value = position
         parts = lesson_markdown(scenario, origin=origin, edited=edited)
         if parts["answer"] != self._shown.get("answer"):
             self.toggle_answer(False)

@@ -53,28 +53,32 @@ def decimate_minmax(
     """Sorted sample indices ``(M,)``, ``M <= max(max_points, 2)``, keeping every series' extremes.
 
     ``x`` ``(N,)`` increasing; ``ys`` series of shape ``(N,)``. The samples are split into
-    equal-count buckets; each bucket contributes its first and last index and, for each series,
-    the index of its minimum and of its maximum (so the global min and max of every series are
-    always kept, and so are ``x[0]`` and ``x[-1]``). Non-finite values are ignored for the
-    extremes. With ``N <= max_points`` all indices are returned.
+    buckets of ``ceil(N / n_buckets)`` consecutive samples; each bucket contributes its first
+    and last index and, for each series, the index of its minimum and of its maximum (so the
+    global min and max of every series are always kept, and so are ``x[0]`` and ``x[-1]``).
+    Non-finite values are ignored for the extremes. With ``N <= max_points`` all indices are
+    returned. Vectorised: one reshape per series (it runs in a tab's compute, holding the GIL).
     """
     n = int(np.asarray(x).shape[0])
     if max_points < 2:
         raise ValueError(f"max_points must be at least 2; got {max_points}")
     if n <= max_points:
         return np.arange(n)
-    per_bucket = 2 + 2 * len(ys)
-    n_buckets = max(1, max_points // per_bucket)
-    edges = np.linspace(0, n, n_buckets + 1).astype(np.intp)
-    starts, stops = edges[:-1], edges[1:]
-    keep = [starts, stops - 1]
+    n_buckets = max(1, max_points // (2 + 2 * len(ys)))
+    size = -(-n // n_buckets)  # ceil
+    n_buckets = -(-n // size)
+    starts = np.arange(n_buckets) * size
+    keep = [starts, np.minimum(starts + size, n) - 1]
+    pad = n_buckets * size - n
     for y in ys:
         y = np.asarray(y, dtype=float)
-        lo = np.where(np.isfinite(y), y, np.inf)
-        hi = np.where(np.isfinite(y), y, -np.inf)
-        keep.append(np.array([s + np.argmin(lo[s:e]) for s, e in zip(starts, stops, strict=True)]))
-        keep.append(np.array([s + np.argmax(hi[s:e]) for s, e in zip(starts, stops, strict=True)]))
-    return np.unique(np.concatenate(keep))
+        finite = np.isfinite(y)
+        lo = np.concatenate([np.where(finite, y, np.inf), np.full(pad, np.inf)])
+        hi = np.concatenate([np.where(finite, y, -np.inf), np.full(pad, -np.inf)])
+        keep.append(starts + np.argmin(lo.reshape(n_buckets, size), axis=1))
+        keep.append(starts + np.argmax(hi.reshape(n_buckets, size), axis=1))
+    idx = np.unique(np.concatenate(keep))
+    return idx[idx < n]
 
 
 def with_cursor(

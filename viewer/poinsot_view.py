@@ -424,42 +424,24 @@ class PoinsotView:
         self.plane = s.add_frame("/poinsot/N/plane", show_axes=False)
         empty = np.zeros((1, 2, 3), np.float32)
         tri = (np.zeros((3, 3), np.float32), np.array([[0, 1, 2]], np.uint32))
-        self.space_cone = s.add_mesh_simple(
-            "/poinsot/N/space_cone",
-            *tri,
-            color=SPACE_CONE_COLOR,
-            opacity=0.45,
-            side="double",
-            cast_shadow=False,
-            receive_shadow=False,
-        )
-        self.body_cone = s.add_mesh_simple(
-            "/poinsot/N/body/body_cone",
-            *tri,
-            color=BODY_CONE_COLOR,
-            opacity=0.4,
-            side="double",
-            cast_shadow=False,
-            receive_shadow=False,
-        )
-        self.ellipsoid = s.add_mesh_simple(
-            "/poinsot/N/body/ellipsoid",
-            *tri,
-            color=GREEN,
-            opacity=0.4,
-            side="front",  # one layer over what lies below it, not two
-            cast_shadow=False,
-            receive_shadow=False,
-        )
-        self.disc = s.add_mesh_simple(
-            "/poinsot/N/plane/disc",
-            *tri,
-            color=PLANE_GREY,
-            opacity=0.35,
-            side="double",
-            cast_shadow=False,
-            receive_shadow=False,
-        )
+
+        def surface(name: str, color: tuple[int, int, int], opacity: float, side: str) -> Any:
+            # A translucent surface without shadows; its geometry comes with a trajectory.
+            return s.add_mesh_simple(
+                name,
+                *tri,
+                color=color,
+                opacity=opacity,
+                side=side,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+
+        self.space_cone = surface("/poinsot/N/space_cone", SPACE_CONE_COLOR, 0.45, "double")
+        self.body_cone = surface("/poinsot/N/body/body_cone", BODY_CONE_COLOR, 0.4, "double")
+        # The ellipsoid's front side only: one layer over what lies below it, not two.
+        self.ellipsoid = surface("/poinsot/N/body/ellipsoid", GREEN, 0.4, "front")
+        self.disc = surface("/poinsot/N/plane/disc", PLANE_GREY, 0.35, "double")
         self.grid = s.add_line_segments(
             "/poinsot/N/plane/grid", empty, GRID_GREY, thickness=1.0, thickness_units="screen"
         )

@@ -90,6 +90,9 @@ TUMBLE_DISTANCE = 0.25
 #: tabs shares one loop thread: at 1 s the readouts cost a few per cent of it (at 0.25 s they
 #: took a third of it and halved every tab's pose rate; benchmarks/bench_classroom.py).
 READOUT_INTERVAL_S = 1.0
+#: Most samples of a run whose physics readout is evaluated in the worker (evenly spaced):
+#: at most a thousand, about what one sample alone costs (the figures are closed forms).
+READOUT_SAMPLES = 1000
 #: Colour of the predicted-flip markers on the omega_B plot.
 FLIP_MARKER_COLOR = "#9467bd"
 #: Fill of the gimbal-lock band on the Euler plot (translucent red).
@@ -118,6 +121,11 @@ class PhysicsData:
     form's (else the predictions are osculating: those of the torque-free motion through a
     sample).
     ``error``: why there is no readout (e.g. a body at rest at t = 0), else "".
+    ``sampled (M,)``: indices into ``t`` of at most :data:`READOUT_SAMPLES` evenly spaced
+    samples (the first and last included) and ``sampled_readout`` their
+    :func:`propagation.stability.stability_readout`, evaluated at once in the worker, so the
+    per-second readout of every tab only formats numbers (``None`` when some sample has no
+    readout: then it is evaluated for the one sample shown).
     """
 
     t: NDArray[np.float64]
@@ -132,6 +140,8 @@ class PhysicsData:
     flip_times: NDArray[np.float64]
     conservative: bool
     error: str = ""
+    sampled: NDArray[np.intp] | None = None
+    sampled_readout: Any = None
 
 
 def _no_physics(message: str) -> PhysicsData:
@@ -143,7 +153,7 @@ def _no_physics(message: str) -> PhysicsData:
 
 
 def compute_physics(traj: Any, *, cancel: CancelToken | None = None) -> PhysicsData:
-    """The per-trajectory physics of ``traj`` (a Trajectory or DissipativeTrajectory).
+    """The per-trajectory physics of ``traj`` (a Trajectory or DissipatedTrajectory).
 
     What needs the whole run, once: the flips measured from the samples
     (:func:`propagation.stability.measure_flips`, with the torque at the samples), the
@@ -175,7 +185,17 @@ def compute_physics(traj: Any, *, cancel: CancelToken | None = None) -> PhysicsD
     except ValueError as exc:
         return _no_physics(str(exc))
     check_cancel(cancel)
+    sampled = np.unique(np.linspace(0, t.shape[0] - 1, READOUT_SAMPLES).round().astype(np.intp))
+    try:
+        sampled_readout = stability_readout(
+            omega_B=rates[sampled], inertia_B=inertia, measure=False
+        )
+    except ValueError:  # e.g. T = 0 at some sample: that sample says so when it is shown
+        sampled_readout = None
+    check_cancel(cancel)
     return PhysicsData(
+        sampled=sampled,
+        sampled_readout=sampled_readout,
         t=t,
         rates=rates,
         inertia_B=inertia,
@@ -201,6 +221,27 @@ def _sample(t_grid: NDArray[np.float64], t: float) -> int:
     return k if t_grid[k] - t < t - t_grid[k - 1] else k - 1
 
 
+def _shown_sample(data: PhysicsData, t: float) -> int:
+    """Index into ``data.t`` of the sample whose physics readout is shown at ``t``."""
+    if data.sampled is not None and data.sampled_readout is not None:
+        return int(data.sampled[_sample(data.t[data.sampled], t)])
+    return _sample(data.t, t)
+
+
+def _physics_sample(data: PhysicsData, t: float) -> tuple[int, Any, int]:
+    """``(i, readout, j)``: the sample ``i`` shown at ``t`` and its readout
+    ``readout[j]``, from the precomputed samples when there are (else evaluated for ``i``
+    alone, ``j = 0``); ``readout`` is the refusal's message when that sample has none."""
+    if data.sampled is not None and data.sampled_readout is not None:
+        j = _sample(data.t[data.sampled], t)
+        return int(data.sampled[j]), data.sampled_readout, j
+    i = _shown_sample(data, t)
+    try:
+        return i, stability_readout(omega_B=data.rates[i], inertia_B=data.inertia_B), 0
+    except ValueError as exc:
+        return i, str(exc), 0
+
+
 def _period(p: float) -> str:
     return f"{p:.7g} s" if math.isfinite(p) else "none (∞)"
 
@@ -220,20 +261,18 @@ def physics_markdown(data: PhysicsData | None, t: float) -> str:
         return "**Physics**: computing…"
     if data.error:
         return f"**Physics**: no readout ({data.error})."
-    i = _sample(data.t, float(t))
+    i, r, j = _physics_sample(data, float(t))
     header = f"**Physics** at t = {float(data.t[i]):.2f} s ({data.body} body)"
-    try:
-        r = stability_readout(omega_B=data.rates[i], inertia_B=data.inertia_B)
-    except ValueError as exc:
-        return f"{header}\n- no readout at this sample ({exc})"
-    T, h = float(r.T[0]), float(r.h_norm[0])
+    if isinstance(r, str):
+        return f"{header}\n- no readout at this sample ({r})"
+    T, h = float(r.T[j]), float(r.h_norm[j])
     i1, i2, i3 = (float(x) for x in data.moments)
-    fam = int(r.family[0])
-    s = float(r.separatrix_distance[0])
+    fam = int(r.family[j])
+    s = float(r.separatrix_distance[j])
     lines = [
         header,
         f"- T = {T:.7g} J, |h| = {h:.7g} N m s",
-        f"- D = h²/2T = {float(r.D[0]):.7g} kg m² against I1 = {i1:.6g}, I2 = {i2:.6g}, "
+        f"- D = h²/2T = {float(r.D[j]):.7g} kg m² against I1 = {i1:.6g}, I2 = {i2:.6g}, "
         f"I3 = {i3:.6g}",
     ]
     if fam == FAMILY_NONE:
@@ -246,9 +285,9 @@ def physics_markdown(data: PhysicsData | None, t: float) -> str:
         }[fam]
         lines.append(f"- family: **{FAMILY_NAMES[fam]}** ({where})")
         lines.append(f"- separatrix distance s = {s:+.3e} (0: on it, ±1: pure major / minor spin)")
-        axis = _AXIS_NAMES[int(r.nutation_axis[0])]
-        lines.append(f"- nutation (h from {axis}): {math.degrees(float(r.nutation[0])):.3f}°")
-    lines.append(f"- rate period: {_period(float(r.omega_period_s[0]))}")
+        axis = _AXIS_NAMES[int(r.nutation_axis[j])]
+        lines.append(f"- nutation (h from {axis}): {math.degrees(float(r.nutation[j])):.3f}°")
+    lines.append(f"- rate period: {_period(float(r.omega_period_s[j]))}")
     if data.body == "triaxial":
         if fam != FAMILY_NONE and abs(s) < TUMBLE_DISTANCE:
             lines.append(
@@ -268,7 +307,7 @@ def physics_markdown(data: PhysicsData | None, t: float) -> str:
         elif data.measured_message:
             lines.append(f"- flip period measured: {data.measured_message}")
         if not data.conservative:
-            lines.append(f"- osculating flip period at t: {_period(float(r.flip_period_s[0]))}")
+            lines.append(f"- osculating flip period at t: {_period(float(r.flip_period_s[j]))}")
         later = data.flip_times[data.flip_times > float(data.t[i])]
         if later.size:
             lines.append(f"- next predicted flip: t = {float(later[0]):.2f} s (marked on ω_B)")
@@ -514,7 +553,7 @@ class ReadoutController:
             return
         self._last = now
         data = self._data
-        key = (id(data), _sample(data.t, float(t)) if data is not None and data.t.size else -1)
+        key = (id(data), _shown_sample(data, float(t)) if data is not None and data.t.size else -1)
         if self._physics_key != key:  # the same sample: the same text
             self._physics_key = key
             self._set("physics", physics_markdown(data, t))

@@ -60,6 +60,7 @@ from .plots import (
     CURSOR_SCALE,
     MAX_POINTS,
     PlotSpec,
+    decimate_minmax,
     legend_label,
     log_magnitude,
     log_ticks,
@@ -88,7 +89,6 @@ __all__ = [
     "attitude_error",
     "compute_reference",
     "conservation_series",
-    "decimate_extremes",
     "is_torque_free",
     "reference_scenario",
     "reference_spec",
@@ -276,37 +276,6 @@ def admit_reference(
 # ---- the series ----------------------------------------------------------------------------
 
 
-def decimate_extremes(ys: Sequence[NDArray[np.float64]], *, max_points: int) -> NDArray[np.intp]:
-    """Sorted sample indices ``(M,)``, ``M <= max_points``, keeping every series' extremes.
-
-    The vectorised twin of :func:`viewer.plots.decimate_minmax` (same rule: per bucket of
-    consecutive samples its first and last index and each series' argmin and argmax, non-finite
-    values ignored; all indices when ``N <= max_points``), in equal buckets of
-    ``ceil(N / n_buckets)`` samples: one reshape per series instead of a Python loop per
-    bucket, ~10x faster on 10 001 samples and 4 series.
-    """
-    if max_points < 2:
-        raise ValueError(f"max_points must be at least 2; got {max_points}")
-    n = int(np.asarray(ys[0]).shape[0]) if ys else 0
-    if n <= max_points:
-        return np.arange(n)
-    n_buckets = max(1, max_points // (2 + 2 * len(ys)))
-    size = -(-n // n_buckets)  # ceil
-    n_buckets = -(-n // size)
-    starts = np.arange(n_buckets) * size
-    keep = [starts, np.minimum(starts + size, n) - 1]
-    pad = n_buckets * size - n
-    for y in ys:
-        y = np.asarray(y, dtype=float)
-        finite = np.isfinite(y)
-        lo = np.concatenate([np.where(finite, y, np.inf), np.full(pad, np.inf)])
-        hi = np.concatenate([np.where(finite, y, -np.inf), np.full(pad, -np.inf)])
-        keep.append(starts + np.argmin(lo.reshape(n_buckets, size), axis=1))
-        keep.append(starts + np.argmax(hi.reshape(n_buckets, size), axis=1))
-    idx = np.unique(np.concatenate(keep))
-    return idx[idx < n]
-
-
 def attitude_error(q: NDArray[np.float64], q_ref: NDArray[np.float64]) -> NDArray[np.float64]:
     """Attitude error angle [rad] ``(...)`` in [0, pi] between ``q`` and ``q_ref`` ``(..., 4)``
     (``q_BN``, scalar last): ``|rotvec(q ⊗ q_ref^-1)|``, insensitive to either sign."""
@@ -481,7 +450,7 @@ def compute_reference(
     compute_s = time.perf_counter() - start
     check_cancel(cancel)
     drawn = conservation if error is None else [error, *conservation]
-    idx = decimate_extremes(drawn, max_points=max(2, min(MAX_POINTS, max_points * 4)))
+    idx = decimate_minmax(drawn[0], drawn, max_points=max(2, min(MAX_POINTS, max_points * 4)))
     if idx.shape[0] > MAX_POINTS:
         idx = idx[np.linspace(0, idx.shape[0] - 1, MAX_POINTS).astype(np.intp)]
     ones = np.ones(idx.shape[0])

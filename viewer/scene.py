@@ -45,6 +45,7 @@ from propagation.polhode import energy_ellipsoid_mesh, momentum_sphere_mesh, sep
 from propagation.quaternion import quat_conjugate, quat_from_axis_angle, quat_multiply
 from propagation.trajectory import Trajectory
 
+from .fastpose import set_position, set_prop, set_wxyz
 from .frames import wxyz_of
 from .playback import rotate_vector
 from .poinsot_view import ELEMENTS as POINSOT_ELEMENTS
@@ -738,7 +739,7 @@ class SceneHandles:
         else:
             r_dn = display_rotation(camera_frame, np.asarray(q), np.asarray(h_N)).tolist()
         self._set_wxyz(self.sc, "sc", r_dn)
-        self.body.wxyz = wxyz_of(q)
+        set_wxyz(self.body, wxyz_of(q))
         ws, hs = geom.omega_scale, geom.h_scale
         self._set_tip(self.omega, "omega", (omega_N[0] * ws, omega_N[1] * ws, omega_N[2] * ws))
         self._set_tip(self.h, "h", (h_N[0] * hs, h_N[1] * hs, h_N[2] * hs))
@@ -749,7 +750,7 @@ class SceneHandles:
         k = geom.scale
         h_scene = (h_B[0] * k, h_B[1] * k, h_B[2] * k)
         if self._set_tip(self.h_body, "h_body", h_scene):
-            self.marker.position = h_scene
+            set_position(self.marker, h_scene)
         self.poinsot.show_state(q, h_B)  # nothing unless the Poinsot view is shown
 
     def _set_tip(self, node: Any, key: str, tip: Sequence[float]) -> bool:
@@ -760,7 +761,7 @@ class SceneHandles:
         if self._last_pose.get(key) == value:
             return False
         self._last_pose[key] = value
-        node.points = np.array([[[0.0, 0.0, 0.0], tip]], np.float32)
+        set_prop(node, "points", np.array([[[0.0, 0.0, 0.0], tip]], np.float32))
         return True
 
     def _set_wxyz(self, node: Any, key: str, q: Sequence[float]) -> None:
@@ -768,4 +769,4 @@ class SceneHandles:
         value = tuple(float(c) for c in q)
         if self._last_pose.get(key) != value:
             self._last_pose[key] = value
-            node.wxyz = wxyz_of(value)
+            set_wxyz(node, wxyz_of(value))

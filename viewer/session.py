@@ -76,6 +76,7 @@ from .display import (
 )
 from .export import csv_bytes
 from .exports_panel import ExportsPanel
+from .fastpose import set_prop
 from .gui import LABELS, GuiHandles, build_gui
 from .inertia import mesh_inertia
 from .lessons import LessonController
@@ -655,8 +656,9 @@ class Session:
             styles = plot_series_styles(
                 legend, f"now: t = {t:.2f} s", width=self.presentation.plot_line_width
             )
-            handle.series = with_extra_series(styles, extra)  # flips, gimbal-lock band
-            handle.data = data
+            # Fresh values every refresh: sent as they are (viewer.fastpose), not re-cast.
+            set_prop(handle, "series", with_extra_series(styles, extra))  # flips, gimbal band
+            set_prop(handle, "data", data)
         self._reference.push_plots(t)
 
     def _replot(self) -> None:

@@ -144,3 +144,45 @@ def type_value(page: Any, label: str, value: float | str, *, timeout: float = 60
     box.click(timeout=ms)
     box.fill(str(value), timeout=ms)
     box.press("Enter", timeout=ms)
+
+
+def ready_tab(tab: Tab, *, timeout: float = 60.0) -> tuple[Any, Any]:
+    """``(session, page)`` of ``tab`` once its session shows its first trajectory."""
+    tab.session.wait_ready(timeout=timeout)
+    return tab.session, tab.page
+
+
+def download(page: Any, button_label: str, filename: str, *, timeout: float = 60.0) -> bytes:
+    """Click the GUI button ``button_label`` once; return the bytes of the file ``filename``.
+
+    One click saves the file (``save_immediately=True``): no notification link to click.
+    """
+    ms = timeout * 1000.0
+    with page.expect_download(timeout=ms) as info:
+        page.get_by_role("button", name=button_label, exact=True).click(timeout=ms)
+    file = info.value
+    assert file.suggested_filename == filename
+    with open(file.path(), "rb") as fh:
+        return fh.read()
+
+
+def settled_frame(
+    render: Callable[[], np.ndarray],
+    counts: Callable[[np.ndarray], Any],
+    *,
+    rel: float,
+    floor: float,
+    tries: int,
+) -> np.ndarray:
+    """``render()`` until two frames in a row agree, at most ``tries`` more times (the browser
+    applies camera, visibility and text changes asynchronously: a loaded machine can render
+    one frame before they land). Two frames agree when every entry of ``counts(frame)`` (a
+    mapping of pixel counts) is within ``rel`` of the larger of the two, or of ``floor``."""
+    frame = render()
+    for _ in range(tries):
+        again = render()
+        a, b = counts(frame), counts(again)
+        if all(abs(a[k] - b[k]) <= rel * max(a[k], b[k], floor) for k in a):
+            return again
+        frame = again
+    return frame

@@ -19,7 +19,14 @@ import io
 
 import numpy as np
 import pytest
-from browser_helpers import VIEWPORT, control_input, non_background_fraction, wait_until
+from browser_helpers import (
+    VIEWPORT,
+    control_input,
+    download,
+    non_background_fraction,
+    ready_tab,
+    wait_until,
+)
 from imageio.v3 import imread
 
 from propagation.scenarios import load_scenario, load_scenario_text, preset_text
@@ -27,25 +34,6 @@ from viewer.gui import LABELS
 
 CSV_HEADER = "t,qx,qy,qz,qw,wx,wy,wz,phi_deg,theta_deg,psi_deg,hx,hy,hz,T".split(",")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def _download(page, button_label: str, filename: str, *, timeout: float = 60.0) -> bytes:
-    """Click the GUI button ``button_label`` once; return the bytes of the file ``filename``.
-
-    One click saves the file (``save_immediately=True``): no notification link to click.
-    """
-    ms = timeout * 1000.0
-    with page.expect_download(timeout=ms) as info:
-        page.get_by_role("button", name=button_label, exact=True).click(timeout=ms)
-    download = info.value
-    assert download.suggested_filename == filename
-    with open(download.path(), "rb") as fh:
-        return fh.read()
-
-
-def _ready_tab(tab):
-    tab.session.wait_ready(timeout=60)
-    return tab.session, tab.page
 
 
 def _panel_progress_bars(page):
@@ -62,9 +50,9 @@ def _panel_progress_bars(page):
 
 
 def test_invariant_csv_download_holds_the_sessions_trajectory(tab):
-    session, page = _ready_tab(tab)
+    session, page = ready_tab(tab)
     traj, scenario = session.trajectory, session.scenario
-    data = _download(page, LABELS["csv"], f"{scenario.name}_trajectory.csv")
+    data = download(page, LABELS["csv"], f"{scenario.name}_trajectory.csv")
     rows = list(csv.reader(io.StringIO(data.decode("utf-8"))))
     assert rows[0] == CSV_HEADER
     table = np.array(rows[1:], dtype=float)
@@ -93,9 +81,9 @@ def test_invariant_csv_download_holds_the_sessions_trajectory(tab):
 
 
 def test_invariant_toml_download_reloads_to_the_sessions_scenario(tab):
-    session, page = _ready_tab(tab)
+    session, page = ready_tab(tab)
     scenario = session.scenario
-    data = _download(page, LABELS["toml"], f"{scenario.name}.toml")
+    data = download(page, LABELS["toml"], f"{scenario.name}.toml")
     loaded = load_scenario_text(data.decode("utf-8"), source="download.toml")
     assert loaded == scenario
     # Field by field too, so a failure names the field.
@@ -107,8 +95,8 @@ def test_invariant_toml_download_reloads_to_the_sessions_scenario(tab):
 
 
 def test_invariant_screenshot_download_is_a_non_blank_png(tab):
-    session, page = _ready_tab(tab)
-    data = _download(page, LABELS["screenshot"], f"{session.scenario.name}.png", timeout=90.0)
+    session, page = ready_tab(tab)
+    data = download(page, LABELS["screenshot"], f"{session.scenario.name}.png", timeout=90.0)
     assert data[:8] == PNG_MAGIC
     assert len(data) > 10_000, len(data)  # 1280 x 720 of a rendered scene, not an empty frame
     image = imread(data, extension=".png")
@@ -123,7 +111,7 @@ def test_invariant_screenshot_download_is_a_non_blank_png(tab):
 
 
 def test_invariant_uploading_a_scenario_file_replaces_the_scenario(tab):
-    session, page = _ready_tab(tab)
+    session, page = ready_tab(tab)
     original = preset_text("dzhanibekov")
     text = original.replace("duration = 60.0", "duration = 12.5")
     assert text != original
@@ -151,7 +139,7 @@ def test_invariant_uploading_a_scenario_file_replaces_the_scenario(tab):
 
 
 def test_invariant_uploading_an_invalid_file_is_refused_visibly(tab):
-    session, page = _ready_tab(tab)
+    session, page = ready_tab(tab)
     scenario, generation, trajectory = session.scenario, session.generation, session.trajectory
     text = preset_text("dzhanibekov").replace(
         "principal_moments = [1.0, 2.0, 3.0]", "principal_moments = [1.0, 2.0, 5.0]"
@@ -191,7 +179,7 @@ def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab, 
         "admit_compute",
         functools.partial(viewer.session.admit_compute, budget_s=float("inf")),
     )
-    session, page = _ready_tab(tab)
+    session, page = ready_tab(tab)
     # The dzhanibekov body spins at 2 rad/s: scipy's pure-Python RK45 takes many small steps.
     session.load_scenario(load_scenario("dzhanibekov"), preset="dzhanibekov")
     session.wait_ready(timeout=60)

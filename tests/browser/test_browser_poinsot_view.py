@@ -22,7 +22,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser_helpers import control_input, hue_saturation_value, open_tab, rgb_of, wait_until
+from browser_helpers import (
+    control_input,
+    hue_saturation_value,
+    open_tab,
+    rgb_of,
+    settled_frame,
+    wait_until,
+)
 from imageio.v3 import imread
 
 from viewer.gui import LABELS
@@ -85,14 +92,7 @@ def _render(session, page) -> np.ndarray:
     def render() -> np.ndarray:
         return session.client.get_render(height=h, width=w, transport_format="png", timeout=90)
 
-    frame = render()
-    for _ in range(8):
-        again = render()
-        a, b = classify(frame), classify(again)
-        if all(abs(a[k] - b[k]) <= 0.02 * max(a[k], b[k], 100) for k in a):
-            return again
-        frame = again
-    return frame
+    return settled_frame(render, classify, rel=0.02, floor=100, tries=8)
 
 
 def _checkbox(page, label: str):

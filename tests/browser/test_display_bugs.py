@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from browser_helpers import class_counts, control_input, open_tab, rgb_of, type_value, wait_until
+from browser_helpers import (
+    class_counts,
+    control_input,
+    open_tab,
+    rgb_of,
+    settled_frame,
+    type_value,
+    wait_until,
+)
 
 from propagation.scenarios import load_scenario, preset_text
 from viewer.display import MAX_DEG_PER_FRAME
@@ -34,16 +42,7 @@ def _canvas_render(session, page) -> np.ndarray:
             session.client.get_render(height=h, width=w, transport_format="png", timeout=60)
         )
 
-    # The browser applies camera and visibility changes asynchronously (a loaded machine can
-    # render one frame before they land): take the frame once two in a row agree.
-    frame = render()
-    for _ in range(6):
-        again = render()
-        a, b = class_counts(frame), class_counts(again)
-        if all(abs(a[k] - b[k]) <= 0.05 * max(a[k], b[k], 200) for k in a):
-            return again
-        frame = again
-    return frame
+    return settled_frame(render, class_counts, rel=0.05, floor=200, tries=6)
 
 
 def _render_hidden(session, page, key: str) -> np.ndarray:

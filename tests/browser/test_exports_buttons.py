@@ -17,7 +17,7 @@ import re
 
 import numpy as np
 import pytest
-from browser_helpers import control_input, type_value, wait_until
+from browser_helpers import control_input, download, ready_tab, type_value, wait_until
 
 from propagation.io import read_aem
 from viewer.exports_panel import EXPORT_LABELS, VIDEO_FPS, VIDEO_HEIGHT, VIDEO_WIDTH
@@ -26,30 +26,14 @@ from viewer.exports_panel import EXPORT_LABELS, VIDEO_FPS, VIDEO_HEIGHT, VIDEO_W
 LENGTH_S = 1.0
 
 
-def _download(page, button_label: str, filename: str, *, timeout: float = 120.0) -> bytes:
-    """Click the GUI button ``button_label`` once; return the bytes of the file ``filename``."""
-    ms = timeout * 1000.0
-    with page.expect_download(timeout=ms) as info:
-        page.get_by_role("button", name=button_label, exact=True).click(timeout=ms)
-    download = info.value
-    assert download.suggested_filename == filename
-    with open(download.path(), "rb") as fh:
-        return fh.read()
-
-
-def _ready(tab):
-    tab.session.wait_ready(timeout=60)
-    return tab.session, tab.page
-
-
 def _idle(session) -> None:
     wait_until(lambda: not session._exports.busy, timeout=60.0, what="the export to finish")
 
 
 def test_cross_aem_button_downloads_the_trajectory(tab, tmp_path):
-    session, page = _ready(tab)
+    session, page = ready_tab(tab)
     traj, scenario = session.trajectory, session.scenario
-    data = _download(page, EXPORT_LABELS["aem"], f"{scenario.name}.aem")
+    data = download(page, EXPORT_LABELS["aem"], f"{scenario.name}.aem", timeout=120.0)
     path = tmp_path / "run.aem"
     path.write_bytes(data)
     aem = read_aem(path, epoch=scenario.epoch)
@@ -73,9 +57,10 @@ def _embedded_scene(html: str) -> dict:
 
 
 def test_invariant_lesson_page_button_downloads_the_recorded_scene(tab):
-    session, page = _ready(tab)
+    session, page = ready_tab(tab)
     name = session.scenario.name
-    html = _download(page, EXPORT_LABELS["html"], f"{name}_lesson.html").decode("utf-8")
+    data = download(page, EXPORT_LABELS["html"], f"{name}_lesson.html", timeout=120.0)
+    html = data.decode("utf-8")
     scene = _embedded_scene(html)
     # 500 frames (25 fps x 20 s) one 1/25 s sleep apart, and one more before it loops.
     assert scene["durationSeconds"] == pytest.approx(20.0, abs=0.05)
@@ -89,7 +74,7 @@ def test_invariant_lesson_page_button_downloads_the_recorded_scene(tab):
 def test_cross_video_button_downloads_a_decodable_video(tab, tmp_path, fmt):
     import imageio.v3 as iio
 
-    session, page = _ready(tab)
+    session, page = ready_tab(tab)
     choice = session.gui.extra["exports"]["video_format"]
     if choice.value != fmt:  # choose it in the page's dropdown, as a user does
         control_input(page, EXPORT_LABELS["video_format"]).click()
@@ -99,7 +84,7 @@ def test_cross_video_button_downloads_a_decodable_video(tab, tmp_path, fmt):
     if length.value != LENGTH_S:
         type_value(page, EXPORT_LABELS["video_length"], LENGTH_S)
         wait_until(lambda: length.value == LENGTH_S, timeout=30.0, what="the video length")
-    data = _download(page, EXPORT_LABELS["video"], f"{session.scenario.name}.{fmt}", timeout=600.0)
+    data = download(page, EXPORT_LABELS["video"], f"{session.scenario.name}.{fmt}", timeout=600.0)
     path = tmp_path / f"run.{fmt}"
     path.write_bytes(data)
     frames = iio.imread(path, index=None)

@@ -3,17 +3,20 @@
 Oracle: ``invariant``: what the page shows is the loaded preset's own ``[lesson]``
 (propagation/presets/lesson_explorer1.toml, read independently with ``load_scenario``); a value
 typed into the dissipation field becomes the scenario's ``dissipation`` and a new trajectory
-(``h_N`` fixed, ``T`` falling); a refused value is reverted in the page with the reason shown.
+(``h_N`` fixed, ``T`` falling); a refused value is reverted in the page with the reason shown;
+the log-scale slider sets the same value, shown exactly in the field.
 """
 
 from __future__ import annotations
 
-from browser_helpers import control_input, type_value, wait_until
+import pytest
+from browser_helpers import control_input, slider_thumb, type_value, wait_until
 
 from propagation.dissipation import DissipatedTrajectory
 from propagation.scenarios import load_scenario
 from viewer.gui import LABELS
-from viewer.lessons import LESSON_LABELS
+from viewer.lessons import LESSON_LABELS, SLIDER_OFF, dissipation_to_slider
+from viewer.settings import format_number
 
 MS = 60_000
 
@@ -81,3 +84,51 @@ def test_invariant_dissipation_field_recomputes_and_refusal_reverts(tab):
     )
     wait_until(lambda: field.input_value() == "0.002", timeout=30, what="field reverted")
     assert session.scenario.dissipation == 0.002 and session.generation == generation
+
+
+def test_invariant_dissipation_slider_sets_lambda_and_the_field_shows_it(tab):
+    """The log-scale slider, driven through the page: its number box typed to -2 (log10 of
+    lambda) gives lambda = 0.01, which the exact-value field shows and the session runs
+    (dissipative trajectory); the thumb's Home key (leftmost position) is lambda = 0, the
+    rigid body."""
+    session, page = tab.session, tab.page
+    if session.scenario.name != "lesson_explorer1" or session.scenario.dissipation != 0.00425:
+        _pick_preset(tab, "lesson_explorer1")
+    folder = LESSON_LABELS["dissipation_folder"]
+    slider_label, field_label = LESSON_LABELS["dissipation_slider"], LESSON_LABELS["dissipation"]
+    if not page.get_by_text(slider_label, exact=True).first.is_visible():
+        page.get_by_text(folder, exact=True).first.click(timeout=MS)
+    page.get_by_text(slider_label, exact=True).first.wait_for(state="visible", timeout=MS)
+    field = control_input(page, field_label)
+    wait_until(
+        lambda: field.input_value() == format_number(session.scenario.dissipation),
+        timeout=30,
+        what="field shows lambda",
+    )
+    thumb = slider_thumb(page, slider_label)
+    expected = dissipation_to_slider(session.scenario.dissipation)
+    wait_until(
+        lambda: float(thumb.get_attribute("aria-valuenow")) == pytest.approx(expected),
+        timeout=30,
+        what="slider at the scenario's lambda",
+    )
+
+    generation = session.generation
+    type_value(page, slider_label, "-2")
+    wait_until(lambda: session.scenario.dissipation == 0.01, timeout=90, what="lambda = 0.01")
+    wait_until(lambda: session.generation > generation, timeout=90, what="recompute")
+    session.wait_ready(timeout=90)
+    wait_until(lambda: field.input_value() == "0.01", timeout=30, what="field shows 0.01")
+    traj = session.trajectory
+    assert isinstance(traj, DissipatedTrajectory) and traj.dissipation == 0.01
+    assert traj.T[-1] < traj.T[0]
+
+    generation = session.generation
+    thumb.focus(timeout=MS)
+    thumb.press("Home", timeout=MS)
+    wait_until(lambda: session.scenario.dissipation == 0.0, timeout=90, what="lambda = 0")
+    wait_until(lambda: session.generation > generation, timeout=90, what="rigid recompute")
+    session.wait_ready(timeout=90)
+    wait_until(lambda: field.input_value() == "0", timeout=30, what="field shows 0")
+    assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(SLIDER_OFF)
+    assert not isinstance(session.trajectory, DissipatedTrajectory)

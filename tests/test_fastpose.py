@@ -1,0 +1,163 @@
+"""viewer.fastpose against viser's own public setters (the oracle), on a real viser server.
+
+Each fast write must leave the handle in the state the public setter leaves it in and queue
+a message equal, field by field, to the one the public setter queues; and it must really
+take the fast path with the installed viser (else the classroom loses its speed-up silently).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import viser
+
+from viewer import fastpose
+
+
+@pytest.fixture(scope="module")
+def server():
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield srv
+    srv.stop()
+
+
+def _capture(api, monkeypatch) -> list:
+    sent: list = []
+    original = api._queue_scene_message
+
+    def record(message) -> None:
+        sent.append(message)
+        original(message)
+
+    monkeypatch.setattr(api, "_queue_scene_message", record)
+    return sent
+
+
+def _fields(message) -> dict:
+    out = {}
+    for f in dataclasses.fields(message):
+        value = getattr(message, f.name)
+        if isinstance(value, dict):
+            value = {k: np.asarray(v).tolist() for k, v in value.items()}
+        elif isinstance(value, np.ndarray):
+            value = value.tolist()
+        out[f.name] = value
+    return out
+
+
+def _pair(server, kind: str, k: int):
+    scene = server.scene
+    if kind == "frame":
+        return [scene.add_frame(f"/fast/{kind}{k}_{i}", show_axes=False) for i in (0, 1)]
+    return [
+        scene.add_arrows(f"/fast/{kind}{k}_{i}", np.zeros((1, 2, 3), np.float32), (255, 0, 0))
+        for i in (0, 1)
+    ]
+
+
+def test_cross_wxyz_and_position_match_the_public_setters(server, monkeypatch):
+    public, fast = _pair(server, "frame", 0)
+    sent = _capture(server.scene, monkeypatch)
+    wxyz = (0.5, 0.5, -0.5, 0.5)
+    public.wxyz = wxyz
+    fastpose.set_wxyz(fast, wxyz)
+    pos = (1.0, -2.0, 0.25)
+    public.position = pos
+    fastpose.set_position(fast, pos)
+    assert len(sent) == 4
+    for a, b in ((sent[0], sent[1]), (sent[2], sent[3])):
+        assert type(a) is type(b)
+        fa, fb = _fields(a), _fields(b)
+        assert fa.pop("name") == public.name and fb.pop("name") == fast.name
+        assert fa == fb
+    np.testing.assert_array_equal(fast.wxyz, public.wxyz)
+    np.testing.assert_array_equal(fast.position, public.position)
+
+
+def test_cross_line_points_match_the_public_setter(server, monkeypatch):
+    public, fast = _pair(server, "arrows", 1)
+    sent = _capture(server.scene, monkeypatch)
+    pts = np.array([[[0.0, 0.0, 0.0], [0.1, -0.2, 0.3]]], np.float32)
+    public.points = pts.copy()
+    fastpose.set_prop(fast, "points", pts.copy())
+    assert len(sent) == 2
+    fa, fb = _fields(sent[0]), _fields(sent[1])
+    assert fa.pop("name") == public.name and fb.pop("name") == fast.name
+    assert fa == fb
+    np.testing.assert_array_equal(fast.points, public.points)
+    assert fast.points.dtype == public.points.dtype
+
+
+def test_invariant_the_fast_path_is_taken_with_this_viser(server, monkeypatch):
+    (node,) = [server.scene.add_frame("/fast/probe", show_axes=False)]
+
+    def refuse(self, name, value):  # the public setter must not be reached
+        raise AssertionError(f"public setter used for {name}")
+
+    monkeypatch.setattr(type(node), "__setattr__", refuse)
+    fastpose.set_wxyz(node, (0.0, 1.0, 0.0, 0.0))
+    fastpose.set_position(node, (0.0, 0.0, 1.0))
+    np.testing.assert_array_equal(node.wxyz, [0.0, 1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(node.position, [0.0, 0.0, 1.0])
+
+
+def test_invariant_a_removed_handle_is_left_alone(server, monkeypatch):
+    node = server.scene.add_frame("/fast/gone", show_axes=False)
+    node.remove()
+    sent = _capture(server.scene, monkeypatch)
+    fastpose.set_wxyz(node, (1.0, 0.0, 0.0, 0.0))
+    fastpose.set_position(node, (1.0, 0.0, 0.0))
+    assert sent == []
+
+
+def test_invariant_falls_back_to_the_public_setter_without_viser_internals():
+    class Plain:
+        wxyz = position = points = None
+
+    h = Plain()
+    fastpose.set_wxyz(h, (1.0, 0.0, 0.0, 0.0))
+    fastpose.set_position(h, (1.0, 2.0, 3.0))
+    fastpose.set_prop(h, "points", np.zeros((1, 2, 3), np.float32))
+    assert h.wxyz == (1.0, 0.0, 0.0, 0.0) and h.position == (1.0, 2.0, 3.0)
+    assert h.points.shape == (1, 2, 3)
+
+
+def test_cross_plot_data_and_series_match_the_public_setters(server, monkeypatch):
+    # The per-second plot refresh of viewer.session: data from with_cursor, series styles.
+    from viewer.display import add_plot, plot_series_styles
+    from viewer.plots import PLOTS, with_cursor
+
+    spec = PLOTS[0]
+    public, fast = add_plot(server.gui, spec), add_plot(server.gui, spec)
+    sent: list = []
+    original = server.gui._websock_interface.queue_message
+
+    def record(message) -> None:
+        sent.append(message)
+        original(message)
+
+    monkeypatch.setattr(server.gui._websock_interface, "queue_message", record)
+    x = np.linspace(0.0, 10.0, 50)
+    data = with_cursor(x, [np.sin(x), np.cos(x), x], 3.3)
+    series = plot_series_styles(("a = 1", "b = 2", "c = 3"), "now: t = 3.30 s", width=2.0)
+    public.series = series
+    fastpose.set_prop(fast, "series", series)
+    public.data = data
+    fastpose.set_prop(fast, "data", tuple(a.copy() for a in data))
+    assert [type(m).__name__ for m in sent] == ["GuiUpdateMessage"] * 4
+    for a, b in ((sent[0], sent[1]), (sent[2], sent[3])):
+        ua, ub = a.updates, b.updates
+        assert ua.keys() == ub.keys()
+        for key in ua:
+            va, vb = ua[key], ub[key]
+            if key == "data":
+                assert [v.dtype for v in va] == [v.dtype for v in vb]
+                for u, w in zip(va, vb, strict=True):
+                    np.testing.assert_array_equal(u, w)
+            else:
+                assert va == vb
+    assert fast.series == public.series
+    for u, w in zip(fast.data, public.data, strict=True):
+        np.testing.assert_array_equal(u, w)
