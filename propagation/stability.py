@@ -575,6 +575,7 @@ def stability_readout(
     separatrix_rtol: float = DEFAULT_SEPARATRIX_RTOL,
     axisym_rtol: float = DEFAULT_AXISYM_RTOL,
     measure: bool = True,
+    predict: bool = True,
 ) -> StabilityReadout:
     """The stability readout of a state or a trajectory (module docstring for the definitions).
 
@@ -585,8 +586,10 @@ def stability_readout(
     ``torque_B (N, 3)`` / ``(3,)`` [N m].
     ``separatrix_rtol``: ``|D - I2| <= separatrix_rtol (I3 - I1)`` is the separatrix;
     ``axisym_rtol``: moments equal within this fraction of ``I3``; ``measure``: measure flips
-    from the samples (trajectories only). Predicted periods and flip times use the first sample
-    (torque-free motion); flip times are given only for a torque-free run.
+    from the samples (trajectories only); ``predict``: the predicted periods and flip times
+    (``nan`` and none when False: the per-sample figures alone, without the first sample's
+    exact analysis). Predicted periods and flip times use the first sample (torque-free
+    motion); flip times are given only for a torque-free run.
     ``ValueError`` for wrong shapes, non-finite values, a non-physical inertia, a non-increasing
     ``t`` and ``T = 0`` at any sample.
     """
@@ -639,11 +642,13 @@ def stability_readout(
         torque_free = not np.any(torque)
     # classify_motion's periods are those of exact.omega_period / exact.flip_period (one
     # analysis instead of three; tests/test_stability.py checks the equality).
-    info = classify_motion(inertia, omega[0], axisym_rtol=ax_rtol)
-    pred_omega = float(info["omega_period_s"])
-    pred_flip = float(info["flip_period_s"])
+    pred_omega = pred_flip = math.nan
+    if predict:
+        info = classify_motion(inertia, omega[0], axisym_rtol=ax_rtol)
+        pred_omega = float(info["omega_period_s"])
+        pred_flip = float(info["flip_period_s"])
     flips = np.empty(0)
-    if torque_free and math.isfinite(pred_flip):
+    if predict and torque_free and math.isfinite(pred_flip):
         flips = _flip_times(info, inertia, omega[0], float(tt[0]), float(tt[-1]), float(tt[0]))
     measured = None
     if measure and not single and n >= 2:

@@ -258,3 +258,18 @@ def test_measure_flips_bad_inputs_refused() -> None:
         measure_flips([0.0, 1.0], [[1.0, 2, 3]] * 2, [1.0, 2.0, 3.0], min_crossings=1)
     with pytest.raises(ValueError, match="torque_B"):
         measure_flips([0.0, 1.0], [[1.0, 2, 3]] * 2, [1.0, 2.0, 3.0], torque_B=[1.0, 2.0])
+
+
+def test_invariant_predict_false_keeps_every_per_sample_figure() -> None:
+    """predict=False skips only the first sample's exact analysis (the predictions): every
+    per-sample array equals, bit for bit, that of the full readout of the same samples."""
+    rng = np.random.default_rng(11)
+    inertia = np.diag([2.0, 3.0, 4.5])
+    w = rng.normal(size=(200, 3))
+    full = stability_readout(omega_B=w, inertia_B=inertia, measure=False)
+    fast = stability_readout(omega_B=w, inertia_B=inertia, measure=False, predict=False)
+    for name in ("T", "h_norm", "D", "family", "separatrix_distance", "one_minus_m",
+                 "nutation", "nutation_axis", "omega_period_s", "flip_period_s"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(fast, name), getattr(full, name), err_msg=name)
+    assert math.isnan(fast.predicted_flip_period_s) and fast.predicted_flip_times.size == 0
+    assert math.isfinite(full.predicted_omega_period_s)

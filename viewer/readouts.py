@@ -188,7 +188,7 @@ def compute_physics(traj: Any, *, cancel: CancelToken | None = None) -> PhysicsD
     sampled = np.unique(np.linspace(0, t.shape[0] - 1, READOUT_SAMPLES).round().astype(np.intp))
     try:
         sampled_readout = stability_readout(
-            omega_B=rates[sampled], inertia_B=inertia, measure=False
+            omega_B=rates[sampled], inertia_B=inertia, measure=False, predict=False
         )
     except ValueError:  # e.g. T = 0 at some sample: that sample says so when it is shown
         sampled_readout = None
