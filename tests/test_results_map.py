@@ -229,3 +229,139 @@ def test_invariant_map_and_views_never_share_a_frame():
     back = (pos - look) / np.linalg.norm(pos - look)
     np.testing.assert_allclose(back, normal, atol=1e-12)
     assert camera_basis()[0] @ normal == pytest.approx(1.0)
+
+
+def test_invariant_camera_stays_on_the_map_when_the_canvas_aspect_changes(tiny):
+    """While the map is shown, a new canvas aspect (a resized window, or viser's adaptive
+    pixel ratio shrinking the drawing buffer: 956 x 720 px at 0.875 is 836 x 630) frames the
+    map again for it, never the views; choosing a view puts the map away."""
+    from viewer.scene import frame_view
+
+    _plan, data = tiny
+    scn = load_scenario("seed_torque_free").replace(duration=20.0)
+    client = FakeClient()
+    fov = np.radians(75.0)
+    client.camera = SimpleNamespace(fov=fov, aspect=956 / 720, position=None, look_at=None)
+    s = Session(client, scn, model=SpacecraftModel(b"", trimesh.creation.box(), "box"))
+    try:
+        wait_shown(s)
+        upload = client.gui.by_label[rm.RESULTS_LABELS["upload"]]
+        for cb in upload.callbacks:
+            cb(_upload("tiny.parquet", data))
+        s.tick(0.0)  # draws the map and turns the camera to it
+        pos, look = rm.map_camera(aspect=956 / 720)
+        np.testing.assert_allclose(client.camera.position, pos, atol=1e-9)
+        for aspect in (836 / 630, 0.8, 2.5):
+            client.camera.aspect = aspect  # the browser reports a new canvas
+            s.tick(0.0)
+            pos, look = rm.map_camera(aspect=aspect)
+            np.testing.assert_allclose(client.camera.position, pos, atol=1e-9)
+            np.testing.assert_allclose(client.camera.look_at, look, atol=1e-9)
+            assert _in_frame(MAP_CENTER, client.camera.position, client.camera.look_at, aspect)
+        assert s.results_map.handles["show"].value is True
+        # A view chosen while the map is shown: the views, and the map put away.
+        s.set_view("momentum")
+        s.tick(0.0)
+        views = frame_view("momentum", aspect=2.5)
+        np.testing.assert_allclose(client.camera.position, views.position, atol=1e-9)
+        assert s.results_map.handles["show"].value is False
+        assert all(node.visible is False for node in s.results_map._nodes)
+    finally:
+        s.close()
+
+
+def _decades_table() -> rm.ResultsTable:
+    return rm.ResultsTable(
+        numeric={
+            "a": np.array([0.0, 1.0, 2.0, 3.0]),
+            "err": np.array([1e-12, 1e-6, 1.0, np.nan]),
+            "z": np.array([0.0, 1.0, 2.0, 3.0]),
+        },
+        parameters=("a",),
+        metrics=("err", "z"),
+        status=("ok", "ok", "ok", "ok"),
+        run=(0, 1, 2, 3),
+        scenarios=None,
+        source="t",
+    )
+
+
+def test_published_log_colour_scale_puts_equal_ratios_on_equal_viridis_steps():
+    """1e-12, 1e-6, 1 are equal ratios: on the log scale they take viridis at 0, 0.5 and 1,
+    matplotlib's published table values (68, 1, 84), (33, 145, 140), (253, 231, 37); on the
+    linear scale the two small ones are both at its bottom."""
+    table = _decades_table()
+    log = map_points(table, "a", "a", "err", color_scale="log")
+    assert [tuple(int(v) for v in c) for c in log.colors[:3]] == [
+        (68, 1, 84),
+        (33, 145, 140),
+        (253, 231, 37),
+    ]
+    assert tuple(log.colors[3]) == rm._GREY  # no value
+    assert log.c_range == (1e-12, 1.0) and log.color_scale == "log"
+    linear = map_points(table, "a", "a", "err")
+    assert tuple(int(v) for v in linear.colors[1]) == (68, 1, 84)
+    with pytest.raises(ValueError, match=r"map colour scale log: 'z' has 1 value\(s\) <= 0"):
+        map_points(table, "a", "a", "z", color_scale="log")
+    with pytest.raises(ValueError, match="map colour scale must be one of linear, log"):
+        map_points(table, "a", "a", "z", color_scale="sqrt")
+
+
+def _choose(client: FakeClient, label: str, value: str) -> None:
+    """A user's choice in the dropdown ``label`` (its callbacks see a client)."""
+    handle = client.gui.by_label[label]
+    handle.value = value
+    for cb in handle.callbacks:
+        cb(SimpleNamespace(client=object(), target=handle))
+
+
+def test_invariant_log_scale_refused_for_values_at_or_below_zero_and_ring_on_the_opened_run(
+    tiny,
+):
+    """In the session: a log scale over a column with a zero is refused with the message and
+    the dropdown goes back to linear; a log scale over a positive column (the flip period) is
+    drawn and said in the info text. After a run is opened from the map, its disc is ringed
+    when the map shows again, and the info text names it."""
+    _plan, data = tiny
+    table = pq.read_table(pa.BufferReader(data))
+    table = table.append_column("spin_loss", pa.array(np.linspace(0.0, 1.0, table.num_rows)))
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    scn = load_scenario("seed_torque_free").replace(duration=20.0)
+    client = FakeClient()
+    s = Session(client, scn, model=SpacecraftModel(b"", trimesh.creation.box(), "box"))
+    try:
+        wait_shown(s)
+        upload = client.gui.by_label[rm.RESULTS_LABELS["upload"]]
+        for cb in upload.callbacks:
+            cb(_upload("tiny.parquet", buf.getvalue()))
+        s.tick(0.0)
+        rmap = s.results_map
+        h = rmap.handles
+        _choose(client, rm.RESULTS_LABELS["color"], "spin_loss")
+        _choose(client, rm.RESULTS_LABELS["scale"], "log")
+        s.tick(0.0)
+        assert "map colour scale log: 'spin_loss' has 1 value(s) <= 0" in s.status_text
+        s.tick(0.0)
+        assert h["scale"].value == "linear" and rmap.points.color_scale == "linear"
+        _choose(client, rm.RESULTS_LABELS["color"], "flip_period_predicted_s")
+        _choose(client, rm.RESULTS_LABELS["scale"], "log")
+        s.tick(0.0)
+        assert rmap.points.color_scale == "log"
+        assert "colour flip_period_predicted_s (log scale)" in h["info"].content
+        # The ring: hidden before any run is opened.
+        assert rmap._ring is not None and rmap._ring.visible is False
+        k = 2
+        row = int(rmap.points.rows[k])
+        rmap._on_click(SimpleNamespace(instance_index=k))
+        wait_shown(s)
+        assert h["show"].value is False and rmap._ring.visible is False
+        _choose(client, rm.RESULTS_LABELS["show"], True)
+        s.tick(0.0)
+        assert rmap._ring.visible is True
+        np.testing.assert_allclose(
+            rmap._ring.position, rmap.points.positions[k] + 0.02 * rm.map_basis()[0], atol=1e-9
+        )
+        assert f"The red ring marks run {rmap.table.run[row]}, opened last." in h["info"].content
+    finally:
+        s.close()

@@ -15,7 +15,12 @@ run as the tab's scenario: each row carries the run's whole scenario as TOML tex
 ``scenario_toml``, :data:`sweeps.runner.SCENARIO_COLUMN`), read back with
 :func:`~propagation.scenarios.load_scenario_text`; results written before that column existed
 still draw, and a click on them says why it cannot open the run. The camera then goes back
-to the views.
+to the views; when the map is shown again a red ring marks the run opened last. ``Map colour
+scale`` colours linearly or by log10 (:data:`COLOR_SCALES`; log refused for values <= 0).
+
+While the map is shown, the camera stays on it when the session frames the views for a new
+canvas aspect (a resize, or viser's adaptive pixel ratio on a slow renderer): see
+:meth:`ResultsMap._keep_map_framed`.
 
 Callbacks only record requests; :meth:`ResultsMap.tick` (from the session's loop tick) draws
 the map and moves the camera.
@@ -37,6 +42,7 @@ from .scene import camera_basis
 from .security import UPLOAD_MAX_BYTES, bounded_problems
 
 __all__ = [
+    "COLOR_SCALES",
     "MAP_CENTER",
     "MAX_ROWS",
     "REQUIRED_COLUMNS",
@@ -62,8 +68,12 @@ RESULTS_LABELS = {
     "x": "Map x",
     "y": "Map y",
     "color": "Map colour",
+    "scale": "Map colour scale",
     "show": "Show map",
 }
+#: Colour scales of the map: linear in the value, or in its log10 (metrics spanning decades,
+#: e.g. an attitude error from 1e-12 to 1e-3 rad; positive values only).
+COLOR_SCALES = ("linear", "log")
 #: Column of a run's whole scenario as TOML (the same name as :mod:`sweeps.runner` writes;
 #: the viewer does not import the sweeps package, which needs Dask).
 SCENARIO_COLUMN = "scenario_toml"
@@ -85,6 +95,8 @@ MAP_CENTER = camera_basis()[0] * MAP_DISTANCE + camera_basis()[1] * MAP_OFFSET
 MAP_SIZE = 10.0
 DISC_FRACTION = 0.018
 _GREY = (170, 170, 170)
+#: The ring around the run opened last: red, which viridis never reaches.
+_RING_COLOR = (220, 30, 30)
 # Viridis at 0, 0.25, 0.5, 0.75, 1 (matplotlib's table): a perceptual, colour-blind safe scale.
 _VIRIDIS = np.array(
     [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float
@@ -237,8 +249,9 @@ def scenario_of_row(table: ResultsTable, row: int) -> Scenario:
 @dataclass(frozen=True)
 class MapPoints:
     """The discs of a map: ``rows`` (k,) table rows, ``positions`` (k, 3) [scene m],
-    ``colors`` (k, 3) uint8, the finite ranges ``x_range``, ``y_range``, ``c_range`` and
-    ``skipped`` (rows not drawn: failed runs or non-finite x/y)."""
+    ``colors`` (k, 3) uint8, the finite ranges ``x_range``, ``y_range``, ``c_range`` (of the
+    values, also on a log scale), ``skipped`` (rows not drawn: failed runs or non-finite x/y)
+    and ``color_scale`` (one of :data:`COLOR_SCALES`)."""
 
     rows: NDArray[np.int64]
     positions: NDArray[np.float64]
@@ -247,6 +260,7 @@ class MapPoints:
     y_range: tuple[float, float]
     c_range: tuple[float, float]
     skipped: int
+    color_scale: str = "linear"
 
 
 def map_basis() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -278,14 +292,22 @@ def _unit(v: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.float64]:
     return np.full_like(v, 0.5) if not hi > lo else (v - lo) / (hi - lo)
 
 
-def map_points(table: ResultsTable, x: str, y: str, color: str) -> MapPoints:
+def map_points(
+    table: ResultsTable, x: str, y: str, color: str, *, color_scale: str = "linear"
+) -> MapPoints:
     """Discs of the runs that succeeded with finite ``x`` and ``y``, on the map plane.
 
     The plane (:func:`map_basis`): x along its right, y along its up, centred on
-    :data:`MAP_CENTER`, :data:`MAP_SIZE` wide. Colours:
-    viridis over the finite range of ``color`` (non-finite, e.g. no flip period: grey).
-    ``ValueError`` naming the column for one the table does not have as a number.
+    :data:`MAP_CENTER`, :data:`MAP_SIZE` wide. Colours: viridis over the finite range of
+    ``color`` (non-finite, e.g. no flip period: grey), linear in the value or, with
+    ``color_scale="log"``, in its log10 (equal ratios, equal colour steps). ``ValueError``
+    naming the column for one the table does not have as a number, an unknown scale, or a
+    log scale over a column with a value <= 0 among the drawn runs.
     """
+    if color_scale not in COLOR_SCALES:
+        raise ValueError(
+            f"map colour scale must be one of {', '.join(COLOR_SCALES)}; got {color_scale!r}"
+        )
     for what, name in (("x", x), ("y", y), ("colour", color)):
         if name not in table.numeric:
             raise ValueError(
@@ -300,8 +322,21 @@ def map_points(table: ResultsTable, x: str, y: str, color: str) -> MapPoints:
     u = _unit(xs[rows], *xr) - 0.5
     v = _unit(ys[rows], *yr) - 0.5
     positions = MAP_CENTER + MAP_SIZE * (u[:, None] * right + v[:, None] * up)
-    c = cs[rows]
-    colors = _viridis(np.where(np.isfinite(c), _unit(c, *cr), np.nan))
+    c = np.where(np.isinf(cs[rows]), np.nan, cs[rows])
+    if color_scale == "log":
+        bad = c[np.isfinite(c) & (c <= 0.0)]
+        if bad.size:
+            raise ValueError(
+                f"map colour scale log: {color!r} has {bad.size} value(s) <= 0 (smallest "
+                f"{_fmt(float(bad.min()))}) among the runs drawn; a log scale needs positive "
+                "values: choose linear"
+            )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lc = np.log10(c)
+        lo, hi = (math.log10(v) if math.isfinite(v) else math.nan for v in cr)
+        colors = _viridis(np.where(np.isfinite(lc), _unit(lc, lo, hi), np.nan))
+    else:
+        colors = _viridis(np.where(np.isfinite(c), _unit(c, *cr), np.nan))
     return MapPoints(
         rows=rows.astype(np.int64),
         positions=positions,
@@ -310,6 +345,7 @@ def map_points(table: ResultsTable, x: str, y: str, color: str) -> MapPoints:
         y_range=yr,
         c_range=cr,
         skipped=table.n_rows - rows.size,
+        color_scale=color_scale,
     )
 
 
@@ -336,6 +372,18 @@ def _disc(radius: float, n: int = 16) -> tuple[NDArray[np.float32], NDArray[np.i
     return verts, faces
 
 
+def _ring(inner: float, outer: float, n: int = 32) -> tuple[NDArray[np.float32], NDArray[np.int32]]:
+    """A flat ring (annulus) in the map plane, ``(2 n, 3)`` vertices and ``(2 n, 3)`` faces."""
+    _normal, right, up = map_basis()
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    rim = np.cos(a)[:, None] * right + np.sin(a)[:, None] * up
+    verts = np.vstack([inner * rim, outer * rim]).astype(np.float32)
+    k = np.arange(n)
+    k1 = (k + 1) % n
+    faces = np.vstack([np.stack([k, n + k, n + k1], 1), np.stack([k, n + k1, k1], 1)])
+    return verts, faces.astype(np.int32)
+
+
 def _fmt(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:.4g}"
 
@@ -347,7 +395,7 @@ def _fmt(x: float) -> str:
 
 def add_results_panel(gui: Any) -> dict[str, Any]:
     """Add the ``Sweep results`` folder (closed by default); returns its handles: ``upload``,
-    ``x``, ``y``, ``color``, ``show``, ``info``."""
+    ``x``, ``y``, ``color``, ``scale``, ``show``, ``info``."""
     from .hints import register_hints  # here: viewer.hints imports viewer.gui, which imports us
 
     L = RESULTS_LABELS
@@ -359,6 +407,8 @@ def add_results_panel(gui: Any) -> dict[str, Any]:
             L["y"]: "Column along the map's vertical axis (a swept parameter or a metric).",
             L["color"]: "Column coloured on the map (viridis, purple low, yellow high; grey: "
             "no value, e.g. no flip period).",
+            L["scale"]: "Colour scale: linear in the value, or log (equal ratios, equal colour "
+            "steps) for a metric spanning decades; log needs positive values.",
             L["show"]: "Turn the camera to the map; click a point to open that run as the "
             "scenario. Untick to go back to the views.",
         }
@@ -371,6 +421,9 @@ def add_results_panel(gui: Any) -> dict[str, Any]:
             "x": gui.add_dropdown(RESULTS_LABELS["x"], ("-",), initial_value="-"),
             "y": gui.add_dropdown(RESULTS_LABELS["y"], ("-",), initial_value="-"),
             "color": gui.add_dropdown(RESULTS_LABELS["color"], ("-",), initial_value="-"),
+            "scale": gui.add_dropdown(
+                RESULTS_LABELS["scale"], COLOR_SCALES, initial_value=COLOR_SCALES[0]
+            ),
             "show": gui.add_checkbox(RESULTS_LABELS["show"], False),
             "info": gui.add_markdown("No results loaded."),
         }
@@ -394,12 +447,18 @@ class ResultsMap:
         self._nodes: list[Any] = []
         self._want_draw = False
         self._want_camera: str | None = None  # "map" or "views"
+        self._on_map = False  # the camera was turned to the map (until the views are asked)
+        self._framing_seen: Any = None  # the session's views framing when we last framed the map
+        self.clicks = 0  # clicks the browser reported on the discs (diagnostics)
+        self._opened_row: int | None = None  # the table row opened last (its disc is ringed)
+        self._ring: Any = None  # the ring's scene node (one per drawn map)
         h = self.handles
         if not h:
             return
         h["upload"].on_upload(self._on_upload)
-        for key in ("x", "y", "color"):
-            h[key].on_update(self._user(self._on_axes))
+        for key in ("x", "y", "color", "scale"):
+            if key in h:
+                h[key].on_update(self._user(self._on_axes))
         h["show"].on_update(self._user(self._on_show))
 
     @staticmethod
@@ -433,6 +492,7 @@ class ResultsMap:
         c = next((m for m in metrics if m not in (x, y)), metrics[0] if metrics else x)
         with s._lock:
             self.table = table
+            self._opened_row = None
             h = self.handles
             for key, value in (("x", x), ("y", y), ("color", c)):
                 h[key].options = axes
@@ -453,6 +513,7 @@ class ResultsMap:
 
     def _on_click(self, event: Any) -> None:
         index = event.instance_index
+        self.clicks += 1
         pts = self.points
         if pts is None or not isinstance(index, int) or not 0 <= index < len(pts.rows):
             return  # a stale click on an old map, or a forged index
@@ -475,6 +536,7 @@ class ResultsMap:
         s.load_scenario(scenario)
         with s._lock:
             self.opened.append(table.run[row])
+            self._opened_row = row
             self.handles["show"].value = False
             self._want_camera = "views"
             self.handles["info"].content = self._info(f"Opened run {table.run[row]}.")
@@ -489,22 +551,49 @@ class ResultsMap:
         want, self._want_camera = self._want_camera, None
         if want == "map":
             self._set_visible(True)
-            self._look_at_map()
+            if not self._look_at_map():
+                self._want_camera = "map"  # the browser has not reported its camera yet
         elif want == "views":
+            self._on_map = False
             self._set_visible(False)
             self._session._set_camera(self._session.view)
+        elif self._on_map and self._session._framed is not self._framing_seen:
+            self._keep_map_framed()
+
+    def _keep_map_framed(self) -> None:
+        """The session framed the views while the map is shown (earlier in this tick).
+
+        Only the canvas aspect changed: frame the map again, for that aspect. The aspect
+        changes when the window is resized, and also on its own on a slow renderer: viser's
+        adaptive pixel ratio shrinks the drawing buffer (e.g. 956 x 720 px at 0.875 is 836 x
+        630, aspect 1.3270 instead of 1.3278), which the session takes as a resize; the
+        camera then left the map and clicks on the discs missed. Any other change (a view or
+        camera frame chosen, a lecturer followed) shows the views: the map is put away.
+        """
+        seen, now = self._framing_seen, self._session._framed
+        if seen is not None and now is not None and tuple(seen[:2]) == tuple(now[:2]):
+            if now[2] != seen[2]:
+                self._look_at_map()
+                return
+        self._on_map = False
+        self.handles["show"].value = False
+        self._set_visible(False)
 
     def _info(self, lead: str = "") -> str:
         t, p = self.table, self.points
         if t is None or p is None:
             return "No results loaded."
         x, y, c = (self.handles[k].value for k in ("x", "y", "color"))
+        k = self._ringed()
+        ringed = None if k is None else int(p.rows[k])
         return (
             f"{lead} **{t.source}**: {t.n_rows} runs, {len(p.rows)} on the map "
             f"({p.skipped} failed or not finite). x {x} {_fmt(p.x_range[0])} .. "
             f"{_fmt(p.x_range[1])}; y {y} {_fmt(p.y_range[0])} .. {_fmt(p.y_range[1])}; "
-            f"colour {c} {_fmt(p.c_range[0])} (purple) .. {_fmt(p.c_range[1])} (yellow), "
+            f"colour {c}{' (log scale)' if p.color_scale == 'log' else ''} "
+            f"{_fmt(p.c_range[0])} (purple) .. {_fmt(p.c_range[1])} (yellow), "
             "grey: none. Click a point to open its run."
+            + ("" if ringed is None else f" The red ring marks run {t.run[ringed]}, opened last.")
         ).strip()
 
     def _clear(self) -> None:
@@ -514,16 +603,26 @@ class ResultsMap:
             except Exception:  # an already removed node (tab closing)
                 log.debug("removing a map node failed", exc_info=True)
         self._nodes = []
+        if self._ring is not None:
+            try:
+                self._ring.remove()
+            except Exception:  # an already removed node (tab closing)
+                log.debug("removing the map's ring failed", exc_info=True)
+            self._ring = None
 
     def _draw(self) -> None:
         table = self.table
         if table is None:
             return
         h = self.handles
+        scale = str(h["scale"].value) if "scale" in h else "linear"
         try:
-            pts = map_points(table, h["x"].value, h["y"].value, h["color"].value)
+            pts = map_points(table, h["x"].value, h["y"].value, h["color"].value, color_scale=scale)
         except ValueError as exc:
             self._session._refuse(str(exc))
+            if scale != "linear":  # the refused scale is not left on screen: linear, next tick
+                h["scale"].value = "linear"
+                self._want_draw = True
             return
         self._clear()
         self.points = pts
@@ -560,6 +659,17 @@ class ResultsMap:
             )
             discs.on_click(self._on_click)
             self._nodes.append(discs)
+            verts, faces = _ring(1.35 * DISC_FRACTION * MAP_SIZE, 1.9 * DISC_FRACTION * MAP_SIZE)
+            self._ring = scene.add_mesh_simple(
+                "/results_map/opened",
+                verts,
+                faces,
+                color=_RING_COLOR,
+                side="double",
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=False,
+            )
         x, y, c = h["x"].value, h["y"].value, h["color"].value
         edge = 0.5 * MAP_SIZE * 1.12
         labels = (
@@ -580,16 +690,32 @@ class ResultsMap:
         self._set_visible(bool(h["show"].value))
         h["info"].content = self._info()
 
+    def _ringed(self) -> int | None:
+        """Index of the opened run's disc on the drawn map, or None (none opened, not drawn)."""
+        pts, row = self.points, self._opened_row
+        if pts is None or row is None:
+            return None
+        hit = np.flatnonzero(pts.rows == row)
+        return int(hit[0]) if hit.size else None
+
     def _set_visible(self, shown: bool) -> None:
         for node in self._nodes:
             node.visible = shown
+        if self._ring is not None:
+            k = self._ringed()
+            if k is not None and self.points is not None:
+                # Just in front of the disc (towards the camera), so it is drawn over its rim.
+                self._ring.position = self.points.positions[k] + 0.02 * map_basis()[0]
+            self._ring.visible = shown and k is not None
 
-    def _look_at_map(self) -> None:
+    def _look_at_map(self) -> bool:
+        """Turn the camera to the map, framed for the canvas; False if the browser has not
+        reported its camera yet."""
         try:
             cam = self._session.client.camera
             fov_deg, aspect = float(np.degrees(cam.fov)), float(cam.aspect)
         except (AssertionError, ValueError, AttributeError):  # camera not reported yet
-            return
+            return False
         position, look_at = map_camera(aspect=aspect, fov_deg=fov_deg)
         try:
             cam.up_direction = (0.0, 0.0, 1.0)
@@ -597,3 +723,7 @@ class ResultsMap:
             cam.look_at = look_at
         except (AssertionError, ValueError):
             log.debug("camera not ready", exc_info=True)
+            return False
+        self._on_map = True
+        self._framing_seen = self._session._framed
+        return True
