@@ -106,6 +106,9 @@ log = logging.getLogger(__name__)
 CURSOR_INTERVAL_S = 1.0
 #: Time-slider refresh interval while playing [s].
 SLIDER_INTERVAL_S = 0.1
+#: Relative change of the canvas aspect that re-frames the views (a resized window, a docked
+#: panel); smaller ones come from viser's adaptive pixel ratio, not from the window.
+REFRAME_ASPECT_RTOL = 0.01
 #: A compute running longer than this shows the progress bar [s].
 PROGRESS_AFTER_S = 0.15
 #: A session not ticked for this long has no loop: display requests are applied at once [s].
@@ -772,12 +775,21 @@ class Session:
             self._await_scene()
 
     def _reframe_if_resized(self) -> None:
-        """The browser's canvas changed shape (window resized, panel docked): frame again."""
+        """The browser's canvas changed shape (window resized, panel docked): frame again.
+
+        Changes below :data:`REFRAME_ASPECT_RTOL` are ignored: viser's adaptive pixel ratio
+        resizes the drawing buffer of a slow renderer (e.g. 956 x 720 to 836 x 630 px), which
+        moves the reported aspect by a fraction of a percent, and re-framing then would undo
+        the user's own camera moves for nothing visible."""
         try:
             aspect = round(float(self.client.camera.aspect), 3)
         except (AssertionError, ValueError, AttributeError):
             return
-        if self._pinned_aspect is None and (self._framed is None or self._framed[2] != aspect):
+        if self._pinned_aspect is not None:
+            return
+        if self._framed is None or abs(aspect - self._framed[2]) > REFRAME_ASPECT_RTOL * abs(
+            self._framed[2]
+        ):
             self._set_camera(self.view)
 
     def _apply_plot_visibility(self) -> None:
