@@ -7,7 +7,8 @@ copies it twice and only then queues the message. The per-frame callers here alr
 only what changed (``viewer.scene.SceneHandles`` keeps the last value sent), pass plain
 floats or a fresh array, and own the handles, so these functions store the value in the
 handle's state and queue the very message the public setter would queue
-(``SetOrientationMessage``, ``SetPositionMessage``, ``SceneNodeUpdateMessage``).
+(``SetOrientationMessage``, ``SetPositionMessage``, ``SceneNodeUpdateMessage``, and
+``GuiUpdateMessage`` for the plots' per-second ``data`` and ``series``).
 
 They use viser's handle internals (``handle._impl``, ``_queue_update``), checked against
 the public setters by ``tests/test_fastpose.py`` for the installed viser. If those internals
