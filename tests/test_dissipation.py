@@ -315,10 +315,11 @@ def test_invariant_work_limit_names_method_and_steps(method) -> None:
 
 
 def _heavy_dissipative(method: str):
-    """A dissipative run of seconds (~3e5 rad of rotation), work limit lifted."""
+    """A dissipative run of tens of seconds (~8e6 rad of rotation, 100x what a quiet machine
+    does in the test's 0.3 s), work limit lifted."""
     return lambda token: pr.propagate(
         inertia_B=[4.0, 14.0, 15.0], omega0_B=[300.0, 3.0, 3.0], dissipation=1e-7,
-        duration=1000.0, step=1.0, method=method, max_steps=10**12, cancel=token,
+        duration=1.0e5, step=100.0, method=method, max_steps=10**12, cancel=token,
     )  # fmt: skip
 
 
