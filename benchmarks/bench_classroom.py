@@ -103,14 +103,14 @@ async def run(args: argparse.Namespace, server: ServerProcess) -> dict:
     latencies: list[float] = []
     rss: list[tuple[float, float]] = []
     start = time.perf_counter()
-    cpu0, own0 = server.cpu_s(), time.process_time()
+    cpu0, own0, wcpu0 = server.cpu_s(), time.process_time(), server.workers_cpu_s()
     tasks = [asyncio.create_task(abusive(c, stop, heavy)) for c in abusers]
     tasks += [asyncio.create_task(normal(c, stop, args.change_every, latencies)) for c in clients]
     while time.perf_counter() - start < args.seconds:
-        rss.append((time.perf_counter() - start, server.rss_mb()))
+        rss.append((time.perf_counter() - start, server.rss_mb(), server.workers_rss_mb()))
         await asyncio.sleep(5.0)
     end = time.perf_counter()
-    cpu1, own1 = server.cpu_s(), time.process_time()
+    cpu1, own1, wcpu1 = server.cpu_s(), time.process_time(), server.workers_cpu_s()
     poses = sum(len(c.pose_times) for c in clients + abusers)
     stop.set()
     await asyncio.gather(*tasks)
@@ -125,6 +125,8 @@ async def run(args: argparse.Namespace, server: ServerProcess) -> dict:
         "rss": rss,
         "seconds": end - start,
         "server_cpu_s": cpu1 - cpu0,
+        "workers_cpu_s": wcpu1 - wcpu0,
+        "workers": len(server.worker_pids()),
         "own_cpu_s": own1 - own0,
         "poses": poses,
     }
@@ -166,19 +168,26 @@ def main() -> int:
         f"median/baseline {np.median(lat) / r['base_lat']:.2f}"
     )
     print(
-        f"server CPU {r['server_cpu_s']:.1f} s in {r['seconds']:.0f} s "
+        f"server process CPU {r['server_cpu_s']:.1f} s in {r['seconds']:.0f} s "
         f"({r['server_cpu_s'] / r['seconds']:.2f} cores), "
         f"{r['server_cpu_s'] / max(r['poses'], 1) * 1e6:.0f} us per pose update sent "
         f"({r['poses']} to all clients; computes included); this benchmark's clients "
         f"{r['own_cpu_s'] / r['seconds']:.2f} cores"
     )
-    series = r["rss"]
-    warm = [m for t, m in series if t >= 0.2 * r["seconds"]] or [series[-1][1]]
     print(
-        "server RSS [MiB] every 5 s: " + ", ".join(f"{m:.0f}" for _, m in series) + f"; after "
-        f"warm-up {min(warm):.0f}..{max(warm):.0f} ({(max(warm) / warm[0] - 1) * 100:+.1f} % "
-        "of the first value after warm-up)"
+        f"compute worker processes: {r['workers']} (fork server included), CPU "
+        f"{r['workers_cpu_s']:.1f} s ({r['workers_cpu_s'] / r['seconds']:.2f} cores)"
     )
+    series = r["rss"]
+    for name, k in (("server", 1), ("compute workers together", 2)):
+        warm = [row[k] for row in series if row[0] >= 0.2 * r["seconds"]] or [series[-1][k]]
+        print(
+            f"{name} RSS [MiB] every 5 s: "
+            + ", ".join(f"{row[k]:.0f}" for row in series)
+            + f"; after warm-up {min(warm):.0f}..{max(warm):.0f} "
+            f"({(max(warm) / max(warm[0], 1e-9) - 1) * 100:+.1f} % of the first value after "
+            "warm-up)"
+        )
     print_loud_lines(log_lines, context=60)
     return 0
 

@@ -33,6 +33,47 @@ def port_is_free(port: int) -> bool:
         return True
 
 
+def _stat(pid: int) -> list[str]:
+    # Fields after the command name (which may hold spaces): state is [0], ppid [1].
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+
+
+def _cpu_s(pid: int) -> float:
+    try:
+        fields = _stat(pid)
+    except OSError:  # ended meanwhile
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _rss_mb(pid: int) -> float:
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return 0.0
+    for line in text.splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return 0.0
+
+
+def descendants(pid: int) -> list[int]:
+    """Every live process below ``pid`` (Linux /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                children.setdefault(int(_stat(int(entry.name))[1]), []).append(int(entry.name))
+            except (OSError, IndexError, ValueError):
+                continue
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
 class ServerProcess:
     """``python -m attitude view --port PORT`` in its own process; stdout/stderr captured."""
 
@@ -63,15 +104,24 @@ class ServerProcess:
 
     def rss_mb(self) -> float:
         """Resident memory of the server process [MiB] (Linux /proc)."""
-        for line in Path(f"/proc/{self.pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-        raise RuntimeError("no VmRSS")
+        return _rss_mb(self.pid)
 
     def cpu_s(self) -> float:
         """CPU time the server process has used so far [s], all threads (Linux /proc)."""
-        fields = Path(f"/proc/{self.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        return _cpu_s(self.pid)
+
+    def worker_pids(self) -> list[int]:
+        """The server's descendant processes (its compute workers and their fork server)."""
+        return descendants(self.pid)
+
+    def workers_cpu_s(self) -> float:
+        """CPU time the live descendant processes have used so far [s]."""
+        return sum(_cpu_s(p) for p in self.worker_pids())
+
+    def workers_rss_mb(self) -> float:
+        """Resident memory of the descendant processes together [MiB] (shared pages counted
+        once per process, so an upper bound)."""
+        return sum(_rss_mb(p) for p in self.worker_pids())
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> tuple[int, str, str, float]:
         """Send ``sig``; (status, stdout, stderr, seconds until the process was gone)."""

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import asyncio
 import signal
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +24,7 @@ from viewer.gui import LABELS
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_invariant_signal_exits_cleanly_while_computing(sig):
     server = ServerProcess()
+    workers: list[int] = []
     try:
         scale = heaviest_rate_scale(load_scenario("seed_torque_free"), COMPUTE_BUDGET_S)
 
@@ -36,6 +39,7 @@ def test_invariant_signal_exits_cleanly_while_computing(sig):
 
         async def scenario() -> tuple[int, str, str, float]:
             client = await connect_and_load()
+            workers.extend(server.worker_pids())
             loop = asyncio.get_running_loop()
             result = await loop.run_in_executor(None, server.stop, sig)
             await client.close()
@@ -49,3 +53,43 @@ def test_invariant_signal_exits_cleanly_while_computing(sig):
     assert "Stopping Attitude Lab" in err
     assert "Traceback" not in err and "Traceback" not in out, err
     assert port_is_free(server.port)
+    assert workers, "the computes run in worker processes"
+    assert _all_gone(workers, 3.0), [p for p in workers if _alive(p)]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _all_gone(pids: list[int], timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while any(_alive(p) for p in pids):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def test_invariant_killed_server_takes_its_compute_workers_with_it():
+    """A server killed outright (SIGKILL, the OOM killer) leaves no worker process behind,
+    and so no process holding its output pipes open."""
+    server = ServerProcess()
+    try:
+
+        async def open_tab() -> None:
+            client = await RawClient(server.url).connect()
+            await client.wait_ready(timeout=90.0)
+            await client.close()
+
+        asyncio.run(open_tab())
+        workers = server.worker_pids()
+        assert len(workers) >= 2  # the fork server and at least one warm worker
+        server.proc.kill()
+        server.proc.wait(timeout=10.0)
+        assert _all_gone(workers, 5.0), [p for p in workers if _alive(p)]
+    finally:
+        server.kill()

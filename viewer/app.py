@@ -6,7 +6,8 @@ benchmarks/bench_viewer.py; these names are stable)::
     class ViewerApp:
         def __init__(self, scenario: Scenario | None = None, *, host="127.0.0.1", port=8080,
                      allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET,
-                     lecturer=False, on_lecturer_link=None)  # viewer/broadcast.py
+                     lecturer=False, on_lecturer_link=None,  # viewer/broadcast.py
+                     compute_processes=True)  # computes in worker processes (compute_pool)
         def start(self) -> None      # non-blocking: server + loop thread running
         def stop(self) -> None
         url: str                     # "http://127.0.0.1:PORT"
@@ -77,6 +78,7 @@ from propagation.scenarios import DEFAULT_PRESET, Scenario, load_scenario
 
 from . import budget, loopsafe
 from .broadcast import BroadcastHub, connection_path, presented_token, serve_lecturer_pages
+from .compute_pool import ComputePool
 from .scene import SpacecraftModel, load_spacecraft_model
 from .security import OriginPolicy, guard_client_messages, guarded_websockets
 from .session import Session
@@ -220,7 +222,12 @@ class ViewerApp:
         memory_budget: int = budget.SERVER_MEMORY_BUDGET,
         lecturer: bool = False,
         on_lecturer_link: Callable[[str], None] | None = None,
+        compute_processes: bool = True,
     ) -> None:
+        # compute_processes: the tabs' computes run in worker processes (viewer.compute_pool),
+        # off this process's GIL; False computes on the tabs' threads (a one-shot screenshot).
+        self.compute_processes = compute_processes
+        self._pool: ComputePool | None = None
         # lecturer: the lecturer's broadcast (viewer.broadcast); on_lecturer_link(url) is told
         # of each new lecturer link after the lecturer's tab closed (serve prints it).
         self.broadcast = BroadcastHub(announce=self._new_lecturer_link) if lecturer else None
@@ -309,6 +316,10 @@ class ViewerApp:
         warnings.filterwarnings(
             "ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning
         )
+        if self.compute_processes and self._pool is None:
+            self._pool = ComputePool()
+            # The workers start (warm, from the fork server) while the first tab connects.
+            threading.Thread(target=self._pool.warm, name="compute-warm", daemon=True).start()
         self._stop.clear()
         self._loop_thread = threading.Thread(target=self._loop, name="viewer-loop", daemon=True)
         self._loop_thread.start()
@@ -334,6 +345,9 @@ class ViewerApp:
         deadline = time.monotonic() + CANCEL_WAIT_S
         for s in sessions:  # cancelled kernels return within ~0.1 s; don't exit under them
             s.wait_stopped(max(0.0, deadline - time.monotonic()))
+        if self._pool is not None:
+            self._pool.close()  # the workers exit once their cancelled computes return
+            self._pool = None
 
     def wait_for_session(
         self, timeout: float = 30.0, *, exclude: set[int] | frozenset[int] = frozenset()
@@ -378,6 +392,7 @@ class ViewerApp:
                 ledger=self.ledger,
                 broadcast=self.broadcast,
                 lecturer_token=token,
+                pool=self._pool,
             )
         except Exception:
             log.exception("could not build the session of client %s", client.client_id)

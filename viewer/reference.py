@@ -35,7 +35,6 @@ truncation error; the readout says so when the chosen integrator is as tight as 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import threading
 import time
@@ -716,32 +715,6 @@ class ReferenceController:
     def extra_bytes(self, scenario: Scenario) -> int:
         """Memory the reference adds to a compute of ``scenario`` [bytes] (0 when off)."""
         return _samples(scenario) * COMPUTE_BYTES_PER_SAMPLE if self.enabled else 0
-
-    # -- worker thread --
-
-    def start(
-        self, scenario: Scenario, cancel: CancelToken | None = None
-    ) -> PendingReference | None:
-        """Start the reference of ``scenario`` beside the method's compute (worker thread)."""
-        return start_reference(scenario, cancel=cancel) if self.enabled else None
-
-    def extend(
-        self,
-        p: Prepared,
-        cancel: CancelToken | None = None,
-        pending: PendingReference | None = None,
-    ) -> Prepared:
-        """``p`` with its reference (when the toggle is on), computed in the worker thread
-        (``pending``: the one :meth:`start` began for ``p.scenario``)."""
-        if not self.enabled:
-            if pending is not None:
-                pending.abort()
-            return p
-        # compute_s: the method's whole propagation, as the reference's figure is.
-        result = compute_reference(
-            p.scenario, p.trajectory, pending=pending, cancel=cancel, method_s=p.compute_s
-        )
-        return dataclasses.replace(p, reference=result)
 
     # -- loop thread (session lock held) --
 

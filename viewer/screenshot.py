@@ -243,7 +243,7 @@ def _start_app(scenario: Scenario) -> Any:
     from .app import ViewerApp
 
     # Port 0: the OS picks a free port at bind time (no probe-then-bind race); app.port is it.
-    app = ViewerApp(scenario, host=_HOST, port=0)
+    app = ViewerApp(scenario, host=_HOST, port=0, compute_processes=False)
     app.start()
     return app
 

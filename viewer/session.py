@@ -9,9 +9,10 @@ Flow of a change (GUI callback or :meth:`Session.apply`): the callback reads the
 calls :meth:`Session._record`, which builds the candidate :class:`~propagation.scenarios.Scenario`
 (cheap validation; an unphysical value is refused here with a message naming the field, and
 the last valid state stays on screen) and hands it to the session's
-:class:`~viewer.worker.LatestOnlyRunner`. A worker thread propagates it and prepares the
-display data (:func:`~viewer.display.prepare_display`); if newer settings arrived meanwhile the
-result is dropped. The newest result is then pushed to the scene and plots, and
+:class:`~viewer.worker.LatestOnlyRunner`. Its worker thread propagates it and prepares the
+display data (:func:`~viewer.compute_pool.compute_prepared`), in a worker process of the app's
+:class:`~viewer.compute_pool.ComputePool` when there is one; if newer settings arrived
+meanwhile the compute is cancelled. The newest result is then pushed to the scene and plots, and
 :attr:`Session.generation` increments. The app's loop thread calls :meth:`Session.tick` at
 >= 30 Hz: it advances the playback clock (simulation time = wall time x speed factor), sends
 the interpolated pose (slerp of ``q_BN``) and applies the display changes requested since the
@@ -59,6 +60,7 @@ from .budget import (
     compute_niceness,
     export_bytes,
 )
+from .compute_pool import ComputePool, ComputeRequest, compute_prepared
 from .display import (
     PlotFrame,
     Prepared,
@@ -71,7 +73,6 @@ from .display import (
     plot_legend,
     plot_scales,
     plot_series_styles,
-    prepare_display,
     with_plots,
 )
 from .export import csv_bytes
@@ -152,10 +153,14 @@ class Session:
         ledger: MemoryLedger | None = None,
         broadcast: BroadcastHub | None = None,
         lecturer_token: str | None = None,
+        pool: ComputePool | None = None,
     ) -> None:
         # executor: accepted for compatibility and ignored: each tab computes on its own thread
         # (worker.LatestOnlyRunner), so one tab's computes never wait behind another's.
+        # pool: that thread hands the compute to a worker process (viewer.compute_pool);
+        # without one it computes itself.
         del executor
+        self._pool = pool
         self.client = client
         self._ledger = ledger if ledger is not None else MemoryLedger()
         self._tab = int(getattr(client, "client_id", id(self)))
@@ -450,21 +455,17 @@ class Session:
     # ---- computing -------------------------------------------------------------------------
 
     def _compute(self, scenario: Scenario, cancel: CancelToken) -> Prepared:
-        # The reference solution (when switched on) runs beside the display preparation.
-        pending = self._reference.start(scenario, cancel)
-        try:
-            p = prepare_display(
-                scenario,
-                euler_sequence=self.gui.euler_sequence.value,
-                unwrap=bool(self.gui.unwrap.value),
-                cancel=cancel,
-                poinsot=self.view == "poinsot",  # else built when the view is picked
-            )
-        except BaseException:
-            if pending is not None:
-                pending.abort()
-            raise
-        return self._reference.extend(p, cancel, pending)
+        request = ComputeRequest(
+            scenario,
+            euler_sequence=self.gui.euler_sequence.value,
+            unwrap=bool(self.gui.unwrap.value),
+            poinsot=self.view == "poinsot",  # else built when the view is picked
+            reference=self._reference.enabled,
+        )
+        if self._pool is None:
+            return compute_prepared(request, cancel)
+        # This thread waits without the GIL; the worker process computes.
+        return self._pool.run(request, cancel, heavy=_niceness(scenario) > 0)
 
     def _on_start(self, seq: int) -> None:
         # From the first of a chain of superseding computes until a result is shown: changes

@@ -2,8 +2,9 @@
 
 GUI callbacks never compute: they call :meth:`LatestOnlyRunner.submit` with the settings they
 recorded. Each runner (one per browser tab) computes on a thread of its own, one job at a time,
-so one tab's computes never wait behind another's (the compiled kernels release the GIL, and
-the OS shares the cores between the tabs' threads). When a newer request arrives while a job
+so one tab's computes never wait behind another's. In the app that thread hands the work to a
+worker process and waits (:mod:`viewer.compute_pool`: off the server's GIL); without a pool it
+computes itself (the compiled kernels release the GIL). When a newer request arrives while a job
 runs, that job's cancel token is set (``cancelled=True`` runners pass it to ``compute``: the
 propagation stops within ~0.1 s); a result whose request is no longer the newest is dropped.
 Only a result whose request is still the newest reaches ``on_result``.

@@ -1,0 +1,193 @@
+"""viewer.compute_pool: the tabs' computes in worker processes (issue 7.1, the latency tail).
+
+Oracles: the same compute on the calling thread (cross-implementation: identical arrays); the
+process table (/proc: which worker runs, at which nice value); the issue's bounds (a cancel
+reaches the kernel within 100 ms, asserted with margin as < 0.5 s; a light compute is not
+delayed by heavy ones).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from server_process import descendants, heaviest_rate_scale
+
+from propagation.limits import PropagationCancelled
+from propagation.propagate import MethodNotApplicable
+from propagation.scenarios import load_scenario
+from viewer.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
+from viewer.compute_pool import ComputePool, ComputeProcessError, ComputeRequest, compute_prepared
+
+
+@pytest.fixture(scope="module")
+def pool():
+    p = ComputePool(light_workers=1, heavy_workers=3)
+    p.warm()
+    yield p
+    p.close()
+
+
+@pytest.fixture(scope="module")
+def heavy():
+    """Five times the heaviest change the viewer allows: seconds of work if never cancelled."""
+    seed = load_scenario("seed_torque_free")
+    scale = 5.0 * heaviest_rate_scale(seed, COMPUTE_BUDGET_S)
+    return seed.replace(omega0_B=np.asarray(seed.omega0_B) * scale)
+
+
+def _running_workers() -> dict[int, int]:
+    """pid -> nice value of this process's descendants that are on a CPU now."""
+    out = {}
+    for pid in descendants(os.getpid()):
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] == "R":
+            out[pid] = int(fields[16])
+    return out
+
+
+def _wait_running(nice: int, timeout: float = 20.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for pid, n in _running_workers().items():
+            if n == nice:
+                return pid
+        time.sleep(0.01)
+    raise AssertionError(f"no worker at nice {nice} running within {timeout} s")
+
+
+class _Background:
+    """``pool.run(request, cancel, heavy=...)`` on a thread; ``outcome`` its result or error."""
+
+    def __init__(self, pool: ComputePool, request: ComputeRequest, *, heavy: bool) -> None:
+        self.cancel = threading.Event()
+        self.outcome: object = None
+        self.ended = float("nan")
+        self._thread = threading.Thread(target=self._run, args=(pool, request, heavy))
+        self._thread.start()
+
+    def _run(self, pool: ComputePool, request: ComputeRequest, heavy: bool) -> None:
+        try:
+            self.outcome = pool.run(request, self.cancel, heavy=heavy)
+        except BaseException as exc:
+            self.outcome = exc
+        self.ended = time.perf_counter()
+
+    def join(self, timeout: float = 60.0) -> object:
+        self._thread.join(timeout)
+        assert not self._thread.is_alive(), "pool.run did not return"
+        return self.outcome
+
+
+def test_cross_implementation_worker_result_equals_in_thread_compute(pool):
+    request = ComputeRequest(
+        load_scenario("lesson_constant_torque"), euler_sequence="321", poinsot=True, reference=True
+    )
+    here = compute_prepared(request)
+    there = pool.run(request)
+    for name in ("t", "q", "omega_B", "h_B"):
+        np.testing.assert_array_equal(
+            getattr(there.trajectory, name), getattr(here.trajectory, name)
+        )
+    np.testing.assert_array_equal(there.plot_x, here.plot_x)
+    assert there.plot_ys.keys() == here.plot_ys.keys()
+    for key, ys in here.plot_ys.items():
+        for a, b in zip(there.plot_ys[key], ys, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert there.reference is not None and here.reference is not None
+    np.testing.assert_array_equal(there.reference.error, here.reference.error)
+    assert there.poinsot is not None and there.euler_sequence == "321"
+
+
+def test_invariant_errors_cross_the_process_boundary(pool):
+    request = ComputeRequest(load_scenario("seed_constant_torque").replace(method="exact"))
+    with pytest.raises(MethodNotApplicable) as here:
+        compute_prepared(request)
+    with pytest.raises(MethodNotApplicable) as there:
+        pool.run(request)
+    assert str(there.value) == str(here.value)
+
+
+def test_invariant_cancel_reaches_the_worker_and_stops_it(pool, heavy):
+    job = _Background(pool, ComputeRequest(heavy), heavy=True)
+    _wait_running(HEAVY_NICENESS)  # the heavy lane's niced worker is computing it
+    time.sleep(0.2)
+    t0 = time.perf_counter()
+    job.cancel.set()
+    assert isinstance(job.join(), PropagationCancelled)
+    assert job.ended - t0 < 0.5  # issue 7.1: 100 ms
+    # The worker is free again: the next compute of the lane runs at once.
+    assert pool.run(ComputeRequest(load_scenario("seed_torque_free")), heavy=True) is not None
+
+
+def test_invariant_light_compute_not_delayed_by_heavy_ones(pool, heavy):
+    light = ComputeRequest(load_scenario("seed_torque_free"))
+    t0 = time.perf_counter()
+    pool.run(light)
+    alone = time.perf_counter() - t0
+    jobs = [_Background(pool, ComputeRequest(heavy), heavy=True) for _ in range(3)]
+    try:
+        _wait_running(HEAVY_NICENESS)
+        time.sleep(0.3)
+        assert all(j.outcome is None for j in jobs)  # the heavy computes still run
+        t0 = time.perf_counter()
+        pool.run(light)
+        loaded = time.perf_counter() - t0
+    finally:
+        for j in jobs:
+            j.cancel.set()
+        for j in jobs:
+            assert isinstance(j.join(), PropagationCancelled)
+    # The light lane is a process of its own at normal priority: the three niced heavy
+    # computes on two cores cost it little (in one process they shared its GIL).
+    assert loaded < max(1.0, 10 * alone), (alone, loaded)
+
+
+def test_invariant_a_killed_worker_is_reported_and_replaced(pool, heavy):
+    job = _Background(pool, ComputeRequest(heavy), heavy=True)
+    pid = _wait_running(HEAVY_NICENESS)
+    os.kill(pid, signal.SIGKILL)
+    outcome = job.join()
+    assert isinstance(outcome, ComputeProcessError), outcome
+    assert "stopped unexpectedly" in str(outcome)
+    # The lane has a fresh pool: the next heavy-lane compute succeeds.
+    p = pool.run(ComputeRequest(load_scenario("seed_torque_free")), heavy=True)
+    assert len(p.trajectory) > 1
+
+
+def test_invariant_queued_compute_cancelled_before_it_starts(heavy):
+    one = ComputePool(light_workers=1, heavy_workers=1)
+    try:
+        first = _Background(one, ComputeRequest(heavy), heavy=True)
+        _wait_running(HEAVY_NICENESS)
+        queued = _Background(one, ComputeRequest(heavy), heavy=True)
+        time.sleep(0.1)
+        t0 = time.perf_counter()
+        queued.cancel.set()
+        # It does not wait for the lane's one worker, which is still on the first.
+        assert isinstance(queued.join(5.0), PropagationCancelled)
+        assert queued.ended - t0 < 0.5 and first.outcome is None
+        first.cancel.set()
+        assert isinstance(first.join(), PropagationCancelled)
+    finally:
+        one.close()
+
+
+def test_invariant_closed_pool_refuses_and_cancels(heavy):
+    one = ComputePool(light_workers=1, heavy_workers=1)
+    job = _Background(one, ComputeRequest(heavy), heavy=True)
+    _wait_running(HEAVY_NICENESS)
+    t0 = time.perf_counter()
+    one.close()
+    assert isinstance(job.join(), PropagationCancelled)
+    assert job.ended - t0 < 0.5
+    with pytest.raises(PropagationCancelled, match="stopping"):
+        one.run(ComputeRequest(load_scenario("seed_torque_free")))

@@ -1,0 +1,350 @@
+"""Computes in worker processes, so that a class's computes never wait for the server's GIL.
+
+A tab's compute (propagation, display data, reference) is a pure function of its request
+(:func:`compute_prepared`). In one process it shares the GIL with the animation loop and
+viser's event loop: measured with 30 playing tabs, a compute needing 24 ms of CPU took a
+median 51 ms and a p95 169 ms of wall time, and the change -> new frame tail went past
+250 ms (``benchmarks/bench_classroom.py``). :class:`ComputePool` runs the same function in
+worker processes instead, each with a GIL of its own:
+
+* **two lanes**: light computes (estimated below :data:`viewer.budget.LIGHT_COMPUTE_S`) go to
+  :data:`LIGHT_WORKERS` processes at normal priority; heavy ones to up to
+  :data:`HEAVY_WORKERS` processes niced by :data:`viewer.budget.HEAVY_NICENESS`, so the
+  heaviest allowed computes of a few tabs never delay a light one (nor the animation);
+* **cancellation**: each running request owns a byte of a shared-memory array; the waiting
+  thread (the tab's compute thread) sets it within :data:`POLL_S` of the tab's cancel token,
+  and the worker's kernels check it between chunks (the propagation stops within ~0.1 s);
+* **warm workers**: processes are forked from a fork server that has imported and run the
+  compiled kernels once (``viewer._compute_preload``), so a new worker starts warm;
+* **failures**: a worker that dies (killed, out of memory) is reported as a
+  :class:`ComputeProcessError` for that request, and the lane gets a fresh pool; a server
+  that dies takes its workers with it (each watches the server's pid).
+
+Results (a :class:`~viewer.display.Prepared`, 1-10 MB for the presets) come back pickled.
+The waiting thread holds no GIL while it waits, so the tab's other machinery is unchanged:
+:class:`~viewer.worker.LatestOnlyRunner` still keeps at most one compute per tab.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import dataclasses
+import logging
+import multiprocessing as mp
+import os
+import select
+import signal
+import threading
+import time
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any
+
+from propagation.limits import CancelToken, PropagationCancelled, check_cancel
+from propagation.scenarios import Scenario
+
+from .budget import HEAVY_NICENESS
+from .display import Prepared, prepare_display
+from .reference import compute_reference, start_reference
+
+__all__ = [
+    "HEAVY_WORKERS",
+    "LIGHT_WORKERS",
+    "POLL_S",
+    "ComputePool",
+    "ComputeProcessError",
+    "ComputeRequest",
+    "compute_prepared",
+]
+
+log = logging.getLogger(__name__)
+
+#: Worker processes for light computes (normal priority). Two keep one free while the other
+#: computes; a light compute takes tens of milliseconds.
+LIGHT_WORKERS = 2
+#: Most worker processes for heavy computes (niced); a fourth heavy tab waits for one.
+HEAVY_WORKERS = 3
+#: Longest a cancel waits to reach the worker [s] (the waiting thread's poll interval).
+POLL_S = 0.01
+#: Cancel slots in shared memory: one per request in flight (at most one per tab).
+SLOTS = 4096
+
+
+@dataclass(frozen=True)
+class ComputeRequest:
+    """Everything one compute needs (pickled to a worker process).
+
+    ``euler_sequence`` and ``unwrap``: the Euler plot's choice; ``poinsot``: also build the
+    Poinsot view's data; ``reference``: also compute the reference solution
+    (:mod:`viewer.reference`).
+    """
+
+    scenario: Scenario
+    euler_sequence: str = "123"
+    unwrap: bool = True
+    poinsot: bool = False
+    reference: bool = False
+
+
+def compute_prepared(request: ComputeRequest, cancel: CancelToken | None = None) -> Prepared:
+    """The tab's compute: :func:`~viewer.display.prepare_display` plus the reference.
+
+    The reference (when asked for) propagates on a thread of its own beside the display
+    preparation. A set ``cancel`` raises :class:`~propagation.limits.PropagationCancelled`.
+    """
+    s = request.scenario
+    pending = start_reference(s, cancel=cancel) if request.reference else None
+    try:
+        p = prepare_display(
+            s,
+            euler_sequence=request.euler_sequence,
+            unwrap=request.unwrap,
+            cancel=cancel,
+            poinsot=request.poinsot,
+        )
+        if not request.reference:
+            return p
+        # method_s: the method's whole propagation, as the reference's own figure is.
+        ref = compute_reference(
+            s, p.trajectory, pending=pending, cancel=cancel, method_s=p.compute_s
+        )
+    except BaseException:
+        if pending is not None:
+            pending.abort()
+        raise
+    return dataclasses.replace(p, reference=ref)
+
+
+class ComputeProcessError(RuntimeError):
+    """A worker process ended before answering (killed, out of memory)."""
+
+
+# ---- worker side ---------------------------------------------------------------------------
+# A worker process holds the shared cancel flags it was started with: process state, set once
+# by the pool's initializer (never in the server process).
+_worker_flags: Any = None
+_worker_started: Any = None
+
+
+class _SharedFlag:
+    """Cancel token of one request inside a worker: its byte of the shared array."""
+
+    def __init__(self, flags: Any, slot: int) -> None:
+        self._flags = flags
+        self._slot = slot
+
+    def is_set(self) -> bool:
+        return bool(self._flags[self._slot])
+
+
+def _exit_with(server_pid: int) -> None:
+    """End this worker as soon as the server process is gone (killed, crashed).
+
+    A worker holds both ends of its task queue, so it would never see the server go and would
+    keep the server's stdout/stderr pipes open for ever. Linux: a pidfd becomes readable when
+    the process exits (zombie or reaped); elsewhere the pid is polled.
+    """
+    try:
+        fd = os.pidfd_open(server_pid)
+    except (AttributeError, OSError):
+        fd = None
+    if fd is not None:
+        select.select([fd], [], [])
+    else:
+        while True:
+            time.sleep(1.0)
+            try:
+                os.kill(server_pid, 0)
+            except ProcessLookupError:
+                break
+            except PermissionError:
+                continue
+    os._exit(0)
+
+
+def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> None:
+    global _worker_flags, _worker_started
+    _worker_flags, _worker_started = flags, started
+    threading.Thread(target=_exit_with, args=(server_pid,), name="exit-with", daemon=True).start()
+    # Ctrl-C in a terminal reaches the whole process group: the server stops its workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if niceness > 0 and hasattr(os, "nice"):
+        with contextlib.suppress(OSError):
+            os.nice(niceness)
+    from .app import configure_allocator
+
+    configure_allocator()
+
+
+def _run_in_worker(request: ComputeRequest, slot: int) -> Prepared:
+    token = _SharedFlag(_worker_flags, slot)
+    _worker_started[slot] = 1  # before the check: a cancel not seen here was seen in the server
+    try:
+        check_cancel(token)
+        return compute_prepared(request, token)
+    finally:
+        from .app import release_free_memory
+
+        release_free_memory()  # a heavy compute's arrays go back to the OS
+
+
+# ---- server side ---------------------------------------------------------------------------
+
+
+class _Lane:
+    """One process pool (light or heavy), rebuilt when a worker dies."""
+
+    def __init__(
+        self, name: str, workers: int, niceness: int, flags: tuple[Any, Any], ctx: Any
+    ) -> None:
+        self.name = name
+        self._workers = workers
+        self._niceness = niceness
+        self._flags = flags
+        self._ctx = ctx
+        self._lock = threading.Lock()
+        self._closed = False
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(
+            self._workers,
+            mp_context=self._ctx,
+            initializer=_init_worker,
+            initargs=(*self._flags, self._niceness, os.getpid()),
+        )
+
+    def submit(self, request: ComputeRequest, slot: int) -> cf.Future[Prepared]:
+        with self._lock:
+            if self._closed:
+                raise PropagationCancelled("the server is stopping")
+            try:
+                return self._pool.submit(_run_in_worker, request, slot)
+            except BrokenProcessPool:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._new_pool()
+                return self._pool.submit(_run_in_worker, request, slot)
+
+    def broken(self) -> None:
+        """A worker died: the next submit gets a fresh pool."""
+        with self._lock:
+            if not self._closed:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._new_pool()
+
+    def warm(self) -> None:
+        """Start every worker now (each first job would otherwise wait for its process)."""
+        with self._lock:
+            futures = [self._pool.submit(os.getpid) for _ in range(self._workers)]
+        cf.wait(futures, timeout=60.0)
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+class ComputePool:
+    """Worker processes for the tabs' computes (see the module docstring).
+
+    ``light_workers`` / ``heavy_workers``: processes per lane; ``heavy_niceness``: the heavy
+    lane's nice value (Linux; ignored where unsupported). :meth:`run` is called from a tab's
+    compute thread and blocks (without the GIL) until the worker answers. Thread-safe.
+    """
+
+    def __init__(
+        self,
+        *,
+        light_workers: int = LIGHT_WORKERS,
+        heavy_workers: int = HEAVY_WORKERS,
+        heavy_niceness: int = HEAVY_NICENESS,
+    ) -> None:
+        if light_workers < 1 or heavy_workers < 1:
+            raise ValueError("light_workers and heavy_workers must be at least 1")
+        ctx = mp.get_context(
+            "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        )
+        if ctx.get_start_method() == "forkserver":
+            ctx.set_forkserver_preload(["viewer._compute_preload"])
+        self._flags = ctx.RawArray("b", SLOTS)  # set: cancel this slot's request
+        self._started = ctx.RawArray("b", SLOTS)  # set by the worker that takes the request
+        self._free = list(range(SLOTS - 1, -1, -1))
+        self._lock = threading.Lock()
+        self._lanes = {
+            "light": _Lane("light", light_workers, 0, (self._flags, self._started), ctx),
+            "heavy": _Lane(
+                "heavy", heavy_workers, heavy_niceness, (self._flags, self._started), ctx
+            ),
+        }
+        self.completed = 0  # requests answered (result or error), for tests and benchmarks
+
+    def warm(self) -> None:
+        """Start the light lane's processes now (the heavy lane starts on demand)."""
+        self._lanes["light"].warm()
+
+    def run(
+        self, request: ComputeRequest, cancel: CancelToken | None = None, *, heavy: bool = False
+    ) -> Prepared:
+        """Compute ``request`` in a worker of the light or heavy lane and return its result.
+
+        A set ``cancel`` reaches the worker within :data:`POLL_S`; the call then waits for
+        the worker to stop (so a tab never has two computes running) and raises
+        :class:`~propagation.limits.PropagationCancelled`. Errors the compute raised are
+        re-raised here; a worker that died raises :class:`ComputeProcessError`.
+        """
+        check_cancel(cancel)
+        lane = self._lanes["heavy" if heavy else "light"]
+        slot = self._take_slot()
+        self._flags[slot] = self._started[slot] = 0
+        try:
+            fut = lane.submit(request, slot)
+        except BaseException:
+            self._give_slot(slot)
+            raise
+        # The slot is reused only once its worker is done with it.
+        fut.add_done_callback(lambda _f: self._give_slot(slot))
+        signalled = False
+        while True:
+            done, _ = cf.wait([fut], timeout=POLL_S)
+            if done:
+                break
+            if not signalled and cancel is not None and cancel.is_set():
+                signalled = True
+                self._flags[slot] = 1
+                # Still queued (in the executor, or handed to a busy worker's queue): it will
+                # never compute, so the tab need not wait for the lane. A started one is
+                # waited for (it stops within ~0.1 s): never two computes of a tab at once.
+                if fut.cancel() or not self._started[slot]:
+                    with self._lock:
+                        self.completed += 1
+                    raise PropagationCancelled("superseded before it started")
+        with self._lock:
+            self.completed += 1
+        if fut.cancelled():
+            raise PropagationCancelled("superseded before it started")
+        try:
+            return fut.result()
+        except BrokenProcessPool as exc:
+            lane.broken()
+            raise ComputeProcessError(
+                "the compute process stopped unexpectedly (out of memory or killed); "
+                "change a value to try again"
+            ) from exc
+
+    def close(self) -> None:
+        """Cancel every running compute and stop the workers (returns at once)."""
+        for i in range(SLOTS):
+            self._flags[i] = 1
+        for lane in self._lanes.values():
+            lane.close()
+
+    def _take_slot(self) -> int:
+        with self._lock:
+            if not self._free:
+                raise RuntimeError(f"more than {SLOTS} computes at once; try again shortly")
+            return self._free.pop()
+
+    def _give_slot(self, slot: int) -> None:
+        with self._lock:
+            self._free.append(slot)
