@@ -22,7 +22,14 @@ from propagation.limits import PropagationCancelled
 from propagation.propagate import MethodNotApplicable
 from propagation.scenarios import load_scenario
 from viewer.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
-from viewer.compute_pool import ComputePool, ComputeProcessError, ComputeRequest, compute_prepared
+from viewer.compute_pool import (
+    ComputePool,
+    ComputeProcessError,
+    ComputeRequest,
+    CsvExport,
+    compute_prepared,
+)
+from viewer.export import csv_bytes
 
 
 @pytest.fixture(scope="module")
@@ -191,3 +198,22 @@ def test_invariant_closed_pool_refuses_and_cancels(heavy):
     assert job.ended - t0 < 0.5
     with pytest.raises(PropagationCancelled, match="stopping"):
         one.run(ComputeRequest(load_scenario("seed_torque_free")))
+
+
+def test_cross_implementation_csv_export_in_a_worker_equals_in_thread(pool):
+    traj = compute_prepared(ComputeRequest(load_scenario("lesson_constant_torque"))).trajectory
+    here = csv_bytes(traj, sequence="313", unwrap=True)
+    for heavy in (False, True):
+        assert pool.run(CsvExport(traj, sequence="313", unwrap=True), heavy=heavy) == here
+
+
+def test_invariant_big_csv_export_cancelled_in_the_worker(pool):
+    seed = load_scenario("seed_torque_free")
+    big = compute_prepared(ComputeRequest(seed.replace(step=seed.duration / 200_000))).trajectory
+    job = _Background(pool, CsvExport(big), heavy=True)  # seconds of pure Python
+    _wait_running(HEAVY_NICENESS)
+    time.sleep(0.2)
+    t0 = time.perf_counter()
+    job.cancel.set()
+    assert isinstance(job.join(), PropagationCancelled)
+    assert job.ended - t0 < 0.5

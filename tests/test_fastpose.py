@@ -161,3 +161,38 @@ def test_cross_plot_data_and_series_match_the_public_setters(server, monkeypatch
     assert fast.series == public.series
     for u, w in zip(fast.data, public.data, strict=True):
         np.testing.assert_array_equal(u, w)
+
+
+def test_invariant_a_closed_tab_is_not_ticked(viewer):
+    """A tab whose websocket closed, before the app's disconnect callback closes its session,
+    gets no pose writes (viser warned "Queued a SetOrientationMessage on a closed
+    connection" for each such write); while open it does."""
+    import asyncio
+    import time
+    import warnings
+
+    from raw_viser_client import RawClient
+
+    async def go() -> None:
+        client = await RawClient(viewer.url).connect()
+        await client.wait_ready(timeout=60.0)
+        session = next(iter(viewer.sessions.values()))
+        assert not fastpose.connection_closed(session.client)
+        session.set_playing(True)
+        before = session.pose_updates
+        session.tick(time.perf_counter() + 0.5)
+        assert session.pose_updates > before  # an open tab is posed
+        buffer = session.client._websock_connection.get_message_buffer()
+        buffer.done = True  # as viser marks it when the socket closes
+        try:
+            assert fastpose.connection_closed(session.client)
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")  # a write to the closed buffer would raise
+                before = session.pose_updates
+                session.tick(time.perf_counter() + 1.0)
+            assert session.pose_updates == before
+        finally:
+            buffer.done = False
+        await client.close()
+
+    asyncio.run(go())

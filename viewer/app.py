@@ -50,6 +50,10 @@ Threads: viser's event loop and callback pool; per tab, at most one compute thre
 (:class:`viewer.worker.LatestOnlyRunner`: newest settings only, a superseded compute is
 cancelled) and one export thread (:class:`viewer.worker.SingleJob`); one loop thread that
 ticks every session at :data:`FRAME_RATE_HZ` (pose updates inside ``client.atomic()``).
+Processes: the compute threads hand the work to :class:`viewer.compute_pool.ComputePool`
+(two light workers, up to three niced heavy ones, forked warm from a fork server), so the
+computes never hold this process's GIL; they stop with the app, and die with it if it is
+killed.
 
 Shutdown (:func:`serve`): SIGINT or SIGTERM prints "Stopping Attitude Lab", cancels every
 compute and export, closes the connections (waiting at most 1 s for each client's close
@@ -63,6 +67,7 @@ import contextlib
 import ctypes
 import ctypes.util
 import errno
+import gc
 import logging
 import os
 import signal
@@ -253,6 +258,8 @@ class ViewerApp:
         self._stop = threading.Event()
         self._loop_thread: threading.Thread | None = None
         self._model: SpacecraftModel | None = None
+        self._trim_lock = threading.Lock()  # one memory trim at a time (_trim_after)
+        self._trim_queued = False
 
     @property
     def url(self) -> str:
@@ -287,9 +294,10 @@ class ViewerApp:
             return
         check_port_free(self.host, self.port)
         configure_allocator()
-        # Many threads share the GIL here (the loop, viser's event loop, one compute per tab),
-        # and numpy releases and retakes it constantly: a shorter switch interval keeps a
-        # thread that gives it up from waiting 5 ms (CPython's default) to get it back.
+        # Threads share the GIL here (the loop, viser's event loop, result delivery, and the
+        # computes themselves without a pool), and numpy releases and retakes it constantly: a
+        # shorter switch interval keeps a thread that gives it up from waiting 5 ms (CPython's
+        # default) to get it back.
         sys.setswitchinterval(SWITCH_INTERVAL_S)
         loopsafe.install()  # viser's buffers are written from this app's threads
         self._model = load_spacecraft_model()
@@ -416,10 +424,25 @@ class ViewerApp:
                 target=self._trim_after, args=(session,), name="trim", daemon=True
             ).start()
 
-    @staticmethod
-    def _trim_after(session: Session) -> None:
+    def _trim_after(self, session: Session) -> None:
+        """Free a closed tab's memory once its threads let go of it.
+
+        The session's parts refer to each other, so its trajectory goes only with a cyclic
+        collection; the computes run in worker processes, so this process allocates too little
+        for Python's collector to run a full collection soon (a closed tab's largest case stayed
+        resident: tests/test_memory.py). Trims coalesce: one queued trim covers every tab
+        closed before it starts.
+        """
         session.wait_stopped(5.0)
-        release_free_memory()
+        with self._lock:
+            if self._trim_queued:
+                return
+            self._trim_queued = True
+        with self._trim_lock:
+            with self._lock:
+                self._trim_queued = False
+            gc.collect()
+            release_free_memory()
 
     # ---- the loop ------------------------------------------------------------------------
 

@@ -39,22 +39,27 @@ import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 from propagation.limits import CancelToken, PropagationCancelled, check_cancel
 from propagation.scenarios import Scenario
+from propagation.trajectory import Trajectory
 
 from .budget import HEAVY_NICENESS
 from .display import Prepared, prepare_display
+from .export import csv_bytes
 from .reference import compute_reference, start_reference
 
 __all__ = [
     "HEAVY_WORKERS",
+    "LIGHT_EXPORT_SAMPLES",
     "LIGHT_WORKERS",
     "POLL_S",
     "ComputePool",
     "ComputeProcessError",
     "ComputeRequest",
+    "CsvExport",
+    "PoolJob",
     "compute_prepared",
 ]
 
@@ -67,8 +72,20 @@ LIGHT_WORKERS = 2
 HEAVY_WORKERS = 3
 #: Longest a cancel waits to reach the worker [s] (the waiting thread's poll interval).
 POLL_S = 0.01
-#: Cancel slots in shared memory: one per request in flight (at most one per tab).
+#: Cancel slots in shared memory: one per request in flight (at most two per tab: a compute
+#: and an export).
 SLOTS = 4096
+#: CSV exports of more samples than this go to the heavy lane (about 0.1 s of CPU).
+LIGHT_EXPORT_SAMPLES = 10_000
+
+T_co = TypeVar("T_co", covariant=True)
+R = TypeVar("R")
+
+
+class PoolJob(Protocol[T_co]):
+    """What :meth:`ComputePool.run` runs: a picklable callable ``job(cancel) -> result``."""
+
+    def __call__(self, cancel: CancelToken | None = None) -> T_co: ...
 
 
 @dataclass(frozen=True)
@@ -85,6 +102,24 @@ class ComputeRequest:
     unwrap: bool = True
     poinsot: bool = False
     reference: bool = False
+
+    def __call__(self, cancel: CancelToken | None = None) -> Prepared:
+        return compute_prepared(self, cancel)
+
+
+@dataclass(frozen=True)
+class CsvExport:
+    """A trajectory's CSV export (:func:`viewer.export.csv_bytes`) as a pool job: its text is
+    built in pure Python, seconds for the largest runs, which would hold the server's GIL."""
+
+    trajectory: Trajectory
+    sequence: str = "123"
+    unwrap: bool = False
+    #: Its arguments are a whole trajectory: see :meth:`_Lane.flush`.
+    large_arguments = True
+
+    def __call__(self, cancel: CancelToken | None = None) -> bytes:
+        return csv_bytes(self.trajectory, sequence=self.sequence, unwrap=self.unwrap, cancel=cancel)
 
 
 def compute_prepared(request: ComputeRequest, cancel: CancelToken | None = None) -> Prepared:
@@ -177,12 +212,12 @@ def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> No
     configure_allocator()
 
 
-def _run_in_worker(request: ComputeRequest, slot: int) -> Prepared:
+def _run_in_worker(job: PoolJob[Any], slot: int) -> Any:
     token = _SharedFlag(_worker_flags, slot)
     _worker_started[slot] = 1  # before the check: a cancel not seen here was seen in the server
     try:
         check_cancel(token)
-        return compute_prepared(request, token)
+        return job(token)
     finally:
         from .app import release_free_memory
 
@@ -215,16 +250,16 @@ class _Lane:
             initargs=(*self._flags, self._niceness, os.getpid()),
         )
 
-    def submit(self, request: ComputeRequest, slot: int) -> cf.Future[Prepared]:
+    def submit(self, job: PoolJob[Any], slot: int) -> cf.Future[Any]:
         with self._lock:
             if self._closed:
                 raise PropagationCancelled("the server is stopping")
             try:
-                return self._pool.submit(_run_in_worker, request, slot)
+                return self._pool.submit(_run_in_worker, job, slot)
             except BrokenProcessPool:
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = self._new_pool()
-                return self._pool.submit(_run_in_worker, request, slot)
+                return self._pool.submit(_run_in_worker, job, slot)
 
     def broken(self) -> None:
         """A worker died: the next submit gets a fresh pool."""
@@ -232,6 +267,18 @@ class _Lane:
             if not self._closed:
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = self._new_pool()
+
+    def flush(self) -> None:
+        """Queue a no-op, so the lane's queue feeder thread lets go of the job it sent last.
+
+        ``multiprocessing``'s feeder keeps the last pickled job alive until the next one is
+        sent: after a CSV export, a whole pickled trajectory (about 70 MiB for the largest
+        allowed run) would stay resident in the server for ever.
+        """
+        with self._lock:
+            if not self._closed:
+                with contextlib.suppress(BrokenProcessPool, RuntimeError):
+                    self._pool.submit(os.getpid)
 
     def warm(self) -> None:
         """Start every worker now (each first job would otherwise wait for its process)."""
@@ -283,10 +330,9 @@ class ComputePool:
         """Start the light lane's processes now (the heavy lane starts on demand)."""
         self._lanes["light"].warm()
 
-    def run(
-        self, request: ComputeRequest, cancel: CancelToken | None = None, *, heavy: bool = False
-    ) -> Prepared:
-        """Compute ``request`` in a worker of the light or heavy lane and return its result.
+    def run(self, job: PoolJob[R], cancel: CancelToken | None = None, *, heavy: bool = False) -> R:
+        """Run ``job`` (a :class:`ComputeRequest`, a :class:`CsvExport`) in a worker of the
+        light or heavy lane and return its result.
 
         A set ``cancel`` reaches the worker within :data:`POLL_S`; the call then waits for
         the worker to stop (so a tab never has two computes running) and raises
@@ -298,12 +344,14 @@ class ComputePool:
         slot = self._take_slot()
         self._flags[slot] = self._started[slot] = 0
         try:
-            fut = lane.submit(request, slot)
+            fut: cf.Future[R] = lane.submit(job, slot)
         except BaseException:
             self._give_slot(slot)
             raise
         # The slot is reused only once its worker is done with it.
         fut.add_done_callback(lambda _f: self._give_slot(slot))
+        if getattr(job, "large_arguments", False):
+            fut.add_done_callback(lambda _f: lane.flush())
         signalled = False
         while True:
             done, _ = cf.wait([fut], timeout=POLL_S)

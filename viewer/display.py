@@ -1,9 +1,11 @@
 """Display preparation: a trajectory turned into what the scene, the plots and the readouts show.
 
-:func:`prepare_display` runs in a tab's compute thread (propagation, scene geometry, decimated
-plot series) and returns a :class:`Prepared`; the functions below it build the uPlot objects and
-the readout texts from it. Nothing here holds session state: :mod:`viewer.session` calls these
-from its result delivery and the app's loop, the only places that write to the scene.
+:func:`prepare_display` runs in a tab's compute (a worker process of
+:class:`viewer.compute_pool.ComputePool`, or the tab's compute thread without one: propagation,
+scene geometry, decimated plot series) and returns a :class:`Prepared` (picklable); the
+functions below it build the uPlot objects and the readout texts from it. Nothing here holds
+session state: :mod:`viewer.session` calls these from its result delivery and the app's loop,
+the only places that write to the scene.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ PlotFrame = tuple[
 
 @dataclass(frozen=True)
 class Prepared:
-    """A trajectory plus everything the display needs, built in the worker thread."""
+    """A trajectory plus everything the display needs, built in the tab's compute."""
 
     scenario: Scenario
     trajectory: Trajectory
@@ -144,7 +146,7 @@ def prepare_display(
     cancel: CancelToken | None = None,
     poinsot: bool = True,
 ) -> Prepared:
-    """Propagate ``scenario`` and build the display data (runs in a worker thread).
+    """Propagate ``scenario`` and build the display data (runs in the tab's compute).
 
     ``cancel`` (a token with ``is_set()``) stops the propagation within ~0.1 s and is checked
     between the display stages; a cancelled call raises

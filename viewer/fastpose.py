@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["set_position", "set_prop", "set_wxyz"]
+__all__ = ["connection_closed", "set_position", "set_prop", "set_wxyz"]
 
 try:  # the message classes the public pose setters queue (viser 1.1)
     from viser import _messages as _viser_messages
@@ -39,6 +39,16 @@ def _pose_impl(handle: Any) -> Any:
     if impl is None or SetOrientationMessage is None or not hasattr(impl, "api"):
         return None
     return impl
+
+
+def connection_closed(client: Any) -> bool:
+    """True once the tab's websocket is closed (its message buffer done), before the app's
+    disconnect callback has closed the session: writes then would only make viser warn.
+    False where viser keeps no such buffer."""
+    try:
+        return bool(client._websock_connection.get_message_buffer().done)
+    except AttributeError:
+        return False
 
 
 def set_wxyz(handle: Any, wxyz: Sequence[float]) -> None:

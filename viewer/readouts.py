@@ -122,7 +122,8 @@ class PhysicsData:
     sample).
     ``error``: why there is no readout (e.g. a body at rest at t = 0), else "".
     ``sampled (M,)``: indices into ``t`` of at most :data:`READOUT_SAMPLES` evenly spaced
-    samples (the first and last included) and ``sampled_readout`` their
+    samples (the first and last included), ``sampled_t (M,)`` their times, and
+    ``sampled_readout`` their
     :func:`propagation.stability.stability_readout`, evaluated at once in the worker, so the
     per-second readout of every tab only formats numbers (``None`` when some sample has no
     readout: then it is evaluated for the one sample shown).
@@ -142,6 +143,7 @@ class PhysicsData:
     error: str = ""
     sampled: NDArray[np.intp] | None = None
     sampled_readout: Any = None
+    sampled_t: NDArray[np.float64] | None = None
 
 
 def _no_physics(message: str) -> PhysicsData:
@@ -196,6 +198,7 @@ def compute_physics(traj: Any, *, cancel: CancelToken | None = None) -> PhysicsD
     return PhysicsData(
         sampled=sampled,
         sampled_readout=sampled_readout,
+        sampled_t=t[sampled],
         t=t,
         rates=rates,
         inertia_B=inertia,
@@ -221,21 +224,22 @@ def _sample(t_grid: NDArray[np.float64], t: float) -> int:
     return k if t_grid[k] - t < t - t_grid[k - 1] else k - 1
 
 
-def _shown_sample(data: PhysicsData, t: float) -> int:
-    """Index into ``data.t`` of the sample whose physics readout is shown at ``t``."""
-    if data.sampled is not None and data.sampled_readout is not None:
-        return int(data.sampled[_sample(data.t[data.sampled], t)])
-    return _sample(data.t, t)
+def _shown_sample(data: PhysicsData, t: float) -> tuple[int, int | None]:
+    """``(i, j)``: the index into ``data.t`` of the sample whose physics readout is shown at
+    ``t``, and its index into the precomputed samples (``None`` when there are none)."""
+    if data.sampled is not None and data.sampled_t is not None and data.sampled_readout is not None:
+        j = _sample(data.sampled_t, t)
+        return int(data.sampled[j]), j
+    return _sample(data.t, t), None
 
 
 def _physics_sample(data: PhysicsData, t: float) -> tuple[int, Any, int]:
     """``(i, readout, j)``: the sample ``i`` shown at ``t`` and its readout
     ``readout[j]``, from the precomputed samples when there are (else evaluated for ``i``
     alone, ``j = 0``); ``readout`` is the refusal's message when that sample has none."""
-    if data.sampled is not None and data.sampled_readout is not None:
-        j = _sample(data.t[data.sampled], t)
-        return int(data.sampled[j]), data.sampled_readout, j
-    i = _shown_sample(data, t)
+    i, j = _shown_sample(data, t)
+    if j is not None:
+        return i, data.sampled_readout, j
     try:
         return i, stability_readout(omega_B=data.rates[i], inertia_B=data.inertia_B), 0
     except ValueError as exc:
@@ -553,7 +557,8 @@ class ReadoutController:
             return
         self._last = now
         data = self._data
-        key = (id(data), _shown_sample(data, float(t)) if data is not None and data.t.size else -1)
+        shown = _shown_sample(data, float(t))[0] if data is not None and data.t.size else -1
+        key = (id(data), shown)
         if self._physics_key != key:  # the same sample: the same text
             self._physics_key = key
             self._set("physics", physics_markdown(data, t))

@@ -18,9 +18,9 @@ still draw, and a click on them says why it cannot open the run. The camera then
 to the views; when the map is shown again a red ring marks the run opened last. ``Map colour
 scale`` colours linearly or by log10 (:data:`COLOR_SCALES`; log refused for values <= 0).
 
-While the map is shown, the camera stays on it when the session frames the views for a new
-canvas aspect (a resize, or viser's adaptive pixel ratio on a slow renderer): see
-:meth:`ResultsMap._keep_map_framed`.
+While the map is shown, the session frames the map again when the canvas aspect changes (a
+resize), as it does the views (:meth:`Session._reframe_if_resized
+<viewer.session.Session._reframe_if_resized>`); the views asked for put the map away.
 
 Callbacks only record requests; :meth:`ResultsMap.tick` (from the session's loop tick) draws
 the map and moves the camera.
@@ -447,8 +447,6 @@ class ResultsMap:
         self._nodes: list[Any] = []
         self._want_draw = False
         self._want_camera: str | None = None  # "map" or "views"
-        self._on_map = False  # the camera was turned to the map (until the views are asked)
-        self._framing_seen: Any = None  # the session's views framing when we last framed the map
         self.clicks = 0  # clicks the browser reported on the discs (diagnostics)
         self._opened_row: int | None = None  # the table row opened last (its disc is ringed)
         self._ring: Any = None  # the ring's scene node (one per drawn map)
@@ -554,28 +552,17 @@ class ResultsMap:
             if not self._look_at_map():
                 self._want_camera = "map"  # the browser has not reported its camera yet
         elif want == "views":
-            self._on_map = False
             self._set_visible(False)
             self._session._set_camera(self._session.view)
-        elif self._on_map and self._session._framed is not self._framing_seen:
-            self._keep_map_framed()
 
-    def _keep_map_framed(self) -> None:
-        """The session framed the views while the map is shown (earlier in this tick).
+    def frame_map(self) -> None:
+        """Frame the map again for the canvas (the session saw its aspect change)."""
+        if not self._look_at_map():
+            self._want_camera = "map"
 
-        Only the canvas aspect changed: frame the map again, for that aspect. The aspect
-        changes when the window is resized, and also on its own on a slow renderer: viser's
-        adaptive pixel ratio shrinks the drawing buffer (e.g. 956 x 720 px at 0.875 is 836 x
-        630, aspect 1.3270 instead of 1.3278), which the session takes as a resize; the
-        camera then left the map and clicks on the discs missed. Any other change (a view or
-        camera frame chosen, a lecturer followed) shows the views: the map is put away.
-        """
-        seen, now = self._framing_seen, self._session._framed
-        if seen is not None and now is not None and tuple(seen[:2]) == tuple(now[:2]):
-            if now[2] != seen[2]:
-                self._look_at_map()
-                return
-        self._on_map = False
+    def put_away(self) -> None:
+        """The session frames the views (a view or camera frame chosen, a lecturer followed,
+        a run opened): hide the map and clear ``Show map``."""
         self.handles["show"].value = False
         self._set_visible(False)
 
@@ -724,6 +711,5 @@ class ResultsMap:
         except (AssertionError, ValueError):
             log.debug("camera not ready", exc_info=True)
             return False
-        self._on_map = True
-        self._framing_seen = self._session._framed
+        self._session.framed_map(aspect)
         return True

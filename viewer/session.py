@@ -60,7 +60,14 @@ from .budget import (
     compute_niceness,
     export_bytes,
 )
-from .compute_pool import ComputePool, ComputeRequest, compute_prepared
+from .compute_pool import (
+    LIGHT_EXPORT_SAMPLES,
+    ComputePool,
+    ComputeProcessError,
+    ComputeRequest,
+    CsvExport,
+    compute_prepared,
+)
 from .display import (
     PlotFrame,
     Prepared,
@@ -75,9 +82,8 @@ from .display import (
     plot_series_styles,
     with_plots,
 )
-from .export import csv_bytes
 from .exports_panel import ExportsPanel
-from .fastpose import set_prop
+from .fastpose import connection_closed, set_prop
 from .gui import LABELS, GuiHandles, build_gui
 from .inertia import mesh_inertia
 from .lessons import LessonController
@@ -186,7 +192,8 @@ class Session:
         self._last_cursor = 0.0
         self._last_slider = 0.0
         self._last_tick = time.perf_counter()
-        self._framed: tuple[str, str, float] | None = None  # (view, camera frame, aspect)
+        # What the camera frames: (view or "map", camera frame, aspect) of the last framing.
+        self._framed: tuple[str, str, float] | None = None
         self._pinned_aspect: float | None = None  # frame for this aspect, not the canvas
         # plot key -> y range, ticks, labels last sent; (Prepared, its plot_frame) computed
         self._plot_axes_shown: dict[str, tuple[Any, ...]] = {}
@@ -578,7 +585,7 @@ class Session:
         dt = now - self._last_tick
         self._last_tick = now
         self._ticked_at = time.monotonic()
-        if self._closed:
+        if self._closed or connection_closed(self.client):
             return
         if self._broadcast.tick(now):  # following: posed from the lecturer's frame
             return
@@ -754,6 +761,8 @@ class Session:
             cam = None
         frame = self.camera_frame if camera_frame is None else camera_frame
         framing = frame_view(view, aspect=aspect, fov_deg=fov_deg, camera_frame=frame)
+        if self._framed is not None and self._framed[0] == "map":
+            self.results_map.put_away()  # the views are asked for: the map goes
         self._framed = (view, frame, round(aspect, 3))
         self.scene.apply_framing(framing)
         if cam is None:
@@ -775,8 +784,13 @@ class Session:
             self._want_view = True
             self._await_scene()
 
+    def framed_map(self, aspect: float) -> None:
+        """The results map turned the camera to itself for ``aspect`` (its tick)."""
+        self._framed = ("map", self.camera_frame, round(aspect, 3))
+
     def _reframe_if_resized(self) -> None:
-        """The browser's canvas changed shape (window resized, panel docked): frame again.
+        """The browser's canvas changed shape (window resized, panel docked): frame what the
+        camera shows (the views, or the results map) again.
 
         Changes below :data:`REFRAME_ASPECT_RTOL` are ignored: viser's adaptive pixel ratio
         resizes the drawing buffer of a slow renderer (e.g. 956 x 720 to 836 x 630 px), which
@@ -788,9 +802,12 @@ class Session:
             return
         if self._pinned_aspect is not None:
             return
-        if self._framed is None or abs(aspect - self._framed[2]) > REFRAME_ASPECT_RTOL * abs(
-            self._framed[2]
-        ):
+        framed = self._framed
+        if framed is not None and abs(aspect - framed[2]) <= REFRAME_ASPECT_RTOL * framed[2]:
+            return
+        if framed is not None and framed[0] == "map":
+            self.results_map.frame_map()
+        else:
             self._set_camera(self.view)
 
     def _apply_plot_visibility(self) -> None:
@@ -994,11 +1011,20 @@ class Session:
 
         def job(cancel: CancelToken) -> None:
             try:
-                data = csv_bytes(traj, sequence=seq, unwrap=unwrap, cancel=cancel)
+                export = CsvExport(traj, sequence=seq, unwrap=unwrap)
+                if self._pool is None:
+                    data = export(cancel)
+                else:  # pure Python for seconds: off this process's GIL
+                    heavy = len(traj) > LIGHT_EXPORT_SAMPLES
+                    data = self._pool.run(export, cancel, heavy=heavy)
                 if not cancel.is_set():
                     self.client.send_file_download(name, data, save_immediately=True)
             except PropagationCancelled:
                 pass  # the tab closed
+            except ComputeProcessError as exc:
+                with self._lock:
+                    if not self._closed:
+                        self._refuse(f"the CSV export failed: {exc}")
             finally:
                 self._ledger.release(self._tab, "export")
 
