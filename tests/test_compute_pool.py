@@ -23,6 +23,7 @@ from propagation.propagate import MethodNotApplicable
 from propagation.scenarios import load_scenario
 from viewer.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
 from viewer.compute_pool import (
+    AemExport,
     ComputePool,
     ComputeProcessError,
     ComputeRequest,
@@ -30,6 +31,7 @@ from viewer.compute_pool import (
     compute_prepared,
 )
 from viewer.export import csv_bytes
+from viewer.exports_panel import aem_bytes
 
 
 @pytest.fixture(scope="module")
@@ -205,6 +207,29 @@ def test_cross_implementation_csv_export_in_a_worker_equals_in_thread(pool):
     here = csv_bytes(traj, sequence="313", unwrap=True)
     for heavy in (False, True):
         assert pool.run(CsvExport(traj, sequence="313", unwrap=True), heavy=heavy) == here
+
+
+def test_cross_implementation_aem_export_in_a_worker_equals_in_thread(pool):
+    scenario = load_scenario("lesson_constant_torque")
+    traj = compute_prepared(ComputeRequest(scenario)).trajectory
+
+    def body(aem: bytes) -> list[bytes]:  # CREATION_DATE is the clock's: the rest must match
+        return [line for line in aem.splitlines() if not line.startswith(b"CREATION_DATE")]
+
+    there = pool.run(AemExport(scenario, traj), heavy=True)
+    assert body(there) == body(aem_bytes(scenario, traj))
+    assert len(body(there)) == len(there.splitlines()) - 1
+
+
+def test_invariant_aem_refusal_crosses_the_process_boundary(pool):
+    scenario = load_scenario("seed_torque_free")
+    traj = compute_prepared(ComputeRequest(scenario)).trajectory
+    bad = scenario.replace(name="x" * 5000)  # longer than an AEM OBJECT_NAME may be
+    with pytest.raises(ValueError) as here:
+        aem_bytes(bad, traj)
+    with pytest.raises(ValueError) as there:
+        pool.run(AemExport(bad, traj))
+    assert str(there.value) == str(here.value)
 
 
 def test_invariant_big_csv_export_cancelled_in_the_worker(pool):

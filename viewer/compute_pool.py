@@ -48,6 +48,7 @@ from propagation.trajectory import Trajectory
 from .budget import HEAVY_NICENESS
 from .display import Prepared, prepare_display
 from .export import csv_bytes
+from .exports_panel import aem_bytes
 from .reference import compute_reference, start_reference
 
 __all__ = [
@@ -57,6 +58,7 @@ __all__ = [
     "POLL_S",
     "ComputePool",
     "ComputeProcessError",
+    "AemExport",
     "ComputeRequest",
     "CsvExport",
     "PoolJob",
@@ -120,6 +122,19 @@ class CsvExport:
 
     def __call__(self, cancel: CancelToken | None = None) -> bytes:
         return csv_bytes(self.trajectory, sequence=self.sequence, unwrap=self.unwrap, cancel=cancel)
+
+
+@dataclass(frozen=True)
+class AemExport:
+    """A run's CCSDS AEM file (:func:`viewer.exports_panel.aem_bytes`) as a pool job: its text
+    is formatted in pure Python too."""
+
+    scenario: Scenario
+    trajectory: Trajectory
+    large_arguments = True  # see CsvExport
+
+    def __call__(self, cancel: CancelToken | None = None) -> bytes:
+        return aem_bytes(self.scenario, self.trajectory, cancel=cancel)
 
 
 def compute_prepared(request: ComputeRequest, cancel: CancelToken | None = None) -> Prepared:

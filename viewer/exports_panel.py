@@ -372,8 +372,11 @@ class ExportsPanel:
         if shown is None:
             return
         scn, traj = shown
+        from .compute_pool import AemExport  # the pool imports this module
+
+        s = self._session
         self._run(
-            lambda cancel: aem_bytes(scn, traj, cancel=cancel),
+            lambda cancel: s.run_export(AemExport(scn, traj), cancel),
             name=f"{scn.name}.aem",
             nbytes=len(traj) * AEM_BYTES_PER_SAMPLE,
             what="this AEM export",

@@ -62,6 +62,7 @@ from .budget import (
 )
 from .compute_pool import (
     LIGHT_EXPORT_SAMPLES,
+    AemExport,
     ComputePool,
     ComputeProcessError,
     ComputeRequest,
@@ -1011,12 +1012,7 @@ class Session:
 
         def job(cancel: CancelToken) -> None:
             try:
-                export = CsvExport(traj, sequence=seq, unwrap=unwrap)
-                if self._pool is None:
-                    data = export(cancel)
-                else:  # pure Python for seconds: off this process's GIL
-                    heavy = len(traj) > LIGHT_EXPORT_SAMPLES
-                    data = self._pool.run(export, cancel, heavy=heavy)
+                data = self.run_export(CsvExport(traj, sequence=seq, unwrap=unwrap), cancel)
                 if not cancel.is_set():
                     self.client.send_file_download(name, data, save_immediately=True)
             except PropagationCancelled:
@@ -1029,6 +1025,15 @@ class Session:
                 self._ledger.release(self._tab, "export")
 
         self._start_export(job, export_bytes(len(traj)), "this CSV export")
+
+    def run_export(self, job: CsvExport | AemExport, cancel: CancelToken) -> bytes:
+        """Build an export's bytes (export thread): in a worker process of the app's pool when
+        there is one (their text is formatted in pure Python, seconds for the largest runs,
+        which would hold this process's GIL), else here."""
+        if self._pool is None:
+            return job(cancel)
+        heavy = len(job.trajectory) > LIGHT_EXPORT_SAMPLES
+        return self._pool.run(job, cancel, heavy=heavy)
 
     def _start_export(self, job: Callable[[CancelToken], None], nbytes: int, what: str) -> None:
         """Run ``job`` as the tab's one export; a click while one runs is merged into it."""
