@@ -32,6 +32,7 @@ from viewer.compute_pool import (
 )
 from viewer.export import csv_bytes
 from viewer.exports_panel import aem_bytes
+from viewer.worker import CancelEvent
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +77,10 @@ def _wait_running(nice: int, timeout: float = 20.0) -> int:
 class _Background:
     """``pool.run(request, cancel, heavy=...)`` on a thread; ``outcome`` its result or error."""
 
-    def __init__(self, pool: ComputePool, request: ComputeRequest, *, heavy: bool) -> None:
-        self.cancel = threading.Event()
+    def __init__(
+        self, pool: ComputePool, request: object, *, heavy: bool, token: type = threading.Event
+    ) -> None:
+        self.cancel = token()
         self.outcome: object = None
         self.ended = float("nan")
         self._thread = threading.Thread(target=self._run, args=(pool, request, heavy))
@@ -125,8 +128,9 @@ def test_invariant_errors_cross_the_process_boundary(pool):
     assert str(there.value) == str(here.value)
 
 
-def test_invariant_cancel_reaches_the_worker_and_stops_it(pool, heavy):
-    job = _Background(pool, ComputeRequest(heavy), heavy=True)
+@pytest.mark.parametrize("token", [threading.Event, CancelEvent], ids=["polled", "callback"])
+def test_invariant_cancel_reaches_the_worker_and_stops_it(pool, heavy, token):
+    job = _Background(pool, ComputeRequest(heavy), heavy=True, token=token)
     _wait_running(HEAVY_NICENESS)  # the heavy lane's niced worker is computing it
     time.sleep(0.2)
     t0 = time.perf_counter()
@@ -242,3 +246,14 @@ def test_invariant_big_csv_export_cancelled_in_the_worker(pool):
     job.cancel.set()
     assert isinstance(job.join(), PropagationCancelled)
     assert job.ended - t0 < 0.5
+
+
+def test_invariant_cancel_event_calls_back_once_whenever_registered():
+    calls: list[str] = []
+    token = CancelEvent()
+    token.add_callback(lambda: calls.append("before"))
+    assert calls == []
+    token.set()
+    token.add_callback(lambda: calls.append("after"))  # already set: called at once
+    token.set()  # a second set calls nothing again
+    assert calls == ["before", "after"] and token.is_set()

@@ -12,7 +12,7 @@ worker processes instead, each with a GIL of its own:
   :data:`HEAVY_WORKERS` processes niced by :data:`viewer.budget.HEAVY_NICENESS`, so the
   heaviest allowed computes of a few tabs never delay a light one (nor the animation);
 * **cancellation**: each running request owns a byte of a shared-memory array; the waiting
-  thread (the tab's compute thread) sets it within :data:`POLL_S` of the tab's cancel token,
+  thread (the tab's compute thread) sets it as soon as the tab's cancel token is set,
   and the worker's kernels check it between chunks (the propagation stops within ~0.1 s);
 * **warm workers**: processes are forked from a fork server that has imported and run the
   compiled kernels once (``viewer._compute_preload``), so a new worker starts warm;
@@ -72,7 +72,8 @@ log = logging.getLogger(__name__)
 LIGHT_WORKERS = 2
 #: Most worker processes for heavy computes (niced); a fourth heavy tab waits for one.
 HEAVY_WORKERS = 3
-#: Longest a cancel waits to reach the worker [s] (the waiting thread's poll interval).
+#: Longest a cancel waits to reach the worker when its token offers no callback [s] (the
+#: waiting thread's poll interval; a :class:`viewer.worker.CancelEvent` reaches it at once).
 POLL_S = 0.01
 #: Cancel slots in shared memory: one per request in flight (at most two per tab: a compute
 #: and an export).
@@ -367,21 +368,27 @@ class ComputePool:
         fut.add_done_callback(lambda _f: self._give_slot(slot))
         if getattr(job, "large_arguments", False):
             fut.add_done_callback(lambda _f: lane.flush())
-        signalled = False
-        while True:
-            done, _ = cf.wait([fut], timeout=POLL_S)
-            if done:
-                break
-            if not signalled and cancel is not None and cancel.is_set():
-                signalled = True
-                self._flags[slot] = 1
-                # Still queued (in the executor, or handed to a busy worker's queue): it will
-                # never compute, so the tab need not wait for the lane. A started one is
-                # waited for (it stops within ~0.1 s): never two computes of a tab at once.
-                if fut.cancel() or not self._started[slot]:
-                    with self._lock:
-                        self.completed += 1
-                    raise PropagationCancelled("superseded before it started")
+        # Sleep until the worker answers or the token is set: woken by callbacks when the
+        # token offers them (worker.CancelEvent), else polling it every POLL_S.
+        wake = threading.Event()
+        fut.add_done_callback(lambda _f: wake.set())
+        add_callback = getattr(cancel, "add_callback", None)
+        if add_callback is not None:
+            add_callback(wake.set)
+            wake.wait()
+        else:
+            while not wake.wait(POLL_S) and not (cancel is not None and cancel.is_set()):
+                pass
+        if not fut.done():  # the token was set
+            self._flags[slot] = 1
+            # Still queued (in the executor, or handed to a busy worker's queue): it will
+            # never compute, so the tab need not wait for the lane. A started one is waited
+            # for (it stops within ~0.1 s): never two computes of a tab at once.
+            if fut.cancel() or not self._started[slot]:
+                with self._lock:
+                    self.completed += 1
+                raise PropagationCancelled("superseded before it started")
+            cf.wait([fut])
         with self._lock:
             self.completed += 1
         if fut.cancelled():

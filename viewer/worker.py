@@ -29,7 +29,13 @@ from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
-__all__ = ["ComputeOutcome", "LatestOnlyRunner", "SingleJob", "lower_thread_priority"]
+__all__ = [
+    "CancelEvent",
+    "ComputeOutcome",
+    "LatestOnlyRunner",
+    "SingleJob",
+    "lower_thread_priority",
+]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +57,36 @@ def lower_thread_priority(niceness: int) -> bool:
     except OSError:
         return False
     return True
+
+
+class CancelEvent(threading.Event):
+    """A cancel token (``threading.Event``) that also calls back when it is set.
+
+    :class:`viewer.compute_pool.ComputePool` registers a wake-up with
+    :meth:`add_callback`, so the thread waiting for a worker process sleeps until the worker
+    answers or the token is set, instead of polling the token (30 tabs' waiting threads
+    polling would take the server's GIL hundreds of times a second).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._callbacks: list[Callable[[], None]] = []
+        self._callbacks_lock = threading.Lock()
+
+    def add_callback(self, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` when the token is set (at once if it already is)."""
+        with self._callbacks_lock:
+            if not self.is_set():
+                self._callbacks.append(fn)
+                return
+        fn()
+
+    def set(self) -> None:
+        super().set()
+        with self._callbacks_lock:
+            callbacks, self._callbacks = self._callbacks, []
+        for fn in callbacks:
+            fn()
 
 
 @dataclass(frozen=True)
@@ -182,7 +218,7 @@ class LatestOnlyRunner(Generic[S, R]):
                 return
             seq, settings, requested_at = self._pending
             self._pending = None
-            cancel = self._cancel = threading.Event()
+            cancel = self._cancel = CancelEvent()
             self._in_compute += 1
             self.max_concurrent = max(self.max_concurrent, self._in_compute)
         if self._niceness is not None and self._executor is None:
