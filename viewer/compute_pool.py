@@ -246,10 +246,7 @@ def _run_in_worker(job: PoolJob[Any], slot: int) -> Any:
 class _Lane:
     """One process pool (light or heavy), rebuilt when a worker dies."""
 
-    def __init__(
-        self, name: str, workers: int, niceness: int, flags: tuple[Any, Any], ctx: Any
-    ) -> None:
-        self.name = name
+    def __init__(self, workers: int, niceness: int, flags: tuple[Any, Any], ctx: Any) -> None:
         self._workers = workers
         self._niceness = niceness
         self._flags = flags
@@ -273,16 +270,18 @@ class _Lane:
             try:
                 return self._pool.submit(_run_in_worker, job, slot)
             except BrokenProcessPool:
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = self._new_pool()
+                self._renew()
                 return self._pool.submit(_run_in_worker, job, slot)
 
     def broken(self) -> None:
         """A worker died: the next submit gets a fresh pool."""
         with self._lock:
             if not self._closed:
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = self._new_pool()
+                self._renew()
+
+    def _renew(self) -> None:  # lock held
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = self._new_pool()
 
     def flush(self) -> None:
         """Queue a no-op, so the lane's queue feeder thread lets go of the job it sent last.
@@ -335,12 +334,9 @@ class ComputePool:
         self._free = list(range(SLOTS - 1, -1, -1))
         self._lock = threading.Lock()
         self._lanes = {
-            "light": _Lane("light", light_workers, 0, (self._flags, self._started), ctx),
-            "heavy": _Lane(
-                "heavy", heavy_workers, heavy_niceness, (self._flags, self._started), ctx
-            ),
+            "light": _Lane(light_workers, 0, (self._flags, self._started), ctx),
+            "heavy": _Lane(heavy_workers, heavy_niceness, (self._flags, self._started), ctx),
         }
-        self.completed = 0  # requests answered (result or error), for tests and benchmarks
 
     def warm(self) -> None:
         """Start the light lane's processes now (the heavy lane starts on demand)."""
@@ -385,12 +381,8 @@ class ComputePool:
             # never compute, so the tab need not wait for the lane. A started one is waited
             # for (it stops within ~0.1 s): never two computes of a tab at once.
             if fut.cancel() or not self._started[slot]:
-                with self._lock:
-                    self.completed += 1
                 raise PropagationCancelled("superseded before it started")
             cf.wait([fut])
-        with self._lock:
-            self.completed += 1
         if fut.cancelled():
             raise PropagationCancelled("superseded before it started")
         try:
