@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
+import re
 import statistics
 import threading
 import time
@@ -139,7 +141,14 @@ def main() -> int:
     ap.add_argument("--abusers", type=int, default=3)
     ap.add_argument("--change-every", type=float, default=5.0, help="s between a client's edits")
     ap.add_argument("--baseline-seconds", type=float, default=5.0)
+    ap.add_argument(
+        "--loop-figures",
+        action="store_true",
+        help="run the server at DEBUG and print its animation loop's rounds/s and ms per round",
+    )
     args = ap.parse_args()
+    if args.loop_figures:
+        os.environ["ATTITUDE_LOG_LEVEL"] = "DEBUG"  # the server inherits it
     server = ServerProcess()
     log_lines: list[str] = []
 
@@ -188,6 +197,24 @@ def main() -> int:
             f"({(max(warm) / max(warm[0], 1e-9) - 1) * 100:+.1f} % of the first value after "
             "warm-up)"
         )
+    if args.loop_figures:
+        rounds = [ln.split("loop: ", 1)[1] for ln in log_lines if "loop: " in ln]
+        print("animation loop every 10 s: " + "; ".join(rounds))
+        parts = [
+            [float(x) for x in re.findall(r"([0-9.]+) ms", ln.split("change shown: ", 1)[1])]
+            for ln in log_lines
+            if "change shown: " in ln
+        ]
+        if parts:
+            a = np.array(parts)  # waited, computed, method, shown [ms]
+            print(
+                "server side of the changes shown (median / p95 ms): "
+                + ", ".join(
+                    f"{name} {np.median(a[:, i]):.0f} / {np.percentile(a[:, i], 95):.0f}"
+                    for i, name in enumerate(("waited", "computed", "method", "shown"))
+                )
+                + f" ({len(a)} changes, abusive tabs included)"
+            )
     print_loud_lines(log_lines, context=60)
     return 0
 

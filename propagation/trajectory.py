@@ -42,6 +42,13 @@ CSV_COLUMNS = (
 )
 
 
+@dataclass(frozen=True)
+class _ConstantTorque:
+    """A constant torque in a pickled :class:`Trajectory`: its (3,) vector [N m]."""
+
+    vector: NDArray[np.float64]
+
+
 # Rows formatted per string operation by the CSV writer.
 _CSV_BLOCK = 2048
 
@@ -89,6 +96,26 @@ class Trajectory:
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What a pickle holds (a trajectory crosses process boundaries: the viewer's compute
+        workers, sweeps): the cached ``dcm_BN`` is left out (9 floats per sample, rebuilt
+        from ``q`` on first use) and a constant torque is kept as its one (3,) vector, not as
+        the (N, 3) array a broadcast view would be pickled as."""
+        state = dict(self.__dict__)
+        state.pop("dcm_BN", None)
+        torque = state.get("torque_B")
+        if isinstance(torque, np.ndarray) and torque.ndim == 2 and torque.strides[0] == 0:
+            state["torque_B"] = _ConstantTorque(np.array(torque[0]))
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        torque = state.get("torque_B")
+        if isinstance(torque, _ConstantTorque):
+            vector = np.array(torque.vector, dtype=np.float64)
+            vector.flags.writeable = False
+            state = {**state, "torque_B": np.broadcast_to(vector, (len(state["t"]), 3))}
+        self.__dict__.update(state)
 
     @cached_property
     def dcm_BN(self) -> NDArray[np.float64]:

@@ -1,7 +1,8 @@
 """viewer.compute_pool: the tabs' computes in worker processes (issue 7.1, the latency tail).
 
 Oracles: the same compute on the calling thread (cross-implementation: identical arrays); the
-process table (/proc: which worker runs, at which nice value); the issue's bounds (a cancel
+process table (/proc: which worker runs, at which nice value and scheduling class); the
+pipes' buffer sizes (fcntl); the issue's bounds (a cancel
 reaches the kernel within 100 ms, asserted with margin as < 0.5 s; a light compute is not
 delayed by heavy ones).
 """
@@ -23,6 +24,7 @@ from propagation.propagate import MethodNotApplicable
 from propagation.scenarios import load_scenario
 from viewer.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
 from viewer.compute_pool import (
+    PIPE_BYTES,
     AemExport,
     ComputePool,
     ComputeProcessError,
@@ -148,7 +150,10 @@ def test_invariant_light_compute_not_delayed_by_heavy_ones(pool, heavy):
     alone = time.perf_counter() - t0
     jobs = [_Background(pool, ComputeRequest(heavy), heavy=True) for _ in range(3)]
     try:
-        _wait_running(HEAVY_NICENESS)
+        pid = _wait_running(HEAVY_NICENESS)
+        # Linux's idle class: the heavy lane only gets CPU time nothing else wants.
+        assert os.sched_getscheduler(pid) == os.SCHED_IDLE
+        assert os.sched_getscheduler(os.getpid()) == os.SCHED_OTHER  # the server is not
         time.sleep(0.3)
         assert all(j.outcome is None for j in jobs)  # the heavy computes still run
         t0 = time.perf_counter()
@@ -257,3 +262,13 @@ def test_invariant_cancel_event_calls_back_once_whenever_registered():
     token.add_callback(lambda: calls.append("after"))  # already set: called at once
     token.set()  # a second set calls nothing again
     assert calls == ["before", "after"] and token.is_set()
+
+
+def test_invariant_pipes_widened(pool):
+    """The lanes' request and result pipes hold a whole default result in a few reads."""
+    import fcntl
+
+    want = min(PIPE_BYTES, int(Path("/proc/sys/fs/pipe-max-size").read_text()))
+    for lane in pool._lanes.values():
+        for queue in (lane._pool._result_queue, lane._pool._call_queue):
+            assert fcntl.fcntl(queue._reader.fileno(), 1032) >= want  # F_GETPIPE_SZ

@@ -179,6 +179,7 @@ def test_invariant_a_closed_tab_is_not_ticked(viewer):
         session = next(iter(viewer.sessions.values()))
         assert not fastpose.connection_closed(session.client)
         session.set_playing(True)
+        await _until_sent(session)
         before = session.pose_updates
         session.tick(time.perf_counter() + 0.5)
         assert session.pose_updates > before  # an open tab is posed
@@ -196,3 +197,59 @@ def test_invariant_a_closed_tab_is_not_ticked(viewer):
         await client.close()
 
     asyncio.run(go())
+
+
+async def _until_sent(session, timeout: float = 10.0) -> None:
+    """Wait until viser's event loop has taken every message queued for the tab."""
+    import asyncio
+    import time
+
+    deadline = time.monotonic() + timeout
+    while fastpose.frame_pending(session.client):
+        assert time.monotonic() < deadline, "the tab's messages were never taken"
+        await asyncio.sleep(0.005)
+
+
+def test_invariant_a_tab_is_not_posed_while_its_last_frame_is_unsent(viewer):
+    """While a tab's buffer holds a message the event loop has not taken, the loop skips
+    the tab's frame (counted in ``held_frames``) instead of queueing one more; the clock
+    runs on, and the frames resume once the buffer is drained. Viser's own cursor is the
+    oracle of "taken": an open ``atomic()`` block keeps the event loop from taking anything."""
+    import asyncio
+    import time
+
+    from raw_viser_client import RawClient
+
+    async def go() -> None:
+        client = await RawClient(viewer.url).connect()
+        await client.wait_ready(timeout=60.0)
+        session = next(iter(viewer.sessions.values()))
+        session.set_playing(True)
+        await _until_sent(session)
+        assert not fastpose.frame_pending(session.client)
+        buffer = session.client._websock_connection.get_message_buffer()
+        buffer.atomic_start()  # the event loop takes nothing until atomic_end
+        try:
+            session.gui.status.content = f"held {time.perf_counter()}"  # one unsent message
+            assert fastpose.frame_pending(session.client)
+            poses, held, t0 = session.pose_updates, session.held_frames, session.clock.t
+            await asyncio.sleep(0.3)  # about 12 loop rounds
+            assert session.pose_updates == poses
+            assert session.held_frames > held
+            assert session.clock.t > t0  # playback time still advances
+        finally:
+            buffer.atomic_end()
+        await _until_sent(session)
+        poses = client.poses
+        await asyncio.sleep(0.3)
+        assert client.poses > poses  # frames reach the page again
+        await client.close()
+
+    asyncio.run(go())
+
+
+def test_invariant_frame_pending_is_false_without_viser_internals():
+    class Bare:
+        client_id = 0
+
+    assert fastpose.frame_pending(Bare()) is False

@@ -73,3 +73,68 @@ def test_invariant_install_gives_viser_buffers_the_safe_event():
         assert buffer.message_counter > before
     finally:
         server.stop()
+
+
+def test_invariant_one_wakeup_wakes_every_closed_block_with_one_loop_call():
+    """Inside ``one_wakeup()`` closing an ``atomic()`` block schedules nothing; at its end
+    one ``call_soon_threadsafe`` per loop wakes every buffer whose block closed (viser's own
+    ``atomic_end`` schedules one per block), so no message is left unannounced."""
+    from viser.infra._async_message_buffer import AsyncMessageBuffer
+
+    assert loopsafe.install() is True
+    loop, thread = _loop_thread()
+    calls: list = []
+    original = loop.call_soon_threadsafe
+
+    def counting(callback, *args):
+        calls.append(callback)
+        return original(callback, *args)
+
+    loop.call_soon_threadsafe = counting  # type: ignore[method-assign]
+    try:
+        buffers = [AsyncMessageBuffer(loop, persistent_messages=False) for _ in range(5)]
+        woke = [threading.Event() for _ in buffers]
+
+        async def waiter(buffer, flag) -> None:
+            await buffer.message_event.wait()
+            flag.set()
+
+        for buffer in buffers:
+            buffer.message_event.clear()
+        for buffer, flag in zip(buffers, woke, strict=True):
+            asyncio.run_coroutine_threadsafe(waiter(buffer, flag), loop)
+        pause = threading.Event()
+        while not all(b.message_event._waiters for b in buffers) and not pause.wait(0.01):
+            pass
+        calls.clear()
+        with loopsafe.one_wakeup():
+            for buffer in buffers:
+                buffer.atomic_start()
+                buffer.atomic_end()
+            assert calls == []  # deferred
+            assert not any(flag.is_set() for flag in woke)
+        assert len(calls) == 1
+        assert all(flag.wait(5.0) for flag in woke)
+        assert all(b.atomic_counter == 0 for b in buffers)
+        # Outside the block (or in another thread) viser's own behaviour: one call per block.
+        calls.clear()
+        buffers[0].atomic_start()
+        buffers[0].atomic_end()
+        assert len(calls) == 1
+        # A nested block still defers to the outermost one, and an error inside still wakes.
+        calls.clear()
+        try:
+            with loopsafe.one_wakeup():
+                with loopsafe.one_wakeup():
+                    buffers[1].atomic_start()
+                    buffers[1].atomic_end()
+                assert calls == []
+                raise RuntimeError("a tab's tick failed")
+        except RuntimeError:
+            pass
+        assert len(calls) == 1
+    finally:
+        loop.call_soon_threadsafe = original  # type: ignore[method-assign]
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(5.0)
+        loop.close()

@@ -124,3 +124,34 @@ def test_invariant_euler_does_not_revalidate_the_projects_own_matrices(monkeypat
 
     monkeypatch.setattr(conversions, "validate_dcm", refuse)
     np.testing.assert_array_equal(make_traj().euler("321"), expected)
+
+
+@pytest.mark.parametrize("torque", [None, np.array([0.0, 0.01, -0.02]), "series"])
+def test_invariant_pickle_round_trip_keeps_the_series_and_drops_rebuildable_caches(torque):
+    """A pickled trajectory (how it crosses to and from the viewer's worker processes)
+    unpickles to the same arrays, leaves the cached ``dcm_BN`` out (rebuilt from ``q``,
+    equal to scipy's matrices) and keeps a constant torque one broadcast vector."""
+    import pickle
+
+    base = make_traj(500)
+    if isinstance(torque, str):
+        torque = np.linspace(0.0, 1.0, 1500).reshape(500, 3)
+    tr = Trajectory(
+        t=base.t, q=base.q, omega_B=base.omega_B, inertia_B=INERTIA, method="t", torque_B=torque
+    )
+    _ = (tr.dcm_BN, tr.h_B)  # both caches filled
+    blob = pickle.dumps(tr, protocol=pickle.HIGHEST_PROTOCOL)
+    assert len(blob) < tr.dcm_BN.nbytes + tr.q.nbytes * 4  # the (N, 3, 3) cache is not in it
+    back = pickle.loads(blob)
+    assert "dcm_BN" not in vars(back)
+    for name in ("t", "q", "omega_B", "inertia_B", "torque_B", "h_B", "h_N", "T"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(tr, name))
+    np.testing.assert_allclose(
+        back.dcm_BN, Rotation.from_quat(tr.q).as_matrix().transpose(0, 2, 1), rtol=0, atol=1e-15
+    )
+    if isinstance(torque, np.ndarray) and torque.ndim == 2:
+        assert back.torque_B.strides[0] != 0
+    else:
+        assert back.torque_B.strides[0] == 0  # one vector, read as (N, 3)
+        assert not back.torque_B.flags.writeable
+    assert back.method == tr.method and dict(back.diagnostics) == dict(tr.diagnostics)

@@ -450,23 +450,28 @@ class ViewerApp:
         period = 1.0 / FRAME_RATE_HZ
         next_time = time.perf_counter()
         stats_since, rounds, busy = next_time, 0, 0.0  # loop figures, logged at DEBUG
+        held_before = 0
         while not self._stop.is_set():
             now = time.perf_counter()
             sessions = self.sessions
-            for session in sessions.values():
-                try:
-                    session.tick(now)
-                except Exception:  # one broken tab must not stop the others
-                    log.exception("tick failed for client %s", session.client.client_id)
+            with loopsafe.one_wakeup():  # one event-loop wake-up per round, not one per tab
+                for session in sessions.values():
+                    try:
+                        session.tick(now)
+                    except Exception:  # one broken tab must not stop the others
+                        log.exception("tick failed for client %s", session.client.client_id)
             end = time.perf_counter()
             rounds, busy = rounds + 1, busy + (end - now)
             if end - stats_since >= 10.0:
+                held = sum(s.held_frames for s in sessions.values())
                 log.debug(
-                    "loop: %d tabs, %.1f rounds/s, %.2f ms per round",
+                    "loop: %d tabs, %.1f rounds/s, %.2f ms per round, %.0f frames/s held",
                     len(sessions),
                     rounds / (end - stats_since),
                     busy / rounds * 1e3,
+                    (held - held_before) / (end - stats_since),
                 )
+                held_before = held
                 stats_since, rounds, busy = end, 0, 0.0
             next_time += period
             delay = next_time - time.perf_counter()

@@ -39,7 +39,13 @@ import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol, TypeVar
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not on Linux
+    fcntl = None  # type: ignore[assignment]
 
 from propagation.limits import CancelToken, PropagationCancelled, check_cancel
 from propagation.scenarios import Scenario
@@ -55,6 +61,7 @@ __all__ = [
     "HEAVY_WORKERS",
     "LIGHT_EXPORT_SAMPLES",
     "LIGHT_WORKERS",
+    "PIPE_BYTES",
     "POLL_S",
     "ComputePool",
     "ComputeProcessError",
@@ -75,6 +82,10 @@ HEAVY_WORKERS = 3
 #: Longest a cancel waits to reach the worker when its token offers no callback [s] (the
 #: waiting thread's poll interval; a :class:`viewer.worker.CancelEvent` reaches it at once).
 POLL_S = 0.01
+#: Delay from a job's end to the worker's ``malloc_trim`` [s]: its answer is sent first.
+TRIM_DELAY_S = 0.05
+#: Buffer asked for the pipes a result or a job crosses [bytes] (capped by the system).
+PIPE_BYTES = 4 * 2**20
 #: Cancel slots in shared memory: one per request in flight (at most two per tab: a compute
 #: and an export).
 SLOTS = 4096
@@ -176,6 +187,7 @@ class ComputeProcessError(RuntimeError):
 # by the pool's initializer (never in the server process).
 _worker_flags: Any = None
 _worker_started: Any = None
+_worker_trim: threading.Event | None = None
 
 
 class _SharedFlag:
@@ -215,7 +227,7 @@ def _exit_with(server_pid: int) -> None:
 
 
 def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> None:
-    global _worker_flags, _worker_started
+    global _worker_flags, _worker_started, _worker_trim
     _worker_flags, _worker_started = flags, started
     threading.Thread(target=_exit_with, args=(server_pid,), name="exit-with", daemon=True).start()
     # Ctrl-C in a terminal reaches the whole process group: the server stops its workers.
@@ -223,9 +235,30 @@ def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> No
     if niceness > 0 and hasattr(os, "nice"):
         with contextlib.suppress(OSError):
             os.nice(niceness)
+        if hasattr(os, "sched_setscheduler"):
+            # SCHED_IDLE: the heavy lane runs only on CPU time nothing else wants, so the
+            # animation and the light computes never share a core with it (nice alone still
+            # gives it ~10 % of a busy core).
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     from .app import configure_allocator
 
     configure_allocator()
+    _worker_trim = threading.Event()
+    trim = threading.Thread(target=_trim_after_jobs, args=(_worker_trim,), daemon=True)
+    trim.start()
+
+
+def _trim_after_jobs(wanted: threading.Event) -> None:
+    """Give a finished job's freed memory back to the OS, once its answer is on its way
+    (``malloc_trim`` takes a few ms: done in the job's thread it delayed every result)."""
+    from .app import release_free_memory
+
+    while True:
+        wanted.wait()
+        time.sleep(TRIM_DELAY_S)
+        wanted.clear()
+        release_free_memory()
 
 
 def _run_in_worker(job: PoolJob[Any], slot: int) -> Any:
@@ -235,12 +268,37 @@ def _run_in_worker(job: PoolJob[Any], slot: int) -> Any:
         check_cancel(token)
         return job(token)
     finally:
-        from .app import release_free_memory
-
-        release_free_memory()  # a heavy compute's arrays go back to the OS
+        if _worker_trim is not None:
+            _worker_trim.set()  # a heavy compute's arrays go back to the OS, just after
 
 
 # ---- server side ---------------------------------------------------------------------------
+
+
+def _widen_pipes(pool: cf.ProcessPoolExecutor) -> None:
+    """Give the pool's request and result pipes :data:`PIPE_BYTES` of buffer (Linux).
+
+    A result (about 3 MB for the default scenario) crosses a 64 KiB pipe in dozens of reads,
+    and after each the server's reading thread has to win the GIL back from the animation
+    loop and viser's event loop; with a 1 MiB pipe it takes three. Best effort: an
+    unprivileged process may not exceed ``/proc/sys/fs/pipe-max-size`` (1 MiB by default),
+    and another platform keeps its pipes as they are.
+    """
+    set_size = getattr(fcntl, "F_SETPIPE_SZ", 1031) if fcntl is not None else None
+    if set_size is None:
+        return
+    try:
+        limit = int(Path("/proc/sys/fs/pipe-max-size").read_text())
+    except (OSError, ValueError):
+        limit = 2**20
+    size = min(PIPE_BYTES, limit)
+    for queue_name in ("_result_queue", "_call_queue"):
+        queue = getattr(pool, queue_name, None)
+        reader = getattr(queue, "_reader", None)
+        if reader is None:
+            continue
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            fcntl.fcntl(reader.fileno(), set_size, size)
 
 
 class _Lane:
@@ -256,12 +314,14 @@ class _Lane:
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
-        return cf.ProcessPoolExecutor(
+        pool = cf.ProcessPoolExecutor(
             self._workers,
             mp_context=self._ctx,
             initializer=_init_worker,
             initargs=(*self._flags, self._niceness, os.getpid()),
         )
+        _widen_pipes(pool)
+        return pool
 
     def submit(self, job: PoolJob[Any], slot: int) -> cf.Future[Any]:
         with self._lock:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["connection_closed", "set_position", "set_prop", "set_wxyz"]
+__all__ = ["connection_closed", "frame_pending", "set_position", "set_prop", "set_wxyz"]
 
 try:  # the message classes the public pose setters queue (viser 1.1)
     from viser import _messages as _viser_messages
@@ -49,6 +49,23 @@ def connection_closed(client: Any) -> bool:
         return bool(client._websock_connection.get_message_buffer().done)
     except AttributeError:
         return False
+
+
+def frame_pending(client: Any) -> bool:
+    """True while the tab's message buffer holds a message its websocket has not taken yet
+    (the last frame still waits for viser's event loop, or for a slow connection).
+
+    The animation loop then skips the tab's frame instead of queueing one that would only
+    replace the unsent one: under load the event-loop thread, not the loop, limits the
+    frames sent, and every frame computed beyond that was work taken from it. False where
+    viser keeps no such cursor (nothing is then held back)."""
+    try:
+        buffer = client._websock_connection.get_message_buffer()
+        cursor = buffer.generator_cursors.get(client.client_id)
+        counter = buffer.message_counter
+    except AttributeError:
+        return False
+    return cursor is not None and counter - 1 > cursor
 
 
 def set_wxyz(handle: Any, wxyz: Sequence[float]) -> None:

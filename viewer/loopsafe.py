@@ -16,16 +16,26 @@ reading it at once in synchronous code), and the waiters are woken by the
 in the event-loop thread it wakes the waiters even when the flag was already raised, so
 that wake-up is never lost. :func:`install` is idempotent and leaves viser unchanged if its
 buffer class is not where this viser version keeps it.
+
+:func:`one_wakeup` is the second half: viser wakes the event loop once per closed
+``atomic()`` block, with ``call_soon_threadsafe``, a socket write that also hands the GIL to
+the event-loop thread. The animation loop closes one such block per tab and frame (30 tabs
+at 40 frames/s: 1 200 wake-ups a second, about a tenth of the loop's time in a profile).
+Inside ``with one_wakeup():`` the buffers whose block closed are collected instead, and one
+``call_soon_threadsafe`` at the end of the block wakes them all.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import logging
+import threading
+from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["LoopSafeEvent", "install"]
+__all__ = ["LoopSafeEvent", "install", "one_wakeup"]
 
 log = logging.getLogger(__name__)
 
@@ -67,5 +77,58 @@ def install() -> bool:
             self.message_event = LoopSafeEvent()
 
     AsyncMessageBuffer.__init__ = __init__  # type: ignore[method-assign]
+    if all(hasattr(AsyncMessageBuffer, n) for n in ("atomic_end", "atomic_start")):
+        AsyncMessageBuffer.atomic_end = _deferring_atomic_end(AsyncMessageBuffer.atomic_end)  # type: ignore[method-assign]
     AsyncMessageBuffer._attitude_lab_loopsafe = True  # type: ignore[attr-defined]
     return True
+
+
+# The buffers whose wake-up is deferred, per thread: only the thread inside one_wakeup()
+# defers; every other thread's atomic blocks wake the loop as viser does.
+_pending = threading.local()
+
+
+def _deferring_atomic_end(original: Any) -> Any:
+    @functools.wraps(original)
+    def atomic_end(self: Any) -> None:
+        pending = getattr(_pending, "buffers", None)
+        if pending is None or not hasattr(self, "buffer_lock") or not hasattr(self, "event_loop"):
+            original(self)
+            return
+        with self.buffer_lock:
+            self.atomic_counter -= 1
+            closed = self.atomic_counter == 0
+        if closed:
+            pending[id(self)] = self
+
+    return atomic_end
+
+
+def _wake(buffers: tuple[Any, ...]) -> None:
+    """In the event-loop thread: what viser's ``atomic_end`` schedules, for many buffers."""
+    for buffer in buffers:
+        buffer.message_event.set()
+
+
+@contextlib.contextmanager
+def one_wakeup() -> Iterator[None]:
+    """Defer the event-loop wake-ups of the ``atomic()`` blocks this thread closes inside
+    the block to one ``call_soon_threadsafe`` per event loop at its end (module docstring).
+
+    Nesting is allowed (the outermost block wakes). Messages are never lost: a buffer whose
+    block closed is woken at the end even if the block raised."""
+    if getattr(_pending, "buffers", None) is not None:
+        yield
+        return
+    pending: dict[int, Any] = {}
+    _pending.buffers = pending
+    try:
+        yield
+    finally:
+        _pending.buffers = None
+        by_loop: dict[int, tuple[Any, list[Any]]] = {}
+        for buffer in pending.values():
+            by_loop.setdefault(id(buffer.event_loop), (buffer.event_loop, []))[1].append(buffer)
+        for loop, buffers in by_loop.values():
+            with contextlib.suppress(RuntimeError):  # a closed loop: nothing left to wake
+                loop.call_soon_threadsafe(_wake, tuple(buffers))

@@ -84,7 +84,7 @@ from .display import (
     with_plots,
 )
 from .exports_panel import ExportsPanel
-from .fastpose import connection_closed, set_prop
+from .fastpose import connection_closed, frame_pending, set_prop
 from .gui import LABELS, GuiHandles, build_gui
 from .inertia import mesh_inertia
 from .lessons import LessonController
@@ -207,6 +207,7 @@ class Session:
         self._closed = False
         self.pose_updates = 0  # animation frames sent (for the benchmark's rate figure)
         self.skipped_ticks = 0  # loop ticks skipped while this tab's lock was busy
+        self.held_frames = 0  # playing frames skipped: the last one was not sent yet
         presets = [name for name, _ in list_presets()]
         self._presets = presets
         self._preset = preset
@@ -499,8 +500,19 @@ class Session:
                     self._ledger.release(self._tab, "compute")
                     with contextlib.suppress(BudgetExceeded):
                         self._ledger.reserve(self._tab, "held", n * HELD_BYTES_PER_SAMPLE)
+                    delivered = time.perf_counter()
                     self._show_prepared(outcome.result)
-                    self.last_update_latency_s = time.perf_counter() - outcome.requested_at
+                    shown = time.perf_counter()
+                    self.last_update_latency_s = shown - outcome.requested_at
+                    # Where a change's latency goes (benchmarks/bench_classroom.py reads it).
+                    log.debug(
+                        "change shown: waited %.1f ms, computed %.1f ms (method %.1f ms), "
+                        "shown in %.1f ms",
+                        (delivered - outcome.requested_at - outcome.compute_s) * 1e3,
+                        outcome.compute_s * 1e3,
+                        outcome.result.compute_s * 1e3,
+                        (shown - delivered) * 1e3,
+                    )
             except Exception:  # never leave wait_ready hanging on a display error
                 log.exception("display update failed")
             finally:
@@ -606,6 +618,9 @@ class Session:
             self.clock.advance(dt)
             if not self.clock.playing:  # reached the end without loop
                 self._set_playing(False)
+            elif frame_pending(self.client):  # the clock runs on; the next tick catches up
+                self.held_frames += 1
+                return
             self._show_time(force=False)
 
     def _state_at(self, t: float) -> tuple[Sequence[float], Sequence[float], Sequence[float]]:
