@@ -198,8 +198,22 @@ def main() -> int:
             "warm-up)"
         )
     if args.loop_figures:
-        rounds = [ln.split("loop: ", 1)[1] for ln in log_lines if "loop: " in ln]
-        print("animation loop every 10 s: " + "; ".join(rounds))
+        loop = np.array(
+            [
+                [float(x) for x in re.findall(r"([0-9.]+) (?:tabs|rounds|ms|frames)", ln)]
+                for ln in log_lines
+                if "loop: " in ln
+            ]
+        ).reshape(-1, 4)  # tabs, rounds/s, ms per round, frames held/s; every 10 s
+        full = loop[loop[:, 0] == loop[:, 0].max()] if len(loop) else loop
+        if len(full):
+            print(
+                f"animation loop with {full[0, 0]:.0f} tabs ({len(full)} windows of 10 s): "
+                f"{np.median(full[:, 1]):.1f} rounds/s median (min {full[:, 1].min():.1f}), "
+                f"{np.median(full[:, 2]):.1f} ms per round median (max {full[:, 2].max():.1f}), "
+                f"{np.median(full[:, 3]):.0f} frames/s held back median (a tab's last frame "
+                "still unsent)"
+            )
         parts = [
             [float(x) for x in re.findall(r"([0-9.]+) ms", ln.split("change shown: ", 1)[1])]
             for ln in log_lines

@@ -207,6 +207,11 @@ def test_invariant_closed_pool_refuses_and_cancels(heavy):
     one.close()
     assert isinstance(job.join(), PropagationCancelled)
     assert job.ended - t0 < 0.5
+    # close() waited for the lanes' manager threads, so Python's exit handler finds none
+    # left to wake through a closing pipe (CPython gh-125451).
+    managers = [lane._manager for lane in one._lanes.values() if lane._manager is not None]
+    assert one._lanes["heavy"]._manager in managers  # it ran the job
+    assert not any(m.is_alive() for m in managers)
     with pytest.raises(PropagationCancelled, match="stopping"):
         one.run(ComputeRequest(load_scenario("seed_torque_free")))
 

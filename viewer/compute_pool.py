@@ -82,6 +82,8 @@ HEAVY_WORKERS = 3
 #: Longest a cancel waits to reach the worker when its token offers no callback [s] (the
 #: waiting thread's poll interval; a :class:`viewer.worker.CancelEvent` reaches it at once).
 POLL_S = 0.01
+#: Longest :meth:`ComputePool.close` waits for its workers to end [s].
+CLOSE_WAIT_S = 0.5
 #: Delay from a job's end to the worker's ``malloc_trim`` [s]: its answer is sent first.
 TRIM_DELAY_S = 0.05
 #: Buffer asked for the pipes a result or a job crosses [bytes] (capped by the system).
@@ -311,6 +313,7 @@ class _Lane:
         self._ctx = ctx
         self._lock = threading.Lock()
         self._closed = False
+        self._manager: threading.Thread | None = None
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
@@ -364,7 +367,20 @@ class _Lane:
     def close(self) -> None:
         with self._lock:
             self._closed = True
+            # shutdown() forgets the manager thread: kept for join().
+            self._manager = getattr(self._pool, "_executor_manager_thread", None)
             self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def join(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for the closed pool's manager thread to end.
+
+        Python 3.11's exit handler wakes a still-running manager thread through a pipe that
+        thread may be closing at that moment ("Exception ignored ... Bad file descriptor" on
+        stderr; CPython gh-125451). The thread ends once its cancelled workers have returned,
+        well within a second; at exit Python would wait for it anyway.
+        """
+        if self._manager is not None:
+            self._manager.join(timeout)
 
 
 class ComputePool:
@@ -454,12 +470,16 @@ class ComputePool:
                 "change a value to try again"
             ) from exc
 
-    def close(self) -> None:
-        """Cancel every running compute and stop the workers (returns at once)."""
+    def close(self, *, wait_s: float = CLOSE_WAIT_S) -> None:
+        """Cancel every running compute and stop the workers; returns once they have ended,
+        or after ``wait_s`` seconds (their cancelled kernels return within ~0.1 s)."""
         for i in range(SLOTS):
             self._flags[i] = 1
         for lane in self._lanes.values():
             lane.close()
+        deadline = time.monotonic() + wait_s
+        for lane in self._lanes.values():
+            lane.join(max(0.0, deadline - time.monotonic()))
 
     def _take_slot(self) -> int:
         with self._lock:
