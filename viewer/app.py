@@ -469,7 +469,7 @@ class ViewerApp:
                     len(sessions),
                     rounds / (end - stats_since),
                     busy / rounds * 1e3,
-                    (held - held_before) / (end - stats_since),
+                    max(0, held - held_before) / (end - stats_since),  # tabs may have left
                 )
                 held_before = held
                 stats_since, rounds, busy = end, 0, 0.0
