@@ -51,9 +51,9 @@ Threads: viser's event loop and callback pool; per tab, at most one compute thre
 cancelled) and one export thread (:class:`viewer.worker.SingleJob`); one loop thread that
 ticks every session at :data:`FRAME_RATE_HZ` (pose updates inside ``client.atomic()``).
 Processes: the compute threads hand the work to :class:`viewer.compute_pool.ComputePool`
-(two light workers, up to three niced heavy ones, forked warm from a fork server), so the
-computes never hold this process's GIL; they stop with the app, and die with it if it is
-killed.
+(two light workers, up to three heavy ones in the idle scheduling class, forked warm from a
+fork server), so the computes never hold this process's GIL; they stop with the app, and die
+with it if it is killed.
 
 Shutdown (:func:`serve`): SIGINT or SIGTERM prints "Stopping Attitude Lab", cancels every
 compute and export, closes the connections (waiting at most 1 s for each client's close

@@ -9,7 +9,8 @@ worker processes instead, each with a GIL of its own:
 
 * **two lanes**: light computes (estimated below :data:`viewer.budget.LIGHT_COMPUTE_S`) go to
   :data:`LIGHT_WORKERS` processes at normal priority; heavy ones to up to
-  :data:`HEAVY_WORKERS` processes niced by :data:`viewer.budget.HEAVY_NICENESS`, so the
+  :data:`HEAVY_WORKERS` processes niced by :data:`viewer.budget.HEAVY_NICENESS` and, on
+  Linux, in the idle scheduling class (``SCHED_IDLE``: CPU time nothing else wants), so the
   heaviest allowed computes of a few tabs never delay a light one (nor the animation);
 * **cancellation**: each running request owns a byte of a shared-memory array; the waiting
   thread (the tab's compute thread) sets it as soon as the tab's cancel token is set,
@@ -77,7 +78,7 @@ log = logging.getLogger(__name__)
 #: Worker processes for light computes (normal priority). Two keep one free while the other
 #: computes; a light compute takes tens of milliseconds.
 LIGHT_WORKERS = 2
-#: Most worker processes for heavy computes (niced); a fourth heavy tab waits for one.
+#: Most worker processes for heavy computes (niced, idle class); a fourth heavy tab waits for one.
 HEAVY_WORKERS = 3
 #: Longest a cancel waits to reach the worker when its token offers no callback [s] (the
 #: waiting thread's poll interval; a :class:`viewer.worker.CancelEvent` reaches it at once).
@@ -422,8 +423,10 @@ class ComputePool:
         """Run ``job`` (a :class:`ComputeRequest`, a :class:`CsvExport`) in a worker of the
         light or heavy lane and return its result.
 
-        A set ``cancel`` reaches the worker within :data:`POLL_S`; the call then waits for
-        the worker to stop (so a tab never has two computes running) and raises
+        A set ``cancel`` reaches the worker at once when it is a
+        :class:`viewer.worker.CancelEvent` (it calls back), else within :data:`POLL_S`; the
+        call then waits for the worker to stop (so a tab never has two computes running) and
+        raises
         :class:`~propagation.limits.PropagationCancelled`. Errors the compute raised are
         re-raised here; a worker that died raises :class:`ComputeProcessError`.
         """

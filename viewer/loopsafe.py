@@ -77,7 +77,10 @@ def install() -> bool:
             self.message_event = LoopSafeEvent()
 
     AsyncMessageBuffer.__init__ = __init__  # type: ignore[method-assign]
-    if all(hasattr(AsyncMessageBuffer, n) for n in ("atomic_end", "atomic_start")):
+    fields = getattr(AsyncMessageBuffer, "__dataclass_fields__", {})
+    if hasattr(AsyncMessageBuffer, "atomic_end") and all(
+        n in fields for n in ("atomic_counter", "buffer_lock", "event_loop")
+    ):  # what _deferring_atomic_end relies on; checked once, not per frame
         AsyncMessageBuffer.atomic_end = _deferring_atomic_end(AsyncMessageBuffer.atomic_end)  # type: ignore[method-assign]
     AsyncMessageBuffer._attitude_lab_loopsafe = True  # type: ignore[attr-defined]
     return True
@@ -92,7 +95,7 @@ def _deferring_atomic_end(original: Any) -> Any:
     @functools.wraps(original)
     def atomic_end(self: Any) -> None:
         pending = getattr(_pending, "buffers", None)
-        if pending is None or not hasattr(self, "buffer_lock") or not hasattr(self, "event_loop"):
+        if pending is None:
             original(self)
             return
         with self.buffer_lock:
