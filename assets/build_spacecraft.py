@@ -239,7 +239,7 @@ def documented_bounds() -> np.ndarray:
 
 def write_glb(out: str | Path = DEFAULT_OUT) -> Path:
     """Export :func:`build_scene` as binary glTF to ``out``, atomically."""
-    from propagation.io import atomic_write
+    from attitude_lab.propagation.io import atomic_write
 
     data = build_scene().export(file_type="glb")
     return atomic_write(out, lambda fh: fh.write(data), binary=True)

@@ -28,11 +28,10 @@ from pathlib import Path
 
 import numpy as np
 from _common import print_loud_lines  # the checkout first on sys.path
+from attitude_lab.viewer.panels.gui import LABELS as GUI_LABELS
+from attitude_lab.viewer.server.broadcast import LABELS
 from raw_viser_client import RawClient
 from server_process import ServerProcess
-
-from viewer.broadcast import LABELS
-from viewer.gui import LABELS as GUI_LABELS
 
 
 def cpu_seconds(pid: int) -> float:

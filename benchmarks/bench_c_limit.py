@@ -35,8 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(ROOT))
 
-from propagation import propagate  # noqa: E402
-from propagation import rk45 as rk45_module  # noqa: E402
+from attitude_lab.propagation import propagate  # noqa: E402
+from attitude_lab.propagation.methods import rk45 as rk45_module  # noqa: E402
 
 INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 OMEGA0 = np.array([0.02, 0.35, -0.03])

@@ -9,7 +9,7 @@ websocket clients (tests/raw_viser_client.py) in this process, on one asyncio lo
   the status line alone can repeat); pose updates/s counted from the
   ``SetOrientationMessage`` s it receives;
 * abusive clients: send the heaviest change the budget allows (estimated at 95 % of
-  ``viewer.budget.COMPUTE_BUDGET_S``) 10 times a second, each superseding the last;
+  ``viewer.compute.budget.COMPUTE_BUDGET_S``) 10 times a second, each superseding the last;
 * server: RSS every 5 s (flat = within 10 % of the value after warm-up, the first 20 % of the
   run), and every line of its log above INFO.
 
@@ -30,12 +30,11 @@ import time
 
 import numpy as np
 from _common import print_loud_lines  # the checkout first on sys.path
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
+from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S
+from attitude_lab.viewer.panels.gui import LABELS
 from raw_viser_client import RawClient
 from server_process import ServerProcess, heaviest_rate_scale
-
-from propagation.scenarios import DEFAULT_PRESET, load_scenario
-from viewer.budget import COMPUTE_BUDGET_S
-from viewer.gui import LABELS
 
 RATE = LABELS["rates"]
 

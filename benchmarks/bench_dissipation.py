@@ -3,15 +3,16 @@
 Run: ``.venv/bin/python benchmarks/bench_dissipation.py [--repeat N]`` (~15 s).
 
 The dissipative model runs through the compiled kernels of the rigid body
-(``propagation.rk_driver.model_rhs``). Times, each the best of ``--repeat`` calls in this
+(``propagation.methods.rk_driver.model_rhs``). Times, each the best of ``--repeat`` calls in this
 process, on ``lesson_explorer1`` (400 s, 4001 samples, lambda = 0.00425):
 
 * ``propagate_scenario`` with the compiled ``dop853`` and ``rk45`` (default tolerances,
   rtol 3e-14, atol 3e-15), against the same-process baseline ``solve_ivp(DOP853)`` on the
-  same equations (``propagation.dissipation.state_rhs``), same initial state, output times and
+  same equations (``propagation.methods.dissipation.state_rhs``), same initial state, output times
+  and
   tolerances; and against the path the viewer took before (scipy DOP853 at rtol 1e-11,
   atol 1e-12);
-* ``viewer.display.prepare_display`` on the dissipative scenario (what one edit of the
+* ``viewer.compute.display.prepare_display`` on the dissipative scenario (what one edit of the
   Dissipation control costs the tab's worker) against the same scenario with
   ``dissipation = 0`` (the rigid body, the same kernel);
 * the work estimate the viewer prices the change with (``estimate_scenario_work``) next to
@@ -22,11 +23,14 @@ from __future__ import annotations
 
 import numpy as np
 from _common import best_of, repeat_parser  # the checkout first on sys.path
-
-from propagation.dissipation import momentum_for_rate, state_rhs
-from propagation.quaternion import rotation_angle_between
-from propagation.scenarios import estimate_scenario_work, load_scenario, propagate_scenario
-from viewer.display import prepare_display
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.methods.dissipation import momentum_for_rate, state_rhs
+from attitude_lab.propagation.scenarios.scenario import (
+    estimate_scenario_work,
+    load_scenario,
+    propagate_scenario,
+)
+from attitude_lab.viewer.compute.display import prepare_display
 
 
 def main() -> None:

@@ -14,7 +14,7 @@ Scenarios, 1000 s sampled every 0.1 s (10001 samples):
 
 Baselines, in this process: ``scipy.integrate.solve_ivp(method="DOP853", rtol=1e-13,
 atol=1e-15, t_eval=t)`` on the 7-state ODE, with a scalar-arithmetic transcription of
-``propagation.dynamics.state_rhs`` (``--state-rhs``: ``state_rhs`` itself, ~6x slower); and
+``propagation.core.dynamics.state_rhs`` (``--state-rhs``: ``state_rhs`` itself, ~6x slower); and
 method ``"rk45"`` through ``propagation.propagate`` at its default tolerances (``n/a`` if that
 method is not in this build), after a warm-up call that absorbs its JIT compilation. Timings are
 wall-clock; ``exact`` is the best of repeated calls (~1 s of repeats), the baselines run once.
@@ -29,18 +29,21 @@ import time
 
 import _common  # noqa: F401  (first: puts the checkout and tests/ on sys.path)
 import numpy as np
-from oracles import SEED_INERTIA, SEED_OMEGA0, dop853_reference
-from oracles import SEED_Q0 as _SEED_Q0_PRINTED
-
-from propagation import propagate
-from propagation.dynamics import (
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.dynamics import (
     angular_momentum_B,
     fast_state_rhs,
     kinetic_energy,
     state_rhs,
 )
-from propagation.exact import classify_motion, torque_free_state
-from propagation.quaternion import quat_normalize, quat_rotate, rotation_angle_between
+from attitude_lab.propagation.core.quaternion import (
+    quat_normalize,
+    quat_rotate,
+    rotation_angle_between,
+)
+from attitude_lab.propagation.methods.exact import classify_motion, torque_free_state
+from oracles import SEED_INERTIA, SEED_OMEGA0, dop853_reference
+from oracles import SEED_Q0 as _SEED_Q0_PRINTED
 
 SEED_Q0 = quat_normalize(_SEED_Q0_PRINTED)
 

@@ -5,9 +5,9 @@ Duration: start-up of the app and one Chromium (~10 s), then twice ``--frames`` 
 
 (a) Video, the same ``--frames`` frames of the default scenario at ``--width`` x ``--height``:
 
-* in-app (:func:`viewer.exports_panel.video_bytes` fed by the tab: ``session.set_time`` then
+* in-app (:func:`viewer.panels.exports.video_bytes` fed by the tab: ``session.set_time`` then
   ``client.get_render`` of the tab that asked), with the tab already open, as the button does;
-* baseline: :func:`viewer.video.render_video` (``attitude video``: its own app and headless
+* baseline: :func:`viewer.offline.video.render_video` (``attitude video``: its own app and headless
   Chromium, started for the video), in the same process right after.
 
 Printed: wall time of each, seconds per frame, and the ratio baseline / in-app (> 1: the tab's
@@ -15,7 +15,8 @@ own frames are faster). The baseline includes starting its browser, which is wha
 costs that way; the per-frame figures are also printed without it.
 
 (b) AEM and lesson page of the default scenario (10 001 samples), against the CSV export of
-the same trajectory (:func:`viewer.export.csv_bytes`, the panel's existing export): wall time
+the same trajectory (:func:`viewer.compute.export.csv_bytes`, the panel's existing export): wall
+time
 of each and its ratio to the CSV's.
 """
 
@@ -35,12 +36,11 @@ sys.path.insert(0, str(HERE.parent / "tests" / "browser"))
 
 
 def _video(frames: int, width: int, height: int) -> None:
+    from attitude_lab.viewer.app import ViewerApp
+    from attitude_lab.viewer.offline.browser import launch_browser, start_playwright
+    from attitude_lab.viewer.offline.video import render_video
+    from attitude_lab.viewer.panels.exports import video_bytes
     from browser_helpers import open_tab
-
-    from viewer.app import ViewerApp
-    from viewer.browser import launch_browser, start_playwright
-    from viewer.exports_panel import video_bytes
-    from viewer.video import render_video
 
     app = ViewerApp(port=0)
     app.start()
@@ -90,9 +90,9 @@ def _video(frames: int, width: int, height: int) -> None:
 
 
 def _files() -> None:
-    from propagation.scenarios import load_scenario, propagate_scenario
-    from viewer.export import csv_bytes
-    from viewer.exports_panel import aem_bytes, lesson_page_bytes
+    from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+    from attitude_lab.viewer.compute.export import csv_bytes
+    from attitude_lab.viewer.panels.exports import aem_bytes, lesson_page_bytes
 
     scn = load_scenario("seed_torque_free")
     traj = propagate_scenario(scn)

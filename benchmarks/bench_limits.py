@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python benchmarks/bench_limits.py``.
 
 For each method a heavy compute runs in a worker thread; after 0.5 s the cancel token is set
-and the time until :class:`~propagation.limits.PropagationCancelled` reaches the worker is
+and the time until :class:`~propagation.core.limits.PropagationCancelled` reaches the worker is
 printed (issue 7 asks for < 100 ms). Then the compiled rk45 kernel's cost per million steps
 (a 1e3 rad/s spin, limit lifted), which justifies documenting ``DEFAULT_MAX_STEPS`` (20
 million) as "about 4 s on a laptop"; printed with its ratio to a same-process baseline, the
@@ -22,6 +22,8 @@ for _path in (ROOT, ROOT / "tests"):  # run as a script from a checkout; the sha
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
+from attitude_lab.propagation import propagate  # noqa: E402
+from attitude_lab.propagation.core.limits import DEFAULT_MAX_STEPS, PropagationCancelled  # noqa: E402
 from cancel_cases import (  # noqa: E402  (tests/cancel_cases.py: the computes of the test)
     INERTIA,
     OMEGA0,
@@ -29,9 +31,6 @@ from cancel_cases import (  # noqa: E402  (tests/cancel_cases.py: the computes o
     cancel_during,
     heavy_calls,
 )
-
-from propagation import propagate  # noqa: E402
-from propagation.limits import DEFAULT_MAX_STEPS, PropagationCancelled  # noqa: E402
 
 
 def cancel_latency(call: CancellableCall, delay: float = 0.5) -> float | str:

@@ -2,9 +2,11 @@
 
 Run: ``.venv/bin/python benchmarks/bench_poinsot_view.py [--repeat N]`` (a few seconds).
 
-Every GUI change of a tab runs ``viewer.display.prepare_display`` in the tab's worker thread;
+Every GUI change of a tab runs ``viewer.compute.display.prepare_display`` in the tab's worker
+thread;
 in a tab showing the Poinsot view that also builds the view's data
-(``viewer.poinsot_view.prepare_poinsot``: the construction of ``propagation.poinsot`` from at
+(``viewer.scene.poinsot_view.prepare_poinsot``: the construction of
+``propagation.analysis.poinsot`` from at
 most 2000 samples, scaled for the scene); other tabs build it only when the view is picked.
 On the default scenario (``seed_torque_free``: 1000 s every 0.1 s, 10001 samples, ``rk45``)
 and the ``dzhanibekov`` and ``axisymmetric_spinner`` presets it prints, each the best of
@@ -19,10 +21,9 @@ and with it (a tab showing the Poinsot view), and their ratio; and the per-frame
 from __future__ import annotations
 
 from _common import best_of, repeat_parser  # the checkout first on sys.path
-
-from propagation.scenarios import load_scenario, propagate_scenario
-from viewer.display import prepare_display
-from viewer.poinsot_view import poinsot_pose, prepare_poinsot
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+from attitude_lab.viewer.compute.display import prepare_display
+from attitude_lab.viewer.scene.poinsot_view import poinsot_pose, prepare_poinsot
 
 FRAME_S = 1.0 / 40.0
 

@@ -17,7 +17,7 @@ Every method in :data:`METHODS` (``propagation.METHODS`` order) is tried through
 (which absorbs JIT compilation or the numba cache load): best and median of repeated calls
 (repeats stop after ~2 s, so a slow method runs once). The baseline of the ratio column
 is ``"scipy-rk45"``, i.e. ``scipy.integrate.solve_ivp(method="RK45", t_eval=t)`` with the
-straightforward numpy right-hand side ``propagation.dynamics.state_rhs`` at the same rtol/atol.
+straightforward numpy right-hand side ``propagation.core.dynamics.state_rhs`` at the same rtol/atol.
 ``"method ms"`` is the method's own run time (``diagnostics["wall_time_s"]``), ``"total ms"``
 adds the dispatcher's normalisation and diagnostics. The numba compile time of ``"rk45"`` is
 measured in fresh interpreters with an empty, private cache (``NUMBA_CACHE_DIR``), then again
@@ -44,9 +44,13 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(ROOT))
 
-from propagation import METHODS, MethodNotApplicable, propagate  # noqa: E402
-from propagation.io import atomic_write  # noqa: E402
-from propagation.quaternion import rotation_angle_between  # noqa: E402
+from attitude_lab.propagation import (  # noqa: E402
+    METHODS,
+    MethodNotApplicable,
+    propagate,  # noqa: E402
+)
+from attitude_lab.propagation.core.quaternion import rotation_angle_between  # noqa: E402
+from attitude_lab.propagation.io import atomic_write  # noqa: E402
 
 BASELINE = "scipy-rk45"
 #: Methods whose tolerances are set explicitly (all others run at their own defaults).
@@ -174,8 +178,8 @@ _COMPILE_SNIPPET = """
 import time
 import numpy as np
 t0 = time.perf_counter()
-from propagation.propagate import Problem, time_grid
-from propagation import rk45
+from attitude_lab.propagation.dispatch import Problem, time_grid
+from attitude_lab.propagation.methods import rk45
 t1 = time.perf_counter()
 p = Problem(time_grid(duration=1.0, step=0.5), np.array([0.0, 0.0, 0.0, 1.0]),
             np.array([0.1, 0.2, 0.3]), np.diag([1.0, 2.0, 2.5]))
@@ -235,13 +239,12 @@ def peers(duration: float, tol: dict[str, float], repeats: int) -> None:
 
     Torque-free seed case (Vincenzi sec. 3), the same rtol/atol for every solver, samples every
     0.1 s; attitude error against ``"exact"``. scipy's solvers get the lean numpy right-hand
-    side :func:`propagation.dynamics.fast_state_rhs` (scipy steps in Python whatever the RHS);
+    side :func:`propagation.core.dynamics.fast_state_rhs` (scipy steps in Python whatever the RHS);
     numbalsoda gets the same equations as a numba ``cfunc`` (skipped with a message when the
     package is not installed).
     """
+    from attitude_lab.propagation.core.dynamics import fast_state_rhs
     from scipy.integrate import solve_ivp
-
-    from propagation.dynamics import fast_state_rhs
 
     kwargs = scenarios(duration, 0.1)["torque-free"]
     inertia = np.asarray(SEED_INERTIA)
@@ -298,7 +301,7 @@ def _numbalsoda_rows(inertia, y0, t, q_exact, tol, repeats, best):  # pragma: no
     ji = inv.ravel().copy()
 
     @cfunc(numbalsoda.lsoda_sig)
-    def rhs(_t, y, dy, _p):  # the 7-state equations of propagation.rk45.rigid_rhs
+    def rhs(_t, y, dy, _p):  # the 7-state equations of propagation.methods.rk45.rigid_rhs
         qx, qy, qz, qw, wx, wy, wz = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
         dy[0] = 0.5 * (qw * wx + qy * wz - qz * wy)
         dy[1] = 0.5 * (qw * wy + qz * wx - qx * wz)
@@ -337,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--peers-only", action="store_true", help="only the peer comparison")
     args = parser.parse_args(argv)
 
-    from propagation.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
+    from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
 
     duration = 100.0 if args.quick else 1000.0
     repeats = args.repeats if args.repeats is not None else (3 if args.quick else 7)
@@ -367,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
             "# rk45 first call in a fresh interpreter: "
             f"{compile_info['first_call_s_cold']:.2f} s with an empty numba cache (compile), "
             f"{compile_info['first_call_s_cached']:.3f} s with the cache filled "
-            f"(import of propagation.rk45: {compile_info['import_s_cached']:.2f} s)"
+            f"(import of propagation.methods.rk45: {compile_info['import_s_cached']:.2f} s)"
         )
 
     rows: list[dict[str, Any]] = []

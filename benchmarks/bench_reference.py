@@ -5,13 +5,13 @@ Run: ``.venv/bin/python benchmarks/bench_reference.py [--samples 7] [--no-browse
 
 (1) Cost per change, in this process, on the default scenario (Vincenzi's torque-free case,
 reference ``"exact"``) and on the constant-torque preset (reference ``dop853`` at rtol 1e-13):
-:func:`viewer.reference.compute_reference` (the reference propagation, the error angle, the
+:func:`viewer.panels.reference.compute_reference` (the reference propagation, the error angle, the
 conservation series and their decimation) against the baseline of the method's own
 propagation (``propagate_scenario``) and of the whole display compute
-(:func:`viewer.display.prepare_display`). Best of ``--samples``; printed with both ratios.
+(:func:`viewer.compute.display.prepare_display`). Best of ``--samples``; printed with both ratios.
 
 In the tab the reference runs on a thread of its own beside the display preparation
-(:func:`viewer.reference.start_reference`), so the figure that matters is the tab's whole
+(:func:`viewer.panels.reference.start_reference`), so the figure that matters is the tab's whole
 compute with the reference against the compute without it (printed last).
 
 (2) Slider -> frame latency with the reference on, default scenario, tab paused: a value
@@ -30,17 +30,20 @@ import time
 from typing import Any
 
 from _common import best_of, wait_until  # the checkout first on sys.path
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import control_input, open_tab
-
-from viewer.gui import LABELS
 
 I3 = LABELS["moments"][2]
 
 
 def bench_cost(samples: int) -> None:
-    from propagation.scenarios import DEFAULT_PRESET, load_scenario, propagate_scenario
-    from viewer.display import prepare_display
-    from viewer.reference import compute_reference, start_reference
+    from attitude_lab.propagation.scenarios.scenario import (
+        DEFAULT_PRESET,
+        load_scenario,
+        propagate_scenario,
+    )
+    from attitude_lab.viewer.compute.display import prepare_display
+    from attitude_lab.viewer.panels.reference import compute_reference, start_reference
 
     print("(1) cost of the reference per change (best of", samples, "runs)")
     for name in (DEFAULT_PRESET, "seed_constant_torque"):
@@ -69,8 +72,8 @@ def bench_cost(samples: int) -> None:
 
 
 def bench_latency(samples: int) -> None:
-    from viewer.app import ViewerApp
-    from viewer.browser import launch_browser, start_playwright
+    from attitude_lab.viewer.app import ViewerApp
+    from attitude_lab.viewer.offline.browser import launch_browser, start_playwright
 
     print("(2) value typed in the page -> new trajectory shown, default scenario, tab paused")
     app = ViewerApp(port=0)

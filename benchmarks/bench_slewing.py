@@ -27,13 +27,12 @@ import time
 
 import numpy as np
 from _common import best_of  # the checkout first on sys.path
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.limits import PropagationCancelled
+from attitude_lab.propagation.core.quaternion import quat_normalize, rotation_angle_between
+from attitude_lab.propagation.methods import slewing as sl
+from attitude_lab.propagation.methods.exact import torque_free_state
 from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
-
-from propagation import propagate
-from propagation import slewing as sl
-from propagation.exact import torque_free_state
-from propagation.limits import PropagationCancelled
-from propagation.quaternion import quat_normalize, rotation_angle_between
 
 SEED = {
     "inertia_B": SEED_INERTIA,

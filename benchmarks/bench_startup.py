@@ -5,7 +5,7 @@ Run: ``.venv/bin/python benchmarks/bench_startup.py [--repeats N]``.
 Measured, each in a fresh subprocess (``resource.getrusage(RUSAGE_CHILDREN)`` user + system
 CPU of the child, so other load on the machine counts only through cache effects):
 
-* ``import propagation`` (target <= 0.25 s);
+* ``import attitude_lab.propagation`` (target <= 0.25 s);
 * the whole command ``attitude propagate seed_torque_free --out x.csv`` (Vincenzi sec. 3,
   1000 s, 10 001 samples, CSV written; target <= 1.0 s).
 
@@ -42,11 +42,11 @@ def main() -> None:
     py = sys.executable
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "x.csv")
-        cli = [py, "-m", "attitude", "propagate", "seed_torque_free", "--out", out]
+        cli = [py, "-m", "attitude_lab", "propagate", "seed_torque_free", "--out", out]
         child_cpu(cli)  # warm the numba cache
         cases = {
             "python -c pass (floor)": ([py, "-c", "pass"], None),
-            "import propagation": ([py, "-c", "import propagation"], 0.25),
+            "import propagation": ([py, "-c", "import attitude_lab.propagation"], 0.25),
             "attitude propagate seed_torque_free --out x.csv": (cli, 1.0),
         }
         print(f"CPU time of fresh processes, best / median of {args.repeats} (numba cache warm)")

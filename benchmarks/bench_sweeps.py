@@ -5,7 +5,7 @@ Run: ``.venv/bin/python benchmarks/bench_sweeps.py [--runs 200] [--memory-runs 1
 
 1. Throughput in runs per second per core for the seed scenario (Vincenzi sec. 3 torque-free
    case, 1000 s at 0.1 s, ``rk45``), each run reduced to every metric of
-   ``propagation.metrics`` (so each run also evaluates the closed-form reference for the
+   ``propagation.analysis.metrics`` (so each run also evaluates the closed-form reference for the
    attitude error): serial in this process (``sweeps.runner.run_batch`` on all runs, one
    core), a local cluster of worker threads (one process, one thread per core) and a local
    cluster of worker processes (one per core), with the ratio of each to serial. The cluster
@@ -40,9 +40,8 @@ if str(ROOT) not in sys.path:  # run as a script from a checkout
 
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
-
-from sweeps.runner import local_cluster, read_results, run_batch, run_sweep  # noqa: E402
-from sweeps.spec import build_plan, load_sweep_text  # noqa: E402
+from attitude_lab.sweeps.runner import local_cluster, read_results, run_batch, run_sweep  # noqa: E402
+from attitude_lab.sweeps.spec import build_plan, load_sweep_text  # noqa: E402
 
 SEED_SWEEP = """
 base = "seed_torque_free"
@@ -131,7 +130,7 @@ def memory(n: int, *, log_length: int | None = None) -> float:
     """One memory sweep of ``n`` runs; ``log_length`` overrides the sweep's Dask message log
     length (``None``: ``sweeps.runner.MESSAGE_LOG_LENGTH``). Returns the growth [MiB per
     1000 runs]."""
-    import sweeps.runner as runner
+    import attitude_lab.sweeps.runner as runner
 
     saved = runner.MESSAGE_LOG_LENGTH
     if log_length is not None:

@@ -2,7 +2,8 @@
 
 Run: ``.venv/bin/python benchmarks/bench_teaching.py [--repeat N]`` (a few seconds).
 
-On the default scenario (``propagation.scenarios.load_scenario("seed_torque_free")``: 1000 s
+On the default scenario (``propagation.scenarios.scenario.load_scenario("seed_torque_free")``: 1000
+s
 sampled every 0.1 s, 10001 samples, method ``rk45``) and on the ``dzhanibekov`` preset, it
 times what a GUI change triggers after the propagation: ``poinsot_geometry(traj)`` and
 ``stability_readout(traj)`` (with the measured flips), each as the best of ``--repeat`` calls,
@@ -16,11 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 from _common import best_of, repeat_parser  # the checkout first on sys.path
-
-from propagation import propagate, propagate_scenario
-from propagation.poinsot import poinsot_geometry
-from propagation.scenarios import load_scenario
-from propagation.stability import stability_readout
+from attitude_lab.propagation import propagate, propagate_scenario
+from attitude_lab.propagation.analysis.poinsot import poinsot_geometry
+from attitude_lab.propagation.analysis.stability import stability_readout
+from attitude_lab.propagation.scenarios.scenario import load_scenario
 
 
 def main() -> None:

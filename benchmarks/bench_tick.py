@@ -1,4 +1,5 @@
-"""Loop-thread CPU per tab frame with N playing tabs: viewer.fastpose against viser's setters.
+"""Loop-thread CPU per tab frame with N playing tabs: viewer.server.fastpose against viser's
+setters.
 
 Run: ``.venv/bin/python benchmarks/bench_tick.py [--clients 30] [--seconds 10]``. An
 in-process :class:`viewer.app.ViewerApp` and ``--clients`` raw websocket clients
@@ -7,7 +8,7 @@ threads themselves (``time.thread_time``), so a busy shared machine changes them
 than wall-clock rates (it still changes the pose rates printed beside them).
 
 Two phases in the same process: (1) the app as shipped (per-frame writes through
-:mod:`viewer.fastpose`), (2) the baseline, the same tabs with those writes sent through
+:mod:`viewer.server.fastpose`), (2) the baseline, the same tabs with those writes sent through
 viser's public setters (``fastpose`` patched to call them). Printed per phase: the loop
 thread's CPU per tab frame and its split (pose writes, readouts, plot refresh), the CPU share
 of every thread of the process, the pose rate the clients receive; and the ratio fast /
@@ -30,13 +31,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT))
 
+from attitude_lab.viewer.app import ViewerApp  # noqa: E402
+from attitude_lab.viewer.panels import readouts as readouts_mod  # noqa: E402
+from attitude_lab.viewer.scene import views as scene_mod  # noqa: E402
+from attitude_lab.viewer.server import fastpose  # noqa: E402
+from attitude_lab.viewer.tab import session as session_mod  # noqa: E402
 from raw_viser_client import RawClient  # noqa: E402
-
-from viewer import fastpose  # noqa: E402
-from viewer import readouts as readouts_mod  # noqa: E402
-from viewer import scene as scene_mod  # noqa: E402
-from viewer import session as session_mod  # noqa: E402
-from viewer.app import ViewerApp  # noqa: E402
 
 
 def thread_cpu() -> dict[int, tuple[float, str]]:

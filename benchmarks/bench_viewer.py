@@ -15,7 +15,8 @@ Chromium (~5 s of CPU each), 1-2 minutes on the shared 2-core machine (``--tabs 
 For each: the wall time from the change to ``session.generation`` incrementing (polled every
 millisecond) and the app's own ``session.last_update_latency_s`` (change recorded -> scene
 update sent). Median of ``--samples``. Baseline: the compute alone
-(:func:`viewer.display.prepare_display` of the same scenario, in this process); printed ratio =
+(:func:`viewer.compute.display.prepare_display` of the same scenario, in this process); printed
+ratio =
 latency / compute.
 
 (b) Pose-update rate with 1 and with ``--tabs`` connected tabs, all playing, 320 x 180
@@ -44,9 +45,8 @@ from typing import Any
 
 import numpy as np
 from _common import wait_until  # the checkout first on sys.path
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import control_input, open_tab
-
-from viewer.gui import LABELS
 
 TARGET_HZ = 30.0
 BODY_NODE = "/sc/body"
@@ -81,8 +81,8 @@ READ_COUNTS_JS = "() => [window.__attitude.batches, window.__attitude.poses, per
 
 
 def bench_latency(app: Any, browser: Any, samples: int) -> None:
-    from propagation.scenarios import DEFAULT_PRESET, load_scenario
-    from viewer.display import prepare_display
+    from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
+    from attitude_lab.viewer.compute.display import prepare_display
 
     print(f"(a) change -> new trajectory shown, default scenario ({DEFAULT_PRESET}), tab paused")
     scenario = load_scenario(DEFAULT_PRESET)
@@ -212,9 +212,8 @@ def _summary(values: list[float]) -> str:
 
 
 async def _bench_rate(app: Any, n_tabs: int, seconds: float) -> None:
+    from attitude_lab.viewer.offline.browser import launch_browser
     from playwright.async_api import async_playwright
-
-    from viewer.browser import launch_browser
 
     print(
         f"(b) pose updates per tab per second, all tabs playing, {SMALL_VIEWPORT['width']}x"
@@ -276,8 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.samples < 1 or args.tabs < 1 or args.seconds <= 0:
         parser.error("--samples and --tabs must be >= 1 and --seconds > 0")
 
-    from viewer.app import FRAME_RATE_HZ, ViewerApp
-    from viewer.browser import launch_browser, start_playwright
+    from attitude_lab.viewer.app import FRAME_RATE_HZ, ViewerApp
+    from attitude_lab.viewer.offline.browser import launch_browser, start_playwright
 
     t_start = time.perf_counter()
     app = ViewerApp(port=0)

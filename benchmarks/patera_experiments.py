@@ -5,7 +5,7 @@ Run: ``.venv/bin/python benchmarks/patera_experiments.py [--outdir DIR] [--quick
 * Section 6, Table 1 (Fig. 5): an axis at angle Theta slewing about a fixed rate axis, rate
   ``omega = w0 + w1 t`` (eq. 73). Exact slewing transformation eq. 77 (the slewing method)
   against the product of increments eq. 76 of the normal rate ``omega_N`` (eq. 72), read in
-  Section 2's inertial-to-body reference (``propagation.slewing``, "Frames and signs").
+  Section 2's inertial-to-body reference (``propagation.methods.slewing``, "Frames and signs").
 * Section 7, Table 2 (Fig. 6): the axisymmetric vehicle with time-varying rate magnitude
   (eq. 79), 40 s: the analytic eq. 37 against the standard product of increments,
   eqs. 81-82.
@@ -42,15 +42,14 @@ from typing import Any
 
 import numpy as np
 from _common import ROOT  # the checkout first on sys.path
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.io import atomic_path, atomic_write
+from attitude_lab.propagation.methods.slewing import BODY_TO_INERTIAL, INERTIAL_TO_BODY
+from attitude_lab.propagation.methods.standard import increment_product
+from attitude_lab.propagation.scenarios import rate_profiles as rp
 from oracles import patera_table2_rhs
 from scipy.integrate import solve_ivp
-
-from propagation import propagate
-from propagation import rate_profiles as rp
-from propagation.io import atomic_path, atomic_write
-from propagation.quaternion import rotation_angle_between
-from propagation.slewing import BODY_TO_INERTIAL, INERTIAL_TO_BODY
-from propagation.standard import increment_product
 
 
 def _table1(freqs: list[float], samples: int) -> list[dict[str, Any]]:

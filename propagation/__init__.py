@@ -15,8 +15,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from .propagate import METHODS, MethodNotApplicable, Problem, propagate, run_problem
-from .trajectory import Trajectory
+from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.dispatch import (
+    METHODS,
+    MethodNotApplicable,
+    Problem,
+    propagate,
+    run_problem,
+)
 
 __all__ = [
     "METHODS",
@@ -46,7 +52,7 @@ _SCENARIO_NAMES = {
 def __getattr__(name: str) -> Any:
     # Scenario loading pulls in TOML parsing; import it on first use only.
     if name in _SCENARIO_NAMES:
-        from . import scenarios
+        from attitude_lab.propagation.scenarios import scenario as scenarios
 
         return getattr(scenarios, name)
     raise AttributeError(f"module 'propagation' has no attribute {name!r}")

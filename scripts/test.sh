@@ -7,5 +7,5 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh test
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
-.venv/bin/mypy propagation viewer sweeps attitude
+bash scripts/typecheck.sh
 exec .venv/bin/python -m pytest "$@"

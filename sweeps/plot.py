@@ -80,9 +80,8 @@ def plot_results(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from attitude_lab.propagation.io import atomic_path
     from matplotlib.colors import LogNorm
-
-    from propagation.io import atomic_path
 
     status = table.column("status").to_pylist() if "status" in table.column_names else None
     ok = np.array([s == "ok" for s in status], dtype=bool) if status else None

@@ -8,7 +8,7 @@ Layout of the output (``--out results.parquet`` is a *directory*, a Parquet data
     results.parquet/part-000001.parquet  ...
 
 Each task is one batch of runs (:meth:`sweeps.spec.SweepPlan.batch`); a worker propagates
-each run and reduces it with :func:`propagation.metrics.scenario_metrics`, and returns only
+each run and reduces it with :func:`propagation.analysis.metrics.scenario_metrics`, and returns only
 those numbers. The client writes the batch's partition atomically (a temporary ``.part``
 file renamed into place) as soon as the task finishes, so an interrupted sweep leaves only
 whole partitions; re-running skips every partition already written whose run ids match the
@@ -40,12 +40,10 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-
-from propagation.io import atomic_path
-from propagation.metrics import METRIC_COLUMNS, scenario_metrics
-from propagation.scenarios import Scenario, ScenarioError
-
-from .spec import SweepPlan, apply_parameters
+from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, scenario_metrics
+from attitude_lab.propagation.io import atomic_path
+from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError
+from attitude_lab.sweeps.spec import SweepPlan, apply_parameters
 
 __all__ = [
     "DEFAULT_MODE",
@@ -129,7 +127,7 @@ def run_batch(
     ``status``, metrics, ``run_time_s``, ``scenario_toml``), one entry per run.
 
     ``scenario_toml`` is the run's whole scenario (:meth:`Scenario.to_toml`, which
-    :func:`~propagation.scenarios.load_scenario_text` reads back to an equal one), so a row
+    :func:`~propagation.scenarios.scenario.load_scenario_text` reads back to an equal one), so a row
     reopens its run without the sweep file (the app's results map); null when the parameters
     make no valid scenario.
 

@@ -1,6 +1,6 @@
 """Sweep files: a base scenario, the parameters to vary and the metrics to record (TOML).
 
-A sweep file is validated like a scenario (:mod:`propagation.scenarios`): every problem is
+A sweep file is validated like a scenario (:mod:`propagation.scenarios.scenario`): every problem is
 reported at once in one :class:`SweepError`, each naming its key, unknown keys with a
 "did you mean". Schema (every key; anything else is an unknown key)::
 
@@ -13,7 +13,8 @@ reported at once in one :class:`SweepError`, each naming its key, unknown keys w
     samples = 100                 # random draws per grid point (default 1); needs a seed
     seed = 2024                   # integer, required when a parameter is random
     batch_size = 20               # runs per task and per Parquet partition (default below)
-    metrics = ["family", ...]     # columns of propagation.metrics.METRIC_COLUMNS (default all)
+    metrics = ["family", ...]     # columns of propagation.analysis.metrics.METRIC_COLUMNS (default
+    all)
     [vary.NAME]                   # one table per parameter (names in PARAMETERS), with one of
     linspace = [start, stop, num] #   numpy.linspace
     logspace = [start, stop, num] #   geometric spacing of the *values* (numpy.geomspace)
@@ -33,7 +34,7 @@ Inertia stays physical. ``I1, I2, I3`` are the moments about the base body's pri
 them: a spin about ``e2`` is then about the minor or major axis); ``I1_over_I3`` and
 ``I2_over_I3`` set ``I1`` and ``I2`` as ratios of ``I3``. Every run's moments must be
 positive and satisfy the triangle inequality ``Ia + Ib >= Ic``
-(:func:`propagation.dynamics.validate_inertia`): a *grid* point outside is dropped (and the
+(:func:`propagation.core.dynamics.validate_inertia`): a *grid* point outside is dropped (and the
 number dropped is reported, e.g. the corner of a ratio grid outside the inertia triangle);
 a *random* draw outside is redrawn, at most :data:`MAX_REDRAWS` times, else the file is
 refused naming the dispersed keys.
@@ -57,13 +58,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
-
-from propagation.dynamics import principal_axes
-from propagation.metrics import METRIC_COLUMNS, check_metric_names
-from propagation.propagate import METHODS
-from propagation.quaternion import quat_from_rotvec, quat_multiply
-from propagation.scenarios import (
+from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, check_metric_names
+from attitude_lab.propagation.core.dynamics import principal_axes
+from attitude_lab.propagation.core.quaternion import quat_from_rotvec, quat_multiply
+from attitude_lab.propagation.dispatch import METHODS
+from attitude_lab.propagation.scenarios.scenario import (
     Scenario,
     ScenarioError,
     check_number,
@@ -72,6 +71,7 @@ from propagation.scenarios import (
     type_name,
     unknown_keys,
 )
+from numpy.typing import NDArray
 
 __all__ = [
     "MAX_REDRAWS",
@@ -124,7 +124,7 @@ _SAMPLERS = ("linspace", "logspace", "values", "normal", "uniform")
 _TOP_KEYS = {"name", "description", "base", "sweep", "vary"}
 _SWEEP_KEYS = {"samples", "seed", "batch_size", "metrics"}
 _VARY_KEYS = {*_SAMPLERS, "min", "max"}
-#: Tolerance of the triangle inequality, as in propagation.dynamics.validate_inertia.
+#: Tolerance of the triangle inequality, as in propagation.core.dynamics.validate_inertia.
 _TRIANGLE_RTOL = 1e-9
 
 
@@ -167,7 +167,8 @@ class Parameter:
 class SweepSpec:
     """A validated sweep file (:func:`load_sweep`).
 
-    base : the base :class:`~propagation.scenarios.Scenario`; parameters : the varied ones in
+    base : the base :class:`~propagation.scenarios.scenario.Scenario`; parameters : the varied ones
+    in
     file order; samples, seed : random draws per grid point and the generator seed;
     batch_size : runs per task (``None``: the default of the module docstring); metrics :
     metric columns; digest : hash of everything that determines the runs (not the name,
@@ -698,7 +699,7 @@ def apply_parameters(base: Scenario, params: Mapping[str, Any]) -> Scenario:
     rates and torque components replace the base's (body frame), then ``rate_scale``
     multiplies the rates; ``attitude_*_deg`` turn the initial attitude about body axes,
     ``q0' = q0 ⊗ q(rotvec)``; the rest replace the scenario field. Raises
-    :class:`~propagation.scenarios.ScenarioError` for an invalid result.
+    :class:`~propagation.scenarios.scenario.ScenarioError` for an invalid result.
     """
     changes: dict[str, Any] = {}
     if any(k in params for k in _INERTIA):

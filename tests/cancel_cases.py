@@ -12,10 +12,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from propagation import propagate
-from propagation.propagate import time_grid
-from propagation.rate_profiles import ConingProfile, propagate_prescribed
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.dispatch import time_grid
+from attitude_lab.propagation.scenarios.rate_profiles import ConingProfile, propagate_prescribed
 
 # Vincenzi sec. 3's torque-free spacecraft.
 INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from attitude.cli import main
+from attitude_lab.cli.main import main
 
 
 def run_cli(argv, capsys) -> tuple[int, str, str]:

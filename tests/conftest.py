@@ -13,7 +13,7 @@ import pytest
 def viewer() -> Iterator[Any]:
     """A running :class:`viewer.app.ViewerApp` on a free port, one per test module (imported
     here only when a test asks for it: most tests never load viser)."""
-    from viewer.app import ViewerApp
+    from attitude_lab.viewer.app import ViewerApp
 
     app = ViewerApp(port=0)
     app.start()

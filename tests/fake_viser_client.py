@@ -1,12 +1,13 @@
 """An in-process stand-in for one viser client (no server, no browser), for Session tests.
 
-:class:`viewer.session.Session` talks to its tab only through ``client.gui`` (controls with a
+:class:`viewer.tab.session.Session` talks to its tab only through ``client.gui`` (controls with a
 ``value`` and ``on_update``/``on_click``/``on_upload`` callbacks), ``client.scene`` (nodes whose
 attributes it sets), ``client.atomic()``, ``flush()``, ``camera``, ``add_notification`` and
 ``send_file_download``. This fake records all of it. :meth:`Handle.user_sets` does what the
 browser does when a person changes a control: the value changes, then the callbacks run with an
 event whose ``client`` is set (programmatic sets by the session run no callback here, as they
-are ignored by the session anyway). Controls are found by their label (``viewer.gui.LABELS``).
+are ignored by the session anyway). Controls are found by their label
+(``viewer.panels.gui.LABELS``).
 """
 
 from __future__ import annotations

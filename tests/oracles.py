@@ -4,7 +4,8 @@
   validation case (Vincenzi sec. 3), typed in from the document, independently of the
   ``seed_torque_free`` preset's copy (``SEED_Q0`` as printed, 8 digits: normalise it).
 * :data:`PATERA_TABLE1`, :data:`PATERA_TABLE2`: Patera's Tables 1 and 2 (Sections 6
-  and 7), typed in here from the paper, independently of ``propagation.rate_profiles``' copy.
+  and 7), typed in here from the paper, independently of ``propagation.scenarios.rate_profiles``'
+  copy.
 * :func:`patera_table2_rhs`: ``q_dot`` of Table 2's rate history written out in scalars.
 * :func:`dop853_reference`: scipy's DOP853 at tight tolerances on a given 7-state
   right-hand side (the integrator is scipy's, not the project's).
@@ -18,9 +19,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from attitude_lab.propagation.core.quaternion import (
+    quat_from_axis_angle,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+)
 from scipy.integrate import solve_ivp
-
-from propagation.quaternion import quat_from_axis_angle, quat_multiply, quat_normalize, quat_rotate
 
 #: Vincenzi sec. 3: inertia [kg m^2], body rates [rad/s], q_BN [x, y, z, w] as printed.
 SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])

@@ -11,8 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from propagation.scenarios import Scenario, estimate_scenario_work
+from attitude_lab.propagation.scenarios.scenario import Scenario, estimate_scenario_work
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -75,14 +74,14 @@ def descendants(pid: int) -> list[int]:
 
 
 class ServerProcess:
-    """``python -m attitude view --port PORT`` in its own process; stdout/stderr captured."""
+    """``python -m attitude_lab view --port PORT`` in its own process; stdout/stderr captured."""
 
     def __init__(self, *args: str, port: int | None = None, timeout: float = 90.0) -> None:
         self.port = free_port() if port is None else port
         self.url = f"http://127.0.0.1:{self.port}"
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "attitude", "view", "--port", str(self.port), *args],
+            [sys.executable, "-m", "attitude_lab", "view", "--port", str(self.port), *args],
             cwd=ROOT,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

@@ -1,4 +1,4 @@
-"""CCSDS AEM read/write (propagation.aem) against the standard, invariants and other code.
+"""CCSDS AEM read/write (propagation.io.aem) against the standard, invariants and other code.
 
 Published values: CCSDS 504.0-B-2 ("ADM 2.0") annex F2 (quaternion "from A to B", its matrix
 and its worked example), the AEM example of figure G-4 and the same example in the 1.0 layout
@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-from propagation.aem import (
+from attitude_lab.propagation.core.conversions import quat_to_dcm
+from attitude_lab.propagation.core.quaternion import quat_rotate
+from attitude_lab.propagation.io.aem import (
     DEFAULT_EPOCH,
     AemError,
     CcsdsTime,
@@ -28,8 +28,7 @@ from propagation.aem import (
     read_aem,
     write_aem,
 )
-from propagation.conversions import quat_to_dcm
-from propagation.quaternion import quat_rotate
+from scipy.spatial.transform import Rotation
 
 DATA = Path(__file__).parent / "data" / "aem"
 S = np.sqrt(0.5)
@@ -634,7 +633,7 @@ def test_mutated_files_read_or_raise_aem_error_only(tmp_path):
 
 def test_round_trip_of_a_propagated_trajectory(tmp_path):
     # What `attitude propagate ... --out run.aem` will write: a Trajectory's t and q.
-    import propagation as pr
+    import attitude_lab.propagation as pr
 
     traj = pr.propagate(
         inertia_B=[[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]],

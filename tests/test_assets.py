@@ -133,7 +133,11 @@ def test_cross_viewer_finds_the_committed_glb_as_package_data(combined):
     # The viewer reads the mesh with importlib.resources from ``viewer.assets`` (the top-level
     # assets/ folder, mapped in pyproject.toml): it must be this very file, not the fallback box.
     # tests/test_wheel_install.py checks the same from a non-editable install.
-    from viewer.scene import FALLBACK_SOURCE, load_spacecraft_model, mesh_resource
+    from attitude_lab.viewer.scene.views import (
+        FALLBACK_SOURCE,
+        load_spacecraft_model,
+        mesh_resource,
+    )
 
     assert mesh_resource().read_bytes() == GLB.read_bytes()
     model = load_spacecraft_model()
@@ -144,7 +148,7 @@ def test_cross_viewer_finds_the_committed_glb_as_package_data(combined):
 
 
 def test_invariant_unreadable_mesh_falls_back_to_a_box_with_a_warning(tmp_path, caplog):
-    from viewer.scene import FALLBACK_SOURCE, load_spacecraft_model
+    from attitude_lab.viewer.scene.views import FALLBACK_SOURCE, load_spacecraft_model
 
     missing = tmp_path / "missing.glb"
     with caplog.at_level("WARNING"):

@@ -1,10 +1,11 @@
-"""viewer.broadcast: the lecturer's token (claim, forgery, replay), the broadcast's permissions,
+"""viewer.server.broadcast: the lecturer's token (claim, forgery, replay), the broadcast's
+permissions,
 and a follower's state (follow, detach: its own session back).
 
 Oracles: invariants (a token claims the role once; only the lecturer changes what followers
 see; a follower shows the lecturer's pose, computed from the lecturer's trajectory, and after
 detaching its own, from its own trajectory) and, for the poses, a cross-check against
-``viewer.playback.state_at`` on the trajectory they must come from.
+``viewer.compute.playback.state_at`` on the trajectory they must come from.
 """
 
 from __future__ import annotations
@@ -19,21 +20,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from fake_viser_client import FakeClient, wait_shown
-
-from propagation.scenarios import load_scenario
-from viewer import broadcast as bc
-from viewer.broadcast import (
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.compute.frames import quat_xyzw_to_wxyz
+from attitude_lab.viewer.compute.playback import state_at
+from attitude_lab.viewer.scene.views import SpacecraftModel
+from attitude_lab.viewer.server import broadcast as bc
+from attitude_lab.viewer.server.broadcast import (
     LABELS,
     BroadcastFrame,
     BroadcastHub,
     BroadcastRefused,
     presented_token,
 )
-from viewer.frames import quat_xyzw_to_wxyz
-from viewer.playback import state_at
-from viewer.scene import SpacecraftModel
-from viewer.session import Session
+from attitude_lab.viewer.tab.session import Session
+from fake_viser_client import FakeClient, wait_shown
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from raw_viser_client import RawClient, http_status  # noqa: E402
@@ -74,7 +74,7 @@ def test_invariant_claim_once_then_replay_refused(caplog):
     assert hub.claim(7, token) is None
     assert hub.lecturer == 7
     assert hub.link(BASE) is None  # spent: nothing left to claim
-    with caplog.at_level(logging.WARNING, logger="viewer.broadcast"):
+    with caplog.at_level(logging.WARNING, logger="attitude_lab.viewer.server.broadcast"):
         why = hub.claim(8, token)
     assert why is not None and "already used" in why
     assert hub.lecturer == 7
@@ -85,13 +85,13 @@ def test_invariant_forged_token_refused_with_one_rate_limited_log_line(caplog):
     hub = BroadcastHub()
     token = token_of(hub.link(BASE) or "")
     forged = token[:-1] + ("A" if token[-1] != "A" else "B")  # one character off
-    with caplog.at_level(logging.WARNING, logger="viewer.broadcast"):
+    with caplog.at_level(logging.WARNING, logger="attitude_lab.viewer.server.broadcast"):
         reasons = [hub.claim(10 + i, forged) for i in range(50)]
         hub.claim(99, "")
         hub.claim(98, "x" * 10_000)
     assert all(r is not None and "not valid" in r for r in reasons)
     assert hub.lecturer is None and hub.refused == 52
-    lines = [r for r in caplog.records if r.name == "viewer.broadcast"]
+    lines = [r for r in caplog.records if r.name == "attitude_lab.viewer.server.broadcast"]
     assert len(lines) == 1, [r.getMessage() for r in lines]
     assert token not in lines[0].getMessage() and forged not in lines[0].getMessage()
     assert hub.claim(5, token) is None  # the real one still works
@@ -292,7 +292,7 @@ def _markdown_texts(client: RawClient) -> list[str]:
 
 
 def test_invariant_server_lecturer_link_forgery_replay_and_foreign_messages(caplog):
-    from viewer.app import ViewerApp
+    from attitude_lab.viewer.app import ViewerApp
 
     app = ViewerApp(port=0, lecturer=True)
     app.start()
@@ -354,13 +354,13 @@ def test_invariant_server_lecturer_link_forgery_replay_and_foreign_messages(capl
 def test_invariant_cli_lecturer_flag_reaches_serve(monkeypatch, capsys):
     import types
 
-    from attitude.cli import main
+    from attitude_lab.cli.main import main
 
     calls = []
-    fake = types.ModuleType("viewer.app")
+    fake = types.ModuleType("attitude_lab.viewer.app")
     fake.PortInUseError = OSError  # type: ignore[attr-defined]
     fake.serve = lambda scenario, **kwargs: calls.append(kwargs)  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "viewer.app", fake)
+    monkeypatch.setitem(sys.modules, "attitude_lab.viewer.app", fake)
     assert main(["view", "--lecturer", "--port", "9001"]) == 0
     assert main(["view", "--port", "9002"]) == 0
     capsys.readouterr()

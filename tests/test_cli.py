@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from attitude_lab.propagation.core.trajectory import CSV_COLUMNS
+from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, list_presets, load_scenario
 from cli_helpers import read_csv, run_cli
 from oracles import SEED_INERTIA
 from scipy.spatial.transform import Rotation
 
-from attitude import cli
-from propagation.propagate import MethodNotApplicable
-from propagation.scenarios import DEFAULT_PRESET, list_presets, load_scenario
-from propagation.trajectory import CSV_COLUMNS
+from attitude_lab.cli import main as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SCIPY_SEQ = {str(i): "XYZ"[i - 1] for i in (1, 2, 3)}
@@ -143,8 +143,8 @@ def _aem_run(tmp_path, capsys, scenario, *extra):
 def test_invariant_propagate_aem_reads_back_to_the_trajectory(tmp_path, capsys):
     # Oracle: the trajectory itself (propagated in-process with the same overrides) and the
     # AEM's definition (q_BN unchanged as Q1 Q2 Q3 QC, times = epoch + t; docs/conventions.md).
-    from propagation.aem import DEFAULT_EPOCH, parse_epoch, read_aem
-    from propagation.scenarios import propagate_scenario
+    from attitude_lab.propagation.io.aem import DEFAULT_EPOCH, parse_epoch, read_aem
+    from attitude_lab.propagation.scenarios.scenario import propagate_scenario
 
     out = _aem_run(tmp_path, capsys, DEFAULT_PRESET, "--duration", 20, "--step", 0.1)
     scenario = load_scenario(DEFAULT_PRESET).replace(duration=20.0, step=0.1)
@@ -166,7 +166,7 @@ def test_invariant_propagate_aem_reads_back_to_the_trajectory(tmp_path, capsys):
 
 
 def test_invariant_propagate_aem_scenario_epoch_and_frame_option(tmp_path, capsys):
-    from propagation.aem import parse_epoch, read_aem
+    from attitude_lab.propagation.io.aem import parse_epoch, read_aem
 
     epoch = "2024-03-01T10:20:30.125"
     path = _write_scenario(
@@ -349,7 +349,7 @@ def test_invalid_method_not_applicable_is_a_user_error(tmp_path, capsys, monkeyp
     def refuse(scenario, **overrides):
         raise MethodNotApplicable("method 'exact' needs a torque-free body; this one has a torque")
 
-    monkeypatch.setattr("propagation.scenarios.propagate_scenario", refuse)
+    monkeypatch.setattr("attitude_lab.propagation.scenarios.scenario.propagate_scenario", refuse)
     out = tmp_path / "x.csv"
     rc, _, err = run_cli(["propagate", "seed_constant_torque", "--out", out], capsys)
     assert rc == 2
@@ -482,7 +482,7 @@ class _PortInUse(OSError):
 
 def _fake_app(monkeypatch, behaviour):
     calls = []
-    app = types.ModuleType("viewer.app")
+    app = types.ModuleType("attitude_lab.viewer.app")
     app.PortInUseError = _PortInUse
 
     def serve(scenario, *, host="127.0.0.1", port=8080):
@@ -490,7 +490,7 @@ def _fake_app(monkeypatch, behaviour):
         behaviour()
 
     app.serve = serve
-    monkeypatch.setitem(sys.modules, "viewer.app", app)
+    monkeypatch.setitem(sys.modules, "attitude_lab.viewer.app", app)
     return calls
 
 
@@ -535,7 +535,7 @@ def test_invalid_view_bad_scenario_and_port(monkeypatch, capsys):
 
 def _fake_screenshot(monkeypatch, behaviour):
     calls = []
-    mod = types.ModuleType("viewer.screenshot")
+    mod = types.ModuleType("attitude_lab.viewer.offline.screenshot")
 
     class BrowserNotFoundError(RuntimeError):
         pass
@@ -548,7 +548,7 @@ def _fake_screenshot(monkeypatch, behaviour):
         return Path(out)
 
     mod.take_screenshot = take_screenshot
-    monkeypatch.setitem(sys.modules, "viewer.screenshot", mod)
+    monkeypatch.setitem(sys.modules, "attitude_lab.viewer.offline.screenshot", mod)
     return calls
 
 
@@ -589,7 +589,7 @@ def test_invalid_screenshot_errors(tmp_path, monkeypatch, capsys):
 
 def _entry_point() -> list[str]:
     exe = Path(sys.executable).with_name("attitude")
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "attitude"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "attitude_lab"]
 
 
 def test_invariant_entry_point_subprocess(tmp_path):
@@ -609,7 +609,10 @@ def test_invariant_entry_point_subprocess(tmp_path):
     assert done.stderr.startswith("attitude: error: ") and "Traceback" not in done.stderr
     assert os.listdir(tmp_path) == []
     done = subprocess.run(
-        [sys.executable, "-m", "attitude", "--help"], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "attitude_lab", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert done.returncode == 0 and "usage: attitude" in done.stdout
 
@@ -618,7 +621,7 @@ def test_invariant_propagate_does_not_import_the_viewer_or_dask(tmp_path):
     out = str(tmp_path / "a.csv")
     code = (
         "import sys\n"
-        "from attitude.cli import main\n"
+        "from attitude_lab.cli.main import main\n"
         f"rc = main(['propagate', 'seed_torque_free', '--duration', '1', '--out', {out!r}])\n"
         "heavy = sorted(m for m in sys.modules if m.split('.')[0] in HEAVY or m in VIEWER)\n"
         "print(rc, heavy)\n"
@@ -626,7 +629,9 @@ def test_invariant_propagate_does_not_import_the_viewer_or_dask(tmp_path):
     code = code.replace(
         "HEAVY", "('viser', 'trimesh', 'playwright', 'dask', 'distributed', 'sweeps', 'pyarrow')"
     )
-    code = code.replace("VIEWER", "('viewer.app', 'viewer.screenshot')")
+    code = code.replace(
+        "VIEWER", "('attitude_lab.viewer.app', 'attitude_lab.viewer.offline.screenshot')"
+    )
     done = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
     )
@@ -639,7 +644,7 @@ def test_invariant_cli_module_has_no_heavy_imports():
 
 
 # ------------------------------------------------------------------------------------------
-# attitude sweep / sweep-plot: handed to sweeps.cli unparsed
+# attitude sweep / sweep-plot: handed to cli.sweep unparsed
 # ------------------------------------------------------------------------------------------
 
 
@@ -657,7 +662,7 @@ def test_invariant_help_lists_the_sweep_commands(capsys):
 def test_invariant_sweep_commands_get_exactly_the_arguments_after_their_name(
     command, function, monkeypatch, capsys
 ):
-    import sweeps.cli
+    import attitude_lab.cli.sweep as sweep_cli
 
     calls = []
 
@@ -665,7 +670,7 @@ def test_invariant_sweep_commands_get_exactly_the_arguments_after_their_name(
         calls.append(argv)
         return 1  # a sweep stopped part-way: the status must come through unchanged
 
-    monkeypatch.setattr(sweeps.cli, function, fake)
+    monkeypatch.setattr(sweep_cli, function, fake)
     argv = ["file.toml", "--out", "r.parquet", "--workers", "2", "--help", "--", "-x"]
     rc, _, _ = run_cli([command, *argv], capsys)
     assert rc == 1 and calls == [argv]
@@ -697,7 +702,7 @@ def test_invalid_sweep_commands_one_message_status_2(tmp_path, capsys):
 
 def test_invariant_python_dash_m_attitude_runs_a_sweep_subcommand():
     done = subprocess.run(
-        [sys.executable, "-m", "attitude", "sweep-plot", "--help"],
+        [sys.executable, "-m", "attitude_lab", "sweep-plot", "--help"],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -707,9 +712,10 @@ def test_invariant_python_dash_m_attitude_runs_a_sweep_subcommand():
 
 
 def test_invariant_cli_view_choices_are_the_viewers_views():
-    """The CLI's --view choices (kept in attitude.cli so the parser never imports viser) are
+    """The CLI's --view choices (kept in cli.main so the parser never imports viser) are
     exactly the views the viewer draws."""
-    from attitude.cli import VIEWS
-    from viewer.scene import VIEWS as SCENE_VIEWS
+    from attitude_lab.viewer.scene.views import VIEWS as SCENE_VIEWS
+
+    from attitude_lab.cli.main import VIEWS
 
     assert VIEWS == SCENE_VIEWS

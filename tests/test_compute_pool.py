@@ -1,4 +1,4 @@
-"""viewer.compute_pool: the tabs' computes in worker processes (issue 7.1, the latency tail).
+"""viewer.compute.pool: the tabs' computes in worker processes (issue 7.1, the latency tail).
 
 Oracles: the same compute on the calling thread (cross-implementation: identical arrays); the
 process table (/proc: which worker runs, at which nice value and scheduling class); the
@@ -17,13 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from server_process import descendants, heaviest_rate_scale
-
-from propagation.limits import PropagationCancelled
-from propagation.propagate import MethodNotApplicable
-from propagation.scenarios import load_scenario
-from viewer.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
-from viewer.compute_pool import (
+from attitude_lab.propagation.core.limits import PropagationCancelled
+from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
+from attitude_lab.viewer.compute.export import csv_bytes
+from attitude_lab.viewer.compute.pool import (
     PIPE_BYTES,
     AemExport,
     ComputePool,
@@ -32,9 +31,9 @@ from viewer.compute_pool import (
     CsvExport,
     compute_prepared,
 )
-from viewer.export import csv_bytes
-from viewer.exports_panel import aem_bytes
-from viewer.worker import CancelEvent
+from attitude_lab.viewer.compute.worker import CancelEvent
+from attitude_lab.viewer.panels.exports import aem_bytes
+from server_process import descendants, heaviest_rate_scale
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of propagation.conversions (Vincenzi sec. 2; docs/conventions.md).
+"""Tests of propagation.core.conversions (Vincenzi sec. 2; docs/conventions.md).
 
 Oracles, named in each test:
 * ``scipy``: ``scipy.spatial.transform.Rotation``, an independent implementation. Per
@@ -13,10 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.linalg import polar
-from scipy.spatial.transform import Rotation
-
-from propagation.conversions import (
+from attitude_lab.propagation.core.conversions import (
     EULER_SEQUENCES,
     GIMBAL_LOCK_THRESHOLD,
     dcm_to_euler,
@@ -28,6 +25,8 @@ from propagation.conversions import (
     unwrap_euler,
     validate_dcm,
 )
+from scipy.linalg import polar
+from scipy.spatial.transform import Rotation
 
 TAIT_BRYAN = [s for s in EULER_SEQUENCES if len(set(s)) == 3]
 PROPER = [s for s in EULER_SEQUENCES if s[0] == s[2]]
@@ -98,7 +97,7 @@ def test_scipy_oracle_quat_to_dcm_is_transposed_active_matrix():
 
 def test_invariant_quat_to_dcm_maps_inertial_to_body():
     # v_N = R(q) v_B (quat_rotate) and v_B = C v_N: C undoes the active rotation.
-    from propagation.quaternion import quat_rotate
+    from attitude_lab.propagation.core.quaternion import quat_rotate
 
     rng = np.random.default_rng(3)
     q = rng.normal(size=(50, 4))

@@ -1,7 +1,8 @@
-"""Tests of propagation.dissipation: the quasi-rigid body with internal dissipation (issue 9 §4).
+"""Tests of propagation.methods.dissipation: the quasi-rigid body with internal dissipation (issue
+9 §4).
 
 The model runs through the compiled kernels of the rigid body (``rk45``, ``dop853``:
-:func:`propagation.rk_driver.model_rhs`). Oracles, named in each test:
+:func:`propagation.methods.rk_driver.model_rhs`). Oracles, named in each test:
 
 * ``invariant``: the model's conservation laws, derived in the module docstring: ``h_N = R h_B``
   constant, ``|h_B|`` constant, ``T`` non-increasing with ``dT/dt = -lambda |h x w|^2``; the
@@ -19,25 +20,24 @@ from __future__ import annotations
 
 import math
 
+import attitude_lab.propagation as pr
 import numpy as np
 import pytest
-from cancel_cases import cancel_during
-from scipy.integrate import solve_ivp
-from scipy.spatial.transform import Rotation
-
-import propagation as pr
-from propagation import dop853 as dop853_module
-from propagation import rk45 as rk45_module
-from propagation import rk_driver
-from propagation.dissipation import (
+from attitude_lab.propagation.core.limits import PropagationCancelled, WorkLimitExceeded
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.dispatch import MethodNotApplicable, Problem, time_grid
+from attitude_lab.propagation.methods import dop853 as dop853_module
+from attitude_lab.propagation.methods import rk45 as rk45_module
+from attitude_lab.propagation.methods import rk_driver
+from attitude_lab.propagation.methods.dissipation import (
     DissipatedTrajectory,
     dissipative_rate,
     momentum_for_rate,
     run_dissipative,
 )
-from propagation.limits import PropagationCancelled, WorkLimitExceeded
-from propagation.propagate import MethodNotApplicable, Problem, time_grid
-from propagation.quaternion import rotation_angle_between
+from cancel_cases import cancel_during
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
 
 ROT = Rotation.from_euler("ZYX", [35.0, -20.0, 110.0], degrees=True).as_matrix()
 DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
@@ -199,7 +199,7 @@ def test_cross_compiled_kernel_matches_scipy_dop853_on_the_momentum_form(method)
 
 def test_cross_rk45_kernel_takes_scipy_rk45_steps_on_the_dissipative_model() -> None:
     """cross-implementation: the compiled rk45 kernel and ``scipy-rk45`` (scipy's RK45 on
-    :func:`propagation.dissipation.state_rhs`) take the same steps and agree to rounding."""
+    :func:`propagation.methods.dissipation.state_rhs`) take the same steps and agree to rounding."""
     inertia = ROT @ np.diag([10.0, 12.0, 15.0]) @ ROT.T
     kwargs = dict(
         inertia_B=inertia, omega0_B=[0.3, -1.2, 0.8], q0=DEFAULT_Q0, duration=20.0, step=0.1,
@@ -387,8 +387,12 @@ def test_readout_and_poinsot_follow_the_relaxation_invariant(explorer_run) -> No
     """invariant: the stability readout of the run goes from the minor-axis family (s near -1)
     across the separatrix to the major-axis family (s near +1) with T falling monotonically;
     Poinsot's plane keeps its normal (h_N fixed) and closes in on the centre (d = 2T/|h|)."""
-    from propagation.poinsot import poinsot_geometry
-    from propagation.stability import FAMILY_MAJOR, FAMILY_MINOR, stability_readout
+    from attitude_lab.propagation.analysis.poinsot import poinsot_geometry
+    from attitude_lab.propagation.analysis.stability import (
+        FAMILY_MAJOR,
+        FAMILY_MINOR,
+        stability_readout,
+    )
 
     run, *_ = explorer_run
     r = stability_readout(run)

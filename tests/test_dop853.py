@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.dynamics import state_rhs
+from attitude_lab.propagation.core.limits import PropagationCancelled, WorkLimitExceeded
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.dispatch import METHODS, Problem, time_grid
+from attitude_lab.propagation.methods import dop853 as dop853_module
 from scipy.integrate import DOP853, solve_ivp
-
-from propagation import dop853 as dop853_module
-from propagation import propagate
-from propagation.dynamics import state_rhs
-from propagation.limits import PropagationCancelled, WorkLimitExceeded
-from propagation.propagate import METHODS, Problem, time_grid
-from propagation.quaternion import rotation_angle_between
 
 SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
@@ -83,7 +82,7 @@ def test_cross_scipy_dop853_rejection_case_really_rejects():
 
 
 def test_registered_and_invariants_through_propagate():
-    assert METHODS["dop853"] == "propagation.dop853:run"
+    assert METHODS["dop853"] == "attitude_lab.propagation.methods.dop853:run"
     traj = propagate(
         inertia_B=SEED_INERTIA,
         omega0_B=SEED_OMEGA0,

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.core import dynamics as dyn
+from attitude_lab.propagation.core.quaternion import quat_multiply
 from oracles import SEED_INERTIA
 from scipy.spatial.transform import Rotation
-
-from propagation import dynamics as dyn
-from propagation.quaternion import quat_multiply
 
 
 def test_published_euler_equations_axisymmetric_textbook():
@@ -126,7 +125,7 @@ def test_cross_euler_rhs_equals_solve_form_and_inverts_euler_torque():
 def test_cross_compiled_rhs_equals_dynamics():
     """cross-implementation: the compiled rk45 kernel's own scalar right-hand side agrees with
     dynamics.state_rhs (quat_rate_components + euler_rate_components) to round-off."""
-    from propagation import rk45
+    from attitude_lab.propagation.methods import rk45
 
     q, w, m = _random_states(seed=5)
     inv = np.linalg.inv(_FULL_INERTIA)

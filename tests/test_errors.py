@@ -19,12 +19,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.dynamics import TorqueFunctionError
+from attitude_lab.propagation.io import atomic_write
+from attitude_lab.propagation.scenarios.scenario import (
+    ScenarioError,
+    load_scenario_text,
+    preset_text,
+)
 
-from attitude.cli import main
-from propagation import propagate
-from propagation.dynamics import TorqueFunctionError
-from propagation.io import atomic_write
-from propagation.scenarios import ScenarioError, load_scenario_text, preset_text
+from attitude_lab.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = preset_text("seed_torque_free")
@@ -203,7 +207,7 @@ def test_ctrl_c_during_propagate(tmp_path):
         BASE.replace("rates = [0.02, 0.35, -0.03]", "rates = [0.0, 1000.0, 0.0]"), "utf-8"
     )
     out = tmp_path / "out.csv"
-    cmd = [sys.executable, "-m", "attitude", "propagate", str(scenario), "--out", str(out)]
+    cmd = [sys.executable, "-m", "attitude_lab", "propagate", str(scenario), "--out", str(out)]
     proc = subprocess.Popen(
         [*cmd, "--max-steps", "100000000000"],
         stdout=subprocess.PIPE,
@@ -224,7 +228,7 @@ def test_ctrl_c_during_propagate(tmp_path):
 _WRITER = textwrap.dedent(
     """
     import sys, time
-    from propagation.io import atomic_write
+    from attitude_lab.propagation.io import atomic_write
 
     def write(fh):
         fh.write("partial")

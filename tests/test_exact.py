@@ -1,4 +1,4 @@
-"""Tests of propagation/exact.py, the closed-form torque-free method ``"exact"``.
+"""Tests of propagation/methods/exact.py, the closed-form torque-free method ``"exact"``.
 
 Oracles: ``cross`` = scipy ``solve_ivp(method="DOP853", rtol=1e-13, atol=1e-15)`` on the 7-state
 ODE of Vincenzi sec. 1 (``dynamics.state_rhs``; the long runs use a scalar transcription of it
@@ -14,26 +14,25 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0, dop853_reference
-from scipy.optimize import brentq
-from scipy.spatial.transform import Rotation
-from scipy.special import ellipk, ellipkm1
-
-from propagation import MethodNotApplicable, Problem, propagate
-from propagation.dynamics import angular_momentum_B, kinetic_energy, state_rhs
-from propagation.exact import (
+from attitude_lab.propagation import MethodNotApplicable, Problem, propagate
+from attitude_lab.propagation.core.dynamics import angular_momentum_B, kinetic_energy, state_rhs
+from attitude_lab.propagation.core.quaternion import (
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+    rotation_angle_between,
+)
+from attitude_lab.propagation.methods.exact import (
     classify_motion,
     flip_period,
     omega_period,
     run,
     torque_free_state,
 )
-from propagation.quaternion import (
-    quat_multiply,
-    quat_normalize,
-    quat_rotate,
-    rotation_angle_between,
-)
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0, dop853_reference
+from scipy.optimize import brentq
+from scipy.spatial.transform import Rotation
+from scipy.special import ellipk, ellipkm1
 
 Q0 = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
 I123 = np.diag([1.0, 2.0, 3.0])

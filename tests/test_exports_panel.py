@@ -1,4 +1,4 @@
-"""viewer.exports_panel: the AEM, lesson page and video exports of the panel.
+"""viewer.panels.exports: the AEM, lesson page and video exports of the panel.
 
 Oracles: the AEM reader (``propagation.io.read_aem``, written against the standard) reads the
 exported bytes back to the trajectory (cross-implementation); the command's own writer call
@@ -16,13 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from fake_viser_client import FakeClient, wait_shown
-
-from propagation.io import read_aem
-from propagation.limits import PropagationCancelled
-from propagation.scenarios import load_scenario, propagate_scenario
-from viewer.budget import MemoryLedger
-from viewer.exports_panel import (
+from attitude_lab.propagation.core.limits import PropagationCancelled
+from attitude_lab.propagation.io import read_aem
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+from attitude_lab.viewer.compute.budget import MemoryLedger
+from attitude_lab.viewer.panels.exports import (
     EXPORT_LABELS,
     VIDEO_DURATION_S,
     VIDEO_FPS,
@@ -30,8 +28,9 @@ from viewer.exports_panel import (
     lesson_page_bytes,
     video_bytes,
 )
-from viewer.scene import SpacecraftModel
-from viewer.session import Session
+from attitude_lab.viewer.scene.views import SpacecraftModel
+from attitude_lab.viewer.tab.session import Session
+from fake_viser_client import FakeClient, wait_shown
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +69,7 @@ def _read_back(data: bytes, tmp_path: Path):
 def test_cross_aem_bytes_read_back_equal_the_trajectory(short, tmp_path, private_tmp):
     scn, traj = short
     aem = _read_back(aem_bytes(scn, traj), tmp_path)
-    # write_aem's time tags: 14 decimals, so t to 1e-14 s (propagation.aem.write_aem)
+    # write_aem's time tags: 14 decimals, so t to 1e-14 s (propagation.io.aem.write_aem)
     np.testing.assert_allclose(aem.t, traj.t, rtol=0, atol=1e-14)
     np.testing.assert_allclose(aem.q_BN, traj.q, rtol=0, atol=1e-15)
     seg = aem.segments[0]
@@ -80,7 +79,7 @@ def test_cross_aem_bytes_read_back_equal_the_trajectory(short, tmp_path, private
 
 
 def test_cross_aem_bytes_are_the_commands_file(short, tmp_path):
-    from attitude.cli import _write_aem
+    from attitude_lab.cli.main import _write_aem
 
     scn, traj = short
     out = tmp_path / "cli.aem"

@@ -13,16 +13,15 @@ import time
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.core.limits import PropagationCancelled
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.app import ViewerApp
+from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S
+from attitude_lab.viewer.compute.display import prepare_display
+from attitude_lab.viewer.compute.worker import LatestOnlyRunner
+from attitude_lab.viewer.panels.gui import LABELS
 from raw_viser_client import RawClient
 from server_process import heaviest_rate_scale
-
-from propagation.limits import PropagationCancelled
-from propagation.scenarios import load_scenario
-from viewer.app import ViewerApp
-from viewer.budget import COMPUTE_BUDGET_S
-from viewer.display import prepare_display
-from viewer.gui import LABELS
-from viewer.worker import LatestOnlyRunner
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""viewer.fastpose against viser's own public setters (the oracle), on a real viser server.
+"""viewer.server.fastpose against viser's own public setters (the oracle), on a real viser server.
 
 Each fast write must leave the handle in the state the public setter leaves it in and queue
 a message equal, field by field, to the one the public setter queues; and it must really
@@ -12,8 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 import viser
-
-from viewer import fastpose
+from attitude_lab.viewer.server import fastpose
 
 
 @pytest.fixture(scope="module")
@@ -125,9 +124,9 @@ def test_invariant_falls_back_to_the_public_setter_without_viser_internals():
 
 
 def test_cross_plot_data_and_series_match_the_public_setters(server, monkeypatch):
-    # The per-second plot refresh of viewer.session: data from with_cursor, series styles.
-    from viewer.display import add_plot, plot_series_styles
-    from viewer.plots import PLOTS, with_cursor
+    # The per-second plot refresh of viewer.tab.session: data from with_cursor, series styles.
+    from attitude_lab.viewer.compute.display import add_plot, plot_series_styles
+    from attitude_lab.viewer.compute.plots import PLOTS, with_cursor
 
     spec = PLOTS[0]
     public, fast = add_plot(server.gui, spec), add_plot(server.gui, spec)

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from propagation.dynamics import angular_momentum_B, kinetic_energy, percent_variation
-from propagation.finish import finish_trajectory, fused_finish
-from propagation.quaternion import quat_continuous, quat_normalize, quat_rotate
+from attitude_lab.propagation.core.dynamics import (
+    angular_momentum_B,
+    kinetic_energy,
+    percent_variation,
+)
+from attitude_lab.propagation.core.finish import finish_trajectory, fused_finish
+from attitude_lab.propagation.core.quaternion import quat_continuous, quat_normalize, quat_rotate
 
 
 def _raw_series(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -67,7 +70,7 @@ def test_finish_trajectory_keeps_the_callers_array_unless_told() -> None:
 
 
 def test_derived_series_equals_numpy_formulas():
-    from propagation.finish import derived_series
+    from attitude_lab.propagation.core.finish import derived_series
 
     q_raw, omega, inertia, _ = _raw_series(300, 5)
     q = quat_normalize(q_raw)

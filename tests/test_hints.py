@@ -1,10 +1,10 @@
-"""Every input control of the panel has a tooltip (issue 9 sec. 6): viewer/hints.py.
+"""Every input control of the panel has a tooltip (issue 9 sec. 6): viewer/panels/hints.py.
 
 Oracle: what a browser tab receives. A raw websocket client (tests/raw_viser_client.py)
 connects to a real app and records the GUI messages; every control whose props carry a
 ``hint`` field (viser's inputs: slider, number, text, dropdown, checkbox, button, upload,
 vectors, colours, button groups) must arrive with a non-empty hint. A failure names the
-controls still without one: add their labels to ``viewer.hints.HINTS``.
+controls still without one: add their labels to ``viewer.panels.hints.HINTS``.
 """
 
 from __future__ import annotations
@@ -18,15 +18,14 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from attitude_lab.viewer.panels.hints import HINTS, apply_hints, hint_for, register_hints  # noqa: E402
 from raw_viser_client import RawClient  # noqa: E402
-
-from viewer.hints import HINTS, apply_hints, hint_for, register_hints  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def received() -> dict[str, dict]:
     """uuid -> props of every GUI element a freshly connected tab was sent."""
-    from viewer.app import ViewerApp
+    from attitude_lab.viewer.app import ViewerApp
 
     app = ViewerApp(port=0)
     app.start()
@@ -51,7 +50,7 @@ def test_invariant_every_input_control_has_a_hint(received):
     assert len(controls) >= 40, f"expected the whole panel, got {len(controls)} controls"
     missing = sorted(str(p["label"]) for p in controls.values() if not p.get("hint"))
     assert not missing, (
-        f"{len(missing)} control(s) without a tooltip; add them to viewer.hints.HINTS: "
+        f"{len(missing)} control(s) without a tooltip; add them to viewer.panels.hints.HINTS: "
         + "; ".join(repr(m) for m in missing)
     )
 

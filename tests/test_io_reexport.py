@@ -1,4 +1,4 @@
-"""``propagation.io`` re-exports the CCSDS AEM reader and writer, lazily (``propagation.aem``
+"""``propagation.io`` re-exports the CCSDS AEM reader and writer, lazily (``propagation.io.aem``
 imports ``propagation.io`` for its atomic writes, so an eager import would be circular)."""
 
 from __future__ import annotations
@@ -7,10 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import attitude_lab.propagation.io as io
+import attitude_lab.propagation.io.aem as aem
 import pytest
-
-import propagation.aem as aem
-import propagation.io as io
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,13 +23,18 @@ def test_invariant_io_names_are_the_aem_objects():
 
 
 @pytest.mark.parametrize(
-    "first", ["import propagation.aem", "from propagation.io import read_aem", "import propagation"]
+    "first",
+    [
+        "import attitude_lab.propagation.io.aem",
+        "from attitude_lab.propagation.io import read_aem",
+        "import attitude_lab.propagation",
+    ],
 )
 def test_invariant_no_circular_import_whichever_module_comes_first(first):
     code = (
         f"{first}\n"
-        "from propagation.io import AemError, read_aem, write_aem\n"
-        "import propagation.aem as aem\n"
+        "from attitude_lab.propagation.io import AemError, read_aem, write_aem\n"
+        "import attitude_lab.propagation.io.aem as aem\n"
         "assert read_aem is aem.read_aem and write_aem is aem.write_aem\n"
         "print(read_aem.__module__, AemError.__module__)\n"
     )
@@ -38,4 +42,7 @@ def test_invariant_no_circular_import_whichever_module_comes_first(first):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
     )
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["propagation.aem", "propagation.aem"]
+    assert done.stdout.split() == [
+        "attitude_lab.propagation.io.aem",
+        "attitude_lab.propagation.io.aem",
+    ]

@@ -7,7 +7,8 @@ Oracles, named in each test:
   sec. 4, Patera sec. 5) that two lesson presets restate.
 * ``invariant``: ``h_N`` fixed and ``T`` non-increasing under dissipation; which rate keeps
   its sign on each side of the separatrix; round trips through TOML.
-* ``cross-implementation``: ``propagation.stability`` classifies the separatrix presets; the
+* ``cross-implementation``: ``propagation.analysis.stability`` classifies the separatrix presets;
+the
   dissipative integrator at ``lambda = 0`` against the exact Jacobi solution.
 """
 
@@ -15,14 +16,18 @@ from __future__ import annotations
 
 import math
 
+import attitude_lab.propagation as pr
 import numpy as np
 import pytest
-
-import propagation as pr
-from propagation.dissipation import DissipatedTrajectory, run_dissipative
-from propagation.propagate import MethodNotApplicable
-from propagation.quaternion import rotation_angle_between
-from propagation.scenarios import (
+from attitude_lab.propagation.analysis.stability import (
+    FAMILY_MAJOR,
+    FAMILY_MINOR,
+    stability_readout,
+)
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory, run_dissipative
+from attitude_lab.propagation.scenarios.scenario import (
     ScenarioError,
     list_presets,
     load_scenario,
@@ -30,7 +35,6 @@ from propagation.scenarios import (
     preset_text,
     propagate_scenario,
 )
-from propagation.stability import FAMILY_MAJOR, FAMILY_MINOR, stability_readout
 
 EPS = np.finfo(float).eps
 LESSONS = [name for name, _ in list_presets() if name.startswith("lesson_")]

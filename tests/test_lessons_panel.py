@@ -1,4 +1,5 @@
-"""The Lesson panel and the dissipation controls on an in-process fake client (viewer.lessons).
+"""The Lesson panel and the dissipation controls on an in-process fake client
+(viewer.panels.lessons).
 
 Oracles: ``invariant`` (the panel shows the loaded scenario's own ``[lesson]``; an edit of the
 field is the scenario's ``dissipation`` after the recompute; a refused value leaves the last
@@ -10,20 +11,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from fake_viser_client import FakeClient, wait_shown
-
-from propagation.dissipation import DissipatedTrajectory
-from propagation.scenarios import load_scenario, load_scenario_text
-from viewer.gui import LABELS
-from viewer.lessons import (
+from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory
+from attitude_lab.propagation.scenarios.scenario import load_scenario, load_scenario_text
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.panels.lessons import (
     LESSON_LABELS,
     SLIDER_OFF,
     dissipation_to_slider,
     lesson_markdown,
     slider_to_dissipation,
 )
-from viewer.scene import SpacecraftModel
-from viewer.session import Session
+from attitude_lab.viewer.scene.views import SpacecraftModel
+from attitude_lab.viewer.tab.session import Session
+from fake_viser_client import FakeClient, wait_shown
 
 
 @pytest.fixture

@@ -13,11 +13,8 @@ import time
 
 import numpy as np
 import pytest
-from cancel_cases import cancel_during, heavy_calls
-
-from propagation import propagate
-from propagation import rk45 as rk45_module
-from propagation.limits import (
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.limits import (
     ADVICE,
     DEFAULT_MAX_STEPS,
     PropagationCancelled,
@@ -25,14 +22,16 @@ from propagation.limits import (
     WorkLimitExceeded,
     estimate_work,
 )
-from propagation.propagate import Problem, time_grid
-from propagation.rate_profiles import ConingProfile, propagate_prescribed
-from propagation.scenarios import (
+from attitude_lab.propagation.dispatch import Problem, time_grid
+from attitude_lab.propagation.methods import rk45 as rk45_module
+from attitude_lab.propagation.scenarios.rate_profiles import ConingProfile, propagate_prescribed
+from attitude_lab.propagation.scenarios.scenario import (
     estimate_scenario_work,
     list_presets,
     load_scenario,
     propagate_scenario,
 )
+from cancel_cases import cancel_during, heavy_calls
 
 INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 OMEGA0 = np.array([0.02, 0.35, -0.03])

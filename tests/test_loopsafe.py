@@ -1,4 +1,5 @@
-"""viewer.loopsafe: viser's buffer wake-up made thread-safe (invariants of asyncio's contract).
+"""viewer.server.loopsafe: viser's buffer wake-up made thread-safe (invariants of asyncio's
+contract).
 
 The oracle is asyncio's own rule: an event's waiters may only be touched in its loop's
 thread. A ``set()`` from another thread must leave them alone (only the flag is raised),
@@ -12,8 +13,7 @@ import asyncio
 import threading
 
 import viser
-
-from viewer import loopsafe
+from attitude_lab.viewer.server import loopsafe
 
 
 def _loop_thread() -> tuple[asyncio.AbstractEventLoop, threading.Thread]:

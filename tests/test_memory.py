@@ -15,12 +15,11 @@ import sys
 import time
 
 import pytest
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
+from attitude_lab.viewer.compute.budget import max_samples
+from attitude_lab.viewer.panels.gui import LABELS
 from raw_viser_client import RawClient
 from server_process import ServerProcess
-
-from propagation.scenarios import DEFAULT_PRESET, load_scenario
-from viewer.budget import max_samples
-from viewer.gui import LABELS
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 

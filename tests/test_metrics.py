@@ -1,4 +1,5 @@
-"""propagation.metrics: per-run reductions against textbook values and independent formulas."""
+"""propagation.analysis.metrics: per-run reductions against textbook values and independent
+formulas."""
 
 from __future__ import annotations
 
@@ -6,18 +7,17 @@ import math
 
 import numpy as np
 import pytest
-from scipy.special import ellipk
-
-from propagation import exact
-from propagation.metrics import (
+from attitude_lab.propagation.analysis.metrics import (
     METRIC_COLUMNS,
     check_metric_names,
     reference_trajectory,
     scenario_metrics,
     trajectory_metrics,
 )
-from propagation.propagate import propagate
-from propagation.scenarios import load_scenario
+from attitude_lab.propagation.dispatch import propagate
+from attitude_lab.propagation.methods import exact
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from scipy.special import ellipk
 
 
 def textbook_flip_period(moments, omega_P) -> float:

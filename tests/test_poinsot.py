@@ -1,4 +1,4 @@
-"""Tests of propagation.poinsot: Poinsot's construction (issue 9, section 1).
+"""Tests of propagation.analysis.poinsot: Poinsot's construction (issue 9, section 1).
 
 Oracles, named in each test:
 * ``invariant``: the defining equations, evaluated in body axes with ``inertia_B`` itself (not
@@ -18,12 +18,10 @@ from __future__ import annotations
 
 import math
 
+import attitude_lab.propagation as pr
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-import propagation as pr
-from propagation.poinsot import (
+from attitude_lab.propagation.analysis.poinsot import (
     PoinsotGeometry,
     cone_half_angles,
     cone_mesh,
@@ -33,7 +31,8 @@ from propagation.poinsot import (
     pose_ellipsoid,
     pose_plane,
 )
-from propagation.quaternion import quat_conjugate, quat_multiply
+from attitude_lab.propagation.core.quaternion import quat_conjugate, quat_multiply
+from scipy.spatial.transform import Rotation
 
 DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 DEFAULT_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
@@ -356,7 +355,7 @@ def test_plane_frames_orthonormal_and_disc_covers_herpolhode_invariant() -> None
 
 def test_polhode_loop_contains_run_cross_implementation() -> None:
     """cross-implementation: the closed polhode (momentum-space geometry of
-    propagation.polhode, mapped by I^-1) passes through every propagated omega_B sample."""
+    propagation.analysis.polhode, mapped by I^-1) passes through every propagated omega_B sample."""
     traj = run("tumbling", "rk45")
     geom = poinsot_geometry(traj, n_loop=4096)
     loop = geom.polhode_loop_B

@@ -1,4 +1,5 @@
-"""Tests of viewer.poinsot_view: the Poinsot view's scene data and per-frame poses (no browser).
+"""Tests of viewer.scene.poinsot_view: the Poinsot view's scene data and per-frame poses (no
+browser).
 
 Oracles, named in each test:
 * ``invariant``: what is drawn satisfies the construction's equations, evaluated on the drawn
@@ -9,7 +10,8 @@ Oracles, named in each test:
 * ``published``: the axisymmetric top's herpolhode is a circle of radius ``|omega| sin gamma``
   with ``tan beta = |w_t| / |w_s|``, ``tan theta = I_t |w_t| / (I_s |w_s|)``,
   ``gamma = |beta - theta|`` (Vincenzi sec. 3; Landau & Lifshitz, Mechanics, §37).
-* ``cross``: the per-frame plain-float plane frame against ``propagation.poinsot.plane_frames``
+* ``cross``: the per-frame plain-float plane frame against
+``propagation.analysis.poinsot.plane_frames``
   (numpy), and rotations against ``scipy.spatial.transform.Rotation``.
 """
 
@@ -17,15 +19,12 @@ from __future__ import annotations
 
 import math
 
+import attitude_lab.propagation as pr
 import numpy as np
 import pytest
-from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
-from scipy.spatial.transform import Rotation
-
-import propagation as pr
-from propagation.poinsot import plane_frames
-from propagation.scenarios import load_scenario, propagate_scenario
-from viewer.poinsot_view import (
+from attitude_lab.propagation.analysis.poinsot import plane_frames
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+from attitude_lab.viewer.scene.poinsot_view import (
     ELEMENTS,
     H_ARROW_FACTOR,
     POINSOT_RADIUS,
@@ -33,6 +32,8 @@ from viewer.poinsot_view import (
     poinsot_pose,
     prepare_poinsot,
 )
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
+from scipy.spatial.transform import Rotation
 
 DEFAULT_INERTIA, DEFAULT_Q0 = SEED_INERTIA, SEED_Q0
 
@@ -157,7 +158,7 @@ def test_published_axisymmetric_herpolhode_is_a_circle_of_closed_form_radius() -
 
 def _ndc(points: np.ndarray, framing, aspect: float) -> tuple[np.ndarray, np.ndarray]:
     """NDC x, y of world points seen by the camera of ``framing`` (fov 75 deg, as the app)."""
-    from viewer.scene import camera_basis
+    from attitude_lab.viewer.scene.views import camera_basis
 
     to_camera, right, up = camera_basis()
     tan_half = math.tan(math.radians(75.0) / 2)
@@ -172,7 +173,7 @@ ASPECTS = (1276 / 1000, 956 / 720, 700 / 768, 16 / 9)
 def test_invariant_everything_drawn_stays_inside_the_frame() -> None:
     # The camera is framed once for hull_points(), whatever the trajectory: every drawn point
     # of every pose must then be on the canvas (torque-free, torque, prescribed rates).
-    from viewer.scene import frame_view
+    from attitude_lab.viewer.scene.views import frame_view
 
     scenarios = [load_scenario(n) for n in ("seed_constant_torque", "pure_coning")]
     scenarios = [s.replace(duration=min(float(s.duration), 200.0)) for s in scenarios]
@@ -247,9 +248,9 @@ def test_invariant_body_at_rest_has_no_construction() -> None:
 
 
 def test_invariant_elements_and_views_registered() -> None:
-    from viewer.scene import ELEMENTS as SCENE_ELEMENTS
-    from viewer.scene import VIEWS
-    from viewer.screenshot import VIEWS as SHOT_VIEWS
+    from attitude_lab.viewer.offline.screenshot import VIEWS as SHOT_VIEWS
+    from attitude_lab.viewer.scene.views import ELEMENTS as SCENE_ELEMENTS
+    from attitude_lab.viewer.scene.views import VIEWS
 
     assert "poinsot" in VIEWS and "poinsot" in SHOT_VIEWS
     for key, label in ELEMENTS.items():
@@ -258,7 +259,7 @@ def test_invariant_elements_and_views_registered() -> None:
 
 @pytest.mark.parametrize("aspect", ASPECTS)
 def test_invariant_poinsot_framing_fits_and_fills(aspect) -> None:
-    from viewer.scene import frame_view
+    from attitude_lab.viewer.scene.views import frame_view
 
     f = frame_view("poinsot", aspect=aspect)
     assert f.layout == "single" and f.fill_height >= 0.6
@@ -272,10 +273,9 @@ def test_invariant_session_builds_and_sends_the_view_only_when_shown() -> None:
     # A tab on another view computes no Poinsot data and sends no Poinsot mesh; picking the
     # view builds and sends it once; while the view is shown every compute builds it.
     import trimesh
+    from attitude_lab.viewer.scene.views import SpacecraftModel
+    from attitude_lab.viewer.tab.session import Session
     from fake_viser_client import FakeClient, wait_shown
-
-    from viewer.scene import SpacecraftModel
-    from viewer.session import Session
 
     box = trimesh.creation.box(extents=(1.2, 1.0, 1.4))
     scenario = load_scenario("dzhanibekov").replace(duration=10.0)

@@ -1,4 +1,4 @@
-"""Tests of propagation.polhode: momentum-space geometry of Vincenzi sec. 3.
+"""Tests of propagation.analysis.polhode: momentum-space geometry of Vincenzi sec. 3.
 
 Oracles, named in each test:
 * ``invariant``: the defining equations, evaluated in body axes without the principal frame:
@@ -12,17 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
-
-from propagation.polhode import (
+from attitude_lab.propagation.analysis.polhode import (
     energy_ellipsoid_mesh,
     momentum_sphere_mesh,
     polhode_curve,
     principal_frame,
     separatrices,
 )
+from scipy.integrate import solve_ivp
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 #: Relative residual of the defining equations at every vertex / curve point.
 REL_TOL = 1e-12

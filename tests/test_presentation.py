@@ -1,4 +1,5 @@
-"""Presenter setting and polhode trail (issue 9 sec. 6, issue 7 sec. 4): viewer/presentation.py.
+"""Presenter setting and polhode trail (issue 9 sec. 6, issue 7 sec. 4):
+viewer/panels/presentation.py.
 
 Oracles: the definitions of the pure helpers checked against brute-force recounts
 (cross-implementation), invariants of the chunking (the revealed chunks and the head are
@@ -11,9 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from propagation.scenarios import load_scenario, propagate_scenario
-from viewer.presentation import (
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+from attitude_lab.viewer.panels.presentation import (
     PRESENTATION_LABELS,
     THEMES,
     PresentationController,
@@ -128,7 +128,7 @@ def test_published_every_line_colour_has_3_to_1_contrast_on_its_canvas(name):
 
 
 def test_invariant_light_theme_is_todays_scene_and_presenter_is_larger():
-    from viewer.scene import RED
+    from attitude_lab.viewer.scene.views import RED
 
     assert THEMES["light"].path == RED and not THEMES["light"].dark_mode
     assert THEMES["dark"].dark_mode
@@ -150,8 +150,11 @@ class _Client:
 @pytest.fixture(scope="module")
 def scene_setup():
     import viser
-
-    from viewer.scene import SceneHandles, load_spacecraft_model, prepare_geometry
+    from attitude_lab.viewer.scene.views import (
+        SceneHandles,
+        load_spacecraft_model,
+        prepare_geometry,
+    )
 
     server = viser.ViserServer(port=0, verbose=False)
     try:

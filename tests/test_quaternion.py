@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.core import quaternion as qa
 from scipy.spatial.transform import Rotation
-
-from propagation import quaternion as qa
 
 RNG = np.random.default_rng(20261214)
 

@@ -1,4 +1,5 @@
-"""Tests of propagation.rate_profiles: Patera's prescribed rate histories (Tables 1-2, Section 5).
+"""Tests of propagation.scenarios.rate_profiles: Patera's prescribed rate histories (Tables 1-2,
+Section 5).
 
 Oracles: the classical torque-free axisymmetric solution and DOP853 at rtol 1e-13 on
 ``q_dot = 1/2 q ⊗ omega(t)`` (cross); numerical quadrature and finite differences of the
@@ -12,15 +13,14 @@ import math
 
 import numpy as np
 import pytest
-from oracles import PATERA_TABLE1, PATERA_TABLE2, classical_axisymmetric, patera_table2_rhs
-from scipy.integrate import quad, solve_ivp
-
-from propagation import rate_profiles as rp
-from propagation.quaternion import (
+from attitude_lab.propagation.core.quaternion import (
     quat_multiply,
     quat_normalize,
     rotation_angle_between,
 )
+from attitude_lab.propagation.scenarios import rate_profiles as rp
+from oracles import PATERA_TABLE1, PATERA_TABLE2, classical_axisymmetric, patera_table2_rhs
+from scipy.integrate import quad, solve_ivp
 
 EPS = np.finfo(float).eps
 

@@ -1,11 +1,12 @@
-"""Tests of viewer.readouts: the Physics and Conventions readouts, flip markers, gimbal shading.
+"""Tests of viewer.panels.readouts: the Physics and Conventions readouts, flip markers, gimbal
+shading.
 
 Oracles, named in each test:
 * ``independent``: the readout's numbers (parsed back from its markdown) against values the
   test computes itself from the trajectory (``T = 1/2 w . I w``, ``|h| = |I w|``, the moments
   from ``numpy.linalg.eigvalsh``) or from scipy's ``Rotation`` (DCM, Euler angles, attitudes
   at known singular points, the round-trip rotation angle).
-* ``cross-implementation``: the flip period predicted by ``propagation.exact.flip_period``
+* ``cross-implementation``: the flip period predicted by ``propagation.methods.exact.flip_period``
   against the one measured from the rk45 samples, both as the page shows them.
 * ``invariant``: the extra plot series leave the plotted lines unchanged and mark exactly the
   flip times; the gimbal band is where scipy's middle angle is within the threshold.
@@ -16,16 +17,14 @@ from __future__ import annotations
 import math
 import re
 
+import attitude_lab.propagation as pr
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-import propagation as pr
-from propagation.conversions import EULER_SEQUENCES, GIMBAL_LOCK_THRESHOLD
-from propagation.exact import flip_period
-from propagation.stability import stability_readout
-from viewer.display import prepare_display, with_plots
-from viewer.readouts import (
+from attitude_lab.propagation.analysis.stability import stability_readout
+from attitude_lab.propagation.core.conversions import EULER_SEQUENCES, GIMBAL_LOCK_THRESHOLD
+from attitude_lab.propagation.methods.exact import flip_period
+from attitude_lab.viewer.compute.display import prepare_display, with_plots
+from attitude_lab.viewer.panels.readouts import (
     GIMBAL_WARN_DEG,
     READOUT_SAMPLES,
     PhysicsData,
@@ -39,6 +38,7 @@ from viewer.readouts import (
     physics_markdown,
     with_extra_series,
 )
+from scipy.spatial.transform import Rotation
 
 NUM = r"([-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?)"
 
@@ -104,7 +104,7 @@ def test_physics_T_h_D_family_independent(dzhanibekov, t) -> None:
     s = number_after(text, "separatrix distance s =")
     d = h * h / (2 * T)
     width = moments[2] - moments[1] if d > moments[1] else moments[1] - moments[0]
-    expected = (d - moments[1]) / width  # the definition in propagation.stability
+    expected = (d - moments[1]) / width  # the definition in propagation.analysis.stability
     assert s == pytest.approx(expected, rel=1e-3)
     assert "tumbling" in text  # |s| ~ 2.5e-5: the Dzhanibekov preset hugs the separatrix
 
@@ -113,7 +113,8 @@ def test_physics_T_h_D_family_independent(dzhanibekov, t) -> None:
 def test_physics_matches_the_vectorised_stability_readout_cross_implementation(name) -> None:
     """cross-implementation: the one-sample figures shown (family, s, nutation, periods) and
     the per-run ones (predicted flip times, measured period) equal the vectorised
-    propagation.stability.stability_readout of the whole trajectory, torque-free and torqued."""
+    propagation.analysis.stability.stability_readout of the whole
+    trajectory, torque-free and torqued."""
     p = prepare_display(pr.load_scenario(name))
     ref = stability_readout(p.trajectory)
     np.testing.assert_array_equal(p.readouts.flip_times, ref.predicted_flip_times)
@@ -133,7 +134,7 @@ def test_physics_matches_the_vectorised_stability_readout_cross_implementation(n
 
 
 def test_dissipative_run_predicts_no_flip_times() -> None:
-    """Energy dissipation without torque (Explorer 1, propagation.dissipation): T decays, so
+    """Energy dissipation without torque (Explorer 1, propagation.methods.dissipation): T decays, so
     the closed form from t = 0 does not hold; no flip times are marked and the flip period is
     called osculating; T shown is the run's (the rigid rate's, not the frame rate's)."""
     inertia = np.diag([10.0, 12.0, 15.0])

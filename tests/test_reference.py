@@ -1,4 +1,4 @@
-"""The reference solution of the viewer (viewer/reference.py; issue 9 section 3).
+"""The reference solution of the viewer (viewer/panels/reference.py; issue 9 section 3).
 
 Oracles: scipy's Rotation for the attitude error angle (cross-implementation); the torque-free
 closed form ``"exact"`` and a tighter dop853 run as the truth the reference must beat
@@ -11,14 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from fake_viser_client import FakeClient, wait_shown
-from scipy.spatial.transform import Rotation
-
-from propagation.quaternion import rotation_angle_between
-from propagation.scenarios import load_scenario, propagate_scenario
-from viewer.budget import COMPUTE_BYTES_PER_SAMPLE
-from viewer.gui import LABELS
-from viewer.reference import (
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+from attitude_lab.viewer.compute.budget import COMPUTE_BYTES_PER_SAMPLE
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.panels.reference import (
     REFERENCE_ATOL,
     REFERENCE_LABELS,
     REFERENCE_RTOL,
@@ -29,8 +26,10 @@ from viewer.reference import (
     reference_scenario,
     reference_spec,
 )
-from viewer.scene import SpacecraftModel
-from viewer.session import Session
+from attitude_lab.viewer.scene.views import SpacecraftModel
+from attitude_lab.viewer.tab.session import Session
+from fake_viser_client import FakeClient, wait_shown
+from scipy.spatial.transform import Rotation
 
 
 def _scipy_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -315,8 +314,8 @@ def test_invariant_standard_frequency_in_the_panel_moves_the_error(session):
 def test_invariant_reference_on_its_own_thread_is_the_same_and_cancels():
     import threading
 
-    from propagation.limits import PropagationCancelled
-    from viewer.reference import start_reference
+    from attitude_lab.propagation.core.limits import PropagationCancelled
+    from attitude_lab.viewer.panels.reference import start_reference
 
     s, traj = _run(load_scenario("seed_constant_torque"), duration=100.0, rtol=1e-9, atol=1e-9)
     pending = start_reference(s)

@@ -1,4 +1,4 @@
-"""Re-framing on canvas changes (viewer.session._reframe_if_resized), through a raw client.
+"""Re-framing on canvas changes (viewer.tab.session._reframe_if_resized), through a raw client.
 
 Oracle: what the browser reports. viser's adaptive pixel ratio shrinks a slow renderer's
 drawing buffer (e.g. 956 x 720 to 836 x 630 px), moving the reported aspect by well under
@@ -14,9 +14,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from attitude_lab.viewer.tab.session import REFRAME_ASPECT_RTOL  # noqa: E402
 from raw_viser_client import RawClient  # noqa: E402
-
-from viewer.session import REFRAME_ASPECT_RTOL  # noqa: E402
 
 
 def _camera(width: int, height: int) -> dict:

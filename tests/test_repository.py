@@ -18,7 +18,8 @@ strings so that a rule that matches nothing (or everything) is caught.
 * Every relative link in the README and ``docs/`` points to a file of the repository (and an
   anchor, if given, to a heading of that file).
 * Every test cited as ``tests/....py::test_name`` anywhere exists.
-* Every third-party module imported by ``attitude/``, ``propagation/``, ``viewer/``, ``sweeps/``
+* Every third-party module imported by ``attitude_lab/cli/``, ``propagation/``, ``viewer/``,
+``sweeps/``
   or ``assets/`` (shipped as ``viewer.assets``) is declared in ``[project].dependencies``;
   imports inside a ``try`` that catches ``ImportError`` are optional and exempt.
 """
@@ -39,8 +40,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-FIRST_PARTY = {"attitude", "propagation", "viewer", "assets", "sweeps"}
-RUNTIME_DIRS = ("attitude", "propagation", "viewer", "assets", "sweeps")
+FIRST_PARTY = {"attitude_lab", "propagation", "viewer", "assets", "sweeps"}
+RUNTIME_DIRS = ("attitude_lab", "propagation", "viewer", "assets", "sweeps")
 
 SHARED = re.compile(r"\.\./shared\b")
 SOURCE_LABEL = re.compile(r"seed[\s_-]*00\d", re.IGNORECASE)
@@ -306,7 +307,7 @@ def test_invariant_heading_anchors_follow_github():
 def test_invariant_import_check_on_synthetic_sources():
     src = (
         "import numpy as np\nimport os, json\nfrom imageio import v3\nfrom . import sibling\n"
-        "from propagation.quaternion import quat_rotate\n"
+        "from propagation.core.quaternion import quat_rotate\n"
         "def f():\n    import tomli_w\n"
         "try:\n    import numbalsoda\nexcept ImportError:\n    numbalsoda = None\n"
     )

@@ -1,4 +1,4 @@
-"""viewer.results_map: a sweep's results file parsed from its bytes, its map, a row reopened.
+"""viewer.panels.results_map: a sweep's results file parsed from its bytes, its map, a row reopened.
 
 Oracles: the sweep's own run (``sweeps.spec.apply_parameters`` on the sweep's base, what
 ``sweeps.runner.run_batch`` propagated) against the scenario reopened from the row's TOML,
@@ -17,21 +17,20 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import trimesh
-from fake_viser_client import FakeClient, wait_shown
-
-from propagation.scenarios import load_scenario, propagate_scenario
-from sweeps.runner import SCENARIO_COLUMN, output_schema, run_batch
-from sweeps.spec import apply_parameters, build_plan, load_sweep_text
-from viewer import results_map as rm
-from viewer.results_map import (
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
+from attitude_lab.sweeps.runner import SCENARIO_COLUMN, output_schema, run_batch
+from attitude_lab.sweeps.spec import apply_parameters, build_plan, load_sweep_text
+from attitude_lab.viewer.panels import results_map as rm
+from attitude_lab.viewer.panels.results_map import (
     MAP_CENTER,
     MAP_SIZE,
     map_points,
     parse_results,
     scenario_of_row,
 )
-from viewer.scene import SpacecraftModel, camera_basis
-from viewer.session import Session
+from attitude_lab.viewer.scene.views import SpacecraftModel, camera_basis
+from attitude_lab.viewer.tab.session import Session
+from fake_viser_client import FakeClient, wait_shown
 
 TINY = """
 name = "tiny"
@@ -214,7 +213,7 @@ def _in_frame(point, pos, look, aspect: float, fov_deg: float = 75.0) -> bool:
 
 def test_invariant_map_and_views_never_share_a_frame():
     """The map is outside the views' frame, and the views outside the map's."""
-    from viewer.scene import frame_view
+    from attitude_lab.viewer.scene.views import frame_view
 
     for aspect in (0.6, 16 / 9, 3.0, 8.0):
         views = frame_view("both", aspect=aspect)
@@ -235,7 +234,7 @@ def test_invariant_camera_stays_on_the_map_when_the_canvas_aspect_changes(tiny):
     """While the map is shown, a new canvas aspect (a resized window, or viser's adaptive
     pixel ratio shrinking the drawing buffer: 956 x 720 px at 0.875 is 836 x 630) frames the
     map again for it, never the views; choosing a view puts the map away."""
-    from viewer.scene import frame_view
+    from attitude_lab.viewer.scene.views import frame_view
 
     _plan, data = tiny
     scn = load_scenario("seed_torque_free").replace(duration=20.0)

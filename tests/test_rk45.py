@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.dynamics import inertial_torque, state_rhs
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.dispatch import Problem, run_problem, time_grid
+from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL, run, run_scipy
 from scipy.integrate import simpson, solve_ivp
 from scipy.spatial.transform import Rotation
-
-from propagation import propagate
-from propagation.dynamics import inertial_torque, state_rhs
-from propagation.propagate import Problem, run_problem, time_grid
-from propagation.quaternion import rotation_angle_between
-from propagation.rk45 import DEFAULT_ATOL, DEFAULT_RTOL, run, run_scipy
 
 # Vincenzi's torque-free scenario (Vincenzi sec. 3; the scenarios preset has the same values).
 SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
@@ -230,7 +229,7 @@ def test_cross_rk45_scipy_rk45_same_defaults():
 
 
 def test_cross_sensor_frame_initial_attitude_propagation():
-    from propagation.conversions import quat_to_dcm
+    from attitude_lab.propagation.core.conversions import quat_to_dcm
 
     q_s = Rotation.from_rotvec([0.2, -0.9, 1.3]).as_quat()
     kw = dict(inertia_B=SEED_INERTIA, omega0_B=SEED_OMEGA0, duration=20.0, step=0.5)

@@ -3,7 +3,7 @@ its TOML round trip, the work estimate, and ``attitude propagate``.
 
 Oracles: ``invariant`` (round trips; the CSV's ``h``/``T`` columns are the run's momentum and
 energy, ``h_N`` fixed), ``published`` (the model's energy law ``dT/dt = -lambda |h x w|^2``,
-:mod:`propagation.dissipation`), ``cross-implementation`` (the estimate against the steps
+:mod:`propagation.methods.dissipation`), ``cross-implementation`` (the estimate against the steps
 actually taken).
 """
 
@@ -11,18 +11,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from cli_helpers import read_csv, run_cli
-
-from propagation.dissipation import dissipative_rate, estimate_dissipative_work, momentum_for_rate
-from propagation.lessons import Lesson
-from propagation.quaternion import quat_rotate
-from propagation.scenarios import (
+from attitude_lab.propagation.core.quaternion import quat_rotate
+from attitude_lab.propagation.methods.dissipation import (
+    dissipative_rate,
+    estimate_dissipative_work,
+    momentum_for_rate,
+)
+from attitude_lab.propagation.scenarios.lessons import Lesson
+from attitude_lab.propagation.scenarios.scenario import (
     ScenarioError,
     estimate_scenario_work,
     load_scenario,
     load_scenario_text,
     propagate_scenario,
 )
+from cli_helpers import read_csv, run_cli
 
 
 def test_invariant_field_defaults_validation_and_toml_round_trip():

@@ -1,6 +1,6 @@
 """The scenario key ``[propagation] epoch``: time 0 of a run, an ISO 8601 UTC time tag.
 
-Oracles: the CCSDS time-tag rules of ``propagation.aem.parse_epoch`` (504.0-B-2 6.8.9: the
+Oracles: the CCSDS time-tag rules of ``propagation.io.aem.parse_epoch`` (504.0-B-2 6.8.9: the
 canonical text names the same instant as the text given), Python's ``datetime`` for the
 calendar, the IERS leap-second list (2016-12-31 had one, 2017-12-31 did not) and the TOML
 datetime forms (naive = local, with ``Z`` or an offset).
@@ -11,9 +11,13 @@ from __future__ import annotations
 import datetime as dt
 
 import pytest
-
-from propagation.aem import DEFAULT_EPOCH, parse_epoch
-from propagation.scenarios import ScenarioError, load_scenario, load_scenario_text, preset_text
+from attitude_lab.propagation.io.aem import DEFAULT_EPOCH, parse_epoch
+from attitude_lab.propagation.scenarios.scenario import (
+    ScenarioError,
+    load_scenario,
+    load_scenario_text,
+    preset_text,
+)
 
 BASE = preset_text("seed_torque_free")
 

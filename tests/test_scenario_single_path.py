@@ -1,6 +1,7 @@
 """Scenario values are validated once, at the boundary (issue 8): invariants of the one path.
 
-The loader (``propagation.scenarios._parse``) checks only a file's structure and hands every
+The loader (``propagation.scenarios.scenario._parse``) checks only a file's structure and hands
+every
 value to ``_validate_fields``, the validator the public ``Scenario`` constructor runs; it then
 builds the Scenario from the checked values without checking them again. These tests count
 the checks while a file loads and check that each bad value is reported exactly once.
@@ -14,9 +15,8 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
-
-from propagation import scenarios
-from propagation.scenarios import (
+from attitude_lab.propagation.scenarios import scenario as scenarios
+from attitude_lab.propagation.scenarios.scenario import (
     InitialAttitude,
     Scenario,
     ScenarioError,

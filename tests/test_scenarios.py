@@ -15,12 +15,8 @@ import types
 import numpy as np
 import pytest
 import tomli_w
-from scipy.integrate import solve_ivp
-from scipy.spatial.transform import Rotation
-from scipy.special import ellipk
-
-from propagation.quaternion import rotation_angle_between
-from propagation.scenarios import (
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.scenarios.scenario import (
     DEFAULT_PRESET,
     InitialAttitude,
     ScenarioError,
@@ -29,6 +25,9 @@ from propagation.scenarios import (
     load_scenario_text,
     propagate_scenario,
 )
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
+from scipy.special import ellipk
 
 SEED_INERTIA = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
 SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]  # Vincenzi sec. 3
@@ -241,7 +240,7 @@ def test_cross_dop853_propagate_scenario_carries_every_value():
 def test_invariant_kinematics_scenario_calls_rate_profiles(monkeypatch):
     """The [kinematics] path hands the table, grid, q0 and inertia to rate_profiles."""
     calls = {}
-    fake = types.ModuleType("propagation.rate_profiles")
+    fake = types.ModuleType("attitude_lab.propagation.scenarios.rate_profiles")
 
     def profile_from_mapping(mapping, *, where):
         calls["mapping"] = (dict(mapping), where)
@@ -256,7 +255,7 @@ def test_invariant_kinematics_scenario_calls_rate_profiles(monkeypatch):
 
     fake.profile_from_mapping = profile_from_mapping
     fake.propagate_prescribed = propagate_prescribed
-    monkeypatch.setitem(sys.modules, "propagation.rate_profiles", fake)
+    monkeypatch.setitem(sys.modules, "attitude_lab.propagation.scenarios.rate_profiles", fake)
 
     s = load_scenario("patera_table2_case3")
     assert calls["mapping"][1] == "kinematics"

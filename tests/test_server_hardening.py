@@ -18,17 +18,21 @@ import numpy as np
 import pytest
 import trimesh
 import websockets
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer import app as app_module
+from attitude_lab.viewer.app import PortInUseError, PortPermissionError, ViewerApp, check_port_free
+from attitude_lab.viewer.compute.budget import (
+    COMPUTE_BUDGET_S,
+    BudgetExceeded,
+    MemoryLedger,
+    admit_compute,
+)
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.scene.views import SpacecraftModel
+from attitude_lab.viewer.server.security import UPLOAD_MAX_BYTES, OriginPolicy, bounded_problems
+from attitude_lab.viewer.tab.session import Session
 from fake_viser_client import FakeClient
 from raw_viser_client import RawClient, http_status, upgrade_headers
-
-from propagation.scenarios import load_scenario
-from viewer import app as app_module
-from viewer.app import PortInUseError, PortPermissionError, ViewerApp, check_port_free
-from viewer.budget import COMPUTE_BUDGET_S, BudgetExceeded, MemoryLedger, admit_compute
-from viewer.gui import LABELS
-from viewer.scene import SpacecraftModel
-from viewer.security import UPLOAD_MAX_BYTES, OriginPolicy, bounded_problems
-from viewer.session import Session
 
 SPEED = LABELS["speed"]
 PRESET = LABELS["preset"]

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S
+from attitude_lab.viewer.panels.gui import LABELS
 from raw_viser_client import RawClient
 from server_process import ServerProcess, heaviest_rate_scale, port_is_free
-
-from propagation.scenarios import load_scenario
-from viewer.budget import COMPUTE_BUDGET_S
-from viewer.gui import LABELS
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

@@ -1,4 +1,4 @@
-"""Tests of propagation.slewing (Patera): frames and signs, Sections 2-5 and 7.
+"""Tests of propagation.methods.slewing (Patera): frames and signs, Sections 2-5 and 7.
 
 Oracles: the classical torque-free axisymmetric solution (tests/oracles.py) and scipy's DOP853 at
 rtol 1e-13 on ``q_dot = 1/2 q ⊗ omega`` (cross); identities the paper states (invariants);
@@ -12,17 +12,15 @@ import time
 
 import numpy as np
 import pytest
-from oracles import classical_axisymmetric
-from scipy.integrate import solve_ivp
-from scipy.spatial.transform import Rotation
-
-from propagation import propagate
-from propagation import slewing as sl
-from propagation.dynamics import euler_rhs, euler_rhs_function, quat_rate, state_rhs
-from propagation.exact import torque_free_state as exact_state
-from propagation.limits import PropagationCancelled, WorkLimitExceeded
-from propagation.propagate import Problem
-from propagation.quaternion import (
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.dynamics import (
+    euler_rhs,
+    euler_rhs_function,
+    quat_rate,
+    state_rhs,
+)
+from attitude_lab.propagation.core.limits import PropagationCancelled, WorkLimitExceeded
+from attitude_lab.propagation.core.quaternion import (
     quat_angle,
     quat_conjugate,
     quat_cumprod,
@@ -34,7 +32,13 @@ from propagation.quaternion import (
     quat_rotate,
     rotation_angle_between,
 )
-from propagation.rate_history import dense_rates
+from attitude_lab.propagation.dispatch import Problem
+from attitude_lab.propagation.methods import slewing as sl
+from attitude_lab.propagation.methods.exact import torque_free_state as exact_state
+from attitude_lab.propagation.methods.rate_history import dense_rates
+from oracles import classical_axisymmetric
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
 
 EPS = np.finfo(float).eps
 Z = np.array([0.0, 0.0, 1.0])

@@ -1,11 +1,12 @@
-"""Tests of propagation.stability: axis family, separatrix distance, nutation, flips (issue 9 §2).
+"""Tests of propagation.analysis.stability: axis family, separatrix distance, nutation, flips
+(issue 9 §2).
 
 Oracles, named in each test:
-* ``cross-implementation``: the flip period predicted by ``propagation.exact.flip_period``
+* ``cross-implementation``: the flip period predicted by ``propagation.methods.exact.flip_period``
   (Jacobi closed form) against the one measured from ``rk45`` samples at default tolerances
   (sign changes of the intermediate-axis rate, Hermite-interpolated with Euler's equations);
   the readout's own closed-form osculating periods and ``1 - m`` against
-  ``propagation.exact``.
+  ``propagation.methods.exact``.
 * ``closed form``: textbook cases (Vincenzi sec. 3; Landau & Lifshitz §37): a principal-axis
   spin has nutation 0; an axisymmetric body nutates at the constant ``tan theta = I_t |w_t| /
   (I_s |w_s|)``; the defining values of the separatrix distance (0, +1, -1).
@@ -17,13 +18,10 @@ from __future__ import annotations
 
 import math
 
+import attitude_lab.propagation as pr
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-import propagation as pr
-from propagation.exact import classify_motion, flip_period, omega_period
-from propagation.stability import (
+from attitude_lab.propagation.analysis.stability import (
     FAMILY_MAJOR,
     FAMILY_MINOR,
     FAMILY_NONE,
@@ -32,6 +30,13 @@ from propagation.stability import (
     predicted_flip_times,
     stability_readout,
 )
+from attitude_lab.propagation.methods.exact import (
+    classify_motion,
+    flip_period,
+    omega_period,
+    torque_free_state,
+)
+from scipy.spatial.transform import Rotation
 
 DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 ROT = Rotation.from_euler("ZYX", [35.0, -20.0, 110.0], degrees=True).as_matrix()
@@ -112,7 +117,7 @@ def test_predicted_flip_times_before_and_after_epoch_closed_form() -> None:
     times = predicted_flip_times(inertia, w0, -30.0, 30.0, t0=0.0)
     np.testing.assert_allclose(np.diff(times), p, rtol=1e-12)
     assert times[0] - p < -30.0 <= times[0] and times[-1] <= 30.0 < times[-1] + p
-    _, omega = pr.exact.torque_free_state(times, [0, 0, 0, 1.0], w0, inertia)
+    _, omega = torque_free_state(times, [0, 0, 0, 1.0], w0, inertia)
     assert np.max(np.abs(omega[:, 1])) < 1e-12 * np.max(np.abs(w0))
 
 

@@ -1,4 +1,5 @@
-"""Tests of propagation.standard: Patera's product of Euler-vector increments (eqs. 75-76, 81-82).
+"""Tests of propagation.methods.standard: Patera's product of Euler-vector increments (eqs. 75-76,
+81-82).
 
 Oracles: the slewing closed forms of Tables 1-2 (cross; they are checked against DOP853 and the
 classical solution in test_slewing.py / test_rate_profiles.py), the derived order of accuracy
@@ -12,13 +13,8 @@ import math
 
 import numpy as np
 import pytest
-from oracles import PATERA_TABLE1, PATERA_TABLE2
-
-from propagation import propagate
-from propagation import rate_profiles as rp
-from propagation import slewing as sl
-from propagation import standard as st
-from propagation.quaternion import (
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.quaternion import (
     quat_conjugate,
     quat_from_rotvec,
     quat_multiply,
@@ -26,6 +22,10 @@ from propagation.quaternion import (
     quat_to_rotvec,
     rotation_angle_between,
 )
+from attitude_lab.propagation.methods import slewing as sl
+from attitude_lab.propagation.methods import standard as st
+from attitude_lab.propagation.scenarios import rate_profiles as rp
+from oracles import PATERA_TABLE1, PATERA_TABLE2
 
 TABLE1, TABLE2 = PATERA_TABLE1, PATERA_TABLE2  # typed in from the paper (tests/oracles.py)
 
@@ -58,7 +58,7 @@ def test_published_table1_eq76_error_falls_with_frequency(case):
 
 @pytest.mark.parametrize("case", [1, 3, 5])
 def test_published_table2_standard_orders_start_1_midpoint_2(case):
-    # Derived in propagation.standard: start-sampled = first order, midpoint = second order.
+    # Derived in propagation.methods.standard: start-sampled = first order, midpoint = second order.
     prof = table2_profile(case)
     t = np.array([0.0, 0.5, 1.0])
     exact = prof.exact_quaternion(t)
@@ -78,7 +78,7 @@ def test_published_table2_standard_orders_start_1_midpoint_2(case):
 
 def test_cross_start_sampling_error_is_the_half_step_time_shift():
     # Leading error of the start-sampled product: rotation vector (dt/2) (w(0) - w(T)) in
-    # inertial components, w = R(q) omega_B (module docstring of propagation.standard).
+    # inertial components, w = R(q) omega_B (module docstring of propagation.methods.standard).
     prof = table2_profile(3)
     t = np.array([0.0, 0.3])
     q_exact = prof.exact_quaternion(t)

@@ -1,4 +1,4 @@
-"""Start-up path of the compiled kernels (propagation/jit.py): invariants, checked in fresh
+"""Start-up path of the compiled kernels (propagation/core/jit.py): invariants, checked in fresh
 processes so that nothing imported by other tests hides an import.
 
 The timing itself is a benchmark (benchmarks/bench_startup.py), never a test.
@@ -12,8 +12,7 @@ import subprocess
 import sys
 
 import numpy as np
-
-from propagation.jit import blas_available
+from attitude_lab.propagation.core.jit import blas_available
 
 
 def _run(code: str) -> dict:
@@ -28,7 +27,7 @@ def test_invariant_rk45_run_does_not_import_scipy_linalg() -> None:
     # finishing pass) must leave scipy.linalg unimported.
     result = _run(
         "import json, sys\n"
-        "import propagation as pr\n"
+        "import attitude_lab.propagation as pr\n"
         "s = pr.load_scenario('seed_torque_free').replace(duration=10.0)\n"
         "traj = pr.propagate_scenario(s)\n"
         "import numba.np.arraymath as am\n"
@@ -47,8 +46,8 @@ def test_cross_numba_blas_still_works_after_lean_start() -> None:
     result = _run(
         "import json\n"
         "import numpy as np\n"
-        "from propagation.jit import njit\n"
-        "from propagation import finish  # noqa: F401  (a compiled module of the package)\n"
+        "from attitude_lab.propagation.core.jit import njit\n"
+        "from attitude_lab.propagation.core import finish  # noqa: F401  (a compiled module)\n"
         "@njit\n"
         "def f(a, b):\n"
         "    return np.dot(a, b)\n"

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import sweeps.runner as runner
-from sweeps.spec import build_plan, load_sweep_text
+import attitude_lab.sweeps.runner as runner
+from attitude_lab.sweeps.spec import build_plan, load_sweep_text
 
 MANY_BATCHES = """
 name = "many_batches"

@@ -1,4 +1,4 @@
-"""sweeps.runner / sweeps.cli end to end: Parquet rows, resume after a kill, worker loss, errors."""
+"""sweeps.runner / cli.sweep end to end: Parquet rows, resume after a kill, worker loss, errors."""
 
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from attitude_lab.propagation.methods import exact
+from attitude_lab.sweeps.runner import read_results, run_sweep
+from attitude_lab.sweeps.spec import apply_parameters, build_plan, load_sweep_text
 
-from propagation import exact
-from sweeps.cli import main_sweep, main_sweep_plot
-from sweeps.runner import read_results, run_sweep
-from sweeps.spec import apply_parameters, build_plan, load_sweep_text
+from attitude_lab.cli.sweep import main_sweep, main_sweep_plot
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,7 +94,7 @@ values = [3000.0]
 def test_resume_after_the_process_is_killed(tmp_path):
     sweep = _write(tmp_path, SLOW)
     out = tmp_path / "r.parquet"
-    cmd = [sys.executable, "-m", "sweeps.cli", "sweep", str(sweep), "--out", str(out)]
+    cmd = [sys.executable, "-m", "attitude_lab.cli.sweep", "sweep", str(sweep), "--out", str(out)]
     cmd += ["--threads", "--workers", "1"]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True

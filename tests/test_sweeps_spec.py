@@ -6,11 +6,16 @@ import math
 
 import numpy as np
 import pytest
-
-from propagation.dynamics import principal_axes, validate_inertia
-from propagation.quaternion import rotation_angle_between
-from propagation.scenarios import load_scenario
-from sweeps.spec import SweepError, apply_parameters, build_plan, load_sweep, load_sweep_text
+from attitude_lab.propagation.core.dynamics import principal_axes, validate_inertia
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.sweeps.spec import (
+    SweepError,
+    apply_parameters,
+    build_plan,
+    load_sweep,
+    load_sweep_text,
+)
 
 
 def plan_of(text: str):

@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.quaternion import quat_conjugate, quat_multiply
+from attitude_lab.propagation.methods.exact import classify_motion
+from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
-
-from propagation import propagate
-from propagation.exact import classify_motion
-from propagation.quaternion import quat_conjugate, quat_multiply
-from propagation.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
 
 #: Vincenzi sec. 3, torque-free validation case: percent variations over 1000 s.
 VINCENZI_T_PERCENT = 1.72e-8

@@ -6,10 +6,9 @@ import csv
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.core.trajectory import CSV_COLUMNS, Trajectory
+from attitude_lab.propagation.io import atomic_write
 from scipy.spatial.transform import Rotation
-
-from propagation.io import atomic_write
-from propagation.trajectory import CSV_COLUMNS, Trajectory
 
 INERTIA = np.diag([2.0, 3.0, 4.0])
 
@@ -114,7 +113,7 @@ def test_invariant_constant_torque_is_one_vector_read_as_a_series():
 
 
 def test_invariant_euler_does_not_revalidate_the_projects_own_matrices(monkeypatch):
-    import propagation.conversions as conversions
+    import attitude_lab.propagation.core.conversions as conversions
 
     tr = make_traj()
     expected = tr.euler("321")

@@ -1,4 +1,4 @@
-"""``viewer.video.render_video``: videos rendered in headless Chromium decode as asked.
+"""``viewer.offline.video.render_video``: videos rendered in headless Chromium decode as asked.
 
 Oracles (invariants): the file decodes with imageio (ffmpeg for .mp4, Pillow for .gif) into the
 requested number of frames of the requested size, and its first and last frames differ (the
@@ -16,10 +16,9 @@ import re
 
 import numpy as np
 import pytest
-
-from propagation.scenarios import DEFAULT_PRESET, load_scenario
-from viewer.screenshot import trajectory_caption
-from viewer.video import TextProgress, frame_times, render_video
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
+from attitude_lab.viewer.offline.screenshot import trajectory_caption
+from attitude_lab.viewer.offline.video import TextProgress, frame_times, render_video
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +115,7 @@ def test_invariant_progress_bar_in_a_log_prints_every_tenth():
 
 
 def test_invariant_caption_names_scenario_method_time_energy_and_momentum(short_scenario):
-    from propagation.scenarios import propagate_scenario
+    from attitude_lab.propagation.scenarios.scenario import propagate_scenario
 
     traj = propagate_scenario(short_scenario.replace(duration=10.0))
     k = 37
@@ -140,7 +139,7 @@ def test_invariant_caption_names_scenario_method_time_energy_and_momentum(short_
 )
 def test_invariant_cli_exits_2_without_a_browser(argv, tmp_path, monkeypatch, capsys):
     # The README's CI example: a pipeline step fails when rendering cannot happen.
-    from attitude.cli import main
+    from attitude_lab.cli.main import main
 
     monkeypatch.setenv("ATTITUDE_CHROMIUM", str(tmp_path / "nonexistent"))
     assert main([a.format(d=tmp_path) for a in argv]) == 2
@@ -160,7 +159,7 @@ def test_invariant_cli_exits_2_without_a_browser(argv, tmp_path, monkeypatch, ca
     ],
 )
 def test_invariant_cli_refuses_bad_video_and_page_options(argv, needle, tmp_path, capsys):
-    from attitude.cli import main
+    from attitude_lab.cli.main import main
 
     assert main([a.format(d=tmp_path) for a in argv]) == 2
     err = capsys.readouterr().err

@@ -11,11 +11,10 @@ from __future__ import annotations
 import asyncio
 
 import pytest
+from attitude_lab.propagation.scenarios.scenario import preset_text
+from attitude_lab.viewer.panels.gui import LABELS
 from raw_viser_client import RawClient
 from test_errors import SCENARIO_CASES
-
-from propagation.scenarios import preset_text
-from viewer.gui import LABELS
 
 
 def run(coro):

@@ -1,14 +1,13 @@
-"""viewer.frames: our q = [x, y, z, w] against viser's wxyz, with independent oracles."""
+"""viewer.compute.frames: our q = [x, y, z, w] against viser's wxyz, with independent oracles."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import viser.transforms as vtf
+from attitude_lab.propagation.core.quaternion import quat_rotate
+from attitude_lab.viewer.compute.frames import quat_xyzw_to_wxyz
 from scipy.spatial.transform import Rotation
-
-from propagation.quaternion import quat_rotate
-from viewer.frames import quat_xyzw_to_wxyz
 
 
 def test_cross_wxyz_matches_scipy_rotation_matrix():

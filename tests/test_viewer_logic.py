@@ -6,14 +6,17 @@ import threading
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.analysis.polhode import principal_frame
+from attitude_lab.propagation.core.dynamics import validate_inertia
+from attitude_lab.viewer.compute.inertia import (
+    inertia_from_principal,
+    mesh_inertia,
+    principal_from_inertia,
+)
+from attitude_lab.viewer.compute.playback import PlaybackClock, sample_position, slerp
+from attitude_lab.viewer.compute.plots import decimate_minmax, with_cursor
+from attitude_lab.viewer.compute.worker import LatestOnlyRunner
 from scipy.spatial.transform import Rotation, Slerp
-
-from propagation.dynamics import validate_inertia
-from propagation.polhode import principal_frame
-from viewer.inertia import inertia_from_principal, mesh_inertia, principal_from_inertia
-from viewer.playback import PlaybackClock, sample_position, slerp
-from viewer.plots import decimate_minmax, with_cursor
-from viewer.worker import LatestOnlyRunner
 
 # ---- decimation and cursor -------------------------------------------------------------------
 
@@ -250,7 +253,7 @@ def test_published_box_mesh_inertia():
     [(-20000.0, -2500.0), (-3e-10, 2e-10), (0.999, 1.0), (-1.0, 1.0), (1e6, 3e7), (5.0, 5.0)],
 )
 def test_invariant_axis_ticks_cover_the_data_with_distinct_labels(lo, hi):
-    from viewer.plots import axis_ticks
+    from attitude_lab.viewer.compute.plots import axis_ticks
 
     (r0, r1), ticks, labels = axis_ticks(lo, hi)
     assert r0 <= lo and r1 >= hi
@@ -264,7 +267,7 @@ def test_invariant_axis_ticks_cover_the_data_with_distinct_labels(lo, hi):
 
 
 def test_invariant_log_ticks_are_powers_of_ten_spanning_the_data():
-    from viewer.plots import log_magnitude, log_ticks
+    from attitude_lab.viewer.compute.plots import log_magnitude, log_ticks
 
     y = np.array([0.0, -3e-13, 2e-10, 5e-16])
     m = log_magnitude(y)
@@ -274,7 +277,7 @@ def test_invariant_log_ticks_are_powers_of_ten_spanning_the_data():
 
 
 def test_invariant_legend_values_keep_small_and_large_magnitudes():
-    from viewer.plots import format_value, legend_label
+    from attitude_lab.viewer.compute.plots import format_value, legend_label
 
     assert float(format_value(-1.234e-10)) == pytest.approx(-1.234e-10, rel=1e-3)
     assert float(format_value(-17500.0)) == -17500.0
@@ -282,7 +285,7 @@ def test_invariant_legend_values_keep_small_and_large_magnitudes():
 
 
 def test_invariant_nice_ceil_gives_round_limits():
-    from viewer.settings import nice_ceil
+    from attitude_lab.viewer.compute.settings import nice_ceil
 
     assert nice_ceil(40.107046) == 50.0
     assert nice_ceil(229.183118) == 250.0
@@ -295,7 +298,11 @@ def test_invariant_nice_ceil_gives_round_limits():
 
 
 def test_invariant_default_speed_turns_at_most_ten_degrees_per_frame():
-    from viewer.display import MAX_DEG_PER_FRAME, default_speed, degrees_per_frame
+    from attitude_lab.viewer.compute.display import (
+        MAX_DEG_PER_FRAME,
+        default_speed,
+        degrees_per_frame,
+    )
 
     for omega in (0.0, 20.0, 132.3, 7209.3, 1e6):
         speed = default_speed(omega)
@@ -307,21 +314,21 @@ def test_invariant_default_speed_turns_at_most_ten_degrees_per_frame():
 
 @pytest.mark.parametrize("text", ["1e-3", " -2.5E+4 ", "12.5", "−3"])
 def test_invariant_gui_numbers_parse_scientific_notation(text):
-    from viewer.settings import parse_number
+    from attitude_lab.viewer.compute.settings import parse_number
 
     assert parse_number(text, "Mz [N m]") == float(text.strip().replace("−", "-"))
 
 
 @pytest.mark.parametrize("text", ["abc", "", "1e", "nan", "inf"])
 def test_invariant_gui_number_refusal_names_the_field(text):
-    from viewer.settings import parse_number
+    from attitude_lab.viewer.compute.settings import parse_number
 
     with pytest.raises(ValueError, match=r"Duration \[s\]"):
         parse_number(text, "Duration [s]")
 
 
 def _project(points, framing, aspect, fov_deg=75.0):
-    from viewer.scene import camera_basis
+    from attitude_lab.viewer.scene.views import camera_basis
 
     to_camera, right, up = camera_basis()
     tan_half = np.tan(np.radians(fov_deg) / 2)
@@ -332,7 +339,7 @@ def _project(points, framing, aspect, fov_deg=75.0):
 
 
 def test_invariant_default_camera_keeps_x_n_off_z_n():
-    from viewer.scene import camera_basis
+    from attitude_lab.viewer.scene.views import camera_basis
 
     _, right, up = camera_basis()
     proj = {k: np.array([e @ right, e @ up]) for k, e in zip("xyz", np.eye(3), strict=True)}
@@ -345,7 +352,7 @@ def test_invariant_default_camera_keeps_x_n_off_z_n():
 @pytest.mark.parametrize("aspect", [1276 / 1000, 956 / 720, 700 / 768, 16 / 9])
 @pytest.mark.parametrize("view", ["both", "spacecraft", "momentum"])
 def test_invariant_framing_fits_and_fills_and_captions_sit_above(view, aspect):
-    from viewer.scene import MIN_FILL_HEIGHT, _object_points, frame_view
+    from attitude_lab.viewer.scene.views import MIN_FILL_HEIGHT, _object_points, frame_view
 
     f = frame_view(view, aspect=aspect)
     assert f.fill_height >= MIN_FILL_HEIGHT - 1e-9 or view != "both"
@@ -364,7 +371,7 @@ def test_invariant_framing_fits_and_fills_and_captions_sit_above(view, aspect):
 
 
 def _traj(moments, rates_deg, *, torque=None, duration=60.0):
-    import propagation as pr
+    import attitude_lab.propagation as pr
 
     return pr.propagate(
         inertia_B=np.diag(moments),
@@ -377,7 +384,7 @@ def _traj(moments, rates_deg, *, torque=None, duration=60.0):
 
 
 def test_invariant_inner_surface_is_drawn_first():
-    from viewer.scene import prepare_geometry
+    from attitude_lab.viewer.scene.views import prepare_geometry
 
     # Minor-axis spin: |h|^2 = (I1 w)^2 < 2 T I_i, the sphere inside the ellipsoid.
     minor = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (20.0, 2.0, 2.0)))
@@ -386,7 +393,7 @@ def test_invariant_inner_surface_is_drawn_first():
 
 
 def test_invariant_marker_is_small_against_a_small_loop_and_the_spiral_fits():
-    from viewer.scene import MOMENTUM_RADIUS, PATH_LIFT, prepare_geometry
+    from attitude_lab.viewer.scene.views import MOMENTUM_RADIUS, PATH_LIFT, prepare_geometry
 
     small = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (0.2, 0.2, 20.0)))
     extent = float(np.max(np.ptp(small.path.reshape(-1, 3), axis=0)))

@@ -1,4 +1,5 @@
-"""viewer.session and its pure parts (viewer.settings, viewer.display): the settings a GUI
+"""viewer.tab.session and its pure parts (viewer.compute.settings, viewer.compute.display): the
+settings a GUI
 change makes, and their refusals."""
 
 from __future__ import annotations
@@ -6,18 +7,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from attitude_lab.propagation.core.conversions import quat_to_dcm
+from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.app import PortInUseError, check_port_free
+from attitude_lab.viewer.compute.display import plot_data, prepare_display
+from attitude_lab.viewer.compute.settings import parse_tolerance, scenario_with
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.scene.views import SpacecraftModel
+from attitude_lab.viewer.tab.session import Session
 from fake_viser_client import FakeClient, wait_shown
 from scipy.spatial.transform import Rotation
-
-from propagation.conversions import quat_to_dcm
-from propagation.quaternion import rotation_angle_between
-from propagation.scenarios import load_scenario
-from viewer.app import PortInUseError, check_port_free
-from viewer.display import plot_data, prepare_display
-from viewer.gui import LABELS
-from viewer.scene import SpacecraftModel
-from viewer.session import Session
-from viewer.settings import parse_tolerance, scenario_with
 
 
 @pytest.fixture(scope="module")

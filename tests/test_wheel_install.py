@@ -4,13 +4,13 @@ Oracle: the repository itself. The wheel is built from the files a commit would 
 plus untracked-but-not-ignored), installed with ``--no-deps`` into a new venv, and run from a
 temporary directory in which the source tree is not importable. There the spacecraft mesh must
 load byte for byte equal to ``assets/spacecraft.glb`` (not the fallback box), and
-``attitude presets`` must list every ``propagation/presets/*.toml``.
+``attitude presets`` must list every ``propagation/scenarios/presets/*.toml``.
 
 Fast and offline: the wheel is built without build isolation (setuptools >= 77 comes with the
 ``test`` extras; with an older one pip falls back to its isolated build, which needs the
 network), and the fresh venv gets the third-party dependencies through a ``.pth`` line naming
-this interpreter's site-packages, appended after its own, so that the installed ``attitude``,
-``propagation`` and ``viewer`` come from the wheel while numpy, scipy, trimesh, ... are not
+this interpreter's site-packages, appended after its own, so that the installed
+``attitude_lab`` comes from the wheel while numpy, scipy, trimesh, ... are not
 downloaded again. A ``.pth`` line adds a directory without running the ``.pth`` files inside
 it, so the editable finder of a development install is not activated.
 """
@@ -39,11 +39,13 @@ pytestmark = pytest.mark.timeout(300)
 PROBE = r"""
 import json, logging, sys
 logging.disable(logging.CRITICAL)
-import attitude, propagation, viewer
-from viewer import scene
+import attitude_lab, attitude_lab.cli, attitude_lab.propagation as propagation
+import attitude_lab.viewer as viewer
+from attitude_lab.viewer.scene import views as scene
 model = scene.load_spacecraft_model()
 print(json.dumps({
-    "attitude": attitude.__file__,
+    "attitude_lab": attitude_lab.__file__,
+    "cli": attitude_lab.cli.__file__,
     "propagation": propagation.__file__,
     "viewer": viewer.__file__,
     "resource": str(scene.mesh_resource()),
@@ -130,13 +132,45 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 def test_invariant_wheel_holds_the_mesh_and_presets_and_no_tests(installed):
     names = set(zipfile.ZipFile(installed["wheel"]).namelist())
-    assert "viewer/assets/spacecraft.glb" in names
-    for preset in (ROOT / "propagation" / "presets").glob("*.toml"):
-        assert f"propagation/presets/{preset.name}" in names
+    assert "attitude_lab/viewer/assets/spacecraft.glb" in names
+    presets = sorted((ROOT / "propagation" / "scenarios" / "presets").glob("*.toml"))
+    assert len(presets) >= 10
+    for preset in presets:
+        assert f"attitude_lab/propagation/scenarios/presets/{preset.name}" in names
+    # One import namespace: nothing but attitude_lab (and the dist-info) at the top level, so
+    # the wheel collides with no other distribution's names (PyPI has "attitude" and "sweeps").
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
-    assert tops == {"attitude", "propagation", "sweeps", "viewer"}, (
-        f"unexpected top-level entries: {sorted(tops)}"
-    )
+    assert tops == {"attitude_lab"}, f"unexpected top-level entries: {sorted(tops)}"
+
+
+#: Source folder of each installed package prefix (pyproject's package-dir).
+_FOLDERS = {
+    "attitude_lab/propagation/": "propagation/",
+    "attitude_lab/sweeps/": "sweeps/",
+    "attitude_lab/viewer/assets/": "assets/",
+    "attitude_lab/viewer/": "viewer/",
+    "attitude_lab/": "attitude_lab/",
+}
+
+
+def _source_of(wheel_name: str) -> str:
+    for prefix, folder in _FOLDERS.items():
+        if wheel_name.startswith(prefix):
+            return folder + wheel_name[len(prefix) :]
+    raise AssertionError(f"no source folder for {wheel_name}")
+
+
+def test_invariant_wheel_holds_every_module_of_the_source_tree(installed):
+    # A sub-package missing from pyproject's list would install silently without its modules.
+    names = set(zipfile.ZipFile(installed["wheel"]).namelist())
+    shipped = {_source_of(n) for n in names if n.endswith(".py")}
+    expected = {
+        str(p.relative_to(ROOT))
+        for folder in ("propagation", "sweeps", "viewer", "assets", "attitude_lab")
+        for p in (ROOT / folder).rglob("*.py")
+        if "__pycache__" not in p.parts
+    }
+    assert expected - shipped == set(), f"not in the wheel: {sorted(expected - shipped)}"
 
 
 def test_cross_installed_viewer_loads_the_committed_mesh_not_the_box(installed):
@@ -145,7 +179,7 @@ def test_cross_installed_viewer_loads_the_committed_mesh_not_the_box(installed):
     got = json.loads(out.stdout.strip().splitlines()[-1])
     site = installed["site"].resolve()
     # The packages come from the wheel, never from the source tree.
-    for key in ("attitude", "propagation", "viewer", "resource"):
+    for key in ("attitude_lab", "cli", "propagation", "viewer", "resource"):
         assert Path(got[key]).resolve().is_relative_to(site), (key, got[key])
     assert not any(Path(p).resolve() == ROOT for p in got["sys_path"] if p)
     expected = (ROOT / "assets" / "spacecraft.glb").read_bytes()
@@ -158,7 +192,10 @@ def test_cross_installed_attitude_presets_lists_every_preset_file(installed):
     bindir = installed["venv"] / "bin"
     env = _clean_env(extra_path=str(bindir))
     out = _run([str(bindir / "attitude"), "presets"], cwd=installed["work"], env=env)
-    expected = sorted(p.stem for p in (ROOT / "propagation" / "presets").glob("*.toml"))
+    expected = sorted(
+        p.stem for p in (ROOT / "propagation" / "scenarios" / "presets").glob("*.toml")
+    )
+    assert len(expected) >= 10
     listed = out.stdout
     missing = [name for name in expected if name not in listed]
     assert not missing, f"attitude presets did not list {missing}:\n{listed}"

@@ -1,12 +1,12 @@
 """Attitude Lab's browser app: a viser server where every browser tab is its own session.
 
-Programmatic API (used by ``attitude view``, viewer/screenshot.py, the browser tests and
+Programmatic API (used by ``attitude view``, viewer/offline/screenshot.py, the browser tests and
 benchmarks/bench_viewer.py; these names are stable)::
 
     class ViewerApp:
         def __init__(self, scenario: Scenario | None = None, *, host="127.0.0.1", port=8080,
                      allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET,
-                     lecturer=False, on_lecturer_link=None,  # viewer/broadcast.py
+                     lecturer=False, on_lecturer_link=None,  # viewer/server/broadcast.py
                      compute_processes=True)  # computes in worker processes (compute_pool)
         def start(self) -> None      # non-blocking: server + loop thread running
         def stop(self) -> None
@@ -15,7 +15,7 @@ benchmarks/bench_viewer.py; these names are stable)::
         sessions: dict[int, Session] # client id -> session (a snapshot copy)
         def wait_for_session(self, timeout=30.0, *, exclude=frozenset()) -> Session
 
-    class Session:                   # viewer/session.py
+    class Session:                   # viewer/tab/session.py
         client                       # viser ClientHandle of the tab
         scenario                     # current valid Scenario (what is on screen)
         trajectory                   # its Trajectory, or None before the first result
@@ -30,7 +30,8 @@ benchmarks/bench_viewer.py; these names are stable)::
         generation: int              # +1 each time a new trajectory is shown
         last_update_latency_s: float # change recorded -> scene update sent [s]
         pose_updates: int            # animation frames sent so far
-        gui                          # viewer.gui.GuiHandles (labels in viewer.gui.LABELS)
+        gui                          # viewer.panels.gui.GuiHandles (labels in
+        viewer.panels.gui.LABELS)
         status_text: str             # current message, e.g. the refusal of bad input
 
     serve(scenario=None, *, host="127.0.0.1", port=8080, allow_origins=()) -> None
@@ -40,17 +41,17 @@ The server binds 127.0.0.1 unless told otherwise. A busy port raises :class:`Por
 a privileged one (below 1024 without the rights) :class:`PortPermissionError`, both before
 viser starts (viser itself would silently move to the next free port).
 
-Safety for a shared classroom server (details in :mod:`viewer.security` and
-:mod:`viewer.budget`): HTTP requests need a ``Host`` naming this server and websockets an
+Safety for a shared classroom server (details in :mod:`viewer.server.security` and
+:mod:`viewer.compute.budget`): HTTP requests need a ``Host`` naming this server and websockets an
 ``Origin`` of its own pages (or ``allow_origins``), else 403; every client message is checked
 against what the server offered before viser applies it; uploads are capped at 1 MB; every
 compute and export is priced (CPU and memory, per tab and server-wide) and refused over budget.
 
 Threads: viser's event loop and callback pool; per tab, at most one compute thread
-(:class:`viewer.worker.LatestOnlyRunner`: newest settings only, a superseded compute is
-cancelled) and one export thread (:class:`viewer.worker.SingleJob`); one loop thread that
+(:class:`viewer.compute.worker.LatestOnlyRunner`: newest settings only, a superseded compute is
+cancelled) and one export thread (:class:`viewer.compute.worker.SingleJob`); one loop thread that
 ticks every session at :data:`FRAME_RATE_HZ` (pose updates inside ``client.atomic()``).
-Processes: the compute threads hand the work to :class:`viewer.compute_pool.ComputePool`
+Processes: the compute threads hand the work to :class:`viewer.compute.pool.ComputePool`
 (two light workers, up to three heavy ones in the idle scheduling class, forked warm from a
 fork server), so the computes never hold this process's GIL; they stop with the app, and die
 with it if it is killed.
@@ -79,14 +80,23 @@ import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from propagation.scenarios import DEFAULT_PRESET, Scenario, load_scenario
-
-from . import budget, loopsafe
-from .broadcast import BroadcastHub, connection_path, presented_token, serve_lecturer_pages
-from .compute_pool import ComputePool
-from .scene import SpacecraftModel, load_spacecraft_model
-from .security import OriginPolicy, guard_client_messages, guarded_websockets
-from .session import Session
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, Scenario, load_scenario
+from attitude_lab.viewer.compute import budget
+from attitude_lab.viewer.compute.pool import ComputePool
+from attitude_lab.viewer.scene.views import SpacecraftModel, load_spacecraft_model
+from attitude_lab.viewer.server import loopsafe
+from attitude_lab.viewer.server.broadcast import (
+    BroadcastHub,
+    connection_path,
+    presented_token,
+    serve_lecturer_pages,
+)
+from attitude_lab.viewer.server.security import (
+    OriginPolicy,
+    guard_client_messages,
+    guarded_websockets,
+)
+from attitude_lab.viewer.tab.session import Session
 
 __all__ = [
     "FRAME_RATE_HZ",
@@ -215,7 +225,7 @@ def release_free_memory() -> None:
 
 
 class ViewerApp:
-    """The app: a viser server, one :class:`~viewer.session.Session` per tab, a loop thread."""
+    """The app: a viser server, one :class:`~viewer.tab.session.Session` per tab, a loop thread."""
 
     def __init__(
         self,
@@ -229,11 +239,12 @@ class ViewerApp:
         on_lecturer_link: Callable[[str], None] | None = None,
         compute_processes: bool = True,
     ) -> None:
-        # compute_processes: the tabs' computes run in worker processes (viewer.compute_pool),
+        # compute_processes: the tabs' computes run in worker processes (viewer.compute.pool),
         # off this process's GIL; False computes on the tabs' threads (a one-shot screenshot).
         self.compute_processes = compute_processes
         self._pool: ComputePool | None = None
-        # lecturer: the lecturer's broadcast (viewer.broadcast); on_lecturer_link(url) is told
+        # lecturer: the lecturer's broadcast (viewer.server.broadcast); on_lecturer_link(url) is
+        # told
         # of each new lecturer link after the lecturer's tab closed (serve prints it).
         self.broadcast = BroadcastHub(announce=self._new_lecturer_link) if lecturer else None
         self.on_lecturer_link = on_lecturer_link
@@ -486,7 +497,7 @@ def _configure_logging() -> None:
     """INFO and above of the viewer's loggers to stderr, unless the caller configured logging."""
     if logging.getLogger().handlers:
         return
-    viewer_log = logging.getLogger("viewer")
+    viewer_log = logging.getLogger("attitude_lab.viewer")
     if not viewer_log.handlers:
         handler = logging.StreamHandler(sys.stderr)
         handler.setFormatter(logging.Formatter("attitude view: %(levelname)s: %(message)s"))
@@ -524,13 +535,14 @@ def serve(
 ) -> None:
     """Run the app until Ctrl-C or SIGTERM: prints ``Attitude Lab running at http://HOST:PORT``.
 
-    ``lecturer``: then prints the one-time lecturer link (:mod:`viewer.broadcast`) on the next
+    ``lecturer``: then prints the one-time lecturer link (:mod:`viewer.server.broadcast`) on the
+    next
     line, and a new one whenever the lecturer's tab closes; it is printed nowhere else.
 
     On SIGINT or SIGTERM it prints "Stopping Attitude Lab", stops every compute and export and
     returns normally (further signals are ignored meanwhile); the whole shutdown is bounded by
     :data:`SHUTDOWN_GRACE_S`. ``allow_origins``: extra page origins allowed to open a websocket
-    (see :mod:`viewer.security`).
+    (see :mod:`viewer.server.security`).
     """
     _configure_logging()
     app = ViewerApp(

@@ -1,6 +1,6 @@
 """Helpers shared by the browser tests and benchmarks/bench_viewer.py (no pytest fixtures here).
 
-Colour classes of the momentum view (viewer/scene.py: ellipsoid GREEN at opacity 0.45, sphere
+Colour classes of the momentum view (viewer/scene/views.py: ellipsoid GREEN at opacity 0.45, sphere
 BLUE at 0.3, h_B path RED). Translucent blending moves the colours, so pixels are classified
 by hue, after dropping the white background, greys and near-black outlines:
 
@@ -36,7 +36,7 @@ MIN_VALUE = 40.0 / 255.0
 
 def rgb_of(frame: np.ndarray) -> np.ndarray:
     """``(H, W, 3)`` uint8 RGB of an RGB or RGBA frame (RGBA composited over white)."""
-    from viewer.screenshot import flatten_rgba
+    from attitude_lab.viewer.offline.screenshot import flatten_rgba
 
     return flatten_rgba(np.asarray(frame))
 

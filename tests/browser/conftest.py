@@ -1,6 +1,6 @@
 """Fixtures for the real-browser tests: one app server and one headless Chromium per module.
 
-Chromium missing is a test FAILURE carrying :class:`viewer.browser.BrowserNotFoundError`'s
+Chromium missing is a test FAILURE carrying :class:`viewer.offline.browser.BrowserNotFoundError`'s
 message (what is missing, how to install it), never a skip: the test command installs it.
 Every test in this directory gets the ``browser`` marker.
 """
@@ -14,8 +14,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from viewer.browser import BrowserNotFoundError, launch_browser, start_playwright
+from attitude_lab.viewer.offline.browser import (
+    BrowserNotFoundError,
+    launch_browser,
+    start_playwright,
+)
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # browser_helpers is shared with benchmarks/bench_viewer.py
@@ -51,7 +54,7 @@ def chromium() -> Iterator[Any]:
 @pytest.fixture(scope="module")
 def app() -> Iterator[Any]:
     """The app (default scenario) on a free 127.0.0.1 port: port 0, the OS picks it."""
-    from viewer.app import ViewerApp
+    from attitude_lab.viewer.app import ViewerApp
 
     viewer_app = ViewerApp(port=0)
     viewer_app.start()

@@ -30,11 +30,10 @@ import time
 
 import numpy as np
 import pytest
+from attitude_lab.sweeps.runner import run_sweep
+from attitude_lab.sweeps.spec import apply_parameters, build_plan, load_sweep_text
+from attitude_lab.viewer.panels.results_map import RESULTS_LABELS, map_camera
 from browser_helpers import class_counts, control_input, wait_until
-
-from sweeps.runner import run_sweep
-from sweeps.spec import apply_parameters, build_plan, load_sweep_text
-from viewer.results_map import RESULTS_LABELS, map_camera
 
 TINY = """
 name = "tiny_map"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import (
     VIEWPORT,
     class_counts,
@@ -23,9 +24,7 @@ from browser_helpers import (
     wait_until,
 )
 
-from viewer.gui import LABELS
-
-# Labels the page must show once loaded (viewer.gui.LABELS, the GUI's stable contract).
+# Labels the page must show once loaded (viewer.panels.gui.LABELS, the GUI's stable contract).
 PAGE_LABELS = (
     *LABELS["moments"],
     *LABELS["rates"],

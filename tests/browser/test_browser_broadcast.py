@@ -20,10 +20,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from attitude_lab.viewer.panels.gui import LABELS as GUI_LABELS
+from attitude_lab.viewer.server.broadcast import LABELS
 from browser_helpers import VIEWPORT, type_value, wait_until
-
-from viewer.broadcast import LABELS
-from viewer.gui import LABELS as GUI_LABELS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from raw_viser_client import RawClient  # noqa: E402

@@ -19,6 +19,12 @@ import io
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.scenarios.scenario import (
+    load_scenario,
+    load_scenario_text,
+    preset_text,
+)
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import (
     VIEWPORT,
     control_input,
@@ -28,9 +34,6 @@ from browser_helpers import (
     wait_until,
 )
 from imageio.v3 import imread
-
-from propagation.scenarios import load_scenario, load_scenario_text, preset_text
-from viewer.gui import LABELS
 
 CSV_HEADER = "t,qx,qy,qz,qw,wx,wy,wz,phi_deg,theta_deg,psi_deg,hx,hy,hz,T".split(",")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -170,14 +173,14 @@ def test_invariant_uploading_an_invalid_file_is_refused_visibly(tab):
 def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab, monkeypatch):
     import functools
 
-    import viewer.session
+    import attitude_lab.viewer.tab.session as session_module
 
     # A compute of several seconds, beyond the server's CPU budget (tested on its own in
     # tests/test_fairness.py): lift the budget for this tab so the bar stays up long enough.
     monkeypatch.setattr(
-        viewer.session,
+        session_module,
         "admit_compute",
-        functools.partial(viewer.session.admit_compute, budget_s=float("inf")),
+        functools.partial(session_module.admit_compute, budget_s=float("inf")),
     )
     session, page = ready_tab(tab)
     # The dzhanibekov body spins at 2 rad/s: scipy's pure-Python RK45 takes many small steps.

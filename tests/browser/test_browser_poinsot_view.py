@@ -1,7 +1,7 @@
 """The Poinsot view in real Chromium: picked in the panel, its parts found by hue, each part
 removed by its Display toggle; ``attitude screenshot --view poinsot`` at three sizes.
 
-Colours (viewer/poinsot_view.py): ellipsoid GREEN (40, 170, 70) at opacity 0.4, plane grey
+Colours (viewer/scene/poinsot_view.py): ellipsoid GREEN (40, 170, 70) at opacity 0.4, plane grey
 (140, 140, 140) at 0.35 with a darker grid, polhode and herpolhode RED (220, 30, 30), ω
 magenta (200, 0, 200), h orange (255, 100, 0; lit meshes render lighter and yellower), contact
 point black (25, 25, 25), body cone blue (50, 110, 230), space cone violet (120, 60, 200).
@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import (
     control_input,
     hue_saturation_value,
@@ -31,8 +32,6 @@ from browser_helpers import (
     wait_until,
 )
 from imageio.v3 import imread
-
-from viewer.gui import LABELS
 
 #: class -> (hue ranges [deg], least saturation)
 HUES: dict[str, tuple[tuple[tuple[float, float], ...], float]] = {
@@ -106,7 +105,7 @@ def _checkbox(page, label: str):
 
 def _toggle(session, page, key: str, shown: bool) -> None:
     """Click the Display checkbox of ``key`` as a user would; wait for the scene to follow."""
-    from viewer.scene import ELEMENTS
+    from attitude_lab.viewer.scene.views import ELEMENTS
 
     box = _checkbox(page, ELEMENTS[key])
     if box.is_checked() != shown:

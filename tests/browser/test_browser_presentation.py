@@ -13,9 +13,8 @@ import io
 import os
 
 import numpy as np
+from attitude_lab.viewer.panels.presentation import PRESENTATION_LABELS
 from browser_helpers import class_counts, wait_until
-
-from viewer.presentation import PRESENTATION_LABELS
 
 DARK = PRESENTATION_LABELS["dark"]
 TRAIL = PRESENTATION_LABELS["trail"]
@@ -189,12 +188,11 @@ def test_invariant_presenter_mode_draws_thicker_lines(tab):
 
 def test_invariant_hovering_a_control_shows_its_hint(tab):
     """viser draws a control's ``hint`` as a tooltip over its input (after 0.5 s of hover):
-    the page shows the text of viewer.hints for the Dark theme checkbox and for the number
+    the page shows the text of viewer.panels.hints for the Dark theme checkbox and for the number
     box of a slider with a unit."""
+    from attitude_lab.viewer.panels.gui import LABELS
+    from attitude_lab.viewer.panels.hints import hint_for
     from browser_helpers import control_input
-
-    from viewer.gui import LABELS
-    from viewer.hints import hint_for
 
     page = tab.page
     _open_folder(page)

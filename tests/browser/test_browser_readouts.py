@@ -1,7 +1,8 @@
 """Real-browser tests of the Physics and Conventions readouts (issue 9 secs. 2 and 5).
 
 Oracles: what the page shows (the readouts' text in the DOM, the uPlot charts' series and data
-as the browser holds them) against independent computations: ``propagation.exact.flip_period``
+as the browser holds them) against independent computations:
+``propagation.methods.exact.flip_period``
 for the predicted flip period (cross-implementation with the period measured from the rk45
 samples), scipy's ``Rotation`` for the Euler angles of the pose shown, and the Euler angles
 the user typed for the gimbal-lock warning.
@@ -14,11 +15,10 @@ import re
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.methods.exact import flip_period
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import control_input, type_value, wait_until
 from scipy.spatial.transform import Rotation
-
-from propagation.exact import flip_period
-from viewer.gui import LABELS
 
 NUM = r"([-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?)"
 

@@ -11,6 +11,8 @@ import math
 import os
 
 import numpy as np
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.panels.reference import ERROR_PLOT, REFERENCE_LABELS
 from browser_helpers import (
     VIEWPORT,
     hue_saturation_value,
@@ -18,9 +20,6 @@ from browser_helpers import (
     type_value,
     wait_until,
 )
-
-from viewer.gui import LABELS
-from viewer.reference import ERROR_PLOT, REFERENCE_LABELS
 
 #: The ghost is a cyan (0, 200, 230) wireframe, hue ~188 deg (antialiased edges blend it
 #: with the background and the body). Nothing else in the spacecraft view has that hue (the

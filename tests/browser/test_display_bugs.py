@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.scenarios.scenario import load_scenario, preset_text
+from attitude_lab.viewer.compute.display import MAX_DEG_PER_FRAME
+from attitude_lab.viewer.compute.settings import nice_ceil
+from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import (
     class_counts,
     control_input,
@@ -20,11 +24,6 @@ from browser_helpers import (
     type_value,
     wait_until,
 )
-
-from propagation.scenarios import load_scenario, preset_text
-from viewer.display import MAX_DEG_PER_FRAME
-from viewer.gui import LABELS
-from viewer.settings import nice_ceil
 
 I3 = LABELS["moments"][2]
 

@@ -17,10 +17,9 @@ import re
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.io import read_aem
+from attitude_lab.viewer.panels.exports import EXPORT_LABELS, VIDEO_FPS, VIDEO_HEIGHT, VIDEO_WIDTH
 from browser_helpers import control_input, download, ready_tab, type_value, wait_until
-
-from propagation.io import read_aem
-from viewer.exports_panel import EXPORT_LABELS, VIDEO_FPS, VIDEO_HEIGHT, VIDEO_WIDTH
 
 #: Video length typed into the panel [s]: 15 frames, each a software-WebGL render of the tab.
 LENGTH_S = 1.0
@@ -37,7 +36,7 @@ def test_cross_aem_button_downloads_the_trajectory(tab, tmp_path):
     path = tmp_path / "run.aem"
     path.write_bytes(data)
     aem = read_aem(path, epoch=scenario.epoch)
-    # write_aem's time tags: 14 decimals, so t to 1e-14 s (propagation.aem.write_aem)
+    # write_aem's time tags: 14 decimals, so t to 1e-14 s (propagation.io.aem.write_aem)
     np.testing.assert_allclose(aem.t, traj.t, rtol=0, atol=1e-14)
     np.testing.assert_allclose(aem.q_BN, traj.q, rtol=0, atol=1e-15)
     _idle(session)

@@ -1,4 +1,5 @@
-"""``viewer.browser``: where Chromium is looked for, and what the error says when it is missing.
+"""``viewer.offline.browser``: where Chromium is looked for, and what the error says when it is
+missing.
 
 Oracle: the documented lookup order (ATTITUDE_CHROMIUM, /usr/bin/chromium, PATH names) on fake
 executables in a temporary directory, and the install hints in the error message. No browser is
@@ -12,8 +13,7 @@ import stat
 import sys
 
 import pytest
-
-from viewer import browser as vb
+from attitude_lab.viewer.offline import browser as vb
 
 
 def _fake_executable(path):

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.scenarios.scenario import load_scenario
 from browser_helpers import open_tab, rgb_of, wait_until
-
-from propagation.scenarios import load_scenario
 
 SIZES = ((1600, 1000), (1280, 720), (1024, 768))
 

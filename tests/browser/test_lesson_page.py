@@ -1,4 +1,4 @@
-"""``viewer.lesson_page``: the standalone lesson page plays offline from ``file://``.
+"""``viewer.offline.lesson_page``: the standalone lesson page plays offline from ``file://``.
 
 Oracles (invariants): the page opened in Chromium with every non-``file://`` request aborted
 and the context offline makes no other request; hue classes (browser_helpers) show the
@@ -17,12 +17,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
+from attitude_lab.viewer.offline.lesson_page import export_lesson_page, playback_times
+from attitude_lab.viewer.scene.views import camera_basis, frame_view
 from browser_helpers import class_counts, hue_saturation_value, non_background_fraction, wait_until
 from imageio.v3 import imread
-
-from propagation.scenarios import DEFAULT_PRESET, load_scenario
-from viewer.lesson_page import export_lesson_page, playback_times
-from viewer.scene import camera_basis, frame_view
 
 VIEWPORT = {"width": 1280, "height": 720}
 MAX_BYTES = 3_000_000  # the issue asks for a reasonable size; the default page is ~1.1 MB

@@ -10,13 +10,12 @@ the log-scale slider sets the same value, shown exactly in the field.
 from __future__ import annotations
 
 import pytest
+from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory
+from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.compute.settings import format_number
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.panels.lessons import LESSON_LABELS, SLIDER_OFF, dissipation_to_slider
 from browser_helpers import control_input, slider_thumb, type_value, wait_until
-
-from propagation.dissipation import DissipatedTrajectory
-from propagation.scenarios import load_scenario
-from viewer.gui import LABELS
-from viewer.lessons import LESSON_LABELS, SLIDER_OFF, dissipation_to_slider
-from viewer.settings import format_number
 
 MS = 60_000
 

@@ -1,4 +1,5 @@
-"""``viewer.screenshot.take_screenshot``: a PNG per view from headless Chromium, and its refusals.
+"""``viewer.offline.screenshot.take_screenshot``: a PNG per view from headless Chromium, and its
+refusals.
 
 Oracles: the PNG decodes to the requested size and is not blank; the hue classes of each view
 (browser_helpers) say what is in it (the spacecraft's gold bus and blue panels vs the momentum
@@ -10,11 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
+from attitude_lab.viewer.offline.screenshot import VIEWS, take_screenshot
 from browser_helpers import class_counts, hue_saturation_value, non_background_fraction
 from imageio.v3 import imread
-
-from propagation.scenarios import DEFAULT_PRESET, load_scenario
-from viewer.screenshot import VIEWS, take_screenshot
 
 WIDTH, HEIGHT = 800, 450
 

@@ -1,0 +1,76 @@
+"""Argument handling shared by the ``attitude`` command line and its sweep subcommands.
+
+:mod:`cli.main` and :mod:`cli.sweep` report every user error the same way: one line
+``attitude: error: ...`` on stderr and exit status 2 (argparse's own status for bad
+arguments). The pieces live here because both packages import ``propagation`` while neither
+may import the other where it matters: ``sweeps`` never imports ``attitude`` (its Dask
+workers need only ``propagation`` and ``sweeps``), and ``attitude propagate`` never imports
+``sweeps`` (nor Dask). The module imports only the standard library; it is no part of the
+numerics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+__all__ = [
+    "EXIT_USAGE",
+    "CommandParser",
+    "parse_or_status",
+    "positive_float",
+    "positive_int",
+    "usage_error",
+]
+
+#: Exit status of every user error (argparse's own status for bad arguments).
+EXIT_USAGE = 2
+
+
+class CommandParser(argparse.ArgumentParser):
+    """argparse with the command's one-line error format (``attitude: error: ...``, exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"attitude: error: {message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
+    return x
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive whole number, got {n}")
+    return n
+
+
+def parse_or_status(
+    parser: argparse.ArgumentParser, argv: Sequence[str] | None
+) -> argparse.Namespace | int:
+    """``parser.parse_args(argv)``, or the exit status where argparse stopped: 0 after
+    ``--help``, :data:`EXIT_USAGE` after a usage error (already printed)."""
+    try:
+        return parser.parse_args(argv)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+
+
+def usage_error(message: str) -> int:
+    """Print ``attitude: error: message`` on stderr; return :data:`EXIT_USAGE`."""
+    print(f"attitude: error: {message}", file=sys.stderr)
+    return EXIT_USAGE

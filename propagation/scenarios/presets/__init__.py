@@ -1,0 +1,4 @@
+"""Built-in scenario files (TOML), shipped with the package.
+
+Schema: ``propagation.scenarios.scenario``.
+"""

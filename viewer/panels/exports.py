@@ -1,0 +1,490 @@
+"""The panel's extra exports: CCSDS AEM, the lesson page (HTML) and a video of the playback.
+
+Three buttons in the panel's Export folder (:func:`add_exports_panel`), each a one-click
+download built on the tab's export thread (``Session._start_export``: one export per tab, a
+repeated click merged into the running one, its memory reserved in the server's
+:class:`~viewer.compute.budget.MemoryLedger` first and refused with a message when over budget):
+
+* ``Download AEM``: the trajectory on screen as a CCSDS AEM, the writer of ``attitude propagate
+  --out run.aem`` (:func:`propagation.io.aem.write_aem`, same arguments as the command).
+* ``Download lesson page (HTML)``: the page of ``attitude export-html``
+  (:func:`viewer.offline.lesson_page.build_lesson_html`), with the tab's view and display toggles.
+* ``Download video``: MP4 (H.264) or GIF of the playback, :data:`VIDEO_FPS` frames per second
+  for the panel's ``Video length [s]`` (default :data:`VIDEO_DURATION_S`), :data:`VIDEO_WIDTH`
+  x :data:`VIDEO_HEIGHT` px, spanning the whole run. The frames are the requesting tab's
+  own: the export poses the tab's scene at each frame's time and asks that browser for a
+  render (``client.get_render``), so no second browser starts (``benchmarks/bench_exports.py``
+  measures it against the headless renderer of ``attitude video``). The tab shows the frames
+  as they are taken; its time and playback state come back afterwards.
+
+Each export is built in a temporary directory that is removed on any exit, so nothing
+half-written is ever sent or left behind; the ``Cancel export`` button (shown while one runs)
+and a closing tab stop it within one chunk (:data:`propagation.io.aem.CANCEL_EVERY` samples, one
+recorded pose or one video frame).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled, check_cancel
+from attitude_lab.viewer.compute.budget import EXPORT_BYTES_PER_SAMPLE
+
+if TYPE_CHECKING:
+    from attitude_lab.propagation.core.trajectory import Trajectory
+    from attitude_lab.propagation.scenarios.scenario import Scenario
+
+__all__ = [
+    "AEM_BYTES_PER_SAMPLE",
+    "EXPORT_LABELS",
+    "LESSON_PAGE_BYTES",
+    "VIDEO_DURATION_S",
+    "VIDEO_FORMATS",
+    "VIDEO_FPS",
+    "VIDEO_HEIGHT",
+    "VIDEO_WIDTH",
+    "AnyOf",
+    "ExportsPanel",
+    "add_exports_panel",
+    "aem_bytes",
+    "lesson_page_bytes",
+    "video_bytes",
+    "video_export_bytes",
+]
+
+log = logging.getLogger(__name__)
+
+#: Stable labels of the export controls (the browser tests' contract).
+EXPORT_LABELS = {
+    "aem": "Download AEM",
+    "html": "Download lesson page (HTML)",
+    "video": "Download video",
+    "video_format": "Video format",
+    "video_length": "Video length [s]",
+    "cancel": "Cancel export",
+}
+VIDEO_FORMATS = ("mp4", "gif")
+#: Default video: small enough to render in seconds on a shared server (one render per frame).
+VIDEO_WIDTH = 640
+VIDEO_HEIGHT = 360
+VIDEO_FPS = 15.0
+VIDEO_DURATION_S = 8.0
+#: Range of the panel's video length [s] (at VIDEO_FPS: 15 .. 900 frames).
+VIDEO_LENGTH_RANGE = (1.0, 60.0)
+#: Seconds one frame of the tab's browser may take (a hidden tab does not render; a loaded
+#: machine renders a software-WebGL frame in seconds).
+FRAME_TIMEOUT_S = 60.0
+#: Peak bytes per sample of an AEM export: tracemalloc peak of ``write_aem`` is ~580 B
+#: per sample (tag arithmetic, lines, text), plus the bytes read back; the CSV price covers it.
+AEM_BYTES_PER_SAMPLE = EXPORT_BYTES_PER_SAMPLE
+#: Memory a lesson page export is priced at: a private viser server recording ~500 poses
+#: (tracemalloc peak 37 MiB for the default scenario) and the ~1 MB page, with a margin.
+LESSON_PAGE_BYTES = 64 * 2**20
+#: Memory of an MP4 export besides its frames: one frame, ffmpeg's pipe, the encoded file.
+_VIDEO_BASE_BYTES = 32 * 2**20
+#: A progress update at most this often [s] (each one is a GUI message to the tab).
+_PROGRESS_INTERVAL_S = 0.2
+
+
+class AnyOf:
+    """A cancel token that is set when any of ``tokens`` is (the tab closing, the button)."""
+
+    def __init__(self, *tokens: CancelToken) -> None:
+        self._tokens = tokens
+
+    def is_set(self) -> bool:
+        return any(t.is_set() for t in self._tokens)
+
+
+# --------------------------------------------------------------------------------------------
+# The exports (pure: a trajectory or a frame source in, bytes out)
+# --------------------------------------------------------------------------------------------
+
+
+def aem_bytes(
+    scenario: Scenario,
+    trajectory: Trajectory,
+    *,
+    ref_frame_a: str = "EME2000",
+    cancel: CancelToken | None = None,
+) -> bytes:
+    """The trajectory as a CCSDS AEM (KVN, ADM 2.0), the bytes ``attitude propagate --out
+    run.aem`` writes for it: ``q_BN`` (N, 4) unchanged as ``Q1 Q2 Q3 QC``, time 0 at the
+    scenario's epoch, ``OBJECT_NAME`` its name in upper case (docs/conventions.md, "CCSDS AEM").
+
+    ``cancel``: checked every :data:`propagation.io.aem.CANCEL_EVERY` samples
+    (:class:`~propagation.core.limits.PropagationCancelled`). A name or epoch the AEM cannot carry
+    raises ``ValueError`` naming it.
+    """
+    from attitude_lab.propagation.io.aem import write_run_aem
+
+    with tempfile.TemporaryDirectory(prefix="attitude-aem-") as tmp:
+        path = Path(tmp) / "run.aem"
+        write_run_aem(path, scenario, trajectory, ref_frame_a=ref_frame_a, cancel=cancel)
+        return path.read_bytes()
+
+
+def lesson_page_bytes(
+    scenario: Scenario,
+    trajectory: Trajectory,
+    *,
+    view: str = "both",
+    hidden: Sequence[str] = (),
+    cancel: CancelToken | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> bytes:
+    """The lesson page of ``attitude export-html`` for ``trajectory`` as UTF-8 bytes.
+
+    ``view`` and ``hidden`` as in :func:`viewer.offline.lesson_page.build_lesson_html` (the tab's
+    view
+    and the elements its display toggles hide). ``cancel`` is checked after every recorded
+    pose; ``progress(done, total)`` reports them.
+    """
+    from attitude_lab.viewer.offline.lesson_page import build_lesson_html
+
+    def step(done: int, total: int) -> None:
+        check_cancel(cancel)  # raising here stops the private server (build's finally)
+        if progress is not None:
+            progress(done, total)
+
+    check_cancel(cancel)
+    html, _frames = build_lesson_html(
+        scenario, trajectory, view=view, hidden=tuple(hidden), progress=step
+    )
+    check_cancel(cancel)
+    return html.encode("utf-8")
+
+
+def video_export_bytes(fmt: str, *, width: int, height: int, frames: int) -> int:
+    """Memory a video export is priced at [bytes]: a GIF holds one palette byte per pixel of
+    every frame until it is written (Pillow), an MP4 streams its frames to ffmpeg."""
+    base = _VIDEO_BASE_BYTES + 4 * width * height
+    if fmt == "gif":
+        return base + int(1.25 * width * height * frames)
+    return base
+
+
+def video_bytes(
+    frame_at: Callable[[float], np.ndarray],
+    times: Sequence[float] | np.ndarray,
+    *,
+    fmt: str = "mp4",
+    fps: float = VIDEO_FPS,
+    width: int = VIDEO_WIDTH,
+    height: int = VIDEO_HEIGHT,
+    cancel: CancelToken | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> bytes:
+    """Encode ``frame_at(t)`` for each of ``times`` [s] as an MP4 (H.264, ``yuv420p``) or GIF.
+
+    ``frame_at`` returns an ``(height, width, 3|4)`` uint8 frame (RGBA is composited over
+    white). The encoders are those of ``attitude video`` (:mod:`viewer.offline.video`); the file is
+    written in a temporary directory, removed on any exit. ``cancel`` is checked before every
+    frame, ``progress(done, total)`` called after each. Raises ``ValueError`` naming the field
+    for an unknown format, an odd MP4 size or a frame of the wrong shape.
+    """
+    from attitude_lab.viewer.offline.screenshot import flatten_rgba
+    from attitude_lab.viewer.offline.video import _check_size, _GifWriter, _Mp4Writer
+
+    if fmt not in VIDEO_FORMATS:
+        raise ValueError(f"video format must be one of {', '.join(VIDEO_FORMATS)}; got {fmt!r}")
+    if not (math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive finite number; got {fps!r}")
+    n = len(times)
+    if n < 1:
+        raise ValueError("times must hold at least one frame time")
+    _check_size(width, height, "." + fmt, n)
+    writer_cls = _Mp4Writer if fmt == "mp4" else _GifWriter
+    with tempfile.TemporaryDirectory(prefix="attitude-video-") as tmp:
+        path = Path(tmp) / f"video.{fmt}"
+        writer = writer_cls(path, width=width, height=height, fps=float(fps))
+        try:
+            for k, t in enumerate(times):
+                check_cancel(cancel)
+                rgb = flatten_rgba(np.asarray(frame_at(float(t))))
+                if rgb.shape != (height, width, 3):
+                    raise ValueError(
+                        f"frame {k} has shape {rgb.shape}; expected ({height}, {width}, 3)"
+                    )
+                writer.add(rgb)
+                if progress is not None:
+                    progress(k + 1, n)
+            check_cancel(cancel)
+        except BaseException:
+            writer.abort()
+            raise
+        writer.close()
+        return path.read_bytes()
+
+
+# --------------------------------------------------------------------------------------------
+# The panel and its controller
+# --------------------------------------------------------------------------------------------
+
+
+def add_exports_panel(gui: Any) -> dict[str, Any]:
+    """Add the export buttons (inside the caller's Export folder); returns their handles:
+    ``aem``, ``html``, ``video_format``, ``video_length``, ``video``, ``progress``,
+    ``cancel``."""
+    from attitude_lab.viewer.panels.hints import (
+        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
+    )
+
+    L = EXPORT_LABELS
+    register_hints(
+        {
+            L["aem"]: "Download the trajectory on screen as a CCSDS AEM (KVN, ADM 2.0): q_BN "
+            "as Q1 Q2 Q3 QC from EME2000 to SC_BODY_1, as `attitude propagate --out run.aem`.",
+            L["html"]: "Download one self-contained HTML page that plays this animation "
+            "offline (as `attitude export-html`), with this tab's view and display toggles.",
+            L["video_format"]: "File type of Download video: mp4 (H.264, small) or gif "
+            "(plays anywhere, large; long GIFs are refused).",
+            L["video_length"]: f"Length of the video [s] at {VIDEO_FPS:g} frames per second; "
+            "it always spans the whole run. Each frame is rendered by this tab.",
+            L["video"]: f"Render the playback in this tab ({VIDEO_WIDTH} x {VIDEO_HEIGHT} px) "
+            "and download it; the tab shows the frames while it records.",
+            L["cancel"]: "Stop the running export; nothing is downloaded.",
+        }
+    )
+    return {
+        "aem": gui.add_button(EXPORT_LABELS["aem"], icon="file-export"),
+        "html": gui.add_button(EXPORT_LABELS["html"], icon="world"),
+        "video_format": gui.add_dropdown(
+            EXPORT_LABELS["video_format"], VIDEO_FORMATS, initial_value=VIDEO_FORMATS[0]
+        ),
+        "video_length": gui.add_slider(
+            EXPORT_LABELS["video_length"],
+            min=VIDEO_LENGTH_RANGE[0],
+            max=VIDEO_LENGTH_RANGE[1],
+            step=1.0,
+            initial_value=VIDEO_DURATION_S,
+        ),
+        "video": gui.add_button(EXPORT_LABELS["video"], icon="movie"),
+        "progress": gui.add_progress_bar(0.0, visible=False, animated=False),
+        "cancel": gui.add_button(EXPORT_LABELS["cancel"], icon="x", visible=False),
+    }
+
+
+class ExportsPanel:
+    """Wires the export buttons of one :class:`~viewer.tab.session.Session` (created by it).
+
+    A click reads what the tab shows (trajectory, scenario, view, toggles) under the session's
+    lock and hands a job to the session's export thread; the job builds the bytes, reports
+    progress on the panel's bar and sends the download (``save_immediately``, as the CSV).
+    """
+
+    def __init__(self, session: Any) -> None:
+        self._session = session
+        self.handles: dict[str, Any] = session.gui.extra.get("exports", {})
+        self._stop = threading.Event()  # the Cancel button's token for the running export
+        self.last_error: str | None = None
+        self.last_video_s = float("nan")  # wall time of the last finished video [s]
+        h = self.handles
+        if not h:
+            return  # a panel without the buttons (an older build_gui): nothing to wire
+        h["aem"].on_click(lambda _e: self.download_aem())
+        h["html"].on_click(lambda _e: self.download_lesson_page())
+        h["video"].on_click(lambda _e: self.download_video())
+        h["cancel"].on_click(lambda _e: self._stop.set())
+
+    # ---- progress on the panel (export thread) ---------------------------------------------
+
+    def _progress(self, label: str) -> Callable[[int, int], None]:
+        last = [-math.inf]
+
+        def report(done: int, total: int) -> None:
+            now = time.monotonic()
+            if done < total and now - last[0] < _PROGRESS_INTERVAL_S:
+                return
+            last[0] = now
+            bar = self.handles.get("progress")
+            if bar is not None:
+                bar.value = 100.0 * done / max(total, 1)
+            self._session.gui.status.content = f"{label}: {done}/{total}"
+
+        return report
+
+    def _begin(self) -> None:
+        self._stop.clear()
+        for key, shown in (("progress", True), ("cancel", True)):
+            if key in self.handles:
+                self.handles[key].visible = shown
+        if "progress" in self.handles:
+            self.handles["progress"].value = 0.0
+
+    def _end(self) -> None:
+        for key in ("progress", "cancel"):
+            if key in self.handles:
+                self.handles[key].visible = False
+
+    def _run(
+        self,
+        build: Callable[[CancelToken], bytes],
+        *,
+        name: str,
+        nbytes: int,
+        what: str,
+    ) -> None:
+        """Start ``build`` as the tab's export; send its bytes as ``name`` when it finishes."""
+        s = self._session
+
+        def job(cancel: CancelToken) -> None:
+            token = AnyOf(cancel, self._stop)
+            try:
+                self._begin()
+                data = build(token)
+                if not token.is_set():
+                    s.client.send_file_download(name, data, save_immediately=True)
+                    s.gui.status.content = f"Exported {name} ({len(data) / 1e6:.2f} MB)"
+            except PropagationCancelled:
+                if not cancel.is_set():  # the button, not a closing tab
+                    s.gui.status.content = f"{what[0].upper()}{what[1:]} was cancelled"
+            except (ValueError, RuntimeError, TimeoutError, OSError) as exc:
+                self.last_error = f"{what} failed: {exc}"
+                with s._lock:
+                    if not s._closed:
+                        s._refuse(self.last_error)
+            finally:
+                s._ledger.release(s._tab, "export")
+                self._end()
+
+        s._start_export(job, nbytes, what)
+
+    # ---- the three exports -----------------------------------------------------------------
+
+    def _shown(self) -> tuple[Scenario, Trajectory] | None:
+        s = self._session
+        with s._lock:
+            if s.trajectory is None or s._closed:
+                return None
+            return s.scenario, s.trajectory
+
+    def download_aem(self) -> None:
+        """The trajectory on screen as ``NAME.aem``."""
+        shown = self._shown()
+        if shown is None:
+            return
+        scn, traj = shown
+        from attitude_lab.viewer.compute.pool import AemExport  # the pool imports this module
+
+        s = self._session
+        self._run(
+            lambda cancel: s.run_export(AemExport(scn, traj), cancel),
+            name=f"{scn.name}.aem",
+            nbytes=len(traj) * AEM_BYTES_PER_SAMPLE,
+            what="this AEM export",
+        )
+
+    def download_lesson_page(self) -> None:
+        """The lesson page of the trajectory on screen, with the tab's view and toggles."""
+        shown = self._shown()
+        if shown is None:
+            return
+        scn, traj = shown
+        s = self._session
+        with s._lock:
+            view = s.view
+            hidden = [k for k, box in s.gui.display.items() if not bool(box.value)]
+        report = self._progress("Recording the lesson page")
+        self._run(
+            lambda cancel: lesson_page_bytes(
+                scn, traj, view=view, hidden=hidden, cancel=cancel, progress=report
+            ),
+            name=f"{scn.name}_lesson.html",
+            nbytes=LESSON_PAGE_BYTES,
+            what="this lesson page export",
+        )
+
+    def video_length_s(self) -> float:
+        """The panel's video length [s] (:data:`VIDEO_DURATION_S` without the slider)."""
+        box = self.handles.get("video_length")
+        try:
+            length = float(box.value) if box is not None else VIDEO_DURATION_S
+        except (TypeError, ValueError):
+            length = VIDEO_DURATION_S
+        lo, hi = VIDEO_LENGTH_RANGE
+        return min(max(length, lo), hi) if math.isfinite(length) else VIDEO_DURATION_S
+
+    def video_times(self, duration: float) -> np.ndarray:
+        """``(n,)`` frame times [s]: the whole run ``0 .. duration`` in the panel's video
+        length at :data:`VIDEO_FPS`."""
+        from attitude_lab.viewer.offline.video import frame_times
+
+        return frame_times(duration, fps=VIDEO_FPS, duration_s=self.video_length_s())
+
+    def download_video(self) -> None:
+        """A video of the playback, rendered by this tab's browser, as ``NAME.mp4``/``.gif``."""
+        shown = self._shown()
+        if shown is None:
+            return
+        scn, traj = shown
+        fmt = str(self.handles["video_format"].value) if self.handles else "mp4"
+        if fmt not in VIDEO_FORMATS:
+            fmt = "mp4"
+        times = self.video_times(float(traj.t[-1]))
+        width, height = VIDEO_WIDTH, VIDEO_HEIGHT
+        s = self._session
+        nbytes = video_export_bytes(fmt, width=width, height=height, frames=len(times))
+        if nbytes > s._ledger.tab_budget:  # the ledger's own hint is about the trajectory
+            with s._lock:
+                s._refuse(
+                    f"a {fmt.upper()} of {len(times)} frames at {width}x{height} needs "
+                    f"~{nbytes / 2**20:.0f} MiB, above this server's limit of "
+                    f"{s._ledger.tab_budget / 2**20:.0f} MiB per tab: choose mp4 or a shorter "
+                    f"{EXPORT_LABELS['video_length']}"
+                )
+            return
+        report = self._progress("Rendering the video")
+
+        def build(cancel: CancelToken) -> bytes:
+            started = time.monotonic()
+            with s._lock:
+                t_before, playing_before = s.clock.t, s.clock.playing
+            s.frame_view(aspect=width / height)  # framed for the video, as `attitude video`
+            warm = [False]
+
+            def frame_at(t: float) -> np.ndarray:
+                s.set_time(t)  # pauses; returns once the loop has sent the pose
+                if not warm[0]:  # shaders compiled and the framing shown before the first
+                    s.client.get_render(height=height, width=width, timeout=FRAME_TIMEOUT_S)
+                    warm[0] = True
+                return np.asarray(
+                    s.client.get_render(
+                        height=height, width=width, transport_format="jpeg", timeout=FRAME_TIMEOUT_S
+                    )
+                )
+
+            try:
+                data = video_bytes(
+                    frame_at,
+                    times,
+                    fmt=fmt,
+                    fps=VIDEO_FPS,
+                    width=width,
+                    height=height,
+                    cancel=cancel,
+                    progress=report,
+                )
+            finally:
+                if not s._closed:
+                    s.frame_view(aspect=None)
+                    s.set_time(t_before)
+                    if playing_before:
+                        s.set_playing(True)
+            self.last_video_s = time.monotonic() - started
+            return data
+
+        self._run(
+            build,
+            name=f"{scn.name}.{fmt}",
+            nbytes=nbytes,
+            what="this video export",
+        )

@@ -1,0 +1,535 @@
+"""The lecturer's broadcast: one tab shows its scenario, playback time and view to followers.
+
+**Who is the lecturer.** ``attitude view --lecturer`` creates a :class:`BroadcastHub`, which
+draws a random token (:func:`secrets.token_urlsafe`) and the server prints, once, on its own
+terminal, the lecturer link ``http://HOST:PORT/lecturer/<token>``. The token is never logged,
+never sent to any tab and never part of a page. viser's page opens its websocket at the
+page's own path (the query is dropped, the path kept), so a tab opened from that link
+connects to ``ws://HOST:PORT/lecturer/<token>``; the app reads that path from the connection
+(:func:`presented_token`) and the tab presents the token once, when its session is built
+(:meth:`BroadcastHub.claim`, compared with :func:`hmac.compare_digest`).
+
+**One-time.** A link claims the lecturer role once: the token is spent by the claim. The same
+link opened again (another tab, a reload, the page reconnecting) is refused as a replay; a
+token that was never issued is refused as forged (a message in the tab and one rate-limited
+log line, without the token). When the lecturer's tab closes, the role is free again and the
+hub draws a new token: the server prints a new lecturer link on its terminal (restarting the
+server does the same).
+
+**What followers get.** Only the lecturer's tab has the ``Broadcast`` toggle (other tabs have
+no such control, and the hub refuses a broadcast change or a published frame from any other
+tab). While it is on, every other tab shows a ``Follow lecturer`` toggle. A follower's loop
+tick poses its scene from the lecturer's newest :class:`BroadcastFrame`: the lecturer's
+:class:`~viewer.compute.display.Prepared` (its geometry sent once per trajectory to each follower)
+and the pose the lecturer's own tick already interpolated, so followers cost no propagation
+and no interpolation. The follower's own session stays as it was: its controls, scenario,
+clock and any result computed meanwhile are shown again when it detaches (or when the
+broadcast ends).
+
+Callbacks only record requests; the app's loop (``Session.tick``) writes to the scene.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import hmac
+import logging
+import math
+import re
+import secrets
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from attitude_lab.viewer.panels.controls import set_quiet
+from attitude_lab.viewer.server.security import RateLimitedLog
+
+if TYPE_CHECKING:
+    from attitude_lab.viewer.compute.display import Prepared
+    from attitude_lab.viewer.tab.session import Session
+
+__all__ = [
+    "LABELS",
+    "LECTURER_PATH",
+    "TOKEN_BYTES",
+    "BroadcastFrame",
+    "BroadcastHub",
+    "BroadcastLink",
+    "BroadcastRefused",
+    "presented_token",
+    "serve_lecturer_pages",
+]
+
+log = logging.getLogger(__name__)
+
+#: URL path prefix of the lecturer link: ``/lecturer/<token>``.
+LECTURER_PATH = "/lecturer/"
+#: Random bytes in a lecturer token (``secrets.token_urlsafe``: 32 URL-safe characters).
+TOKEN_BYTES = 24
+#: Longest token text examined [characters]; a longer one is refused without hashing it.
+MAX_TOKEN_CHARS = 200
+#: Follower readout refresh interval [s].
+READOUT_INTERVAL_S = 0.1
+
+#: Labels of the broadcast controls (the browser tests find them by these texts).
+LABELS = {
+    "folder": "Lecturer broadcast",
+    "broadcast": "Broadcast",
+    "follow": "Follow lecturer",
+}
+
+_TOKEN_PATH = re.compile(r"^/lecturer/([A-Za-z0-9_-]{1,200})/?$")
+
+
+class BroadcastRefused(PermissionError):
+    """A tab that is not the lecturer tried to broadcast or to change what followers see."""
+
+
+@dataclass(frozen=True)
+class BroadcastFrame:
+    """What followers show: the lecturer's trajectory and its pose at the lecturer's time.
+
+    ``q`` is ``q_BN = [x, y, z, w]`` (4,), ``omega_B`` [rad/s] (3,), ``h_B`` [N m s] (3,),
+    interpolated by the lecturer's tick at simulation time ``t`` [s].
+    """
+
+    prepared: Prepared
+    t: float
+    q: Sequence[float]
+    omega_B: Sequence[float]
+    h_B: Sequence[float]
+    view: str
+    camera_frame: str
+    label: str
+
+
+def presented_token(path: str | None) -> str | None:
+    """The token of a lecturer-link path ``/lecturer/<token>``; None for any other path.
+
+    A path under ``/lecturer/`` that is not one token of URL-safe characters presents ""
+    (refused as forged).
+    """
+    if not isinstance(path, str) or not path.startswith(LECTURER_PATH):
+        return None
+    match = _TOKEN_PATH.match(path.partition("?")[0])
+    return match.group(1) if match else ""
+
+
+def connection_path(server: Any, client_id: int) -> str | None:
+    """The websocket request path of viser client ``client_id`` (None if unknown).
+
+    viser keeps its connections in a private dict; a viser without it presents no token
+    (the lecturer link then does nothing, and says so in the log).
+    """
+    live = getattr(getattr(server, "_websock_server", None), "_live_connections", None)
+    if not isinstance(live, dict):
+        log.warning("this viser version hides its connections: the lecturer link cannot work")
+        return None
+    conn = live.get(client_id)
+    request = getattr(conn, "request", None)
+    path = getattr(request, "path", None)
+    return path if isinstance(path, str) else None
+
+
+def _digest(token: str) -> bytes:
+    return hashlib.sha256(token.encode("utf-8", "surrogatepass")).digest()
+
+
+class BroadcastHub:
+    """The lecturer role and the broadcast, one per app (thread-safe).
+
+    ``announce()`` is called (from the thread that freed the role) when a new lecturer link
+    is available after the lecturer's tab closed; :meth:`link` gives it.
+    """
+
+    def __init__(
+        self,
+        *,
+        announce: Callable[[], None] | None = None,
+        token_bytes: int = TOKEN_BYTES,
+    ) -> None:
+        if not isinstance(token_bytes, int) or token_bytes < 16:
+            raise ValueError(f"token_bytes must be an integer >= 16; got {token_bytes!r}")
+        self._token_bytes = token_bytes
+        self._announce = announce
+        self._lock = threading.Lock()
+        self._token: str | None = secrets.token_urlsafe(token_bytes)
+        self._spent: list[bytes] = []  # digests of claimed tokens (replays are recognised)
+        self._log = RateLimitedLog(log)
+        self.lecturer: int | None = None
+        self._broadcasting = False
+        self._frame: BroadcastFrame | None = None
+        self._followers: set[int] = set()
+        self.refused = 0  # claims and changes refused (forged, replayed, not the lecturer)
+
+    # ---- the lecturer role ---------------------------------------------------------------
+
+    def link(self, base_url: str) -> str | None:
+        """The current lecturer link on ``base_url`` (``http://HOST:PORT``); None once claimed."""
+        with self._lock:
+            token = self._token
+        return None if token is None else f"{base_url.rstrip('/')}{LECTURER_PATH}{token}"
+
+    def claim(self, tab: int, presented: str) -> str | None:
+        """Tab ``tab`` presents a lecturer token: None if it is now the lecturer, else why not.
+
+        The reason is shown to that tab; it never contains the token.
+        """
+        text = presented if isinstance(presented, str) else ""
+        with self._lock:
+            token = self._token
+            if (
+                token is not None
+                and len(text) <= MAX_TOKEN_CHARS
+                and hmac.compare_digest(text.encode("utf-8", "surrogatepass"), token.encode())
+            ):
+                self._token = None
+                self._spent.append(_digest(token))
+                self.lecturer = tab
+                return None
+            replayed = len(text) <= MAX_TOKEN_CHARS and any(
+                hmac.compare_digest(_digest(text), spent) for spent in self._spent
+            )
+            self.refused += 1
+        if replayed:
+            self._log.log(
+                logging.WARNING,
+                "replayed",
+                f"client {tab}: refused a lecturer link that was already used",
+            )
+            return (
+                "this lecturer link was already used (it claims the lecturer role once); "
+                "close the lecturer's tab and the server prints a new link, or restart it"
+            )
+        self._log.log(
+            logging.WARNING, "forged", f"client {tab}: refused a lecturer link with a wrong token"
+        )
+        return "this lecturer link is not valid (wrong token); ask for the link the server printed"
+
+    def release(self, tab: int) -> None:
+        """Tab ``tab`` closed: if it was the lecturer, end the broadcast and issue a new link."""
+        announce = False
+        with self._lock:
+            self._followers.discard(tab)
+            if tab == self.lecturer:
+                self.lecturer = None
+                self._broadcasting = False
+                self._frame = None
+                self._token = secrets.token_urlsafe(self._token_bytes)
+                announce = True
+        if announce and self._announce is not None:
+            try:
+                self._announce()
+            except Exception:
+                log.debug("announcing the new lecturer link failed", exc_info=True)
+
+    # ---- the broadcast -------------------------------------------------------------------
+
+    @property
+    def broadcasting(self) -> bool:
+        return self._broadcasting
+
+    def set_broadcast(self, tab: int, on: bool) -> None:
+        """Start or stop the broadcast; :class:`BroadcastRefused` unless ``tab`` is the lecturer."""
+        with self._lock:
+            if tab != self.lecturer or self.lecturer is None:
+                self.refused += 1
+                refused = True
+            else:
+                self._broadcasting = bool(on)
+                refused = False
+        if refused:
+            self._log.log(
+                logging.WARNING, "not lecturer", f"client {tab}: refused a broadcast change"
+            )
+            raise BroadcastRefused("only the lecturer's tab can broadcast")
+
+    def publish(self, tab: int, frame: BroadcastFrame) -> bool:
+        """The lecturer's newest frame (from its tick); ignored (False) from any other tab."""
+        if tab != self.lecturer:
+            return False
+        self._frame = frame  # one reference assignment: readers see the old or the new frame
+        return True
+
+    def frame(self) -> BroadcastFrame | None:
+        """What followers show now; None while no broadcast is on (or nothing computed yet)."""
+        return self._frame if self._broadcasting else None
+
+    def set_following(self, tab: int, on: bool) -> None:
+        with self._lock:
+            if on:
+                self._followers.add(tab)
+            else:
+                self._followers.discard(tab)
+
+    @property
+    def followers(self) -> int:
+        return len(self._followers)
+
+
+class BroadcastLink:
+    """One session's side of the broadcast: its panel, the lecturer's controls, follow state.
+
+    Created by :class:`~viewer.tab.session.Session` (``hub`` None: the app has no lecturer mode,
+    and this object does nothing). ``presented`` is the token the tab's URL presented (None:
+    no lecturer link). Hooks, all called with the session's lock held:
+    :meth:`hold` from result delivery, :meth:`publish` from ``_show_time``, :meth:`tick`
+    from the loop's tick, :meth:`close` when the tab closes.
+    """
+
+    def __init__(self, session: Session, hub: BroadcastHub | None, presented: str | None) -> None:
+        self.session = session
+        self.hub = hub
+        self.tab = int(getattr(session.client, "client_id", id(session)))
+        self.is_lecturer = False
+        self.following = False  # the loop shows the lecturer's frame (loop-thread state)
+        self.refusal: str | None = None
+        self._want_follow = False  # what the Follow toggle asks (callback state)
+        self._offered = False  # the Follow toggle is shown (a broadcast is on)
+        self._shown: Prepared | None = None  # the lecturer's Prepared on this tab's scene
+        self._shown_view: tuple[str, str, float] | None = None
+        self._held: Prepared | None = None  # own result delivered while following
+        self._last_readout = -math.inf
+        self._readout: tuple[str, float, str] | None = None  # what the follow readout says
+        self._posed: BroadcastFrame | None = None  # the frame whose pose this scene shows
+        self.follow: Any = None
+        self.broadcast: Any = None
+        self.note: Any = None
+        self.folder: Any = None
+        if hub is None:
+            return
+        if presented is not None:
+            self.refusal = hub.claim(self.tab, presented)
+            self.is_lecturer = self.refusal is None
+        self._build(session.client)
+
+    # ---- panel ---------------------------------------------------------------------------
+
+    def _build(self, client: Any) -> None:
+        gui = client.gui
+        progress = self.session.gui.progress
+        # Right below the status line and the progress bar (viser orders by this number).
+        order = float(getattr(progress, "order", 0.0)) + 0.5
+        visible = self.is_lecturer or self.refusal is not None
+        self.folder = gui.add_folder(LABELS["folder"], order=order, visible=visible)
+        with self.folder:
+            if self.is_lecturer:
+                self.broadcast = gui.add_checkbox(LABELS["broadcast"], False)
+                self.broadcast.on_update(self._on_broadcast)
+                text = (
+                    "You are the lecturer. **Broadcast** shows your scenario, playback time "
+                    "and view to every tab that follows you."
+                )
+            elif self.refusal is not None:
+                text = f"⚠️ **Lecturer link refused**: {self.refusal}."
+            else:
+                text = ""
+            self.follow = None
+            if not self.is_lecturer:
+                self.follow = gui.add_checkbox(LABELS["follow"], False, visible=False)
+                self.follow.visible = False  # shown while a broadcast is on
+                self.follow.on_update(self._on_follow)
+            self.note = gui.add_markdown(text)
+        if self.refusal is not None:
+            with contextlib.suppress(Exception):  # a closing tab must not break the session
+                client.add_notification(
+                    "Lecturer link refused", self.refusal, color="red", auto_close_seconds=8.0
+                )
+
+    def _on_broadcast(self, event: Any) -> None:
+        if event.client is None or self.hub is None:
+            return
+        on = bool(self.broadcast.value)
+        try:
+            # The toggle exists on the lecturer's panel only; the hub checks the sender anyway.
+            self.hub.set_broadcast(int(getattr(event, "client_id", self.tab)), on)
+        except BroadcastRefused as exc:
+            set_quiet(self.broadcast, False)
+            self.session.refuse_input(str(exc))
+            return
+        with self.session._lock:
+            self.session._want_time = True  # publish the current frame on the next tick
+
+    def _on_follow(self, event: Any) -> None:
+        if event.client is None:
+            return
+        with self.session._lock:
+            self._want_follow = bool(self.follow.value)
+
+    # ---- hooks ---------------------------------------------------------------------------
+
+    def hold(self, prepared: Prepared) -> bool:
+        """While following, keep the tab's own new result for the detach (True: held)."""
+        if not self.following:
+            return False
+        self._held = prepared
+        return True
+
+    def publish(
+        self, t: float, q: Sequence[float], omega_B: Sequence[float], h_B: Sequence[float]
+    ) -> None:
+        """The lecturer's tick showed time ``t`` with this pose: make it the followers' frame."""
+        if not self.is_lecturer or self.hub is None:
+            return
+        s = self.session
+        p = s._prepared
+        if p is None:
+            return
+        self.hub.publish(
+            self.tab,
+            BroadcastFrame(
+                prepared=p,
+                t=float(t),
+                q=q,
+                omega_B=omega_B,
+                h_B=h_B,
+                view=s.view,
+                camera_frame=s.camera_frame,
+                label=s.scenario_label,
+            ),
+        )
+
+    def tick(self, now: float) -> bool:
+        """The loop's tick (lock held): True if it posed the lecturer's frame (skip own tick)."""
+        hub = self.hub
+        if hub is None or self.is_lecturer:
+            return False
+        frame = hub.frame()
+        offered = frame is not None
+        if offered != self._offered:
+            self._offer(offered)
+        want = self._want_follow and offered
+        if want and not self.following:
+            self.following = True
+            self._shown = None
+            self._shown_view = None
+            self._readout = None
+            hub.set_following(self.tab, True)
+        elif not want and self.following:
+            self._detach()
+            return False
+        if not self.following or frame is None:
+            return False
+        self._show_frame(frame, now)
+        return True
+
+    def close(self) -> None:
+        if self.hub is not None:
+            self.hub.release(self.tab)
+
+    # ---- follower display (loop thread, lock held) ---------------------------------------
+
+    def _offer(self, offered: bool) -> None:
+        """A broadcast started or ended: show or hide the Follow toggle."""
+        self._offered = offered
+        if self.follow is None:
+            return
+        if not offered:
+            self._want_follow = False
+            set_quiet(self.follow, False)
+        self.follow.visible = offered
+        self.folder.visible = offered or self.refusal is not None
+        if self.refusal is None:
+            self.note.content = (
+                "The lecturer is broadcasting: **Follow lecturer** shows their scenario, "
+                "time and view; untick it to get your own session back."
+                if offered
+                else ""
+            )
+
+    def _detach(self) -> None:
+        """Back to the tab's own session: its newest result, view, time and camera."""
+        s = self.session
+        self.following = False
+        self._shown = None
+        if self.hub is not None:
+            self.hub.set_following(self.tab, False)
+        own, self._held = (self._held or s._prepared), None
+        if own is not None:
+            s._show_prepared(own)  # own geometry, plots, time and status again
+        s._want_view = True  # own view, titles and framing on this same tick
+        if self.refusal is None and self._offered:
+            self._offer(True)  # the readout of the broadcast instead of the follow one
+
+    def _show_frame(self, frame: BroadcastFrame, now: float) -> None:
+        s = self.session
+        scene = s.scene
+        p = frame.prepared
+        try:
+            aspect = round(float(s.client.camera.aspect), 3)
+        except (AssertionError, ValueError, AttributeError):
+            aspect = 0.0
+        view = (frame.view, frame.camera_frame, aspect)
+        with s.client.atomic():
+            visible, s._want_visible = s._want_visible, {}
+            for key, shown in visible.items():  # the follower's own display toggles
+                scene.set_visible(key, shown)
+            if self._shown is not p:
+                scene.show_geometry(p.geometry)  # once per lecturer trajectory
+                self._shown = p
+                self._posed = None
+            if view != self._shown_view:
+                self._shown_view = view
+                self._posed = None
+                scene.set_view(frame.view)
+                scene.set_titles(frame.camera_frame)
+                s._set_camera(frame.view, camera_frame=frame.camera_frame)
+            readout = (frame.label, frame.t, frame.view)
+            if readout != self._readout and now - self._last_readout >= READOUT_INTERVAL_S:
+                self._last_readout, self._readout = now, readout
+                self.note.content = (
+                    f"**Following the lecturer**: {frame.label}, t = {frame.t:.2f} s, "
+                    f"view {frame.view}. Untick **Follow lecturer** to get your own session back."
+                )
+            if frame is self._posed:
+                return  # the lecturer is paused: nothing new (the page renders on demand)
+            self._posed = frame
+            scene.show_state(
+                q=frame.q, omega_B=frame.omega_B, h_B=frame.h_B, camera_frame=frame.camera_frame
+            )
+        s.pose_updates += 1
+
+
+@contextlib.contextmanager
+def serve_lecturer_pages() -> Iterator[None]:
+    """While active, websockets servers started here serve viser's page at ``/lecturer/*``.
+
+    Enter it *before* :func:`viewer.server.security.guarded_websockets`: this wrapper then runs
+    first and hands the Host/Origin guard and viser's handler the path ``/``, so the token
+    is never in their log lines (the connection keeps the real path for
+    :func:`connection_path`). viser's page is one self-contained file, so serving it at
+    another path needs nothing else.
+    """
+    import websockets.asyncio.server as ws_server
+
+    original = ws_server.serve
+
+    def rewrite(inner: Callable[..., Any] | None) -> Callable[..., Any]:
+        async def process_request(connection: Any, request: Any) -> Any:
+            if presented_token(getattr(request, "path", None)):  # one token: viser's page
+                request = dataclasses.replace(request, path="/")
+            if inner is None:
+                return None
+            result = inner(connection, request)
+            if hasattr(result, "__await__"):
+                result = await result
+            return result
+
+        return process_request
+
+    class LecturerServe(original):  # type: ignore[valid-type, misc]
+        def __init__(self, *args: Any, process_request: Any = None, **kwargs: Any) -> None:
+            super().__init__(*args, process_request=rewrite(process_request), **kwargs)
+
+    with _patch_lock:
+        setattr(ws_server, "serve", LecturerServe)  # noqa: B010
+        try:
+            yield
+        finally:
+            setattr(ws_server, "serve", original)  # noqa: B010
+
+
+_patch_lock = threading.Lock()
