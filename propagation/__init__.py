@@ -1,4 +1,4 @@
-"""Attitude Lab's numerical core: pure numpy/scipy, no viewer dependencies.
+"""Attitude Lab's numerical core: pure numpy/scipy/numba, no viewer dependencies.
 
 Conventions (docs/conventions.md): quaternions ``q_BN = [x, y, z, w]`` (scalar last, Hamilton
 product), ``R(q)`` maps body to inertial components, ``dcm_BN = C(q) = R(q)^T`` maps inertial to
@@ -9,20 +9,29 @@ Stable API::
     load_scenario(path_or_preset_name) -> Scenario
     propagate_scenario(scenario) -> Trajectory
     propagate(inertia_B=..., omega0_B=..., q0=..., duration=..., step=..., method="rk45")
+    METHODS                      # name -> Method (run, cost model), the static registry
+
+The keyword-form propagator is :func:`propagation.dispatch.propagate` (module
+``propagation.dispatch``); ``propagation.propagate`` is that function, not a module.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from attitude_lab.propagation.core.trajectory import Trajectory
-from attitude_lab.propagation.dispatch import (
-    METHODS,
-    MethodNotApplicable,
-    Problem,
-    propagate,
-    run_problem,
-)
+from attitude_lab.propagation.methods.base import MethodNotApplicable, Problem
+
+if TYPE_CHECKING:
+    from attitude_lab.propagation.dispatch import METHODS, propagate, run_problem
+    from attitude_lab.propagation.scenarios.scenario import (
+        Scenario,
+        ScenarioError,
+        list_presets,
+        load_scenario,
+        load_scenario_text,
+        propagate_scenario,
+    )
 
 __all__ = [
     "METHODS",
@@ -39,6 +48,7 @@ __all__ = [
     "run_problem",
 ]
 
+_DISPATCH_NAMES = {"METHODS", "propagate", "run_problem"}
 _SCENARIO_NAMES = {
     "Scenario",
     "ScenarioError",
@@ -50,9 +60,21 @@ _SCENARIO_NAMES = {
 
 
 def __getattr__(name: str) -> Any:
-    # Scenario loading pulls in TOML parsing; import it on first use only.
-    if name in _SCENARIO_NAMES:
-        from attitude_lab.propagation.scenarios import scenario as scenarios
+    # PEP 562: the registry imports every method (numba, scipy.special) and the scenarios TOML
+    # parsing; both load on first use, so that import attitude_lab.propagation stays light
+    # (benchmarks/bench_startup.py).
+    if name in _DISPATCH_NAMES:
+        # the dispatcher and its method registry (numba): on first use, start-up speed
+        from attitude_lab.propagation import dispatch
 
-        return getattr(scenarios, name)
-    raise AttributeError(f"module 'propagation' has no attribute {name!r}")
+        return getattr(dispatch, name)
+    if name in _SCENARIO_NAMES:
+        # scenario loading (TOML, rate profiles): on first use, start-up speed
+        from attitude_lab.propagation.scenarios import scenario
+
+        return getattr(scenario, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -1,41 +1,58 @@
-"""The keyword-form propagator and the contract every propagation method implements.
+"""The dispatcher: the keyword-form propagator, input validation and the work estimate.
 
-:func:`propagate` validates its inputs, builds a :class:`Problem`, hands it to the chosen
-method's ``run`` function, and wraps the :class:`MethodResult` into a
-:class:`~propagation.core.trajectory.Trajectory` with Vincenzi's diagnostics.
-
-Method contract (one module per method)::
-
-    def run(problem: Problem, *, <method keywords with documented defaults>,
-            max_steps: int | None = None, cancel: CancelToken | None = None) -> MethodResult
-
-``max_steps`` is the method's work limit (``None``: its default, :mod:`propagation.core.limits`);
-exceeding it raises :class:`~propagation.core.limits.WorkLimitExceeded`. ``cancel`` is checked at
-least every ~0.1 s; once set the method raises
-:class:`~propagation.core.limits.PropagationCancelled`.
-Neither returns partial output.
-
-``MethodResult.q`` is the method's raw quaternion output (its deviation from unit norm is
-reported as ``max_quat_norm_error``); normalisation and sign continuity happen here, once.
-A method that cannot represent a problem raises :class:`MethodNotApplicable` with a message
-that says why.
+:func:`propagate` validates its inputs, builds a :class:`~propagation.methods.base.Problem`,
+hands it to the chosen method's ``run`` function (:data:`METHODS`, the static registry
+:mod:`propagation.methods.registry`), and wraps the
+:class:`~propagation.methods.base.MethodResult` into a
+:class:`~propagation.core.trajectory.Trajectory` with Vincenzi's diagnostics (normalisation and
+sign continuity happen here, once). The contract a method implements is
+:mod:`propagation.methods.base`; :func:`estimate_work` prices a run with the method's cost
+model before it starts.
 """
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from attitude_lab.propagation.core.conversions import (
+    dcm_to_quat,
+    euler_to_dcm,
+    quat_to_dcm,
+    validate_dcm,
+)
 from attitude_lab.propagation.core.dynamics import TorqueFunction, validate_inertia, validate_vector
-from attitude_lab.propagation.core.limits import CancelToken, check_cancel, resolve_max_steps
+from attitude_lab.propagation.core.finish import finish_trajectory
+from attitude_lab.propagation.core.limits import (
+    CancelToken,
+    WorkEstimate,
+    WorkLimitExceeded,
+    check_cancel,
+    finish_estimate,
+    limit_message,
+    resolve_max_steps,
+    work_inputs,
+)
 from attitude_lab.propagation.core.quaternion import quat_normalize
 from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.methods.base import (
+    MAX_SAMPLES,
+    Method,
+    MethodNotApplicable,
+    MethodResult,
+    Problem,
+    time_grid,
+)
+from attitude_lab.propagation.methods.dissipation import (
+    dissipation_problems,
+    dissipation_value_problem,
+    run_dissipative,
+)
+from attitude_lab.propagation.methods.registry import METHODS, get_method
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -43,11 +60,13 @@ __all__ = [
     "METHODS",
     "MAX_SAMPLES",
     "MIN_TOLERANCE",
+    "Method",
     "MethodNotApplicable",
     "MethodResult",
     "Problem",
     "initial_quaternion",
     "keyword_options",
+    "estimate_work",
     "magnitude_problems",
     "method_options",
     "propagate",
@@ -55,134 +74,6 @@ __all__ = [
     "run_problem",
     "time_grid",
 ]
-
-#: name -> "module:function" of each method's ``run``; imported on first use.
-METHODS: Mapping[str, str] = {
-    "rk45": "attitude_lab.propagation.methods.rk45:run",
-    "dop853": "attitude_lab.propagation.methods.dop853:run",
-    "scipy-rk45": "attitude_lab.propagation.methods.rk45:run_scipy",
-    "slewing": "attitude_lab.propagation.methods.slewing:run",
-    "standard": "attitude_lab.propagation.methods.standard:run",
-    "exact": "attitude_lab.propagation.methods.exact:run",
-}
-
-#: Largest number of output samples accepted (a guard against a mistyped step in a GUI).
-MAX_SAMPLES = 2_000_000
-
-
-class MethodNotApplicable(ValueError):
-    """The chosen method cannot represent this problem (e.g. ``"exact"`` with a torque)."""
-
-
-@dataclass(frozen=True, eq=False)
-class Problem:
-    """A validated initial-value problem for the attitude state ``[q_BN, omega_B]``.
-
-    t : (N,) output times [s], strictly increasing; the initial state is at ``t[0]``.
-    q0 : (4,) unit ``q_BN`` at ``t[0]``, scalar last.
-    omega0_B : (3,) body rates at ``t[0]`` [rad/s].
-    inertia_B : (3, 3) symmetric positive-definite inertia [kg m^2].
-    torque_B : ``None`` (torque-free), a constant body vector (3,) [N m], or a
-        :data:`~propagation.core.dynamics.TorqueFunction` ``torque(t, q, omega_B) -> (3,)``.
-    """
-
-    t: NDArray[np.float64]
-    q0: NDArray[np.float64]
-    omega0_B: NDArray[np.float64]
-    inertia_B: NDArray[np.float64]
-    torque_B: NDArray[np.float64] | TorqueFunction | None = None
-
-    @property
-    def torque_free(self) -> bool:
-        """True when no torque acts (``None`` or an all-zero constant vector)."""
-        if self.torque_B is None:
-            return True
-        if callable(self.torque_B):
-            return False
-        return not np.any(self.torque_B)
-
-
-@dataclass(eq=False)
-class MethodResult:
-    """What a method's ``run`` returns: raw samples at ``problem.t`` and its counters.
-
-    q : (N, 4) raw quaternions (not necessarily unit norm or sign-continuous).
-    omega_B : (N, 3) body rates [rad/s].
-    n_steps : accepted integration steps (or closed-form evaluations / sub-intervals).
-    n_fev : right-hand-side evaluations (0 for closed forms).
-    notes : human-readable remarks, e.g. "triaxial body: sub-interval recipe, 4000 intervals".
-    extra : further method-specific diagnostics (numbers or strings).
-    """
-
-    q: NDArray[np.float64]
-    omega_B: NDArray[np.float64]
-    n_steps: int = 0
-    n_fev: int = 0
-    notes: list[str] = field(default_factory=list)
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-def time_grid(
-    *,
-    t: ArrayLike | None = None,
-    duration: float | None = None,
-    step: float | None = None,
-    t0: float = 0.0,
-) -> NDArray[np.float64]:
-    """Output times ``(N,)``: either ``t`` itself or ``t0, t0+step, ...`` up to ``t0+duration``.
-
-    With ``duration`` and ``step`` the last sample is exactly ``t0 + duration`` (appended if
-    ``duration`` is not a multiple of ``step``). ``ValueError`` names the rule broken: times
-    finite and strictly increasing with at least two samples; ``duration > 0``; ``step > 0`` and
-    ``step <= duration``; at most :data:`MAX_SAMPLES` samples.
-    """
-    if t is not None:
-        if duration is not None or step is not None:
-            raise ValueError("give either t or duration and step, not both")
-        grid = np.asarray(t, dtype=float)
-        if grid.ndim != 1 or grid.shape[0] < 2:
-            raise ValueError("t must be a 1-D array of at least two output times")
-        if not np.all(np.isfinite(grid)):
-            raise ValueError("t must be finite")
-        if np.any(np.diff(grid) <= 0.0):
-            raise ValueError("t must be strictly increasing")
-        if grid.shape[0] > MAX_SAMPLES:
-            raise ValueError(f"t has {grid.shape[0]} samples; at most {MAX_SAMPLES} are allowed")
-        return grid
-    if duration is None or step is None:
-        raise ValueError("give the output times t, or both duration and step")
-    for name, value in (("duration", duration), ("step", step)):
-        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-            raise ValueError(f"{name} must be a number of seconds; got {value!r}")
-    duration = float(duration)
-    step = float(step)
-    if not np.isfinite(duration) or duration <= 0.0:
-        raise ValueError(f"duration must be a positive number of seconds; got {duration}")
-    if not np.isfinite(step) or step <= 0.0:
-        raise ValueError(f"step must be a positive number of seconds; got {step}")
-    if step > duration:
-        raise ValueError(f"step ({step} s) must not exceed duration ({duration} s)")
-    ratio = duration / step  # may be inf (1e308 / 1e-3, or a step of 5e-324): no int() yet
-    if not ratio * (1.0 + 1e-12) + 2.0 <= MAX_SAMPLES:
-        shown = f"{math.floor(ratio) + 1}" if ratio < 1e15 else f"more than {ratio:.3g}"
-        if math.isinf(ratio):
-            shown = f"more than 1e308 (duration {duration:g} s / step {step:g} s)"
-        raise ValueError(
-            f"duration/step gives {shown} samples; at most {MAX_SAMPLES} are allowed "
-            "(increase step or shorten duration)"
-        )
-    n = int(np.floor(ratio * (1.0 + 1e-12)))
-    if n + 2 > MAX_SAMPLES:
-        raise ValueError(
-            f"duration/step gives {n + 1} samples; at most {MAX_SAMPLES} are allowed "
-            "(increase step or shorten duration)"
-        )
-    grid = t0 + step * np.arange(n + 1, dtype=float)
-    if duration - n * step > 1e-9 * max(step, 1.0):
-        grid = np.append(grid, t0 + duration)
-    else:
-        grid[-1] = t0 + duration
-    return grid
 
 
 def initial_quaternion(
@@ -202,13 +93,6 @@ def initial_quaternion(
     given, the attitude given is that of the sensor frame S, and the body attitude is
     ``dcm_BN = C_sensor->body @ dcm_SN``. With none of the three, the identity attitude.
     """
-    from attitude_lab.propagation.core.conversions import (
-        dcm_to_quat,
-        euler_to_dcm,
-        quat_to_dcm,
-        validate_dcm,
-    )
-
     given = [name for name, v in (("q0", q0), ("dcm0", dcm0), ("euler0", euler0)) if v is not None]
     if len(given) > 1:
         raise ValueError(f"give one initial attitude, not several: {', '.join(given)}")
@@ -292,20 +176,11 @@ def _normalise_torque(torque_B: Any) -> NDArray[np.float64] | TorqueFunction | N
 
 
 def resolve_method(method: str) -> Callable[..., MethodResult]:
-    """The ``run`` function of ``method`` (a key of :data:`METHODS`), imported on first use.
+    """The ``run`` function of ``method`` (a key of :data:`METHODS`).
 
-    ``ValueError`` naming the methods for an unknown one, or saying it is not in this build.
+    ``ValueError`` naming the methods for an unknown one.
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method '{method}'; choose one of: {', '.join(METHODS)}")
-    module_name, func_name = METHODS[method].split(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        if exc.name == module_name:
-            raise ValueError(f"method '{method}' is not available in this build") from exc
-        raise
-    return getattr(module, func_name)
+    return get_method(method).run
 
 
 def propagate(
@@ -329,6 +204,7 @@ def propagate(
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
     dissipation: float = 0.0,
+    estimate: WorkEstimate | None = None,
 ) -> Trajectory:
     """Propagate a rigid body's attitude and rates (Vincenzi secs. 1 and 3).
 
@@ -349,10 +225,10 @@ def propagate(
     rtol, atol : integrator tolerances; ``None`` uses the method's documented defaults.
     options : further method keywords (see each method's ``run``).
     max_steps : the work limit (integrator steps, increments or evaluations); ``None`` uses
-        the method's default (:data:`propagation.core.limits.DEFAULT_MAX_STEPS`, about 4 s of
-        ``rk45`` on a laptop; :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON` where scipy
-        steps in Python). Exceeding it raises :class:`~propagation.core.limits.WorkLimitExceeded`
-        (a ``ValueError``); :func:`propagation.core.limits.estimate_work` predicts it beforehand.
+        the method's default (:data:`propagation.core.limits.DEFAULT_MAX_STEPS`;
+        :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON` where scipy steps in Python).
+        Exceeding it raises :class:`~propagation.core.limits.WorkLimitExceeded` (a
+        ``ValueError``); :func:`estimate_work` predicts it beforehand.
     cancel : optional token with ``is_set()`` (e.g. :class:`threading.Event`); once set, the
         propagation stops within about 0.1 s with
         :class:`~propagation.core.limits.PropagationCancelled`.
@@ -364,6 +240,9 @@ def propagate(
         torque and no ``options``; anything else raises :class:`MethodNotApplicable` naming
         the method and the rule. ``omega0_B`` stays the body rate at ``t[0]`` (the initial
         momentum solves ``omega0 = I^-1 h + lambda h x I^-1 h``).
+    estimate : the :func:`estimate_work` of this very run, when the caller has it already
+        (e.g. to show it before starting): used for the refusal before starting instead of
+        being computed again. ``None``: computed here when the method needs it.
 
     Returns
     -------
@@ -396,6 +275,7 @@ def propagate(
         max_steps=max_steps,
         cancel=cancel,
         dissipation=dissipation,
+        estimate=estimate,
     )
 
 
@@ -408,42 +288,87 @@ MIN_TOLERANCE = 1e-100
 _PREFLIGHT_FACTOR = 50.0
 
 
-def _preflight(
-    problem: Problem, method: str, kwargs: Mapping[str, Any], max_steps: int | None
-) -> None:
-    """Refuse at once a Dormand-Prince run whose estimated work is hopelessly over its limit."""
-    if method not in ("rk45", "scipy-rk45"):
-        return
-    from attitude_lab.propagation.core.limits import (
-        DEFAULT_MAX_STEPS,
-        DEFAULT_MAX_STEPS_PYTHON,
-        WorkLimitExceeded,
-        estimate_work,
-        limit_message,
-    )
+def estimate_work(
+    *,
+    inertia_B: Any,
+    omega0_B: Any,
+    duration: float,
+    step: float,
+    torque_B: Any = None,
+    method: str = "rk45",
+    rtol: float | None = None,
+    atol: float | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> WorkEstimate:
+    """Predict a propagation's work without running it (pure, microseconds).
 
-    python = method == "scipy-rk45" or callable(problem.torque_B)
-    default = DEFAULT_MAX_STEPS_PYTHON if python else DEFAULT_MAX_STEPS
-    limit = resolve_max_steps(max_steps, default=default)
-    n = problem.t.shape[0]
-    span = float(problem.t[-1] - problem.t[0])
-    try:
-        est = estimate_work(
-            inertia_B=problem.inertia_B,
-            omega0_B=problem.omega0_B,
-            torque_B=problem.torque_B,
-            duration=span,
-            step=span / max(n - 1, 1),
-            method=method,
-            rtol=kwargs.get("rtol"),
-            atol=kwargs.get("atol"),
-            options={k: v for k, v in kwargs.items() if k == "max_step"},
-        )
-    except (TypeError, ValueError):
-        return  # a bad option: the method itself says what is wrong
-    if est.steps > _PREFLIGHT_FACTOR * limit:
+    inertia_B : (3, 3) tensor or (3,) principal moments [kg m^2]; omega0_B : (3,) [rad/s];
+    duration, step : [s]; torque_B : ``None``, a constant (3,) [N m] or a callable (its
+    magnitude is unknown here and is not included; ``detail`` says so); method, rtol, atol,
+    options : as for :func:`propagate`.
+
+    Model: the method's cost model (its entry in :data:`METHODS`) on the inputs of
+    :func:`propagation.core.limits.work_inputs`. The integrators' steps follow the local-error
+    law of an order-``p`` pair, ``steps ~ C * angle / tol^(1/p)`` (p = 5 for
+    ``rk45``/``scipy-rk45``/``dop853``, 8 for the DOP853 rate histories), where ``angle =
+    duration * (|omega0| + |M| / I_min * duration)`` uses the rate at the end (a torque grows
+    the rates) and ``tol = rtol + atol``; ``exact`` evaluates one closed form per sample;
+    ``standard`` takes ``duration * frequency_hz`` increments; ``slewing`` one closed form per
+    sample (axisymmetric, torque-free) or its sub-interval recipe on a DOP853 rate history.
+    The constants are fitted on real runs and made conservative (``tests/test_limits.py``
+    checks the estimate against the actual step count on the presets and on wild inputs).
+    ``steps`` is what the method compares with its ``max_steps``. Absurd inputs give ``inf``,
+    never an exception; an unknown method raises ``ValueError``.
+    """
+    if method not in METHODS:
+        raise ValueError(f"estimate_work: unknown method {method!r}")
+    inputs = work_inputs(
+        inertia_B=inertia_B,
+        omega0_B=omega0_B,
+        duration=duration,
+        step=step,
+        torque_B=torque_B,
+        rtol=rtol,
+        atol=atol,
+        options=options,
+    )
+    return finish_estimate(inputs, METHODS[method].cost(inputs))
+
+
+def _preflight(
+    problem: Problem,
+    entry: Method,
+    kwargs: Mapping[str, Any],
+    max_steps: int | None,
+    estimate: WorkEstimate | None,
+) -> None:
+    """Refuse at once a run whose estimated work is hopelessly over its limit (methods whose
+    entry asks for it); ``estimate``, when given, is the caller's and is not recomputed."""
+    if not entry.preflight:
+        return
+    if estimate is None:
+        n = problem.t.shape[0]
+        span = float(problem.t[-1] - problem.t[0])
+        try:
+            estimate = estimate_work(
+                inertia_B=problem.inertia_B,
+                omega0_B=problem.omega0_B,
+                torque_B=problem.torque_B,
+                duration=span,
+                step=span / max(n - 1, 1),
+                method=entry.name,
+                rtol=kwargs.get("rtol"),
+                atol=kwargs.get("atol"),
+                options={k: v for k, v in kwargs.items() if k == "max_step"},
+            )
+        except (TypeError, ValueError):
+            return  # a bad option: the method itself says what is wrong
+    limit = resolve_max_steps(max_steps, default=estimate.default_max_steps)
+    if estimate.steps > _PREFLIGHT_FACTOR * limit:
         raise WorkLimitExceeded(
-            limit_message(method, limit, f"estimated ~{est.steps:.2g} steps before starting")
+            limit_message(
+                entry.name, limit, f"estimated ~{estimate.steps:.2g} steps before starting"
+            )
         )
 
 
@@ -484,7 +409,7 @@ def keyword_options(func: Callable[..., Any]) -> frozenset[str] | None:
 def method_options(method: str) -> frozenset[str] | None:
     """:func:`keyword_options` of ``method``'s ``run`` (a key of :data:`METHODS`).
 
-    ``ValueError`` for an unknown or unavailable method.
+    ``ValueError`` for an unknown method.
     """
     return keyword_options(resolve_method(method))
 
@@ -499,25 +424,18 @@ def run_problem(
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
     dissipation: float = 0.0,
+    estimate: WorkEstimate | None = None,
 ) -> Trajectory:
     """Run ``method`` on an already validated :class:`Problem` and build the :class:`Trajectory`.
 
-    ``max_steps``, ``cancel`` and ``dissipation`` as in :func:`propagate` (the first two are
-    passed to the method's ``run``).
+    ``max_steps``, ``cancel``, ``dissipation`` and ``estimate`` as in :func:`propagate` (the
+    first two are passed to the method's ``run``).
     """
-    if method not in METHODS:
-        resolve_method(method)  # the unknown-method message, before the dissipation rules
-    from attitude_lab.propagation.methods.dissipation import dissipation_value_problem
-
+    entry = get_method(method)  # the unknown-method message, before the dissipation rules
     bad_value = dissipation_value_problem(dissipation)
     if bad_value is not None:
         raise ValueError(f"dissipation: {bad_value}")
     if float(dissipation) != 0.0:  # 0 is the rigid body: the method itself runs it
-        from attitude_lab.propagation.methods.dissipation import (
-            dissipation_problems,
-            run_dissipative,
-        )
-
         problems = dissipation_problems(
             dissipation,
             method=method,
@@ -551,14 +469,14 @@ def run_problem(
                 f"integrators' error norms); got {value:g}"
             )
     check_cancel(cancel)
-    _preflight(problem, method, kwargs, max_steps)
+    _preflight(problem, entry, kwargs, max_steps, estimate)
     for name, value in (("rtol", rtol), ("atol", atol)):
         if value is not None:
             value = float(value)
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be a positive number; got {value}")
             kwargs[name] = value
-    run = resolve_method(method)
+    run = entry.run
     for name, value in (("max_steps", max_steps), ("cancel", cancel)):
         if value is not None and _accepts(run, name):
             kwargs[name] = value
@@ -572,10 +490,6 @@ def run_problem(
         raise
     wall = time.perf_counter() - start
     check_cancel(cancel)  # also for a method that could not be interrupted
-    from attitude_lab.propagation.core.finish import (
-        finish_trajectory,  # numba: loaded with the first propagation only
-    )
-
     extra = {
         "n_steps": int(result.n_steps),
         "n_fev": int(result.n_fev),

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from attitude_lab.propagation.core.atomic import atomic_path
 
 __all__ = ["plot_results"]
 
@@ -76,12 +77,12 @@ def plot_results(
     ``out``: a ``.png`` (or any format matplotlib writes) path, written atomically.
     ``ValueError`` naming the option for an unknown column or one of the wrong kind.
     """
+    # matplotlib: optional and heavy (the "plot" extra), only for a plot
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from attitude_lab.propagation.io import atomic_path
-    from matplotlib.colors import LogNorm
+    import matplotlib.pyplot as plt  # matplotlib, as above
+    from matplotlib.colors import LogNorm  # matplotlib, as above
 
     status = table.column("status").to_pylist() if "status" in table.column_names else None
     ok = np.array([s == "ok" for s in status], dtype=bool) if status else None
@@ -131,8 +132,8 @@ def plot_results(
             cat_colours: list[Any] = [
                 _FAMILY_COLOURS.get(n) or plt.cm.tab10(k % 10) for k, n in enumerate(cat_names)
             ]
-            from matplotlib.colors import ListedColormap
-            from matplotlib.patches import Patch
+            from matplotlib.colors import ListedColormap  # matplotlib: optional, see plot_results
+            from matplotlib.patches import Patch  # matplotlib: optional, see plot_results
 
             cmap = ListedColormap(cat_colours)
             _draw(ax, xk, yk, code, cells, cmap=cmap, vmin=-0.5, vmax=len(cat_names) - 0.5)
@@ -201,7 +202,7 @@ def _draw(
     if grey and cells is None:
         return ax.scatter(x, y, s=14, color="#bbbbbb", marker="s", zorder=1)
     if grey:
-        from matplotlib.colors import ListedColormap
+        from matplotlib.colors import ListedColormap  # matplotlib: optional, see plot_results
 
         cmap, vmin, vmax = ListedColormap(["#bbbbbb"]), -1.0, 1.0
     if cells is not None:

@@ -41,7 +41,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, scenario_metrics
-from attitude_lab.propagation.io import atomic_path
+from attitude_lab.propagation.core.atomic import atomic_path
 from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError
 from attitude_lab.sweeps.spec import SweepPlan, apply_parameters
 
@@ -260,7 +260,7 @@ def local_cluster(mode: str = DEFAULT_MODE, workers: int | None = None) -> Any:
     """A local ``dask.distributed.LocalCluster``: ``mode`` ``"processes"`` (``workers``
     single-threaded worker processes) or ``"threads"`` (one in-process worker with
     ``workers`` threads); ``workers`` defaults to the cores available to this process."""
-    from dask.distributed import LocalCluster
+    from dask.distributed import LocalCluster  # Dask: optional and heavy, only to run a sweep
 
     n = int(workers) if workers else _cores()
     common = {"dashboard_address": None, "silence_logs": logging.ERROR}
@@ -279,7 +279,7 @@ def _cores() -> int:
 
 
 def _connect(address: str, timeout: float) -> Any:
-    from dask.distributed import Client
+    from dask.distributed import Client  # Dask: optional and heavy, only to run a sweep
 
     try:
         return Client(address, timeout=f"{timeout}s", set_as_default=False)
@@ -317,8 +317,9 @@ def run_sweep(
     :class:`SweepConnectError` or :class:`SweepRunError` (written partitions are kept: running
     again resumes).
     """
+    # Dask: optional and heavy, only to run a sweep (the spec and results need none of it)
     import dask
-    from dask.distributed import Client, KilledWorker, as_completed
+    from dask.distributed import Client, KilledWorker, as_completed  # Dask, as above
 
     start = time.perf_counter()
     out_path = Path(out)

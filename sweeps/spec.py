@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, check_metric_names
 from attitude_lab.propagation.core.dynamics import principal_axes
 from attitude_lab.propagation.core.quaternion import quat_from_rotvec, quat_multiply
@@ -360,8 +361,6 @@ def base_value(base: Scenario, name: str) -> float | None:
 
 def _load_base(value: Any, base_dir: Path | None, problems: list[str]) -> Scenario | None:
     if isinstance(value, Mapping):
-        import tomli_w
-
         try:
             text = tomli_w.dumps(dict(value))
             return load_scenario_text(text, source="[base]", name="base")

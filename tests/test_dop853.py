@@ -82,7 +82,7 @@ def test_cross_scipy_dop853_rejection_case_really_rejects():
 
 
 def test_registered_and_invariants_through_propagate():
-    assert METHODS["dop853"] == "attitude_lab.propagation.methods.dop853:run"
+    assert METHODS["dop853"].run is dop853_module.run and METHODS["dop853"].name == "dop853"
     traj = propagate(
         inertia_B=SEED_INERTIA,
         omega0_B=SEED_OMEGA0,

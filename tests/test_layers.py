@@ -38,9 +38,10 @@ LAYERS: tuple[str, ...] = (
     "attitude_lab.propagation.core",
     "attitude_lab.propagation.methods",
     "attitude_lab.propagation.dispatch",
-    "attitude_lab.propagation.analysis",
     "attitude_lab.propagation.io",
     "attitude_lab.propagation.scenarios",
+    # the analyses reduce propagated scenarios (metrics.scenario_metrics); no scenario imports them
+    "attitude_lab.propagation.analysis",
     "attitude_lab.propagation",
     "attitude_lab.sweeps",
     "attitude_lab.viewer.compute",

@@ -13,16 +13,16 @@ import time
 
 import numpy as np
 import pytest
-from attitude_lab.propagation import propagate
+from attitude_lab.propagation import dispatch, propagate
 from attitude_lab.propagation.core.limits import (
     ADVICE,
     DEFAULT_MAX_STEPS,
+    DEFAULT_MAX_STEPS_PYTHON,
     PropagationCancelled,
     WorkEstimate,
     WorkLimitExceeded,
-    estimate_work,
 )
-from attitude_lab.propagation.dispatch import Problem, time_grid
+from attitude_lab.propagation.dispatch import Problem, estimate_work, run_problem, time_grid
 from attitude_lab.propagation.methods import rk45 as rk45_module
 from attitude_lab.propagation.scenarios.rate_profiles import ConingProfile, propagate_prescribed
 from attitude_lab.propagation.scenarios.scenario import (
@@ -232,3 +232,64 @@ def test_estimate_wild_inputs_never_raise():
             assert est.steps >= 0.0 and est.seconds >= 0.0
     huge = estimate_work(inertia_B=INERTIA, omega0_B=[1e300] * 3, duration=1e10, step=1e9)
     assert math.isinf(huge.steps) and math.isinf(huge.seconds)
+
+
+# --------------------------------------------------------------------------------------------
+# An estimate computed once is passed along (issue 18, section 3)
+# --------------------------------------------------------------------------------------------
+
+
+def _counting_estimator(monkeypatch):
+    calls = []
+    real = dispatch.estimate_work
+
+    def counted(**kwargs):
+        calls.append(kwargs["method"])
+        return real(**kwargs)
+
+    monkeypatch.setattr(dispatch, "estimate_work", counted)
+    return calls
+
+
+def test_invariant_given_estimate_is_used_not_recomputed(monkeypatch):
+    calls = _counting_estimator(monkeypatch)
+    args = dict(inertia_B=INERTIA, omega0_B=OMEGA0, duration=10.0, step=0.1)
+    propagate(**args)
+    assert calls == ["rk45"]  # computed once by the dispatcher's refusal check
+    est = estimate_work(**args)  # the caller's own (not counted: the unpatched name)
+    traj = propagate(**args, estimate=est)
+    assert calls == ["rk45"] and traj.t.shape == (101,)
+    problem = Problem(time_grid(duration=10.0, step=0.1), np.array([0.0, 0, 0, 1]), OMEGA0, INERTIA)
+    run_problem(problem, method="scipy-rk45", estimate=est)
+    assert calls == ["rk45"]
+
+
+def test_invariant_given_estimate_over_budget_is_refused_before_starting(monkeypatch):
+    calls = _counting_estimator(monkeypatch)
+    args = dict(inertia_B=INERTIA, omega0_B=OMEGA0, duration=10.0, step=0.1)
+    # Oracle: the estimate handed in itself; the run it describes would be a trivial one.
+    hopeless = WorkEstimate(steps=1e12, samples=101, seconds=1e6, detail="given")
+    with pytest.raises(WorkLimitExceeded, match=r"estimated ~1e\+12 steps before starting"):
+        propagate(**args, estimate=hopeless)
+    limited = WorkEstimate(
+        steps=1e8, samples=101, seconds=1.0, detail="given",
+        default_max_steps=DEFAULT_MAX_STEPS_PYTHON,
+    )  # fmt: skip
+    with pytest.raises(WorkLimitExceeded, match="max_steps = 200000 "):
+        propagate(**args, method="scipy-rk45", estimate=limited)
+    # 1e8 steps are within 50x of the compiled default limit: rk45 starts (and finishes).
+    assert propagate(**args, estimate=WorkEstimate(1e8, 101, 1.0, "given")).t[-1] == 10.0
+    assert calls == []
+
+
+def test_invariant_scenario_passes_its_estimate_along(monkeypatch):
+    calls = _counting_estimator(monkeypatch)
+    scenario = load_scenario("seed_torque_free").replace(duration=10.0)
+    est = estimate_scenario_work(scenario)
+    propagate_scenario(scenario, estimate=est)
+    assert calls == []
+    propagate_scenario(scenario)
+    assert calls == ["rk45"]
+    hopeless = WorkEstimate(steps=1e12, samples=101, seconds=1e6, detail="given")
+    with pytest.raises(WorkLimitExceeded, match="before starting"):
+        propagate_scenario(scenario, estimate=hopeless)

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import importlib
-
+import attitude_lab.propagation as propagation
+import attitude_lab.propagation.dispatch as prop
 import numpy as np
 import pytest
 from attitude_lab.propagation.dispatch import MethodNotApplicable, initial_quaternion, time_grid
+from attitude_lab.propagation.methods.base import Method
 from scipy.spatial.transform import Rotation
-
-# `propagation.propagate` the attribute is the function; the module is reached by its full name.
-prop = importlib.import_module("attitude_lab.propagation.dispatch")
 
 SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
 C_SENSOR_TO_BODY = [[0, 0, -1], [0, -1, 0], [-1, 0, 0]]
@@ -73,7 +71,8 @@ def _fake_method(problem, *, scale=1.0):
 
 
 def test_invariant_dispatcher_normalises_and_reports(monkeypatch):
-    monkeypatch.setattr(prop, "resolve_method", lambda method: _fake_method)
+    fake = Method(name="rk45", run=_fake_method, cost=prop.METHODS["rk45"].cost, summary="fake")
+    monkeypatch.setattr(prop, "get_method", lambda method: fake)
     traj = prop.propagate(
         inertia_B=[1.0, 2.0, 2.5],
         omega0_B=[0.0, 0.0, 1.0],
@@ -108,3 +107,11 @@ def test_invalid_method_and_tolerances():
     with pytest.raises(ValueError, match="triangle inequality"):
         prop.propagate(**{**common, "inertia_B": [1.0, 1.0, 5.0]})
     assert issubclass(MethodNotApplicable, ValueError)
+
+
+def test_invariant_propagate_is_the_function_and_the_module_is_dispatch():
+    # scipy's habit: the package attribute is the function; the module has its own name.
+    assert propagation.propagate is prop.propagate and callable(propagation.propagate)
+    assert prop.__name__ == "attitude_lab.propagation.dispatch"
+    assert set(propagation.METHODS) == set(prop.METHODS)
+    assert all(m.name == name for name, m in propagation.METHODS.items())

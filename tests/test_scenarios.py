@@ -8,14 +8,15 @@ Jacobi elliptic functions), scipy ``Rotation`` for the attitude conversions.
 from __future__ import annotations
 
 import copy
-import sys
 import threading
 import types
 
+import attitude_lab.propagation.scenarios.scenario as scenario_module
 import numpy as np
 import pytest
 import tomli_w
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.scenarios import rate_profiles
 from attitude_lab.propagation.scenarios.scenario import (
     DEFAULT_PRESET,
     InitialAttitude,
@@ -255,7 +256,9 @@ def test_invariant_kinematics_scenario_calls_rate_profiles(monkeypatch):
 
     fake.profile_from_mapping = profile_from_mapping
     fake.propagate_prescribed = propagate_prescribed
-    monkeypatch.setitem(sys.modules, "attitude_lab.propagation.scenarios.rate_profiles", fake)
+    fake.PRESCRIBED_METHODS = rate_profiles.PRESCRIBED_METHODS
+    # the scenario module's static import of rate_profiles, replaced for this test
+    monkeypatch.setattr(scenario_module, "rate_profiles", fake)
 
     s = load_scenario("patera_table2_case3")
     assert calls["mapping"][1] == "kinematics"

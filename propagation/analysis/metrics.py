@@ -38,13 +38,17 @@ Columns (:data:`METRIC_COLUMNS`; name, kind, meaning):
 
 from __future__ import annotations
 
+import difflib
 import math
 import time
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
+from attitude_lab.propagation.analysis.stability import FAMILY_NAMES, stability_readout
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
+from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.scenarios.scenario import Scenario, propagate_scenario
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -97,8 +101,6 @@ def check_metric_names(names: Iterable[str] | None) -> list[str]:
     """
     if names is None:
         return list(METRIC_COLUMNS)
-    import difflib
-
     wanted = list(names)
     bad = []
     for n in wanted:
@@ -127,8 +129,6 @@ def trajectory_metrics(
     cols = check_metric_names(names)
     out: dict[str, Any] = {}
     if _STABILITY & set(cols):
-        from attitude_lab.propagation.analysis.stability import FAMILY_NAMES, stability_readout
-
         measure = bool({"flip_period_measured_s", "flip_count"} & set(cols))
         r = stability_readout(traj, measure=measure)
         meas = r.measured
@@ -175,7 +175,7 @@ def _attitude_error_deg(traj: Any, reference: Any) -> np.ndarray | None:
     return np.degrees(rotation_angle_between(traj.q, reference.q))
 
 
-def reference_trajectory(scenario: Any) -> Any:
+def reference_trajectory(scenario: Scenario) -> Trajectory:
     """The reference run of ``scenario`` on its own output times, for the attitude error.
 
     Torque-free and no prescribed rates: the closed form (``method="exact"``, Jacobi elliptic
@@ -183,8 +183,6 @@ def reference_trajectory(scenario: Any) -> Any:
     ``rtol = atol = REFERENCE_RTOL`` (no method options). ``ValueError`` when neither applies
     (e.g. a prescribed rate profile that ``rk45`` cannot follow).
     """
-    from attitude_lab.propagation.scenarios.scenario import propagate_scenario
-
     torque = scenario.torque_B
     torque_free = torque is None or not np.any(np.asarray(torque))
     if torque_free and scenario.kinematics is None:
@@ -195,7 +193,7 @@ def reference_trajectory(scenario: Any) -> Any:
 
 
 def scenario_metrics(
-    scenario: Any, *, names: Iterable[str] | None = None, max_steps: int | None = None
+    scenario: Scenario, *, names: Iterable[str] | None = None, max_steps: int | None = None
 ) -> dict[str, Any]:
     """Propagate ``scenario`` (a :class:`~propagation.scenarios.scenario.Scenario`) and reduce it.
 
@@ -204,8 +202,6 @@ def scenario_metrics(
     ``max_steps`` is the work limit of both propagations. Raises what the propagation raises
     (``ValueError`` subclasses: a work limit, a method that cannot do the scenario).
     """
-    from attitude_lab.propagation.scenarios.scenario import propagate_scenario
-
     cols = check_metric_names(names)
     start = time.perf_counter()
     traj = propagate_scenario(scenario, max_steps=max_steps)

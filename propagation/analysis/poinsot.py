@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from attitude_lab.propagation.analysis.polhode import unit_sphere_mesh
+from attitude_lab.propagation.analysis.polhode import polhode_curve, unit_sphere_mesh
 from attitude_lab.propagation.core.conversions import quat_to_dcm
 from attitude_lab.propagation.core.dynamics import (
     angular_momentum_B,
@@ -604,8 +604,6 @@ def poinsot_geometry(
 
     loop = None
     if torque_free:
-        from attitude_lab.propagation.analysis.polhode import polhode_curve
-
         n_loop = _count(n_loop, "n_loop", 2)
         loop = np.linalg.solve(inertia, polhode_curve(inertia, h_B[0], n=n_loop).T).T
 

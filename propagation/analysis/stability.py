@@ -52,6 +52,7 @@ from attitude_lab.propagation.core.dynamics import (
     principal_axes,
     validate_inertia,
 )
+from attitude_lab.propagation.methods.exact import classify_motion
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import ellipkm1, elliprf
 
@@ -210,8 +211,6 @@ def predicted_flip_times(
     there is no flip: an axisymmetric or spherical body, a pure spin, the separatrix (at most
     one crossing, asymptotic approach to the intermediate axis). For marking flips on a plot.
     """
-    from attitude_lab.propagation.methods.exact import classify_motion
-
     inertia = validate_inertia(inertia_B, name="inertia_B")
     w0 = _rates(omega0_B, "omega0_B")
     if w0.shape != (3,):
@@ -594,8 +593,6 @@ def stability_readout(
     ``ValueError`` for wrong shapes, non-finite values, a non-physical inertia, a non-increasing
     ``t`` and ``T = 0`` at any sample.
     """
-    from attitude_lab.propagation.methods.exact import classify_motion
-
     if traj is not None:
         if any(x is not None for x in (omega_B, inertia_B, t)):
             raise ValueError("give a trajectory or the arrays omega_B, inertia_B, t, not both")

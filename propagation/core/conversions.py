@@ -277,7 +277,7 @@ def _angles_array(angles: ArrayLike, degrees: bool) -> NDArray[np.float64]:
 
 
 def euler_to_dcm(
-    angles: ArrayLike, sequence: str = "123", degrees: bool = True
+    angles: ArrayLike, sequence: str = "123", *, degrees: bool = True
 ) -> NDArray[np.float64]:
     """DCM ``C = dcm_BN`` of Euler angles of ``sequence``, ``(..., 3) -> (..., 3, 3)``.
 
@@ -305,8 +305,8 @@ def _wrap_pi(x: NDArray[np.float64]) -> NDArray[np.float64]:
 def dcm_to_euler(
     C: ArrayLike,
     sequence: str = "123",
-    degrees: bool = True,
     *,
+    degrees: bool = True,
     tol: float = _DEFAULT_TOL,
     check: bool = True,
 ) -> NDArray[np.float64]:
@@ -400,7 +400,7 @@ def dcm_to_euler(
 
 
 def euler_to_quat(
-    angles: ArrayLike, sequence: str = "123", degrees: bool = True
+    angles: ArrayLike, sequence: str = "123", *, degrees: bool = True
 ) -> NDArray[np.float64]:
     """Quaternion(s) ``q_BN`` of Euler angles, ``(..., 3) -> (..., 4)``: Euler -> DCM -> quaternion.
 
@@ -410,7 +410,9 @@ def euler_to_quat(
     return dcm_to_quat(euler_to_dcm(angles, sequence=sequence, degrees=degrees))
 
 
-def quat_to_euler(q: ArrayLike, sequence: str = "123", degrees: bool = True) -> NDArray[np.float64]:
+def quat_to_euler(
+    q: ArrayLike, sequence: str = "123", *, degrees: bool = True
+) -> NDArray[np.float64]:
     """Euler angles of quaternion(s) ``q_BN``, ``(..., 4) -> (..., 3)``: quaternion -> DCM -> Euler.
 
     Vincenzi sec. 2, "Composite Conversions": :func:`quat_to_dcm` (which normalises ``q``
@@ -420,7 +422,9 @@ def quat_to_euler(q: ArrayLike, sequence: str = "123", degrees: bool = True) -> 
     return dcm_to_euler(quat_to_dcm(q), sequence=sequence, degrees=degrees)
 
 
-def unwrap_euler(angles: ArrayLike, degrees: bool = True, axis: int = 0) -> NDArray[np.float64]:
+def unwrap_euler(
+    angles: ArrayLike, *, degrees: bool = True, axis: int = 0
+) -> NDArray[np.float64]:
     """Unwrap a time series of Euler angles ``(N, 3)`` so each angle is continuous in time.
 
     Removes the full-turn jumps (360 deg, or 2 pi rad with ``degrees=False``) that the wrapped

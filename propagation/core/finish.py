@@ -14,7 +14,8 @@ at the output times. :func:`finish_trajectory` turns them into a
   ``h_N = R(q) h_B``.
 
 Derived series (``h_B``, ``T``, ``dcm_BN``, Euler angles, ...) are not stored here: the
-trajectory computes them lazily on first use.
+trajectory computes them lazily on first use (:func:`propagation.core.derived.derived_series`,
+re-exported here).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from attitude_lab.propagation.core.derived import derived_series
 from attitude_lab.propagation.core.dynamics import TorqueFunction, call_torque
 from attitude_lab.propagation.core.jit import njit
 from attitude_lab.propagation.core.trajectory import Trajectory
@@ -94,46 +96,6 @@ def _fused(q, omega, inertia, q_ref):  # pragma: no cover - compiled
                 drift2 = d2
     h0 = math.sqrt(h0x * h0x + h0y * h0y + h0z * h0z)
     return finite, max_norm_err, t_min, t_max, h_min, h_max, math.sqrt(drift2), h0
-
-
-@njit(cache=True, nogil=True)
-def _derived(q, omega, inertia, h_b, h_n, h_norm, energy):  # pragma: no cover - compiled
-    for i in range(q.shape[0]):
-        x, y, z, w = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        wx, wy, wz = omega[i, 0], omega[i, 1], omega[i, 2]
-        hx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
-        hy = inertia[1, 0] * wx + inertia[1, 1] * wy + inertia[1, 2] * wz
-        hz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
-        h_b[i, 0], h_b[i, 1], h_b[i, 2] = hx, hy, hz
-        energy[i] = 0.5 * (wx * hx + wy * hy + wz * hz)
-        h_norm[i] = math.sqrt(hx * hx + hy * hy + hz * hz)
-        # h_N = R(q) h_B = h + 2 w (v x h) + 2 v x (v x h), v = (x, y, z); q is unit.
-        cx = y * hz - z * hy
-        cy = z * hx - x * hz
-        cz = x * hy - y * hx
-        h_n[i, 0] = hx + 2.0 * (w * cx + (y * cz - z * cy))
-        h_n[i, 1] = hy + 2.0 * (w * cy + (z * cx - x * cz))
-        h_n[i, 2] = hz + 2.0 * (w * cz + (x * cy - y * cx))
-
-
-def derived_series(
-    q: NDArray[np.float64], omega_B: NDArray[np.float64], inertia_B: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """``(h_B (N, 3), h_N (N, 3), |h| (N,), T (N,))`` of unit ``q`` (N, 4), ``omega_B`` (N, 3).
-
-    One compiled pass (no (N, 3) @ (3, 3) products, which go multi-threaded in BLAS from
-    ~1e5 samples and cost more per sample there): ``h_B = I omega_B`` [N m s],
-    ``h_N = R(q) h_B``, ``T = 1/2 omega . h_B`` [J].
-    """
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    omega = np.ascontiguousarray(omega_B, dtype=np.float64)
-    n = q.shape[0]
-    h_b = np.empty((n, 3))
-    h_n = np.empty((n, 3))
-    h_norm = np.empty(n)
-    energy = np.empty(n)
-    _derived(q, omega, np.ascontiguousarray(inertia_B, dtype=np.float64), h_b, h_n, h_norm, energy)
-    return h_b, h_n, h_norm, energy
 
 
 def _percent(lo: float, hi: float) -> float:

@@ -51,6 +51,7 @@ def _import_numba_target_modules() -> None:
     if "numba.np.arraymath" in sys.modules:
         return
     try:
+        # numba's own modules, patched before their first import (the point of this function)
         import numba.np.linalg as nb_linalg
     except ImportError:
         return

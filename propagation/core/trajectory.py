@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from attitude_lab.propagation.io import atomic_path, atomic_write
+from attitude_lab.propagation.core.atomic import atomic_path, atomic_write
+from attitude_lab.propagation.core.conversions import dcm_to_euler, quat_to_dcm, unwrap_euler
 from numpy.typing import NDArray
 
 __all__ = ["CSV_COLUMNS", "Trajectory"]
@@ -119,15 +120,13 @@ class Trajectory:
     @cached_property
     def dcm_BN(self) -> NDArray[np.float64]:
         """(N, 3, 3) direction cosine matrices ``C(q)``, inertial to body."""
-        from attitude_lab.propagation.core.conversions import quat_to_dcm
-
         return quat_to_dcm(self.q)
 
     @cached_property
     def _derived(self) -> tuple[NDArray[np.float64], ...]:
-        from attitude_lab.propagation.core.finish import (
-            derived_series,  # numba; only when a derived series is asked for
-        )
+        # numba-compiled: loaded when a derived series is first asked for, not with
+        # import attitude_lab.propagation (start-up, benchmarks/bench_startup.py)
+        from attitude_lab.propagation.core.derived import derived_series
 
         return derived_series(self.q, self.omega_B, self.inertia_B)
 
@@ -160,8 +159,6 @@ class Trajectory:
         ``unwrap=True`` removes the 360-degree jumps so a steadily turning angle grows without
         bound, as in Vincenzi Fig. 5.
         """
-        from attitude_lab.propagation.core.conversions import dcm_to_euler, unwrap_euler
-
         # The project built these matrices from unit quaternions: no re-validation.
         angles = dcm_to_euler(self.dcm_BN, sequence=sequence, degrees=degrees, check=False)
         return unwrap_euler(angles, degrees=degrees) if unwrap else angles

@@ -38,16 +38,13 @@ from dataclasses import dataclass, field
 from decimal import Decimal
 from fractions import Fraction
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import IO, Protocol
 
 import numpy as np
+from attitude_lab.propagation.core.atomic import atomic_write
 from attitude_lab.propagation.core.limits import CancelToken, check_cancel
-from attitude_lab.propagation.io import atomic_write
+from attitude_lab.propagation.core.trajectory import Trajectory
 from numpy.typing import ArrayLike, NDArray
-
-if TYPE_CHECKING:  # scenarios imports this module: the types only, for the checker
-    from attitude_lab.propagation.core.trajectory import Trajectory
-    from attitude_lab.propagation.scenarios.scenario import Scenario
 
 __all__ = [
     "AEM_VERSION",
@@ -55,6 +52,7 @@ __all__ = [
     "AemError",
     "AemFile",
     "AemSegment",
+    "RunSource",
     "WRITABLE_TIME_SYSTEMS",
     "CcsdsTime",
     "is_spacecraft_body_frame",
@@ -1310,9 +1308,20 @@ def write_aem(
     return atomic_write(path, write)
 
 
+class RunSource(Protocol):
+    """What :func:`write_run_aem` reads of the run's source (a
+    :class:`~propagation.scenarios.scenario.Scenario` is one): its name and epoch."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def epoch(self) -> str: ...
+
+
 def write_run_aem(
     path: str | os.PathLike[str],
-    scenario: Scenario,
+    scenario: RunSource,
     trajectory: Trajectory,
     *,
     ref_frame_a: str = "EME2000",

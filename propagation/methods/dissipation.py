@@ -49,7 +49,7 @@ w``
 and moves ``w`` by ``w_dot = I^-1 ((I w) x omega)`` (the equations above, divided by ``I``).
 At ``lambda = 0`` that right-hand side is the rigid body's, operation for operation, so one
 path runs both. Steps, dense output, ``max_steps`` and ``cancel`` are the kernels' (chunks of
-~10-30 ms, a cancel check between them); ``rtol``/``atol`` default to the methods' own
+work, a cancel check between them); ``rtol``/``atol`` default to the methods' own
 (:data:`propagation.methods.rk45.DEFAULT_RTOL`, :data:`~propagation.methods.rk45.DEFAULT_ATOL`).
 ``scipy-rk45`` runs scipy's ``RK45`` on the same equations (:func:`state_rhs`), stepping in
 Python, as it does for the rigid body.
@@ -57,20 +57,21 @@ Python, as it does for the rigid body.
 
 from __future__ import annotations
 
-import importlib
 import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+from attitude_lab.propagation.core.derived import derived_series
 from attitude_lab.propagation.core.dynamics import (
     matrix3,
     momentum_rate_components,
     quat_rate_components,
 )
+from attitude_lab.propagation.core.finish import finish_trajectory
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS,
     DEFAULT_MAX_STEPS_PYTHON,
@@ -80,10 +81,17 @@ from attitude_lab.propagation.core.limits import (
     resolve_max_steps,
 )
 from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.methods import dop853, rk45
+from attitude_lab.propagation.methods.base import MethodNotApplicable, MethodResult, Problem
+from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
+from attitude_lab.propagation.methods.rk_driver import (
+    CompiledKernel,
+    check_tolerances,
+    run_chunked,
+    scipy_result,
+    solve_scipy,
+)
 from numpy.typing import ArrayLike, NDArray
-
-if TYPE_CHECKING:
-    from attitude_lab.propagation.dispatch import MethodResult, Problem
 
 __all__ = [
     "DISSIPATIVE_METHODS",
@@ -97,7 +105,8 @@ __all__ = [
     "state_rhs",
 ]
 
-#: Methods of :data:`propagation.dispatch.METHODS` that run the dissipative model, and how.
+#: Methods of :data:`propagation.methods.registry.METHODS` that run the dissipative model, and
+#: how.
 #: The closed forms (``exact``, ``slewing``) and Patera's increment product (``standard``)
 #: describe a rigid body and refuse ``dissipation > 0``.
 DISSIPATIVE_METHODS: dict[str, str] = {
@@ -105,11 +114,15 @@ DISSIPATIVE_METHODS: dict[str, str] = {
     "rk45": "compiled Dormand-Prince 5(4) kernel (numba)",
     "scipy-rk45": "scipy RK45 stepping in Python (uncompiled)",
 }
-#: The module of each compiled method's kernel (``KERNEL``, ``CHUNK_WORK``).
-_KERNEL_MODULES = {
-    "dop853": "attitude_lab.propagation.methods.dop853",
-    "rk45": "attitude_lab.propagation.methods.rk45",
-}
+
+
+def _kernels() -> dict[str, tuple[CompiledKernel, int]]:
+    """Each compiled method's kernel and chunk of work, read at call time (tests shrink the
+    chunks to resume everywhere)."""
+    return {
+        "dop853": (dop853.KERNEL, dop853.CHUNK_WORK),
+        "rk45": (rk45.KERNEL, rk45.CHUNK_WORK),
+    }
 
 
 def dissipative_rate(
@@ -155,10 +168,6 @@ class DissipatedTrajectory(Trajectory):
 
     @cached_property
     def _derived(self) -> tuple[NDArray[np.float64], ...]:
-        from attitude_lab.propagation.core.finish import (
-            derived_series,  # numba; only when a derived series is asked for
-        )
-
         # h_B = I w, h_N = R(q) h_B, |h|, T = 1/2 w . h_B: the run's, from the rigid rate.
         return derived_series(self.q, self.rigid_omega_B, self.inertia_B)
 
@@ -275,12 +284,6 @@ def _run_scipy(
 ) -> MethodResult:
     """``scipy-rk45`` on the dissipative equations: scipy's RK45 behind the step counter of
     :func:`propagation.methods.rk_driver.solve_scipy` (same limits as the rigid ``scipy-rk45``)."""
-    from attitude_lab.propagation.methods.rk_driver import (
-        check_tolerances,
-        scipy_result,
-        solve_scipy,
-    )
-
     rtol, atol, max_step = check_tolerances(rtol, atol, np.inf)
     sol, solver = solve_scipy(
         problem,
@@ -321,14 +324,9 @@ def run_dissipative(
     ``problem.omega0_B`` is the body's rate at ``t[0]`` (what the trajectory's
     ``omega_B[0]`` shows): the initial momentum ``h_B0`` is the solution of
     ``omega0 = I^-1 h + lambda h x I^-1 h`` (:func:`momentum_for_rate`). Raises
-    :class:`~propagation.dispatch.MethodNotApplicable` naming the rule broken
+    :class:`~propagation.methods.base.MethodNotApplicable` naming the rule broken
     (:func:`dissipation_problems`).
     """
-    from attitude_lab.propagation.core.finish import finish_trajectory
-    from attitude_lab.propagation.dispatch import MethodNotApplicable
-    from attitude_lab.propagation.dispatch import Problem as RigidRateProblem
-    from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
-
     problems = dissipation_problems(
         dissipation, method=method, torque_given=not problem.torque_free
     )
@@ -349,14 +347,13 @@ def run_dissipative(
     if lam != 0.0:
         h0 = momentum_for_rate(problem.omega0_B, inertia, lam)
         w0 = np.asarray(np.linalg.solve(inertia, h0), dtype=np.float64)
-    rigid = RigidRateProblem(problem.t, problem.q0, w0, inertia, None)
+    rigid = Problem(problem.t, problem.q0, w0, inertia, None)
     started = time.perf_counter()
-    if method in _KERNEL_MODULES:
-        from attitude_lab.propagation.methods.rk_driver import run_chunked
-
-        module = importlib.import_module(_KERNEL_MODULES[method])
+    kernels = _kernels()
+    if method in kernels:
+        kernel, chunk_work = kernels[method]
         result = run_chunked(
-            module.KERNEL,
+            kernel,
             rigid,
             rtol=rtol,
             atol=atol,
@@ -364,7 +361,7 @@ def run_dissipative(
             first_step=None,
             max_steps=max_steps,
             cancel=cancel,
-            chunk_work=module.CHUNK_WORK,
+            chunk_work=chunk_work,
             dissipation=lam,
         )
     else:
@@ -452,9 +449,8 @@ def momentum_for_rate(
 
 # Work model of the dissipative integration: accepted steps = c * angle / tol^(1/p), fitted
 # with scipy on 45 runs of 3 bodies (0.3-6 rad/s, tol 1e-8..1e-13; c 0.09-0.11 DOP853, 0.11-0.13
-# RK45); the compiled kernels take the same steps. Seconds per step measured on the shared
-# 2-core machine: ~3.5 us (compiled DOP853), ~0.6 us (compiled RK45), ~60 us (scipy RK45).
-# The constants below are those figures made conservative (about 1.5-2x).
+# RK45); the compiled kernels take the same steps. The seconds per step are the figures of
+# benchmarks/bench_dissipation.py (docs/benchmarks.md) made conservative (about 1.5-2x).
 _WORK_C = {"dop853": 0.12, "rk45": 0.14, "scipy-rk45": 0.14}
 _WORK_ORDER = {"dop853": 8, "rk45": 5, "scipy-rk45": 5}
 _WORK_S_PER_STEP = {"dop853": 6e-6, "rk45": 1.2e-6, "scipy-rk45": 90e-6}
@@ -479,8 +475,6 @@ def estimate_dissipative_work(
     duration / (rtol + atol)^(1/p) + 20)``. The rate only falls as the spin settles on the
     major axis, so ``|omega0|`` bounds it.
     """
-    from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
-
     key = method if method in _WORK_C else "dop853"
     with np.errstate(all="ignore"):
         w = float(np.linalg.norm(np.asarray(omega0_B, dtype=float)))

@@ -36,9 +36,9 @@ import math
 
 import numpy as np
 from attitude_lab.propagation.core.jit import njit
-from attitude_lab.propagation.core.limits import CancelToken
-from attitude_lab.propagation.dispatch import MethodResult, Problem
-from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
+from attitude_lab.propagation.core.limits import CancelToken, Cost, WorkInputs
+from attitude_lab.propagation.methods.base import MethodResult, Problem
+from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL, dormand_prince_cost
 from attitude_lab.propagation.methods.rk_driver import (
     STATUS_LIMIT,
     STATUS_MORE,
@@ -501,3 +501,9 @@ def run(
         cancel=cancel,
         chunk_work=CHUNK_WORK,
     )
+
+
+def cost(inputs: WorkInputs) -> Cost:
+    """Cost model of ``"dop853"``: priced as ``"rk45"`` (same compiled driver and defaults;
+    :func:`propagation.methods.rk45.dormand_prince_cost` bounds its 8th-order steps)."""
+    return dormand_prince_cost(inputs, method="dop853", compiled=True)

@@ -107,6 +107,8 @@ import numpy as np
 from attitude_lab.propagation.core.dynamics import principal_axes, validate_inertia, validate_vector
 from attitude_lab.propagation.core.limits import (
     CancelToken,
+    Cost,
+    WorkInputs,
     check_cancel,
     check_max_steps,
     resolve_max_steps,
@@ -118,9 +120,8 @@ from attitude_lab.propagation.core.quaternion import (
     quat_normalize,
     quat_rotate,
 )
-from attitude_lab.propagation.dispatch import MethodNotApplicable, MethodResult, Problem
+from attitude_lab.propagation.methods.base import MethodNotApplicable, MethodResult, Problem
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 from scipy.special import elliprf, elliprj
 
 __all__ = [
@@ -486,6 +487,10 @@ def _triaxial(
     mo: _Motion, tau: NDArray, q0: NDArray
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``q_BN = c0 ⊗ e(psi, theta, phi) ⊗ q_BQ^-1`` with ``c0 = q0 ⊗ q_BQ ⊗ e0^-1``."""
+    # scipy.spatial imports scipy.linalg: loaded by the triaxial closed form only, so that an
+    # rk45 run leaves it unimported (start-up, tests/test_startup.py)
+    from scipy.spatial.transform import Rotation
+
     _, theta0, phi0, _ = _triaxial_angles(mo, np.zeros(1))
     q_bq = Rotation.from_matrix(mo.axes[:, [1, 2, 0]]).as_quat()  # Q = (e2, e3, e1): proper
     e0 = _euler313_quat(np.zeros(1), theta0, phi0)[0]
@@ -668,13 +673,13 @@ def run(
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
 ) -> MethodResult:
-    """The ``"exact"`` method (contract of :mod:`propagation.propagate`): closed form, no steps.
+    """The ``"exact"`` method (contract of :mod:`propagation.methods.base`): closed form, no steps.
 
     ``axisym_rtol``: see :func:`torque_free_state`. ``rtol``/``atol`` are accepted so a caller
     that passes tolerances to every method need not special-case this one; they are ignored (a
     closed form has no tolerance) and a note says so. ``max_steps`` bounds the closed-form
     evaluations (one per sample; ``None``: :data:`~propagation.core.limits.DEFAULT_MAX_STEPS`);
-    ``cancel`` is checked between chunks of :data:`_RUN_CHUNK` samples (~40 ms). Raises
+    ``cancel`` is checked between chunks of :data:`_RUN_CHUNK` samples. Raises
     :class:`MethodNotApplicable` when the problem has a torque.
     """
     if not problem.torque_free:
@@ -705,4 +710,17 @@ def run(
     }
     return MethodResult(
         q=q, omega_B=omega, n_steps=int(tau.shape[0]), n_fev=0, notes=notes, extra=extra
+    )
+
+
+#: CPU seconds per closed-form sample (bench_limits.py).
+SECONDS_PER_SAMPLE = 0.6e-6
+
+
+def cost(inputs: WorkInputs) -> Cost:
+    """Cost model of ``"exact"``: one closed-form evaluation per output sample."""
+    return Cost(
+        inputs.n_float,
+        inputs.n_float * SECONDS_PER_SAMPLE,
+        f"exact: {inputs.samples} closed-form evaluations (one per sample)",
     )

@@ -10,6 +10,7 @@ and returns a vectorised dense-output function of time. Conventions: docs/conven
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -18,16 +19,27 @@ from attitude_lab.propagation.core.dynamics import euler_rhs_function, fast_stat
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
+    WorkInputs,
     WorkLimitExceeded,
     check_cancel,
     limit_message,
     resolve_max_steps,
+    rk_steps,
+    tolerance,
 )
-from attitude_lab.propagation.dispatch import Problem
+from attitude_lab.propagation.methods.base import Problem
 from numpy.typing import NDArray
-from scipy.integrate import DOP853
 
-__all__ = ["RATE_RTOL", "RTOL_MIN", "default_atol", "dense_rates", "rate_history"]
+__all__ = [
+    "RATE_RTOL",
+    "RTOL_MIN",
+    "SECONDS_PER_STEP",
+    "STEP_CONSTANT",
+    "default_atol",
+    "dense_rates",
+    "history_steps",
+    "rate_history",
+]
 
 #: Default tolerances of the DOP853 rate history (Euler's equations).
 RATE_RTOL = 1e-12
@@ -81,6 +93,10 @@ def rate_history(
         cols = slice(0, 3)
         note = "rate history: DOP853 on Euler's equations"
     check_cancel(cancel)
+    # scipy.integrate imports scipy.linalg: loaded by the rate-history methods only, so that
+    # an rk45 run leaves both unimported (start-up, tests/test_startup.py)
+    from scipy.integrate import DOP853
+
     solver = DOP853(fun, t0, x0, t1, rtol=rtol, atol=atol)
     times = [t0]
     interpolants: list[Any] = []
@@ -157,3 +173,20 @@ def dense_rates(
 def default_atol(rtol: float, omega0: NDArray[np.float64]) -> float:
     """Default ``atol`` [rad/s] of the rate history: ``rtol * max(|omega0|, 1e-12)``."""
     return rtol * max(float(np.linalg.norm(omega0)), 1e-12)
+
+
+#: Fitted constant of the DOP853 step law ``steps ~ C angle / tol^(1/8)`` of the rate history
+#: (:func:`propagation.core.limits.rk_steps`): 0.15 on torque-free runs, made conservative.
+STEP_CONSTANT = 0.25
+#: CPU seconds per DOP853 step of scipy stepping in Python (bench_limits.py).
+SECONDS_PER_STEP = 300e-6
+
+
+def history_steps(inputs: WorkInputs) -> float:
+    """Estimated DOP853 steps of :func:`rate_history` (part of the cost of ``slewing`` and
+    ``standard``): rtol ``RATE_RTOL`` and atol ~ rtol by default, or the options' tolerances."""
+    opts = inputs.options
+    tol = tolerance(
+        opts.get("rtol", inputs.rtol), opts.get("atol", inputs.atol), (RATE_RTOL, RATE_RTOL)
+    )
+    return rk_steps(inputs.angle, inputs.duration, tol, 8, STEP_CONSTANT, math.inf)

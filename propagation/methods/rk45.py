@@ -53,30 +53,24 @@ accepted steps             --          3 734       5 923       9 391       25 01
 (Columns 1e-10 to 1e-12 with ``rtol = atol``; no rejected steps; ``n_fev = 2 + 6 * steps``.
 At the defaults the two percent variations are near the round-off level of 25 000 steps:
 changing ``q0`` in its last bits moves them by up to 2x.) The tighter default costs 2.66x the
-steps of 1e-12 on ``seed_torque_free``; through ``propagate``, whose post-processing does not
-change, 1.6-2.1x the time on the shared 2-core machine (benchmarks/bench_slewing.py prints
-both ratios).
+steps of 1e-12 on ``seed_torque_free`` (the time it costs: see docs/benchmarks.md,
+``benchmarks/bench_slewing.py``).
 On an axisymmetric body the attitude error against the closed-form solution
 over 1000 s was 4e-12 rad (symmetry axis along body z) and 3e-11 rad (tilted symmetry axis)
 at 1e-12, 1.5e-9 and 1.8e-9 rad at 1e-10 (tests/test_rk45.py).
 
-Speed (2-core shared machine, benchmarks/bench_propagators.py, 1000 s with 10 001 samples,
-after the first call): 3.2 ms torque-free, 4.2 ms constant torque (9 391 / 13 616 steps), versus
-8.2 s / 11.2 s for ``solve_ivp(method="RK45")`` with the numpy right-hand side
-:func:`~propagation.core.dynamics.state_rhs` at the same tolerances and the same steps: about 2
-600x.
-The dispatcher's normalisation and diagnostics add ~2.5 ms. The first call in a fresh
-environment compiles the kernel (about 2.2 s); the machine code is cached in
-``propagation/__pycache__`` (numba ``cache=True``, works with the editable install), so the
-first call of a later process takes about 0.2 s (cache load).
+Speed: the compiled kernel takes the same steps as ``solve_ivp(method="RK45")`` with the numpy
+right-hand side :func:`~propagation.core.dynamics.state_rhs`, thousands of times faster (figures:
+docs/benchmarks.md, ``benchmarks/bench_propagators.py``). The first call in a fresh
+environment compiles the kernel; the machine code is cached in ``propagation/__pycache__``
+(numba ``cache=True``, works with the editable install), so a later process only loads it.
 
 Torque: ``None`` or a constant body vector runs in the compiled kernel. A callable
 ``torque(t, q, omega_B)`` cannot run inside numba, so ``"rk45"`` then falls back to scipy's
 ``RK45`` (the very algorithm the kernel copies, so the result is the same method) through
 ``solve_ivp`` with a lean numpy right-hand side that uses the precomputed inverse inertia;
-that path is not compiled (measured: 100 s of Vincenzi's constant-torque case, 983 steps, in
-155 ms against 825 ms for ``"scipy-rk45"`` and 0.4 ms for the compiled constant-torque kernel;
-same steps as the kernel), and says so in ``MethodResult.notes``.
+that path is not compiled (same steps as the kernel, slower: docs/benchmarks.md), and says so in
+``MethodResult.notes``.
 """
 
 from __future__ import annotations
@@ -85,12 +79,17 @@ import numpy as np
 from attitude_lab.propagation.core.dynamics import state_rhs
 from attitude_lab.propagation.core.jit import njit
 from attitude_lab.propagation.core.limits import (
+    DEFAULT_MAX_STEPS,
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
+    Cost,
+    WorkInputs,
     check_cancel,
     resolve_max_steps,
+    rk_steps,
+    tolerance,
 )
-from attitude_lab.propagation.dispatch import MethodResult, Problem
+from attitude_lab.propagation.methods.base import MethodResult, Problem
 from attitude_lab.propagation.methods.rk_driver import (
     I_FEV,
     I_REJECTED,
@@ -446,13 +445,13 @@ def run(
 
     Parameters
     ----------
-    problem : the validated :class:`~propagation.dispatch.Problem`; samples at ``problem.t``.
+    problem : the validated :class:`~propagation.methods.base.Problem`; samples at ``problem.t``.
     rtol : relative tolerance, ``>= 100 eps`` (default :data:`DEFAULT_RTOL` = 3e-14).
     atol : absolute tolerance, ``> 0`` (default :data:`DEFAULT_ATOL` = 3e-15).
     max_step : largest step [s], ``> 0`` (default ``inf``: the controller alone decides).
     first_step : initial step [s] in ``(0, t[-1] - t[0]]``; ``None`` selects it as scipy does.
     max_steps : work limit on attempted (accepted + rejected) steps; ``None``:
-        :data:`~propagation.core.limits.DEFAULT_MAX_STEPS` (20 million, about 4 s on a laptop) in
+        :data:`~propagation.core.limits.DEFAULT_MAX_STEPS` (20 million) in
         the kernel, :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON` for a callable torque.
         Exceeding it raises :class:`~propagation.core.limits.WorkLimitExceeded`.
     cancel : token with ``is_set()``, checked between kernel chunks of ~65 000 work units
@@ -492,7 +491,7 @@ def run_scipy(
     :func:`run` (same defaults). The solver is scipy's ``RK45`` class itself, subclassed only to
     count accepted steps for ``n_steps`` and to check, before each step, ``cancel`` and
     ``max_steps`` (attempted steps; ``None``:
-    :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON`, about a minute at scipy's pace).
+    :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON`).
     """
     rtol, atol, max_step = check_tolerances(rtol, atol, max_step)
     limit = resolve_max_steps(max_steps, default=DEFAULT_MAX_STEPS_PYTHON)
@@ -508,3 +507,47 @@ def run_scipy(
     )
     note = "scipy.integrate.solve_ivp(method='RK45') with the numpy reference RHS"
     return scipy_result(sol, solver, note=note, rtol=rtol, atol=atol, backend="scipy")
+
+
+# --------------------------------------------------------------------------------------------
+# Cost model (the registry's entries of "rk45", "scipy-rk45" and "dop853")
+# --------------------------------------------------------------------------------------------
+
+#: Fitted constant of the Dormand-Prince 5(4) step law ``steps ~ C angle / tol^(1/5)``
+#: (:func:`propagation.core.limits.rk_steps`; tol = rtol + atol, the error scale of a
+#: unit-quaternion component): 0.12 on torque-free runs, made conservative. The estimate is
+#: 0.9x-6x the actual steps on the presets and on wild inputs (tests/test_limits.py).
+STEP_CONSTANT = 0.14
+#: CPU seconds per attempted step (bench_limits.py): the compiled kernel, scipy's RK45 with
+#: the numpy reference RHS, and the compiled method's scipy fallback for a callable torque.
+_SECONDS_PER_STEP = {"kernel": 0.2e-6, "scipy": 800e-6, "callable": 160e-6}
+#: CPU seconds per output sample: dense output and the dispatcher's diagnostics.
+SECONDS_PER_SAMPLE = 0.3e-6
+#: CPU seconds per step of scipy's RK45 stepping in Python (also the prescribed kinematics).
+SCIPY_SECONDS_PER_STEP = _SECONDS_PER_STEP["scipy"]
+
+
+def dormand_prince_cost(inputs: WorkInputs, *, method: str, compiled: bool) -> Cost:
+    """Cost of a Dormand-Prince run: ``compiled`` for the kernel methods (``rk45``; ``dop853``
+    is priced alike: the 5th-order law over-counts its 8th-order steps 10-20x on the presets,
+    so it bounds them), which fall back to scipy for a callable torque."""
+    tol = tolerance(inputs.rtol, inputs.atol, (DEFAULT_RTOL, DEFAULT_ATOL))
+    steps = rk_steps(inputs.angle, inputs.duration, tol, 5, STEP_CONSTANT, inputs.max_step)
+    kind = "scipy" if not compiled else ("callable" if inputs.callable_torque else "kernel")
+    seconds = steps * _SECONDS_PER_STEP[kind] + inputs.n_float * SECONDS_PER_SAMPLE
+    budget = DEFAULT_MAX_STEPS if kind == "kernel" else DEFAULT_MAX_STEPS_PYTHON
+    detail = (
+        f"{method}: ~{steps:.3g} Dormand-Prince steps for {inputs.angle:.3g} rad at tol "
+        f"{tol:.3g} (rate at the end {inputs.rate_end:.3g} rad/s){inputs.torque_note}"
+    )
+    return Cost(steps, seconds, detail, budget)
+
+
+def cost(inputs: WorkInputs) -> Cost:
+    """Cost model of ``"rk45"`` (:func:`dormand_prince_cost`)."""
+    return dormand_prince_cost(inputs, method="rk45", compiled=True)
+
+
+def cost_scipy(inputs: WorkInputs) -> Cost:
+    """Cost model of ``"scipy-rk45"`` (:func:`dormand_prince_cost`, stepping in Python)."""
+    return dormand_prince_cost(inputs, method="scipy-rk45", compiled=False)

@@ -49,7 +49,7 @@ from attitude_lab.propagation.core.limits import (
     limit_message,
     resolve_max_steps,
 )
-from attitude_lab.propagation.dispatch import MethodResult, Problem
+from attitude_lab.propagation.methods.base import MethodResult, Problem
 from numpy.typing import NDArray
 
 __all__ = [
@@ -582,9 +582,9 @@ class _CountingSteps(_OdeSolverBase):
 def _counting_solver(scipy_method: str = "RK45") -> type[_CountingSteps]:
     """scipy's ``RK45`` or ``DOP853``, unchanged, behind the :class:`_CountingSteps` mixin.
 
-    Built on first use: ``scipy.integrate`` costs ~0.3 s to import and only the scipy paths
-    need it.
+    Built on first use: only the scipy paths need ``scipy.integrate``.
     """
+    # scipy.integrate (and with it scipy.linalg): only the scipy paths, not a kernel run
     from scipy import integrate
 
     if scipy_method == "RK45":
@@ -620,6 +620,7 @@ def solve_scipy(
     Returns ``(solution, solver)``; the solver has ``n_accepted`` and ``n_attempted``.
     ``ValueError`` when scipy reports a failure.
     """
+    # scipy.integrate (and with it scipy.linalg): only the scipy paths, not a kernel run
     from scipy.integrate import solve_ivp
 
     t = problem.t

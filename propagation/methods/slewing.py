@@ -116,9 +116,13 @@ from attitude_lab.propagation.core.dynamics import principal_axes
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS,
     CancelToken,
+    Cost,
+    WorkInputs,
     WorkLimitExceeded,
     check_cancel,
+    float_option,
     limit_message,
+    product,
     resolve_max_steps,
 )
 from attitude_lab.propagation.core.patera_frames import (
@@ -137,8 +141,13 @@ from attitude_lab.propagation.core.quaternion import (
     quat_reduce,
     quat_to_rotvec,
 )
-from attitude_lab.propagation.dispatch import MethodResult, Problem
-from attitude_lab.propagation.methods.rate_history import RATE_RTOL, rate_history
+from attitude_lab.propagation.methods.base import MethodResult, Problem
+from attitude_lab.propagation.methods.rate_history import (
+    RATE_RTOL,
+    SECONDS_PER_STEP,
+    history_steps,
+    rate_history,
+)
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -1024,7 +1033,7 @@ def propagate_rates(
 
 
 # --------------------------------------------------------------------------------------------
-# The method "slewing" of propagation.propagate
+# The method "slewing" of propagation.dispatch.propagate
 # --------------------------------------------------------------------------------------------
 
 
@@ -1140,3 +1149,39 @@ def run(
         notes=[note, hist["note"]],
         extra=extra,
     )
+
+
+#: CPU seconds per sample of the closed forms (axisymmetric, prescribed) and of the Section 7
+#: recipe at 8 sub-intervals per sample (bench_limits.py).
+CLOSED_FORM_SECONDS_PER_SAMPLE = 0.5e-6
+_RECIPE_SECONDS_PER_SAMPLE = 35e-6
+
+
+def closed_form_cost(inputs: WorkInputs, *, what: str) -> Cost:
+    """One closed-form evaluation per output sample; ``what`` heads the detail line."""
+    return Cost(
+        inputs.n_float,
+        inputs.n_float * CLOSED_FORM_SECONDS_PER_SAMPLE,
+        f"{what}, {inputs.samples} evaluations",
+    )
+
+
+def cost(inputs: WorkInputs) -> Cost:
+    """Cost model of ``"slewing"``: the closed form for a torque-free axisymmetric body (the
+    test of :func:`detect_axisymmetry` at its default ``AXISYM_RTOL``), otherwise the Section 7
+    recipe's sub-intervals plus the DOP853 rate history."""
+    i1, i2, i3 = inputs.moments
+    axisym = abs(i2 - i1) <= AXISYM_RTOL * abs(i3) or abs(i3 - i2) <= AXISYM_RTOL * abs(i3)
+    if inputs.torque == 0.0 and not inputs.callable_torque and axisym:
+        return closed_form_cost(inputs, what="slewing: axisymmetric torque-free closed form")
+    substeps = float_option(inputs.options, "substeps_per_sample", 8.0)
+    hist = history_steps(inputs)
+    steps = product(inputs.n_float, substeps) + hist
+    seconds = product(inputs.n_float, substeps / 8.0) * _RECIPE_SECONDS_PER_SAMPLE + (
+        hist * SECONDS_PER_STEP
+    )
+    detail = (
+        f"slewing: {inputs.samples} samples x {substeps:g} sub-intervals and ~{hist:.3g} "
+        f"DOP853 rate-history steps{inputs.torque_note}"
+    )
+    return Cost(steps, seconds, detail)

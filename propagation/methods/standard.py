@@ -45,8 +45,12 @@ from typing import Any
 import numpy as np
 from attitude_lab.propagation.core.limits import (
     CancelToken,
+    Cost,
+    WorkInputs,
     check_cancel,
     check_max_steps,
+    float_option,
+    product,
     resolve_max_steps,
 )
 from attitude_lab.propagation.core.patera_frames import (
@@ -60,8 +64,13 @@ from attitude_lab.propagation.core.quaternion import (
     quat_normalize,
     quat_reduce,
 )
-from attitude_lab.propagation.dispatch import MethodResult, Problem
-from attitude_lab.propagation.methods.rate_history import RATE_RTOL, rate_history
+from attitude_lab.propagation.methods.base import MethodResult, Problem
+from attitude_lab.propagation.methods.rate_history import (
+    RATE_RTOL,
+    SECONDS_PER_STEP,
+    history_steps,
+    rate_history,
+)
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -254,3 +263,27 @@ def run(
         ],
         extra={"frequency_hz": f, "sample": sample, "rate_history_time_s": history_s},
     )
+
+
+#: CPU seconds per Euler-vector increment (bench_limits.py).
+SECONDS_PER_INCREMENT = 0.5e-6
+
+
+def increments_cost(inputs: WorkInputs, *, history: bool = True) -> Cost:
+    """Cost of the increment product: ``duration * frequency_hz`` increments (plus one per
+    sample), and with ``history`` the DOP853 rate history's steps (the rates of a problem;
+    a prescribed history has its rates in closed form)."""
+    freq = float_option(inputs.options, "frequency_hz", DEFAULT_FREQUENCY_HZ)
+    increments = product(inputs.duration, freq) + inputs.n_float
+    hist = history_steps(inputs) if history else 0.0
+    seconds = increments * SECONDS_PER_INCREMENT + hist * SECONDS_PER_STEP
+    detail = (
+        f"standard: ~{increments:.3g} increments at {freq:g} Hz and ~{hist:.3g} DOP853 "
+        f"rate-history steps{inputs.torque_note}"
+    )
+    return Cost(increments, seconds, detail)
+
+
+def cost(inputs: WorkInputs) -> Cost:
+    """Cost model of ``"standard"`` (:func:`increments_cost` with the rate history)."""
+    return increments_cost(inputs, history=True)

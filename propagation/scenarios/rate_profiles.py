@@ -42,16 +42,25 @@ from attitude_lab.propagation.core.finish import finish_trajectory
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS_PYTHON,
     CancelToken,
+    Cost,
+    WorkEstimate,
+    WorkInputs,
     WorkLimitExceeded,
     check_cancel,
     check_max_steps,
+    finish_estimate,
     limit_message,
     resolve_max_steps,
+    rk_steps,
+    tolerance,
+    work_inputs,
 )
 from attitude_lab.propagation.core.quaternion import quat_conjugate, quat_multiply, quat_normalize
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.dispatch import keyword_options, time_grid
+from attitude_lab.propagation.methods import exact, rate_history, rk45, slewing, standard
 from attitude_lab.propagation.methods.rate_history import RTOL_MIN
+from attitude_lab.propagation.methods.registry import METHODS
 from attitude_lab.propagation.methods.slewing import (
     AXISYM_RTOL,
     axisymmetric_transformation,
@@ -62,7 +71,6 @@ from attitude_lab.propagation.methods.slewing import (
 )
 from attitude_lab.propagation.methods.standard import DEFAULT_FREQUENCY_HZ, increment_product
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import solve_ivp
 
 __all__ = [
     "PATERA_TABLE1",
@@ -70,9 +78,11 @@ __all__ = [
     "PRESCRIBED_METHODS",
     "TABLE2_DURATION",
     "PROFILES",
+    "PrescribedMethod",
     "AxisymmetricProfile",
     "ConingProfile",
     "FixedAxisSlewProfile",
+    "estimate_prescribed_work",
     "profile_from_mapping",
     "propagate_prescribed",
     "table1_profile",
@@ -684,6 +694,10 @@ def _integrate_kinematics(
         check_cancel(cancel)
         return quat_rate(q, profile.omega_B(tt)[0])
 
+    # scipy.integrate imports scipy.linalg: loaded by the integrated kinematics only, so that
+    # loading a scenario for an rk45 run leaves both unimported (start-up, tests/test_startup.py)
+    from scipy.integrate import solve_ivp
+
     sol = solve_ivp(
         rhs,
         (float(t[0]), float(t[-1])),
@@ -699,7 +713,7 @@ def _integrate_kinematics(
     return sol.y.T, int(sol.t.shape[0]), int(sol.nfev)
 
 
-#: Samples per cancel check of the closed forms (~20-40 ms of work).
+#: Samples per cancel check of the closed forms.
 _CLOSED_FORM_CHUNK = 65_536
 
 
@@ -845,17 +859,63 @@ def _prescribed_integrated(
     return q, n_steps, n_fev, note
 
 
-_PRESCRIBED_RUNNERS: Mapping[str, Any] = {
-    "slewing": _prescribed_closed_form,
-    "exact": _prescribed_closed_form,
-    "standard": _prescribed_standard,
-    "rk45": _prescribed_integrated,
-    "scipy-rk45": _prescribed_integrated,
-}
+# Cost models of the prescribed-rate methods (the work estimate): the constants are the
+# methods' own (their modules), the counts those of the runners above.
+
+
+def _closed_form_cost(inputs: WorkInputs, *, method: str) -> Cost:
+    per = exact.SECONDS_PER_SAMPLE if method == "exact" else slewing.CLOSED_FORM_SECONDS_PER_SAMPLE
+    detail = f"{method}: {inputs.samples} closed-form evaluations (one per sample)"
+    return Cost(inputs.n_float, inputs.n_float * per, detail)
+
+
+def _standard_cost(inputs: WorkInputs, *, method: str) -> Cost:
+    return standard.increments_cost(inputs, history=False)  # the rates are the profile's
+
+
+def _integrated_cost(inputs: WorkInputs, *, method: str) -> Cost:
+    opts = inputs.options
+    integrator = str(opts.get("integrator", "RK45"))
+    dop853 = integrator == "DOP853"
+    order, c = (8, rate_history.STEP_CONSTANT) if dop853 else (5, rk45.STEP_CONSTANT)
+    default = _DOP853_TOL if dop853 else _DEFAULT_TOL[method]
+    tol = tolerance(opts.get("rtol", inputs.rtol), opts.get("atol", inputs.atol), default)
+    steps = rk_steps(inputs.angle, inputs.duration, tol, order, c, inputs.max_step)
+    per = rate_history.SECONDS_PER_STEP if dop853 else rk45.SCIPY_SECONDS_PER_STEP
+    seconds = steps * per + inputs.n_float * rk45.SECONDS_PER_SAMPLE
+    detail = (
+        f"{method} (prescribed rates): ~{steps:.3g} {integrator} steps for {inputs.angle:.3g} "
+        f"rad at tol {tol:.3g}"
+    )
+    return Cost(steps, seconds, detail, DEFAULT_MAX_STEPS_PYTHON)
+
+
+@dataclass(frozen=True)
+class PrescribedMethod:
+    """One method under a prescribed rate history: its runner (signature above; its
+    keyword-only parameters are the method's options) and its cost model."""
+
+    name: str
+    run: Callable[..., tuple[NDArray[np.float64], int, int, str]]
+    cost: Callable[..., Cost]
+
+
+_PRESCRIBED: Mapping[str, PrescribedMethod] = MappingProxyType(
+    {
+        m.name: m
+        for m in (
+            PrescribedMethod("slewing", _prescribed_closed_form, _closed_form_cost),
+            PrescribedMethod("exact", _prescribed_closed_form, _closed_form_cost),
+            PrescribedMethod("standard", _prescribed_standard, _standard_cost),
+            PrescribedMethod("rk45", _prescribed_integrated, _integrated_cost),
+            PrescribedMethod("scipy-rk45", _prescribed_integrated, _integrated_cost),
+        )
+    }
+)
 
 
 def _runner_options(name: str) -> frozenset[str]:
-    options = keyword_options(_PRESCRIBED_RUNNERS[name])
+    options = keyword_options(_PRESCRIBED[name].run)
     assert options is not None  # the runners above take no **kwargs
     return options - {"method"}
 
@@ -863,8 +923,45 @@ def _runner_options(name: str) -> frozenset[str]:
 #: Methods of :func:`propagate_prescribed` and the options each accepts, read from the
 #: signatures of the functions that run them (:func:`propagation.dispatch.keyword_options`).
 PRESCRIBED_METHODS: Mapping[str, frozenset[str]] = MappingProxyType(
-    {name: _runner_options(name) for name in _PRESCRIBED_RUNNERS}
+    {name: _runner_options(name) for name in _PRESCRIBED}
 )
+
+
+def estimate_prescribed_work(
+    *,
+    inertia_B: Any,
+    omega0_B: Any,
+    duration: float,
+    step: float,
+    method: str = "slewing",
+    rtol: float | None = None,
+    atol: float | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> WorkEstimate:
+    """Predicted work of :func:`propagate_prescribed` (pure; absurd inputs give ``inf``).
+
+    ``omega0_B`` (3,) [rad/s] is the history's largest rate (the rate of the whole run);
+    the rest as for :func:`propagation.dispatch.estimate_work`. The closed forms evaluate once
+    per sample, ``"standard"`` takes its increments, ``"rk45"``/``"scipy-rk45"`` the
+    Dormand-Prince (or, with ``integrator="DOP853"``, DOP853) steps of the kinematics at their
+    defaults (:func:`propagate_prescribed`). A method that cannot follow a prescribed history
+    is priced as for the dynamics (the run itself refuses it).
+    """
+    inputs = work_inputs(
+        inertia_B=inertia_B,
+        omega0_B=omega0_B,
+        duration=duration,
+        step=step,
+        rtol=rtol,
+        atol=atol,
+        options=options,
+        prescribed=True,
+    )
+    if method in _PRESCRIBED:
+        return finish_estimate(inputs, _PRESCRIBED[method].cost(inputs, method=method))
+    if method not in METHODS:
+        raise ValueError(f"estimate_work: unknown method {method!r}")
+    return finish_estimate(inputs, METHODS[method].cost(inputs))
 
 
 def propagate_prescribed(
@@ -936,7 +1033,7 @@ def propagate_prescribed(
     ]
     check_cancel(cancel)
     start = time.perf_counter()
-    runner = _PRESCRIBED_RUNNERS[method]
+    runner = _PRESCRIBED[method].run
     q_raw, n_steps, n_fev, note = runner(
         profile, grid, q_init, method=method, max_steps=max_steps, cancel=cancel, **opts
     )

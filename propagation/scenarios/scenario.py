@@ -83,8 +83,8 @@ constant-torque and coning cases of the two source documents.
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
 import difflib
-import importlib
 import math
 import os
 import re
@@ -97,15 +97,17 @@ from types import SimpleNamespace
 from typing import Any, TypeGuard
 
 import numpy as np
+import tomli_w
+from attitude_lab.propagation.core.conversions import EULER_SEQUENCES, euler_to_dcm, validate_dcm
 from attitude_lab.propagation.core.dynamics import validate_inertia
-from attitude_lab.propagation.core.limits import CancelToken, WorkEstimate, estimate_work
+from attitude_lab.propagation.core.limits import CancelToken, WorkEstimate
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.dispatch import (
     MAX_MAGNITUDE,
     METHODS,
     MIN_TOLERANCE,
-    MethodNotApplicable,
     Problem,
+    estimate_work,
     initial_quaternion,
     magnitude_problems,
     method_options,
@@ -117,6 +119,7 @@ from attitude_lab.propagation.methods.dissipation import (
     dissipation_problems,
     estimate_dissipative_work,
 )
+from attitude_lab.propagation.scenarios import rate_profiles
 from attitude_lab.propagation.scenarios.lessons import LESSON_KEYS, Lesson, check_lesson
 from numpy.typing import ArrayLike, NDArray
 
@@ -304,8 +307,6 @@ def _string(value: Any, key: str, problems: list[str]) -> str | None:
 
 
 def _sequence(value: Any, key: str, problems: list[str]) -> str | None:
-    from attitude_lab.propagation.core.conversions import EULER_SEQUENCES
-
     if is_number(value):
         problems.append(f'{key}: must be a string such as "123" (in quotes), got {_show(value)}')
         return None
@@ -327,8 +328,6 @@ def _inertia(value: NDArray[np.float64], key: str, problems: list[str]) -> NDArr
 
 
 def _rotation(value: Any, key: str, problems: list[str]) -> NDArray[np.float64] | None:
-    from attitude_lab.propagation.core.conversions import validate_dcm
-
     arr = _array(value, key, (3, 3), problems)
     if arr is None:
         return None
@@ -384,9 +383,8 @@ def _check_kinematics(
     """Check ``[kinematics]``; return ``(mapping, profile)`` (``profile`` None if unavailable).
 
     The table needs a string ``profile``; its other keys are checked by
-    ``propagation.scenarios.rate_profiles.profile_from_mapping`` when that module is available, and
-    then
-    also the body (``inertia``: e.g. an axisymmetric profile needs an axisymmetric body), the
+    :func:`propagation.scenarios.rate_profiles.profile_from_mapping`, and then also the body
+    (``inertia``: e.g. an axisymmetric profile needs an axisymmetric body), the
     method and its options (``rate_profiles.PRESCRIBED_METHODS``).
     """
     key = "kinematics"
@@ -402,19 +400,15 @@ def _check_kinematics(
     if len(problems) > n_before:
         return None, None
     mapping = _plain(value)
-    rate_profiles = _rate_profiles()
-    build = getattr(rate_profiles, "profile_from_mapping", None)
-    if build is None:
-        return mapping, None
     try:
-        profile = build(dict(mapping), where=key)
+        profile = rate_profiles.profile_from_mapping(dict(mapping), where=key)
         if inertia is not None and hasattr(profile, "with_inertia"):
             profile = profile.with_inertia(inertia)
     except (ValueError, TypeError) as exc:
         problems.append(_rekey(str(exc), key))
         return None, None
-    allowed = getattr(rate_profiles, "PRESCRIBED_METHODS", None)
-    if allowed is not None and isinstance(method, str) and method in METHODS:
+    allowed = rate_profiles.PRESCRIBED_METHODS
+    if isinstance(method, str) and method in METHODS:
         if method not in allowed:
             problems.append(
                 f"propagation.method: {method!r} cannot follow a prescribed rate history "
@@ -436,16 +430,6 @@ def _profile_rates(profile: Any) -> NDArray[np.float64] | None:
         return None
     w = np.asarray(omega_fn(np.array([0.0])), dtype=float).reshape(-1)
     return w if w.shape == (3,) and np.all(np.isfinite(w)) else None
-
-
-def _rate_profiles() -> Any:
-    """The module ``propagation.scenarios.rate_profiles``, or None if this build lacks it."""
-    try:
-        return importlib.import_module("attitude_lab.propagation.scenarios.rate_profiles")
-    except ModuleNotFoundError as exc:
-        if exc.name == "attitude_lab.propagation.scenarios.rate_profiles":
-            return None
-        raise
 
 
 # --------------------------------------------------------------------------------------------
@@ -710,8 +694,6 @@ class Scenario:
         The inertia is written as ``principal_moments`` when the tensor is diagonal, else as the
         full matrix; rates in rad/s; the initial attitude as it was given.
         """
-        import tomli_w
-
         doc: dict[str, Any] = {"name": self.name}
         if self.description:
             doc["description"] = self.description
@@ -751,8 +733,6 @@ class Scenario:
 
 def _check_epoch(value: Any, problems: list[str]) -> str | None:
     """``propagation.epoch``: a UTC time tag (string or datetime) in its canonical text form."""
-    import datetime as dt
-
     key = "propagation.epoch"
     if isinstance(value, CcsdsTime) and value.time_system == "UTC":
         return value.format()
@@ -1124,8 +1104,6 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
         )
         moments = _numeric_array(inertia)
         if angles is not None and seq is not None and _finite_vector(moments):
-            from attitude_lab.propagation.core.conversions import euler_to_dcm
-
             # The tensor in body axes; its rules (positive, triangle inequality) do not depend
             # on the axes, so _validate_fields checks it for the moments' key. Moments that
             # are not 3 finite numbers are passed on as given, to be reported as given.
@@ -1303,13 +1281,16 @@ def propagate_scenario(
     *,
     cancel: CancelToken | None = None,
     max_steps: int | None = None,
+    estimate: WorkEstimate | None = None,
     **overrides: Any,
 ) -> Trajectory:
     """Propagate ``scenario`` (with field ``overrides``, e.g. ``duration=10.0``, re-validated).
 
     ``max_steps`` (work limit, ``None``: the method's default) and ``cancel`` (a token with
     ``is_set()``) as in :func:`propagation.dispatch.propagate`; :func:`estimate_scenario_work`
-    predicts the work beforehand.
+    predicts the work beforehand; ``estimate``, when the caller has computed it already for
+    this very scenario (with the overrides), is passed along to
+    :func:`propagation.dispatch.run_problem` instead of being computed again.
 
     Without ``[kinematics]``: Euler's equations and quaternion kinematics (Vincenzi sec. 1)
     through :func:`propagation.dispatch.run_problem` on :meth:`Scenario.to_problem` (the
@@ -1333,13 +1314,7 @@ def propagate_scenario(
             max_steps=max_steps,
             cancel=cancel,
             dissipation=s.dissipation,
-        )
-    rate_profiles = _rate_profiles()
-    if rate_profiles is None:
-        raise MethodNotApplicable(
-            "this scenario prescribes its rates ([kinematics]) but "
-            "propagation.scenarios.rate_profiles "
-            "is not available in this build"
+            estimate=estimate,
         )
     profile = rate_profiles.profile_from_mapping(dict(s.kinematics), where="kinematics")
     options = dict(s.options)
@@ -1361,10 +1336,10 @@ def propagate_scenario(
 def estimate_scenario_work(scenario: Scenario) -> WorkEstimate:
     """Predicted work of :func:`propagate_scenario` on ``scenario``, without running it.
 
-    :func:`propagation.core.limits.estimate_work` on the scenario's body, rates, torque, duration,
-    step, method, tolerances and options. For a ``[kinematics]`` scenario the rates are the
-    profile's largest on a coarse grid (1001 times) and the methods are those of
-    ``propagation.scenarios.rate_profiles.propagate_prescribed`` (``prescribed=True``).
+    :func:`propagation.dispatch.estimate_work` on the scenario's body, rates, torque, duration,
+    step, method, tolerances and options. For a ``[kinematics]`` scenario
+    :func:`propagation.scenarios.rate_profiles.estimate_prescribed_work`, the rate being the
+    profile's largest on a coarse grid (1001 times).
     """
     s = scenario
     omega = np.asarray(s.omega0_B, dtype=float)
@@ -1377,19 +1352,23 @@ def estimate_scenario_work(scenario: Scenario) -> WorkEstimate:
             rtol=s.rtol,
             atol=s.atol,
         )
-    prescribed = s.kinematics is not None
-    if prescribed:
-        rate_profiles = _rate_profiles()
-        if rate_profiles is not None:
-            profile = rate_profiles.profile_from_mapping(
-                dict(s.kinematics or {}), where="kinematics"
-            )
-            if hasattr(profile, "with_inertia") and not getattr(profile, "complete", True):
-                profile = profile.with_inertia(np.array(s.inertia_B))
-            coarse = np.linspace(0.0, float(s.duration), 1001)
-            with np.errstate(all="ignore"):
-                rates = np.linalg.norm(np.asarray(profile.omega_B(coarse), dtype=float), axis=-1)
-            omega = np.array([float(np.max(rates)), 0.0, 0.0])
+    if s.kinematics is not None:
+        profile = rate_profiles.profile_from_mapping(dict(s.kinematics), where="kinematics")
+        if hasattr(profile, "with_inertia") and not getattr(profile, "complete", True):
+            profile = profile.with_inertia(np.array(s.inertia_B))
+        coarse = np.linspace(0.0, float(s.duration), 1001)
+        with np.errstate(all="ignore"):
+            rates = np.linalg.norm(np.asarray(profile.omega_B(coarse), dtype=float), axis=-1)
+        return rate_profiles.estimate_prescribed_work(
+            inertia_B=np.array(s.inertia_B),
+            omega0_B=np.array([float(np.max(rates)), 0.0, 0.0]),
+            duration=s.duration,
+            step=s.step,
+            method=s.method,
+            rtol=s.rtol,
+            atol=s.atol,
+            options=s.options,
+        )
     return estimate_work(
         inertia_B=np.array(s.inertia_B),
         omega0_B=omega,
@@ -1400,5 +1379,4 @@ def estimate_scenario_work(scenario: Scenario) -> WorkEstimate:
         rtol=s.rtol,
         atol=s.atol,
         options=s.options,
-        prescribed=prescribed,
     )
