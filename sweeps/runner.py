@@ -62,12 +62,11 @@ __all__ = [
     "summary_table",
 ]
 
-#: Local cluster kind when none is asked for. Measured on this project's 2-core machine with
-#: the seed scenario, all metrics, while other jobs kept its load average near 8
-#: (benchmarks/bench_sweeps.py): one process with a thread per core ran 1.25x serial, worker
-#: processes 0.56x (each process contends for the shared cores; start-up 5-15 s vs 0.2 s).
-#: The numba kernel releases the GIL, the metrics around it partly do. On an idle machine
-#: worker processes may win: ``--processes`` (they also isolate a run that crashes).
+#: Local cluster kind when none is asked for: one process with a thread per core (the numba
+#: kernel releases the GIL, the metrics around it partly do; worker processes contend for
+#: shared cores and take longer to start). What each kind gives against a serial run on a
+#: given machine: benchmarks/bench_sweeps.py (docs/benchmarks.md). On an idle machine worker
+#: processes may win: ``--processes`` (they also isolate a run that crashes).
 DEFAULT_MODE = "threads"
 MANIFEST = "_sweep.json"
 #: Column holding each run's whole scenario as TOML text (results written before it have none).

@@ -331,7 +331,7 @@ def _random(
 def base_value(base: Scenario, name: str) -> float | None:
     """The value parameter ``name`` has in the base scenario (``None`` for ``method``)."""
     moments = principal_axes(base.inertia_B)[0]
-    rates = np.zeros(3) if base.omega0_B is None else np.asarray(base.omega0_B)
+    rates = np.asarray(base.omega0_B)
     torque = np.zeros(3) if base.torque_B is None else np.asarray(base.torque_B)
     table: dict[str, float | None] = {
         "I1": moments[0],

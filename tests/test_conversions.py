@@ -11,6 +11,9 @@ Oracles, named in each test:
 
 from __future__ import annotations
 
+import inspect
+
+import attitude_lab.propagation.core.conversions as conversions_module
 import numpy as np
 import pytest
 from attitude_lab.propagation.core.conversions import (
@@ -25,6 +28,7 @@ from attitude_lab.propagation.core.conversions import (
     unwrap_euler,
     validate_dcm,
 )
+from attitude_lab.propagation.core.trajectory import Trajectory
 from scipy.linalg import polar
 from scipy.spatial.transform import Rotation
 
@@ -547,3 +551,19 @@ def test_invariant_no_warnings_at_gimbal_lock(recwarn):
         lock = lock_values(sequence)[0]
         dcm_to_euler(euler_to_dcm([[10.0, lock, 20.0]] * 3, sequence), sequence)
     assert len(recwarn) == 0
+
+
+def test_invariant_degrees_is_keyword_only_everywhere():
+    # scipy's habit (Rotation.from_euler(seq, angles, degrees=...)): a bare True/False in
+    # position 3 reads as anything; every public ``degrees`` parameter is keyword-only.
+    funcs = [
+        f
+        for name, f in vars(conversions_module).items()
+        if inspect.isfunction(f) and not name.startswith("_")
+    ] + [Trajectory.euler]
+    having = {f.__qualname__: inspect.signature(f).parameters.get("degrees") for f in funcs}
+    having = {k: p for k, p in having.items() if p is not None}
+    assert {"euler_to_dcm", "dcm_to_euler", "quat_to_euler", "unwrap_euler"} <= set(having)
+    assert {k: p.kind for k, p in having.items() if p.kind is not p.KEYWORD_ONLY} == {}
+    with pytest.raises(TypeError):
+        conversions_module.euler_to_dcm([10.0, 20.0, 30.0], "123", False)  # type: ignore[misc]

@@ -1,5 +1,6 @@
-"""``propagation.io`` re-exports the CCSDS AEM reader and writer, lazily (``propagation.io.aem``
-imports ``propagation.io`` for its atomic writes, so an eager import would be circular)."""
+"""``propagation.io`` re-exports the CCSDS AEM reader and writer and the atomic writes
+(``propagation.core.atomic``, which ``propagation.io.aem`` and the trajectory import directly, so
+no import order is circular)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import attitude_lab.propagation.core.atomic as atomic
 import attitude_lab.propagation.io as io
 import attitude_lab.propagation.io.aem as aem
 import pytest
@@ -16,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_invariant_io_names_are_the_aem_objects():
     assert io.read_aem is aem.read_aem and io.write_aem is aem.write_aem
+    assert io.atomic_write is atomic.atomic_write and io.atomic_path is atomic.atomic_path
     assert io.AemError is aem.AemError and issubclass(io.AemError, ValueError)
     assert {"read_aem", "write_aem", "AemError"} <= set(io.__all__) <= set(dir(io))
     with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):

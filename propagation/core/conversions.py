@@ -422,9 +422,7 @@ def quat_to_euler(
     return dcm_to_euler(quat_to_dcm(q), sequence=sequence, degrees=degrees)
 
 
-def unwrap_euler(
-    angles: ArrayLike, *, degrees: bool = True, axis: int = 0
-) -> NDArray[np.float64]:
+def unwrap_euler(angles: ArrayLike, *, degrees: bool = True, axis: int = 0) -> NDArray[np.float64]:
     """Unwrap a time series of Euler angles ``(N, 3)`` so each angle is continuous in time.
 
     Removes the full-turn jumps (360 deg, or 2 pi rad with ``degrees=False``) that the wrapped

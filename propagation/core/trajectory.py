@@ -75,7 +75,7 @@ class Trajectory:
 
     Derived series (``h_B``, ``h_N``, ``h_norm``, ``T``, ``dcm_BN``, Euler angles) are
     computed on first use; ``h_B``, ``h_N``, ``h_norm`` and ``T`` together in one compiled
-    pass (:func:`propagation.core.finish.derived_series`).
+    pass (:func:`propagation.core.derived.derived_series`).
     """
 
     t: NDArray[np.float64]

@@ -473,7 +473,7 @@ def run(
 
     Parameters
     ----------
-    problem : the validated :class:`~propagation.dispatch.Problem`; samples at ``problem.t``.
+    problem : the validated :class:`~propagation.methods.base.Problem`; samples at ``problem.t``.
     rtol : relative tolerance, ``>= 100 eps`` (default :data:`DEFAULT_RTOL` = 3e-14).
     atol : absolute tolerance, ``> 0`` (default :data:`DEFAULT_ATOL` = 3e-15).
     max_step : largest step [s], ``> 0`` (default ``inf``).
@@ -482,7 +482,7 @@ def run(
         :data:`~propagation.core.limits.DEFAULT_MAX_STEPS` in the kernel,
         :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON` for a callable torque. Exceeding
         it raises :class:`~propagation.core.limits.WorkLimitExceeded`.
-    cancel : token with ``is_set()``, checked between kernel chunks (~10-30 ms); raises
+    cancel : token with ``is_set()``, checked between kernel chunks; raises
         :class:`~propagation.core.limits.PropagationCancelled`.
 
     Returns

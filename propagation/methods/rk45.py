@@ -454,8 +454,8 @@ def run(
         :data:`~propagation.core.limits.DEFAULT_MAX_STEPS` (20 million) in
         the kernel, :data:`~propagation.core.limits.DEFAULT_MAX_STEPS_PYTHON` for a callable torque.
         Exceeding it raises :class:`~propagation.core.limits.WorkLimitExceeded`.
-    cancel : token with ``is_set()``, checked between kernel chunks of ~65 000 work units
-        (~10-30 ms); raises :class:`~propagation.core.limits.PropagationCancelled`.
+    cancel : token with ``is_set()``, checked between kernel chunks of ~65 000 work units;
+        raises :class:`~propagation.core.limits.PropagationCancelled`.
 
     Returns
     -------

@@ -18,7 +18,7 @@ Everything else lives here, once:
 * the Python driver :func:`run_chunked`: option checks, the work limit ``max_steps``, the
   kernel called in chunks with a ``cancel`` check between them, the status codes turned into
   :class:`~propagation.core.limits.WorkLimitExceeded` or a ``ValueError``, and the
-  :class:`~propagation.dispatch.MethodResult`;
+  :class:`~propagation.methods.base.MethodResult`;
 * the path for a callable torque, which cannot run inside numba: scipy's own ``RK45`` or
   ``DOP853`` (the algorithm the kernel copies) behind a step counter that enforces the same
   limits (:func:`solve_scipy`, :func:`run_callable`).
@@ -647,7 +647,7 @@ def solve_scipy(
 def scipy_result(
     sol: Any, solver: _CountingSteps, *, note: str, rtol: float, atol: float, backend: str
 ) -> MethodResult:
-    """The :class:`~propagation.dispatch.MethodResult` of a :func:`solve_scipy` run."""
+    """The :class:`~propagation.methods.base.MethodResult` of a :func:`solve_scipy` run."""
     return MethodResult(
         q=sol.y[:4].T.copy(),
         omega_B=sol.y[4:].T.copy(),

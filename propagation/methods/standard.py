@@ -146,7 +146,7 @@ def increment_product(
     """The standard method's attitude ``(N, 4)`` at the output times ``t`` ``(N,)``.
 
     ``max_steps`` bounds the total increments (``None``: only :data:`MAX_INCREMENTS`);
-    ``cancel`` is checked between batches of ~131 000 increments (~50 ms).
+    ``cancel`` is checked between batches of ~131 000 increments.
 
     ``omega_fn(times (M,)) -> (M, 3)`` gives the rates [rad/s] (vectorised); ``q0`` (4,) the
     attitude at ``t[0]`` (identity if omitted). Each output interval is split as in

@@ -589,9 +589,12 @@ class Scenario:
     name: str
     description: str = ""
     inertia_B: NDArray[np.float64]
-    q0: NDArray[np.float64] | None = None
-    initial_attitude: InitialAttitude | None = None
-    omega0_B: NDArray[np.float64] | None = None
+    # As inputs q0, initial_attitude and omega0_B may be left out (None: derived from one
+    # another or from the [kinematics] profile); a constructed Scenario always holds all three,
+    # so they are typed as validated (scipy's habit: no Optional after validation).
+    q0: NDArray[np.float64] = None  # type: ignore[assignment]
+    initial_attitude: InitialAttitude = None  # type: ignore[assignment]
+    omega0_B: NDArray[np.float64] = None  # type: ignore[assignment]
     torque_B: NDArray[np.float64] | None = None
     method: str = "rk45"
     duration: float
@@ -670,11 +673,11 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def time_grid(self) -> NDArray[np.float64]:
-        """(N,) output times ``0, step, ..., duration`` [s] (:func:`propagate.time_grid`)."""
+        """(N,) output times ``0, step, ..., duration`` [s] (:func:`propagation.methods.base.time_grid`)."""
         return time_grid(duration=self.duration, step=self.step)
 
     def to_problem(self) -> Problem:
-        """The :class:`~propagation.dispatch.Problem` of this scenario (Euler's equations).
+        """The :class:`~propagation.methods.base.Problem` of this scenario (Euler's equations).
 
         For a ``[kinematics]`` scenario the prescribed profile is not part of the Problem; use
         :func:`propagate_scenario`.
@@ -702,9 +705,9 @@ class Scenario:
             doc["body"] = {"principal_moments": [float(x) for x in np.diag(inertia)]}
         else:
             doc["body"] = {"inertia": inertia.tolist()}
-        initial = self.initial_attitude.to_table()  # type: ignore[union-attr]
+        initial = self.initial_attitude.to_table()
         if self.kinematics is None:  # prescribed rates come from the profile
-            initial["rates"] = [float(x) for x in self.omega0_B]  # type: ignore[union-attr]
+            initial["rates"] = [float(x) for x in self.omega0_B]
         doc["initial"] = initial
         if self.torque_B is not None:
             doc["torque"] = {"body": [float(x) for x in self.torque_B]}
@@ -1299,7 +1302,7 @@ def propagate_scenario(
     ``propagation.scenarios.rate_profiles.profile_from_mapping`` through
     ``propagation.scenarios.rate_profiles.propagate_prescribed`` (Patera's experiments); given
     tolerances are passed in ``options`` there. Raises ``ValueError`` (:class:`ScenarioError`
-    for a bad override, :class:`~propagation.dispatch.MethodNotApplicable` when the method
+    for a bad override, :class:`~propagation.methods.base.MethodNotApplicable` when the method
     cannot do the scenario).
     """
     s = scenario.replace(**overrides) if overrides else scenario
