@@ -122,7 +122,6 @@ from attitude_lab.propagation.core.quaternion import (
 )
 from attitude_lab.propagation.methods.base import MethodNotApplicable, MethodResult, Problem
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import elliprf, elliprj
 
 __all__ = [
     "DEFAULT_AXISYM_RTOL",
@@ -239,6 +238,9 @@ def _sign(x: float) -> float:
 
 def _analyse(inertia_B: ArrayLike, omega0_B: ArrayLike, axisym_rtol: float) -> _Motion:
     """Classify the motion and compute its constants (exact rationals where it matters)."""
+    # scipy.special is a heavy import only the closed form needs: off the rk45 path (start-up)
+    from scipy.special import elliprf, elliprj
+
     inertia = validate_inertia(inertia_B, name="inertia_B")
     omega0 = validate_vector(omega0_B, name="omega0_B")
     rtol = _check_rtol(axisym_rtol)
@@ -359,6 +361,9 @@ def _elliptic_phase(
 ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
     """``sn u, cn u, dn u, J(u)``, and the half-period index ``j2`` and ``sn`` of the reduced
     argument ``r2 = u - 2K j2`` in ``[-K, K)`` (for the unwrapped ``phi``), shapes of ``u``."""
+    # scipy.special is a heavy import only the closed form needs: off the rk45 path (start-up)
+    from scipy.special import elliprj
+
     big_k = mo.K
     j2 = np.floor((u + big_k) / (2.0 * big_k))
     r2 = u - (2.0 * big_k) * j2
@@ -385,6 +390,9 @@ def _elliptic_phase(
 
 def _separatrix_phase(mo: _Motion, u: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
     """``tanh u, sech u, J(u)`` on the separatrix (``m = 1``)."""
+    # scipy.special is a heavy import only the closed form needs: off the rk45 path (start-up)
+    from scipy.special import elliprj
+
     au = np.abs(u)
     e = np.exp(-2.0 * au)
     th = np.sign(u) * (1.0 - e) / (1.0 + e)

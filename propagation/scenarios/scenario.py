@@ -673,7 +673,8 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def time_grid(self) -> NDArray[np.float64]:
-        """(N,) output times ``0, step, ..., duration`` [s] (:func:`propagation.methods.base.time_grid`)."""
+        """(N,) output times ``0, step, ..., duration`` [s]
+        (:func:`propagation.methods.base.time_grid`)."""
         return time_grid(duration=self.duration, step=self.step)
 
     def to_problem(self) -> Problem:
