@@ -343,7 +343,8 @@ def _preflight(
     estimate: WorkEstimate | None,
 ) -> None:
     """Refuse at once a run whose estimated work is hopelessly over its limit (methods whose
-    entry asks for it); ``estimate``, when given, is the caller's and is not recomputed."""
+    entry asks for it); ``estimate``, when given, is the caller's and is not recomputed.
+    ``kwargs`` are the method's keywords as it will get them (options and tolerances)."""
     if not entry.preflight:
         return
     if estimate is None:
@@ -469,13 +470,14 @@ def run_problem(
                 f"integrators' error norms); got {value:g}"
             )
     check_cancel(cancel)
-    _preflight(problem, entry, kwargs, max_steps, estimate)
     for name, value in (("rtol", rtol), ("atol", atol)):
         if value is not None:
             value = float(value)
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name} must be a positive number; got {value}")
             kwargs[name] = value
+    # after the tolerances are merged: the estimate prices the run at the tolerances it gets
+    _preflight(problem, entry, kwargs, max_steps, estimate)
     run = entry.run
     for name, value in (("max_steps", max_steps), ("cancel", cancel)):
         if value is not None and _accepts(run, name):

@@ -297,6 +297,31 @@ def test_invariant_every_lazy_import_says_why(modules):
     assert sorted(set(bad)) == []
 
 
+def _string_imports(source: str) -> list[int]:
+    """Lines that import a module named by a string: ``importlib.import_module(...)``,
+    ``import_module(...)`` or ``__import__(...)`` (a registry resolved at run time)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call):
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+            if name in {"import_module", "__import__"}:
+                out.append(node.lineno)
+    return out
+
+
+def test_invariant_numerics_and_sweeps_resolve_no_module_by_string(modules):
+    # Registries are static (docs/architecture.md): methods, kernels and rate profiles are
+    # imported by name, never looked up from "module:function" strings.
+    bad = [
+        f"{path.relative_to(ROOT)}:{line}"
+        for name, path in modules.items()
+        if name.startswith(("attitude_lab.propagation", "attitude_lab.sweeps"))
+        for line in _string_imports(path.read_text(encoding="utf-8"))
+    ]
+    assert bad == []
+
+
 # The checker itself, on synthetic sources.
 
 
@@ -322,6 +347,15 @@ def test_checker_sees_every_statement_form():
     assert lazy["viser"] == (True, True)
     assert lazy["attitude_lab.cli.main"] == (True, False)
     assert lazy["os"] == (False, False)
+
+
+def test_checker_finds_string_imports():
+    src = (
+        "import importlib\nfrom importlib import import_module\n"
+        "m = importlib.import_module('a.b')\nn = import_module('c')\no = __import__('d')\n"
+        "from importlib import resources\nresources.files('x')\n"
+    )
+    assert _string_imports(src) == [3, 4, 5]
 
 
 def test_checker_finds_a_cycle_and_an_upward_import():

@@ -293,3 +293,16 @@ def test_invariant_scenario_passes_its_estimate_along(monkeypatch):
     hopeless = WorkEstimate(steps=1e12, samples=101, seconds=1e6, detail="given")
     with pytest.raises(WorkLimitExceeded, match="before starting"):
         propagate_scenario(scenario, estimate=hopeless)
+
+
+def test_invariant_refusal_prices_the_tolerances_the_run_gets():
+    # Oracle: estimate_work at the run's own tolerances. Given as keywords, loose tolerances
+    # make this run cheap; the refusal before starting must not price it at the defaults.
+    args = dict(inertia_B=INERTIA, omega0_B=OMEGA0, duration=1000.0, step=1.0)
+    loose = estimate_work(**args, rtol=1e-3, atol=1e-3)
+    default = estimate_work(**args)
+    assert loose.steps < 50 * 400 < default.steps
+    traj = propagate(**args, rtol=1e-3, atol=1e-3, max_steps=400)
+    assert traj.diagnostics["n_steps"] <= 400
+    with pytest.raises(WorkLimitExceeded, match="before starting"):
+        propagate(**args, max_steps=400)

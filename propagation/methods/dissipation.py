@@ -495,4 +495,10 @@ def estimate_dissipative_work(
         f"for {angle:.3g} rad at tol {tol:.3g}; about {seconds:.3g} s; default max_steps "
         f"{budget}"
     )
-    return WorkEstimate(steps=float(steps), samples=samples, seconds=float(seconds), detail=detail)
+    return WorkEstimate(
+        steps=float(steps),
+        samples=samples,
+        seconds=float(seconds),
+        detail=detail,
+        default_max_steps=budget,
+    )
