@@ -68,3 +68,22 @@ def test_cross_numba_blas_still_works_after_lean_start() -> None:
 def test_cross_blas_available_matches_scipy_import() -> None:
     # The file lookup says what importing scipy.linalg.cython_blas would say.
     assert blas_available() is (importlib.util.find_spec("scipy.linalg.cython_blas") is not None)
+
+
+def test_invariant_package_import_is_light_and_dispatch_loads_no_scipy_subpackage() -> None:
+    # The package facade loads the dispatcher (and with its static registry numba) on first
+    # use only; the dispatcher loads every method but no scipy sub-package (the scipy imports
+    # of the closed forms and rate histories happen on their first use).
+    result = _run(
+        "import json, sys\n"
+        "import attitude_lab.propagation\n"
+        "light = {'numba': 'numba' in sys.modules, 'scipy': 'scipy' in sys.modules}\n"
+        "from attitude_lab.propagation import METHODS, propagate\n"
+        "subs = sorted({m.split('.')[1] for m in sys.modules if m.startswith('scipy.')\n"
+        "               and m.split('.')[1] in ('special', 'integrate', 'linalg', 'spatial')})\n"
+        "print(json.dumps({**light, 'subs': subs, 'methods': list(METHODS),\n"
+        "                  'numba_after': 'numba' in sys.modules}))\n"
+    )
+    assert result["numba"] is False and result["scipy"] is False
+    assert result["subs"] == []
+    assert result["numba_after"] is True and "rk45" in result["methods"]
