@@ -79,21 +79,38 @@ class FakeGui:
     def add_upload_button(self, label: str, **kwargs: Any) -> Handle:
         return self._add("upload", label, **kwargs)
 
-    def add_slider(self, label: str, *, min: float, max: float, step: float, initial_value: float):
-        return self._add("slider", label, min=min, max=max, step=step, value=initial_value)
+    def add_slider(
+        self,
+        label: str,
+        *,
+        min: float,
+        max: float,
+        step: float,
+        initial_value: float,
+        hint: str | None = None,
+    ) -> Handle:
+        return self._add(
+            "slider", label, min=min, max=max, step=step, value=initial_value, hint=hint
+        )
 
     def add_number(self, label: str, initial_value: float, **kwargs: Any) -> Handle:
         attrs = {"min": None, "max": None, "step": None, **kwargs}
         return self._add("number", label, value=initial_value, **attrs)
 
-    def add_dropdown(self, label: str, options: Any, *, initial_value: Any = None) -> Handle:
-        return self._add("dropdown", label, options=tuple(options), value=initial_value)
+    def add_dropdown(
+        self, label: str, options: Any, *, initial_value: Any = None, hint: str | None = None
+    ) -> Handle:
+        return self._add("dropdown", label, options=tuple(options), value=initial_value, hint=hint)
 
-    def add_checkbox(self, label: str, initial_value: bool, **kwargs: Any) -> Handle:
-        return self._add("checkbox", label, value=initial_value)
+    def add_checkbox(
+        self, label: str, initial_value: bool, *, hint: str | None = None, **kwargs: Any
+    ) -> Handle:
+        return self._add("checkbox", label, value=initial_value, hint=hint)
 
-    def add_text(self, label: str, initial_value: str, **kwargs: Any) -> Handle:
-        return self._add("text", label, value=initial_value)
+    def add_text(
+        self, label: str, initial_value: str, *, hint: str | None = None, **kwargs: Any
+    ) -> Handle:
+        return self._add("text", label, value=initial_value, hint=hint)
 
     def add_uplot(self, **kwargs: Any) -> Handle:
         return self._add("uplot", None, **kwargs)

@@ -1,5 +1,7 @@
 """Every input control of the panel has a tooltip (issue 9 sec. 6): viewer/panels/hints.py.
 
+Given at creation through viser's public ``hint=`` argument (issue 18 sec. 1).
+
 Oracle: what a browser tab receives. A raw websocket client (tests/raw_viser_client.py)
 connects to a real app and records the GUI messages; every control whose props carry a
 ``hint`` field (viser's inputs: slider, number, text, dropdown, checkbox, button, upload,
@@ -18,7 +20,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from attitude_lab.viewer.panels.hints import HINTS, apply_hints, hint_for, register_hints  # noqa: E402
+from attitude_lab.viewer.panels.hints import HINTS, hint_for, register_hints  # noqa: E402
+from fake_viser_client import FakeGui  # noqa: E402
 from raw_viser_client import RawClient  # noqa: E402
 
 
@@ -74,15 +77,22 @@ def test_invariant_register_hints_refuses_an_empty_hint_naming_the_label():
     assert "New control" not in HINTS
 
 
-def test_invariant_apply_hints_reports_unknown_labels_and_keeps_existing_hints():
-    class Control:
-        def __init__(self, label: str, hint: str | None = None) -> None:
-            self.label, self.hint = label, hint
+def test_invariant_every_control_gets_its_hint_when_it_is_created():
+    """The tooltip is viser's public ``hint=`` argument of ``gui.add_*``, given at creation
+    (no props walked afterwards): every input control the panel adds on a recording GUI was
+    passed a non-empty ``hint``, the table's for its label."""
+    from attitude_lab.viewer.panels.gui import build_gui
 
-    known, unknown, preset = Control("Loop"), Control("Not a known control"), Control("x", "kept")
-    missing = apply_hints(object(), [known, unknown, preset])
-    assert missing == ["Not a known control"]
-    assert known.hint == hint_for("Loop") and known.hint
-    assert preset.hint == "kept"
+    gui = FakeGui()
+    build_gui(gui, presets=["torque_free"], methods=["rk45"], preset=None, uplot=lambda g, s: None)
+    inputs = {label: h for label, h in gui.by_label.items() if h.kind != "uplot"}
+    assert len(inputs) >= 40, f"expected the whole panel, got {len(inputs)} controls"
+    missing = sorted(label for label, h in inputs.items() if not getattr(h, "hint", None))
+    assert not missing, "controls created without hint=: " + "; ".join(map(repr, missing))
+    for label, h in inputs.items():
+        table = hint_for(label)
+        if table is not None:  # the lessons' and broadcast's hints live beside their labels
+            assert h.hint == table, label
     # The play button's two labels share one hint.
     assert hint_for("Pause") == hint_for("Play")
+    assert hint_for("Not a known control") is None

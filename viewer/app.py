@@ -84,7 +84,7 @@ from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, Scenario
 from attitude_lab.viewer.compute import budget
 from attitude_lab.viewer.compute.pool import ComputePool
 from attitude_lab.viewer.scene.views import SpacecraftModel, load_spacecraft_model
-from attitude_lab.viewer.server import loopsafe
+from attitude_lab.viewer.server import loopsafe, viser_compat
 from attitude_lab.viewer.server.broadcast import (
     BroadcastHub,
     connection_path,
@@ -310,16 +310,23 @@ class ViewerApp:
         # shorter switch interval keeps a thread that gives it up from waiting 5 ms (CPython's
         # default) to get it back.
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+        # Every viser internal the app relies on: a missing security hook stops here.
+        viser_compat.check()
         loopsafe.install()  # viser's buffers are written from this app's threads
         self._model = load_spacecraft_model()
-        if self.port != 0:
-            self._policy = OriginPolicy(self.host, self.port, self.allow_origins)
-        # Until the bound port is known (port 0) every request is refused (policy None).
+        # Until the port is bound and viser_compat.check_server passed, every request is
+        # refused (policy None).
+        self._policy = None
         pages = serve_lecturer_pages() if self.broadcast else contextlib.nullcontext()
-        with pages, guarded_websockets(lambda: self._policy):
+        with pages, guarded_websockets(lambda: self._policy) as serve_record:
             server = viser.ViserServer(
                 host=self.host, port=self.port, label="Attitude Lab", verbose=False
             )
+        try:
+            viser_compat.check_server(server, serve_record)
+        except viser_compat.ViserCompatError:
+            server.stop()
+            raise
         bound = int(server.get_port())
         if self.port != 0 and bound != self.port:  # lost a race for the port: viser moved on
             server.stop()

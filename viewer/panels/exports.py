@@ -230,46 +230,57 @@ def video_bytes(
 # --------------------------------------------------------------------------------------------
 
 
+#: Tooltips of the export controls (viser ``hint``), by label (merged into viewer.panels.hints).
+EXPORT_HINTS: dict[str, str] = {
+    EXPORT_LABELS["aem"]: (
+        "Download the trajectory on screen as a CCSDS AEM (KVN, ADM 2.0): q_BN as Q1 Q2 Q3 QC "
+        "from EME2000 to SC_BODY_1, as `attitude propagate --out run.aem`."
+    ),
+    EXPORT_LABELS["html"]: (
+        "Download one self-contained HTML page that plays this animation offline (as "
+        "`attitude export-html`), with this tab's view and display toggles."
+    ),
+    EXPORT_LABELS["video_format"]: (
+        "File type of Download video: mp4 (H.264, small) or gif (plays anywhere, large; long "
+        "GIFs are refused)."
+    ),
+    EXPORT_LABELS["video_length"]: (
+        f"Length of the video [s] at {VIDEO_FPS:g} frames per second; it always spans the "
+        "whole run. Each frame is rendered by this tab."
+    ),
+    EXPORT_LABELS["video"]: (
+        f"Render the playback in this tab ({VIDEO_WIDTH} x {VIDEO_HEIGHT} px) and download it; "
+        "the tab shows the frames while it records."
+    ),
+    EXPORT_LABELS["cancel"]: "Stop the running export; nothing is downloaded.",
+}
+
+
 def add_exports_panel(gui: Any) -> dict[str, Any]:
     """Add the export buttons (inside the caller's Export folder); returns their handles:
     ``aem``, ``html``, ``video_format``, ``video_length``, ``video``, ``progress``,
     ``cancel``."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
-    L = EXPORT_LABELS
-    register_hints(
-        {
-            L["aem"]: "Download the trajectory on screen as a CCSDS AEM (KVN, ADM 2.0): q_BN "
-            "as Q1 Q2 Q3 QC from EME2000 to SC_BODY_1, as `attitude propagate --out run.aem`.",
-            L["html"]: "Download one self-contained HTML page that plays this animation "
-            "offline (as `attitude export-html`), with this tab's view and display toggles.",
-            L["video_format"]: "File type of Download video: mp4 (H.264, small) or gif "
-            "(plays anywhere, large; long GIFs are refused).",
-            L["video_length"]: f"Length of the video [s] at {VIDEO_FPS:g} frames per second; "
-            "it always spans the whole run. Each frame is rendered by this tab.",
-            L["video"]: f"Render the playback in this tab ({VIDEO_WIDTH} x {VIDEO_HEIGHT} px) "
-            "and download it; the tab shows the frames while it records.",
-            L["cancel"]: "Stop the running export; nothing is downloaded.",
-        }
-    )
+    L, H = EXPORT_LABELS, EXPORT_HINTS
     return {
-        "aem": gui.add_button(EXPORT_LABELS["aem"], icon="file-export"),
-        "html": gui.add_button(EXPORT_LABELS["html"], icon="world"),
+        "aem": gui.add_button(L["aem"], icon="file-export", hint=H[L["aem"]]),
+        "html": gui.add_button(L["html"], icon="world", hint=H[L["html"]]),
         "video_format": gui.add_dropdown(
-            EXPORT_LABELS["video_format"], VIDEO_FORMATS, initial_value=VIDEO_FORMATS[0]
+            L["video_format"],
+            VIDEO_FORMATS,
+            initial_value=VIDEO_FORMATS[0],
+            hint=H[L["video_format"]],
         ),
         "video_length": gui.add_slider(
-            EXPORT_LABELS["video_length"],
+            L["video_length"],
             min=VIDEO_LENGTH_RANGE[0],
             max=VIDEO_LENGTH_RANGE[1],
             step=1.0,
             initial_value=VIDEO_DURATION_S,
+            hint=H[L["video_length"]],
         ),
-        "video": gui.add_button(EXPORT_LABELS["video"], icon="movie"),
+        "video": gui.add_button(L["video"], icon="movie", hint=H[L["video"]]),
         "progress": gui.add_progress_bar(0.0, visible=False, animated=False),
-        "cancel": gui.add_button(EXPORT_LABELS["cancel"], icon="x", visible=False),
+        "cancel": gui.add_button(L["cancel"], icon="x", visible=False, hint=H[L["cancel"]]),
     }
 
 

@@ -15,11 +15,13 @@ parses, scientific notation included: viser's number boxes drop the ``e`` of ``1
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, TypedDict
+from typing import Any
 
 from attitude_lab.propagation.core.conversions import EULER_SEQUENCES
 from attitude_lab.viewer.compute.plots import PLOTS
 from attitude_lab.viewer.panels.exports import add_exports_panel
+from attitude_lab.viewer.panels.hints import hint_for
+from attitude_lab.viewer.panels.labels import LABELS, Labels
 from attitude_lab.viewer.panels.lessons import add_dissipation_panel, add_lesson_panel
 from attitude_lab.viewer.panels.presentation import add_presentation_panel
 from attitude_lab.viewer.panels.readouts import add_readout_panels
@@ -28,74 +30,6 @@ from attitude_lab.viewer.panels.results_map import add_results_panel
 from attitude_lab.viewer.scene.views import CAMERA_FRAMES, ELEMENTS, VIEWS
 
 __all__ = ["LABELS", "GuiHandles", "Labels", "build_gui"]
-
-Labels3 = tuple[str, str, str]
-
-
-class Labels(TypedDict):
-    """Labels of :data:`LABELS`: one text per control, a tuple per group of components."""
-
-    preset: str
-    upload: str
-    moments: Labels3
-    axes: Labels3
-    mesh_mass: str
-    mesh_inertia: str
-    rates: Labels3
-    attitude_input: str
-    euler_sequence: str
-    euler: Labels3
-    quat: tuple[str, str, str, str]
-    torque: Labels3
-    method: str
-    rtol: str
-    atol: str
-    duration: str
-    step: str
-    play: str
-    pause: str
-    speed: str
-    time: str
-    loop: str
-    view: str
-    camera_frame: str
-    unwrap: str
-    screenshot: str
-    csv: str
-    toml: str
-
-
-#: Stable labels of the key controls (the browser tests' contract).
-LABELS: Labels = {
-    "preset": "Preset",
-    "upload": "Load scenario file",
-    "moments": ("I1 [kg m^2]", "I2 [kg m^2]", "I3 [kg m^2]"),
-    "axes": ("Axes a1 [deg]", "Axes a2 [deg]", "Axes a3 [deg]"),
-    "mesh_mass": "Mesh mass [kg]",
-    "mesh_inertia": "Inertia from mesh",
-    "rates": ("ωx [deg/s]", "ωy [deg/s]", "ωz [deg/s]"),
-    "attitude_input": "Attitude input",
-    "euler_sequence": "Euler sequence",
-    "euler": ("Euler a1 [deg]", "Euler a2 [deg]", "Euler a3 [deg]"),
-    "quat": ("qx", "qy", "qz", "qw"),
-    "torque": ("Mx [N m]", "My [N m]", "Mz [N m]"),
-    "method": "Method",
-    "rtol": "rtol",
-    "atol": "atol",
-    "duration": "Duration [s]",
-    "step": "Output step [s]",
-    "play": "Play",
-    "pause": "Pause",
-    "speed": "Speed factor [x]",
-    "time": "Time [s]",
-    "loop": "Loop",
-    "view": "View",
-    "camera_frame": "Camera frame",
-    "unwrap": "Unwrap Euler angles",
-    "screenshot": "Screenshot (PNG)",
-    "csv": "Download trajectory (CSV)",
-    "toml": "Download scenario (TOML)",
-}
 
 
 @dataclass
@@ -143,7 +77,9 @@ class GuiHandles:
 
 def _slider(gui: Any, label: str, lo: float, hi: float, value: float, step: float) -> Any:
     value = min(max(value, lo), hi)
-    return gui.add_slider(label, min=lo, max=hi, step=step, initial_value=value)
+    return gui.add_slider(
+        label, min=lo, max=hi, step=step, initial_value=value, hint=hint_for(label)
+    )
 
 
 def build_gui(
@@ -166,15 +102,20 @@ def build_gui(
     status = gui.add_markdown("Starting…")
     progress = gui.add_progress_bar(0.0, visible=False, animated=True)
     with gui.add_folder("Playback"):
-        play = gui.add_button(LABELS["pause"], icon="player-pause")
-        speed = gui.add_slider(LABELS["speed"], min=0.1, max=100.0, step=0.1, initial_value=1.0)
-        time = gui.add_slider(LABELS["time"], min=0.0, max=1.0, step=0.01, initial_value=0.0)
-        loop = gui.add_checkbox(LABELS["loop"], True)
+        play = gui.add_button(LABELS["pause"], icon="player-pause", hint=hint_for(LABELS["pause"]))
+        speed = _slider(gui, LABELS["speed"], 0.1, 100.0, 1.0, 0.1)
+        time = _slider(gui, LABELS["time"], 0.0, 1.0, 0.0, 0.01)
+        loop = gui.add_checkbox(LABELS["loop"], True, hint=hint_for(LABELS["loop"]))
         time_readout = gui.add_markdown("t = 0 s")
     with gui.add_folder("View"):
-        view = gui.add_dropdown(LABELS["view"], VIEWS, initial_value="both")
+        view = gui.add_dropdown(
+            LABELS["view"], VIEWS, initial_value="both", hint=hint_for(LABELS["view"])
+        )
         camera_frame = gui.add_dropdown(
-            LABELS["camera_frame"], CAMERA_FRAMES, initial_value="inertial"
+            LABELS["camera_frame"],
+            CAMERA_FRAMES,
+            initial_value="inertial",
+            hint=hint_for(LABELS["camera_frame"]),
         )
     presentation = add_presentation_panel(
         gui
@@ -182,67 +123,88 @@ def build_gui(
     with gui.add_folder("Scenario"):
         options = presets if preset is None or preset in presets else [preset, *presets]
         preset_h = gui.add_dropdown(
-            LABELS["preset"], options, initial_value=preset if preset in options else options[0]
+            LABELS["preset"],
+            options,
+            initial_value=preset if preset in options else options[0],
+            hint=hint_for(LABELS["preset"]),
         )
-        upload = gui.add_upload_button(LABELS["upload"], icon="upload", mime_type=".toml,text/*")
+        upload = gui.add_upload_button(
+            LABELS["upload"],
+            icon="upload",
+            mime_type=".toml,text/*",
+            hint=hint_for(LABELS["upload"]),
+        )
     lessons = add_lesson_panel(gui)  # the preset's lesson (viewer.panels.lessons)
     with gui.add_folder("Inertia"):
-        moments = tuple(
-            gui.add_slider(lbl, min=0.0, max=1.0, step=0.001, initial_value=0.5)
-            for lbl in LABELS["moments"]
-        )
+        moments = tuple(_slider(gui, lbl, 0.0, 1.0, 0.5, 0.001) for lbl in LABELS["moments"])
         axes = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["axes"])
         tensor_readout = gui.add_markdown("")
-        mesh_mass = gui.add_text(LABELS["mesh_mass"], "500")
-        mesh_inertia = gui.add_button(LABELS["mesh_inertia"], icon="cube")
+        mesh_mass = gui.add_text(LABELS["mesh_mass"], "500", hint=hint_for(LABELS["mesh_mass"]))
+        mesh_inertia = gui.add_button(
+            LABELS["mesh_inertia"], icon="cube", hint=hint_for(LABELS["mesh_inertia"])
+        )
     with gui.add_folder("Initial state"):
         rates = tuple(_slider(gui, lbl, -30.0, 30.0, 0.0, 0.01) for lbl in LABELS["rates"])
         attitude_input = gui.add_dropdown(
-            LABELS["attitude_input"], ("Euler angles", "Quaternion"), initial_value="Euler angles"
+            LABELS["attitude_input"],
+            ("Euler angles", "Quaternion"),
+            initial_value="Euler angles",
+            hint=hint_for(LABELS["attitude_input"]),
         )
         euler_sequence = gui.add_dropdown(
-            LABELS["euler_sequence"], EULER_SEQUENCES, initial_value="123"
+            LABELS["euler_sequence"],
+            EULER_SEQUENCES,
+            initial_value="123",
+            hint=hint_for(LABELS["euler_sequence"]),
         )
         euler = tuple(_slider(gui, lbl, -180.0, 180.0, 0.0, 0.01) for lbl in LABELS["euler"])
         quat = tuple(
-            gui.add_text(lbl, "0" if lbl != "qw" else "1", visible=False) for lbl in LABELS["quat"]
+            gui.add_text(lbl, "0" if lbl != "qw" else "1", visible=False, hint=hint_for(lbl))
+            for lbl in LABELS["quat"]
         )
         attitude_note = gui.add_markdown("")
     with gui.add_folder("Torque"):
-        torque = tuple(gui.add_text(lbl, "0") for lbl in LABELS["torque"])
+        torque = tuple(gui.add_text(lbl, "0", hint=hint_for(lbl)) for lbl in LABELS["torque"])
     add_dissipation_panel(gui, lessons)  # [dissipation] rate (viewer.panels.lessons)
     with gui.add_folder("Integrator"):
-        method = gui.add_dropdown(LABELS["method"], methods, initial_value=methods[0])
-        rtol = gui.add_text(LABELS["rtol"], "")
-        atol = gui.add_text(LABELS["atol"], "")
-        duration = gui.add_text(LABELS["duration"], "100")
-        step = gui.add_text(LABELS["step"], "0.1")
+        method = gui.add_dropdown(
+            LABELS["method"], methods, initial_value=methods[0], hint=hint_for(LABELS["method"])
+        )
+        rtol = gui.add_text(LABELS["rtol"], "", hint=hint_for(LABELS["rtol"]))
+        atol = gui.add_text(LABELS["atol"], "", hint=hint_for(LABELS["atol"]))
+        duration = gui.add_text(LABELS["duration"], "100", hint=hint_for(LABELS["duration"]))
+        step = gui.add_text(LABELS["step"], "0.1", hint=hint_for(LABELS["step"]))
     reference = add_reference_panel(
         gui
     )  # reference ghost and error plots (viewer.panels.reference)
     with gui.add_folder("Display", expand_by_default=False):
-        display = {key: gui.add_checkbox(label, True) for key, label in ELEMENTS.items()}
+        display = {
+            key: gui.add_checkbox(label, True, hint=hint_for(label))
+            for key, label in ELEMENTS.items()
+        }
     with gui.add_folder("Plots"):
         default_on = {"omega", "h", "conservation"}
         plot_toggles = {
-            spec.key: gui.add_checkbox(f"Show {spec.title}", spec.key in default_on)
+            spec.key: gui.add_checkbox(
+                f"Show {spec.title}",
+                spec.key in default_on,
+                hint=hint_for(f"Show {spec.title}"),
+            )
             for spec in PLOTS
         }
-        unwrap = gui.add_checkbox(LABELS["unwrap"], True)
+        unwrap = gui.add_checkbox(LABELS["unwrap"], True, hint=hint_for(LABELS["unwrap"]))
         plots = {spec.key: uplot(gui, spec) for spec in PLOTS}
     readouts = add_readout_panels(gui)  # Physics, Conventions folders (viewer.panels.readouts)
     with gui.add_folder("Diagnostics"):
         diagnostics = gui.add_markdown("")
     with gui.add_folder("Export"):
-        screenshot = gui.add_button(LABELS["screenshot"], icon="camera")
-        csv = gui.add_button(LABELS["csv"], icon="table")
-        toml = gui.add_button(LABELS["toml"], icon="file-text")
+        screenshot = gui.add_button(
+            LABELS["screenshot"], icon="camera", hint=hint_for(LABELS["screenshot"])
+        )
+        csv = gui.add_button(LABELS["csv"], icon="table", hint=hint_for(LABELS["csv"]))
+        toml = gui.add_button(LABELS["toml"], icon="file-text", hint=hint_for(LABELS["toml"]))
         exports = add_exports_panel(gui)  # AEM, lesson page, video (viewer.panels.exports)
     results_map = add_results_panel(gui)  # Sweep results folder (viewer.panels.results_map)
-    # Last: tooltips for every control above (viewer.panels.hints imports this module's LABELS).
-    from attitude_lab.viewer.panels.hints import apply_hints
-
-    apply_hints(gui)
     return GuiHandles(
         status=status,
         progress=progress,

@@ -1,30 +1,30 @@
 """Tooltips (viser ``hint``) of the panel's controls: what each one means, in which unit.
 
-The table is keyed by the controls' stable labels (:data:`viewer.panels.gui.LABELS` and the other
-labels :func:`viewer.panels.gui.build_gui` lays out), so it survives a re-ordering of the panel.
-:func:`apply_hints` runs once at the end of ``build_gui`` and sets the hint of every input
-control (slider, number, text, dropdown, checkbox, button, upload, ...) whose label is in the
-table; it returns the labels it found no hint for.
+The table is keyed by the controls' stable labels (:data:`viewer.panels.labels.LABELS` and the
+other labels :func:`viewer.panels.gui.build_gui` lays out), so it survives a re-ordering of the
+panel. Each control gets its tooltip where it is created, through viser's public ``hint=``
+argument of ``gui.add_*`` (``hint=hint_for(label)`` in :mod:`viewer.panels.gui`; the other
+panels keep their tooltips beside their labels, e.g. :data:`viewer.panels.exports.EXPORT_HINTS`,
+pass them the same way, and the table below merges them).
 
-To give a new control its tooltip, add its label to :data:`HINTS` below, or call
-:func:`register_hints` from the module that adds the control (before ``build_gui`` returns
-its handles, e.g. at import). ``tests/test_hints.py`` builds the real panel and names every
-control still without one.
+To give a new control its tooltip, add its label to :data:`HINTS` below (or to its panel's
+table) and pass ``hint=`` when you create it. ``tests/test_hints.py`` connects a raw client to
+the real app and names every input control that arrives without one.
 """
 
 from __future__ import annotations
 
-import logging
-from collections.abc import Iterable, Mapping
-from typing import Any
+from collections.abc import Mapping
 
 from attitude_lab.viewer.compute.plots import PLOTS
-from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.panels.exports import EXPORT_HINTS
+from attitude_lab.viewer.panels.labels import LABELS
+from attitude_lab.viewer.panels.presentation import PRESENTATION_HINTS
+from attitude_lab.viewer.panels.reference import REFERENCE_HINTS
+from attitude_lab.viewer.panels.results_map import RESULTS_HINTS
 from attitude_lab.viewer.scene.views import ELEMENTS
 
-__all__ = ["HINTS", "apply_hints", "hint_for", "input_controls", "register_hints"]
-
-log = logging.getLogger(__name__)
+__all__ = ["HINTS", "hint_for", "register_hints"]
 
 _L = LABELS
 _AXIS = ("x", "y", "z")
@@ -155,39 +155,13 @@ HINTS: dict[str, str] = {
         "Axisymmetric body: show the body cone (swept by omega about the symmetry axis) and the "
         "space cone (about h_N) rolling on each other."
     ),
-    # Presentation folder (viewer.panels.presentation.PRESENTATION_LABELS).
-    "Presenter mode (large labels, lines)": (
-        "For a projector: thicker scene lines, larger arrows and labels, thicker plot lines "
-        "and a wider panel."
-    ),
-    "Dark theme": (
-        "Dark panel and canvas; separatrices, axes and path switch to lighter colours so they "
-        "stay readable."
-    ),
-    "Polhode trail up to t": (
-        "Draw the h_B path (polhode) only up to the playback time t [s]; off: the whole run."
-    ),
-    "Colour path by time": (
-        "Colour the h_B path from its start (purple) through red to its end (orange) in time."
-    ),
-    # Export folder additions (viewer.panels.exports.EXPORT_LABELS).
-    "Download AEM": (
-        "Download the trajectory as a CCSDS Attitude Ephemeris Message (q_BN, KVN, ADM 2.0)."
-    ),
-    "Download lesson page (HTML)": (
-        "Download one self-contained HTML page that plays this run offline (see README Sharing)."
-    ),
-    "Video format": "Format of 'Download video': mp4 (H.264) or gif.",
-    "Download video": "Render and download a short video of the run (headless, takes a while).",
-    "Cancel export": "Stop the export that is running (nothing is downloaded).",
-    # Reference folder (viewer.panels.reference.REFERENCE_LABELS).
-    "Reference solution": (
-        "Show a ghost spacecraft posed by a reference solution (exact when torque-free, else "
-        "rk45 at rtol 1e-13) and the attitude error [rad] against it."
-    ),
-    # Lecturer broadcast (viewer.server.broadcast.LABELS).
-    "Broadcast": "Lecturer: followers' tabs show this tab's scenario and playback time.",
-    "Follow lecturer": "Show the lecturer's scenario and playback; off: work on your own.",
+    # The other panels keep their tooltips beside their labels and pass them at creation too
+    # (as do viewer.panels.lessons and viewer.server.broadcast, whose tables are not merged:
+    # broadcast is imported before the panels).
+    **PRESENTATION_HINTS,
+    **EXPORT_HINTS,
+    **REFERENCE_HINTS,
+    **RESULTS_HINTS,
 }
 
 
@@ -207,47 +181,3 @@ def hint_for(label: str) -> str | None:
     if label == LABELS["pause"]:
         label = LABELS["play"]
     return HINTS.get(label)
-
-
-def input_controls(gui: Any) -> list[Any]:
-    """Every input control on ``gui`` (a viser ``GuiApi``) that can carry a hint.
-
-    Those are the handles whose props have a ``hint`` field (viser's ``GuiBaseProps``:
-    sliders, numbers, texts, dropdowns, checkboxes, buttons, uploads, vectors, colours);
-    markdown, plots, folders and progress bars have none. Uses viser's registry of input
-    handles (present in viser 1.x); another object (a test double) yields ``[]``.
-    """
-    registry = getattr(gui, "_gui_input_handle_from_uuid", None)
-    if not isinstance(registry, dict):
-        return []
-    out = []
-    for handle in list(registry.values()):
-        props = getattr(getattr(handle, "_impl", None), "props", None)
-        if props is not None and hasattr(props, "hint"):
-            out.append(handle)
-    return out
-
-
-def apply_hints(gui: Any, handles: Iterable[Any] | None = None) -> list[str]:
-    """Set the tooltip of every input control on ``gui``; return the labels left without one.
-
-    ``handles`` (optional) are controls to treat as well (e.g. of a test double without
-    viser's registry). A control that already has a hint keeps it.
-    """
-    seen: set[int] = set()
-    missing: list[str] = []
-    for handle in [*input_controls(gui), *(handles or ())]:
-        if id(handle) in seen:
-            continue
-        seen.add(id(handle))
-        if getattr(handle, "hint", None):
-            continue
-        label = getattr(handle, "label", None)
-        text = hint_for(label) if isinstance(label, str) else None
-        if text is None:
-            missing.append(str(label))
-            continue
-        handle.hint = text
-    if missing:
-        log.debug("controls without a hint: %s", ", ".join(missing))
-    return missing

@@ -132,11 +132,6 @@ def add_lesson_panel(gui: Any) -> LessonPanel:
 
 def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
     """The ``Dissipation`` folder on ``gui``; its handles are stored in ``panel`` (returned)."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
-    register_hints({LESSON_LABELS["dissipation_slider"]: _SLIDER_HINT})
     with gui.add_folder(LESSON_LABELS["dissipation_folder"], expand_by_default=False):
         panel.dissipation_slider = gui.add_slider(
             LESSON_LABELS["dissipation_slider"],
@@ -144,6 +139,7 @@ def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
             max=SLIDER_LOG_MAX,
             step=SLIDER_LOG_STEP,
             initial_value=SLIDER_OFF,
+            hint=_SLIDER_HINT,
         )
         panel.dissipation = gui.add_text(
             LESSON_LABELS["dissipation"],

@@ -63,6 +63,24 @@ PRESENTATION_LABELS = {
     "time_colour": "Colour path by time",
 }
 
+#: Tooltips of the folder's controls (viser ``hint``), by label (merged into viewer.panels.hints).
+PRESENTATION_HINTS: dict[str, str] = {
+    PRESENTATION_LABELS["presenter"]: (
+        "For a projector: thicker scene lines, larger arrows and labels, thicker plot lines "
+        "and a wider panel."
+    ),
+    PRESENTATION_LABELS["dark"]: (
+        "Dark panel and canvas; separatrices, axes and path switch to lighter colours so they "
+        "stay readable."
+    ),
+    PRESENTATION_LABELS["trail"]: (
+        "Draw the h_B path (polhode) only up to the playback time t [s]; off: the whole run."
+    ),
+    PRESENTATION_LABELS["time_colour"]: (
+        "Colour the h_B path from its start (purple) through red to its end (orange) in time."
+    ),
+}
+
 #: Factor on the scene's line widths, arrow sizes and label sizes in presenter mode.
 PRESENTER_SCALE = 2.0
 #: Factor on the plots' line widths in presenter mode.
@@ -214,7 +232,10 @@ def vertex_colours(colours: NDArray[np.uint8]) -> NDArray[np.uint8]:
 def add_presentation_panel(gui: Any) -> dict[str, Any]:
     """Add the ``Presentation`` folder to ``gui`` (a client's ``GuiApi``): key -> checkbox."""
     with gui.add_folder("Presentation", expand_by_default=False):
-        return {key: gui.add_checkbox(label, False) for key, label in PRESENTATION_LABELS.items()}
+        return {
+            key: gui.add_checkbox(label, False, hint=PRESENTATION_HINTS[label])
+            for key, label in PRESENTATION_LABELS.items()
+        }
 
 
 def _uniform(color: RGB) -> NDArray[np.uint8]:

@@ -564,26 +564,33 @@ def _add_plot(gui: Any, spec: PlotSpec) -> Any:
     )
 
 
+#: Tooltips of the reference controls (viser ``hint``), by label (merged into
+#: viewer.panels.hints).
+REFERENCE_HINTS: dict[str, str] = {
+    REFERENCE_LABELS["toggle"]: (
+        "Also compute a reference solution of this scenario (exact when torque-free, else "
+        "dop853 at rtol 1e-13) and show its ghost (cyan wireframe), the attitude error [rad] "
+        "and the conservation plots (log scale)."
+    ),
+    REFERENCE_LABELS["frequency"]: (
+        "Integration frequency [Hz] of the method 'standard' (options.frequency_hz, default "
+        "1000): its coning error falls about tenfold per tenfold frequency (Patera Fig. 6)."
+    ),
+}
+
+
 def add_reference_panel(gui: Any) -> ReferencePanel:
     """Add the ``Reference (truth)`` folder to ``gui`` (a client's ``GuiApi``); default off."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
-    register_hints(
-        {
-            REFERENCE_LABELS["toggle"]: "Also compute a reference solution of this scenario "
-            "(exact when torque-free, else dop853 at rtol 1e-13) and show its ghost (cyan "
-            "wireframe), the attitude error [rad] and the conservation plots (log scale).",
-            REFERENCE_LABELS["frequency"]: "Integration frequency [Hz] of the method "
-            "'standard' (options.frequency_hz, default 1000): its coning error falls about "
-            "tenfold per tenfold frequency (Patera Fig. 6).",
-        }
-    )
     with gui.add_folder(REFERENCE_LABELS["folder"]):
-        toggle = gui.add_checkbox(REFERENCE_LABELS["toggle"], False)
+        toggle = gui.add_checkbox(
+            REFERENCE_LABELS["toggle"], False, hint=REFERENCE_HINTS[REFERENCE_LABELS["toggle"]]
+        )
         # Patera Fig. 6 live: the "standard" method's coning error against its frequency.
-        frequency = gui.add_text(REFERENCE_LABELS["frequency"], f"{STANDARD_FREQUENCY_HZ:g}")
+        frequency = gui.add_text(
+            REFERENCE_LABELS["frequency"],
+            f"{STANDARD_FREQUENCY_HZ:g}",
+            hint=REFERENCE_HINTS[REFERENCE_LABELS["frequency"]],
+        )
         text = gui.add_markdown(readout(None, enabled=False))
         error_plot = _add_plot(gui, ERROR_PLOT)
         conservation_plot = _add_plot(gui, CONSERVATION_PLOT)

@@ -392,40 +392,46 @@ def _fmt(x: float) -> str:
 # --------------------------------------------------------------------------------------------
 
 
+#: Tooltips of the sweep-results controls (viser ``hint``), by label (merged into
+#: viewer.panels.hints).
+RESULTS_HINTS: dict[str, str] = {
+    RESULTS_LABELS["upload"]: (
+        "Load one results Parquet file of `attitude sweep` (a part-NNNNNN.parquet of the "
+        "results directory, or the table as one file; at most 1 MB)."
+    ),
+    RESULTS_LABELS["x"]: "Column along the map's horizontal axis (a swept parameter or a metric).",
+    RESULTS_LABELS["y"]: "Column along the map's vertical axis (a swept parameter or a metric).",
+    RESULTS_LABELS["color"]: (
+        "Column coloured on the map (viridis, purple low, yellow high; grey: no value, e.g. no "
+        "flip period)."
+    ),
+    RESULTS_LABELS["scale"]: (
+        "Colour scale: linear in the value, or log (equal ratios, equal colour steps) for a "
+        "metric spanning decades; log needs positive values."
+    ),
+    RESULTS_LABELS["show"]: (
+        "Turn the camera to the map; click a point to open that run as the scenario. Untick to "
+        "go back to the views."
+    ),
+}
+
+
 def add_results_panel(gui: Any) -> dict[str, Any]:
     """Add the ``Sweep results`` folder (closed by default); returns its handles: ``upload``,
     ``x``, ``y``, ``color``, ``scale``, ``show``, ``info``."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
-    L = RESULTS_LABELS
-    register_hints(
-        {
-            L["upload"]: "Load one results Parquet file of `attitude sweep` (a part-NNNNNN.parquet "
-            "of the results directory, or the table as one file; at most 1 MB).",
-            L["x"]: "Column along the map's horizontal axis (a swept parameter or a metric).",
-            L["y"]: "Column along the map's vertical axis (a swept parameter or a metric).",
-            L["color"]: "Column coloured on the map (viridis, purple low, yellow high; grey: "
-            "no value, e.g. no flip period).",
-            L["scale"]: "Colour scale: linear in the value, or log (equal ratios, equal colour "
-            "steps) for a metric spanning decades; log needs positive values.",
-            L["show"]: "Turn the camera to the map; click a point to open that run as the "
-            "scenario. Untick to go back to the views.",
-        }
-    )
+    L, H = RESULTS_LABELS, RESULTS_HINTS
     with gui.add_folder(RESULTS_LABELS["folder"], expand_by_default=False):
         handles = {
             "upload": gui.add_upload_button(
-                RESULTS_LABELS["upload"], icon="upload", mime_type=".parquet"
+                L["upload"], icon="upload", mime_type=".parquet", hint=H[L["upload"]]
             ),
-            "x": gui.add_dropdown(RESULTS_LABELS["x"], ("-",), initial_value="-"),
-            "y": gui.add_dropdown(RESULTS_LABELS["y"], ("-",), initial_value="-"),
-            "color": gui.add_dropdown(RESULTS_LABELS["color"], ("-",), initial_value="-"),
+            "x": gui.add_dropdown(L["x"], ("-",), initial_value="-", hint=H[L["x"]]),
+            "y": gui.add_dropdown(L["y"], ("-",), initial_value="-", hint=H[L["y"]]),
+            "color": gui.add_dropdown(L["color"], ("-",), initial_value="-", hint=H[L["color"]]),
             "scale": gui.add_dropdown(
-                RESULTS_LABELS["scale"], COLOR_SCALES, initial_value=COLOR_SCALES[0]
+                L["scale"], COLOR_SCALES, initial_value=COLOR_SCALES[0], hint=H[L["scale"]]
             ),
-            "show": gui.add_checkbox(RESULTS_LABELS["show"], False),
+            "show": gui.add_checkbox(L["show"], False, hint=H[L["show"]]),
             "info": gui.add_markdown("No results loaded."),
         }
     return handles

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from attitude_lab.viewer.panels.controls import set_quiet
+from attitude_lab.viewer.server import viser_compat
 from attitude_lab.viewer.server.security import RateLimitedLog
 
 if TYPE_CHECKING:
@@ -79,6 +80,13 @@ LABELS = {
     "folder": "Lecturer broadcast",
     "broadcast": "Broadcast",
     "follow": "Follow lecturer",
+}
+
+#: Tooltips of the broadcast controls (viser ``hint``), by label (merged into
+#: viewer.panels.hints).
+HINTS = {
+    LABELS["broadcast"]: "Lecturer: followers' tabs show this tab's scenario and playback time.",
+    LABELS["follow"]: "Show the lecturer's scenario and playback; off: work on your own.",
 }
 
 _TOKEN_PATH = re.compile(r"^/lecturer/([A-Za-z0-9_-]{1,200})/?$")
@@ -121,17 +129,11 @@ def presented_token(path: str | None) -> str | None:
 def connection_path(server: Any, client_id: int) -> str | None:
     """The websocket request path of viser client ``client_id`` (None if unknown).
 
-    viser keeps its connections in a private dict; a viser without it presents no token
-    (the lecturer link then does nothing, and says so in the log).
+    viser keeps its connections in a private dict, read by
+    :func:`viewer.server.viser_compat.connection_path`; a viser without it presents no token
+    (the lecturer link then does nothing, and the adapter says so once in the log).
     """
-    live = getattr(getattr(server, "_websock_server", None), "_live_connections", None)
-    if not isinstance(live, dict):
-        log.warning("this viser version hides its connections: the lecturer link cannot work")
-        return None
-    conn = live.get(client_id)
-    request = getattr(conn, "request", None)
-    path = getattr(request, "path", None)
-    return path if isinstance(path, str) else None
+    return viser_compat.connection_path(server, client_id)
 
 
 def _digest(token: str) -> bytes:
@@ -317,7 +319,9 @@ class BroadcastLink:
         self.folder = gui.add_folder(LABELS["folder"], order=order, visible=visible)
         with self.folder:
             if self.is_lecturer:
-                self.broadcast = gui.add_checkbox(LABELS["broadcast"], False)
+                self.broadcast = gui.add_checkbox(
+                    LABELS["broadcast"], False, hint=HINTS[LABELS["broadcast"]]
+                )
                 self.broadcast.on_update(self._on_broadcast)
                 text = (
                     "You are the lecturer. **Broadcast** shows your scenario, playback time "
@@ -329,7 +333,9 @@ class BroadcastLink:
                 text = ""
             self.follow = None
             if not self.is_lecturer:
-                self.follow = gui.add_checkbox(LABELS["follow"], False, visible=False)
+                self.follow = gui.add_checkbox(
+                    LABELS["follow"], False, visible=False, hint=HINTS[LABELS["follow"]]
+                )
                 self.follow.visible = False  # shown while a broadcast is on
                 self.follow.on_update(self._on_follow)
             self.note = gui.add_markdown(text)
@@ -501,11 +507,9 @@ def serve_lecturer_pages() -> Iterator[None]:
     first and hands the Host/Origin guard and viser's handler the path ``/``, so the token
     is never in their log lines (the connection keeps the real path for
     :func:`connection_path`). viser's page is one self-contained file, so serving it at
-    another path needs nothing else.
+    another path needs nothing else. The hook is
+    :func:`viewer.server.viser_compat.wrapped_serve`.
     """
-    import websockets.asyncio.server as ws_server
-
-    original = ws_server.serve
 
     def rewrite(inner: Callable[..., Any] | None) -> Callable[..., Any]:
         async def process_request(connection: Any, request: Any) -> Any:
@@ -520,16 +524,5 @@ def serve_lecturer_pages() -> Iterator[None]:
 
         return process_request
 
-    class LecturerServe(original):  # type: ignore[valid-type, misc]
-        def __init__(self, *args: Any, process_request: Any = None, **kwargs: Any) -> None:
-            super().__init__(*args, process_request=rewrite(process_request), **kwargs)
-
-    with _patch_lock:
-        setattr(ws_server, "serve", LecturerServe)  # noqa: B010
-        try:
-            yield
-        finally:
-            setattr(ws_server, "serve", original)  # noqa: B010
-
-
-_patch_lock = threading.Lock()
+    with viser_compat.wrapped_serve(rewrite):
+        yield

@@ -19,6 +19,10 @@ Refusals are HTTP 403 with a one-line reason and one (rate-limited) log line. Th
 the ``process_request`` of the websockets server viser starts (:func:`guarded_websockets`),
 wrapping viser's own handler, which still serves the files.
 
+Every viser internal these checks need is reached through :mod:`viewer.server.viser_compat`,
+which checks them when the server starts: if one is missing the server does not start (fail
+closed), rather than serving unguarded.
+
 **Client messages** (:func:`guard_client_messages`): a tab's GUI updates are checked before
 viser applies them: only a control's ``value`` may change; a dropdown's value must be one of
 the options the server offered; numbers must be finite; checkboxes booleans; texts at most
@@ -46,6 +50,15 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import urlsplit
+
+from attitude_lab.viewer.server.viser_compat import (
+    WS_MAX_BYTES,
+    ServeRecord,
+    forget_upload,
+    gui_input_handle,
+    wrap_client_handlers,
+    wrapped_serve,
+)
 
 __all__ = [
     "MAX_MESSAGE_CHARS",
@@ -304,7 +317,6 @@ class OriginPolicy:
 
 
 _refusal_log = RateLimitedLog(log)
-_patch_lock = threading.Lock()
 
 
 PolicySource = OriginPolicy | Callable[[], OriginPolicy | None]
@@ -356,32 +368,20 @@ def _guard_process_request(
 
 
 @contextlib.contextmanager
-def guarded_websockets(policy: PolicySource) -> Iterator[None]:
+def guarded_websockets(policy: PolicySource) -> Iterator[ServeRecord]:
     """While active, websockets servers started in this process apply ``policy``.
 
-    Wrap the construction of a ``viser.ViserServer`` in it: viser calls
-    ``websockets.asyncio.server.serve`` (from its own thread) before the constructor returns,
-    and its ``process_request`` is wrapped by :func:`_guard_process_request`. The patch is
-    undone on exit and serialised by a lock, so two servers never share one policy.
+    Wrap the construction of a ``viser.ViserServer`` in it: viser starts its websockets server
+    (from its own thread) before the constructor returns, and its ``process_request`` is
+    wrapped by :func:`_guard_process_request`; the websocket message size is capped at
+    :data:`viewer.server.viser_compat.WS_MAX_BYTES`. The hook is viser_compat's
+    :func:`~viewer.server.viser_compat.wrapped_serve`; the record it yields tells
+    :func:`~viewer.server.viser_compat.check_server` whether the guard really ran.
     """
-    import websockets.asyncio.server as ws_server
-
-    original = ws_server.serve
-
-    class GuardedServe(ws_server.serve):
-        def __init__(self, *args: Any, process_request: Any = None, **kwargs: Any) -> None:
-            super().__init__(
-                *args, process_request=_guard_process_request(policy, process_request), **kwargs
-            )
-
-    # setattr: a monkeypatch of a module attribute that is a class (mypy refuses plain
-    # assignment to a type).
-    with _patch_lock:
-        setattr(ws_server, "serve", GuardedServe)  # noqa: B010
-        try:
-            yield
-        finally:
-            setattr(ws_server, "serve", original)  # noqa: B010
+    with wrapped_serve(
+        lambda inner: _guard_process_request(policy, inner), max_size=WS_MAX_BYTES
+    ) as record:
+        yield record
 
 
 # --------------------------------------------------------------------------------------------
@@ -472,8 +472,7 @@ class _ClientGuard:
             log.debug("refusal report failed", exc_info=True)
 
     def gui_problem(self, message: Any) -> str | None:
-        handles = getattr(self.client.gui, "_gui_input_handle_from_uuid", {})
-        handle = handles.get(message.uuid)
+        handle = gui_input_handle(self.client, message.uuid)
         if handle is None:
             return None  # unknown to this tab's GUI: viser ignores it
         problem = check_gui_value(handle, message.updates)
@@ -512,8 +511,7 @@ class _ClientGuard:
         if got > min(self.declared[uid], self.upload_max_bytes):
             self._done(uid)
             # Forget what viser buffered of it (its state is otherwise kept until disconnect).
-            states = getattr(self.client.gui, "_current_file_upload_states", {})
-            states.pop(uid, None)
+            forget_upload(self.client, uid)
             self.refuse("an upload", f"the parts add up to more than {self.upload_max_bytes} bytes")
             return "too large"
         self.uploads[uid] = got
@@ -535,43 +533,17 @@ def guard_client_messages(
     """Check one tab's incoming GUI and upload messages before viser's handlers see them.
 
     ``client`` is a viser ``ClientHandle``; ``on_refused(what, reason)`` is told of every
-    refusal (e.g. to show it in the tab). Wraps the handlers that the client's GUI registered
-    on its connection (viser keeps them in ``_incoming_handlers``; a private attribute, so a
-    viser without it leaves the messages unguarded and says so in the log).
+    refusal (e.g. to show it in the tab). The checks are put in front of viser's handlers by
+    :func:`viewer.server.viser_compat.wrap_client_handlers`, which raises
+    ``ViserCompatError`` (and the tab gets no session) rather than leave them unguarded.
     """
-    from viser import _messages as msgs
-
     guard = _ClientGuard(client, on_refused, upload_max_bytes)
-    conn = getattr(client, "_websock_connection", None)
-    handlers = getattr(conn, "_incoming_handlers", None)
-    if not isinstance(handlers, dict):
-        log.warning("this viser version hides its message handlers: client input is unguarded")
-        return guard
-    checks: dict[type, Callable[[Any], str | None]] = {
-        msgs.GuiUpdateMessage: guard.gui_problem,
-        msgs.FileTransferStartUpload: guard.upload_start_problem,
-        msgs.FileTransferPart: guard.upload_part_problem,
-    }
-    for cls, check in checks.items():
-        originals = list(handlers.get(cls, []))
-        handlers[cls] = [_guarded_handler(check, originals)]
+    wrap_client_handlers(
+        client,
+        {
+            "gui_update": guard.gui_problem,
+            "upload_start": guard.upload_start_problem,
+            "upload_part": guard.upload_part_problem,
+        },
+    )
     return guard
-
-
-def _guarded_handler(
-    check: Callable[[Any], str | None], originals: list[Callable[..., Any]]
-) -> Callable[..., Any]:
-    async def handler(client_id: Any, message: Any) -> None:
-        try:
-            problem = check(message)
-        except Exception:  # a malformed message: refuse it rather than crash the handler
-            log.debug("message check failed", exc_info=True)
-            return
-        if problem is not None:
-            return
-        for cb in originals:
-            result = cb(client_id, message)
-            if inspect.isawaitable(result):
-                await result
-
-    return handler
