@@ -181,10 +181,10 @@ def test_invariant_a_check_that_raises_drops_the_message():
     def check(message):
         raise ViserCompatError("registry gone")
 
-    handler = viser_compat._guarded_handler(check, [lambda cid, m: seen.append(m)], None)
+    handler = viser_compat._guarded_handler(check, [lambda cid, m: seen.append(m)])
     asyncio.run(handler(1, object()))
     assert seen == []
-    passed = viser_compat._guarded_handler(lambda m: None, [lambda cid, m: seen.append(m)], None)
+    passed = viser_compat._guarded_handler(lambda m: None, [lambda cid, m: seen.append(m)])
     asyncio.run(passed(1, "ok"))
     assert seen == ["ok"]
 

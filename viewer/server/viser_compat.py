@@ -174,7 +174,7 @@ def _event_internals() -> bool:
 
 
 def _pool_queue_reader() -> bool:
-    import multiprocessing.queues
+    import multiprocessing.queues  # here: only this probe needs it
 
     return "self._reader" in _source(multiprocessing.queues.Queue.__init__) and (
         "_result_queue" in _source(_attr("concurrent.futures.process", "ProcessPoolExecutor"))
@@ -554,7 +554,7 @@ def wrapped_serve(
     this, whichever is smaller; this if viser passes none). The record counts the servers
     wrapped (:func:`check_server`).
     """
-    import websockets.asyncio.server as ws_server
+    import websockets.asyncio.server as ws_server  # here: loaded with viser's server only
 
     record = ServeRecord()
     original = ws_server.serve
@@ -606,8 +606,6 @@ GUARDED_MESSAGES = {
 def wrap_client_handlers(
     client: Any,
     checks: Mapping[str, Callable[[Any], str | None]],
-    *,
-    on_error: Callable[[], None] | None = None,
 ) -> None:
     """Run ``checks[kind](message)`` before viser's own handlers of the tab's messages.
 
@@ -628,21 +626,17 @@ def wrap_client_handlers(
         originals = list(handlers.get(cls, [])) if cls is not None else []
         if not originals:
             raise _refuse([f"viser's handler of {GUARDED_MESSAGES[kind]} on a live tab"])
-        handlers[cls] = [_guarded_handler(check_fn, originals, on_error)]
+        handlers[cls] = [_guarded_handler(check_fn, originals)]
 
 
 def _guarded_handler(
-    check_fn: Callable[[Any], str | None],
-    originals: list[Callable[..., Any]],
-    on_error: Callable[[], None] | None,
+    check_fn: Callable[[Any], str | None], originals: list[Callable[..., Any]]
 ) -> Callable[..., Any]:
     async def handler(client_id: Any, message: Any) -> None:
         try:
             problem = check_fn(message)
         except Exception:  # a malformed message: refuse it rather than crash the handler
             log.debug("message check failed", exc_info=True)
-            if on_error is not None:
-                on_error()
             return
         if problem is not None:
             return
