@@ -38,8 +38,8 @@ sys.path.insert(0, str(HERE.parent / "tests" / "browser"))
 def _video(frames: int, width: int, height: int) -> None:
     from attitude_lab.viewer.app import ViewerApp
     from attitude_lab.viewer.offline.browser import launch_browser, start_playwright
+    from attitude_lab.viewer.offline.encode import video_bytes
     from attitude_lab.viewer.offline.video import render_video
-    from attitude_lab.viewer.panels.exports import video_bytes
     from browser_helpers import open_tab
 
     app = ViewerApp(port=0)
@@ -91,8 +91,8 @@ def _video(frames: int, width: int, height: int) -> None:
 
 def _files() -> None:
     from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
-    from attitude_lab.viewer.compute.export import csv_bytes
-    from attitude_lab.viewer.panels.exports import aem_bytes, lesson_page_bytes
+    from attitude_lab.viewer.compute.export import aem_bytes, csv_bytes
+    from attitude_lab.viewer.offline.lesson_page import lesson_page_bytes
 
     scn = load_scenario("seed_torque_free")
     traj = propagate_scenario(scn)

@@ -23,7 +23,7 @@ from __future__ import annotations
 from _common import best_of, repeat_parser  # the checkout first on sys.path
 from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
 from attitude_lab.viewer.compute.display import prepare_display
-from attitude_lab.viewer.scene.poinsot_view import poinsot_pose, prepare_poinsot
+from attitude_lab.viewer.compute.poinsot import poinsot_pose, prepare_poinsot
 
 FRAME_S = 1.0 / 40.0
 

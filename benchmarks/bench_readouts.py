@@ -1,4 +1,4 @@
-"""Cost of the Physics and Conventions readouts (viewer.panels.readouts), per change and per update.
+"""Cost of the Physics and Conventions readouts (viewer.compute.readouts), per change, per update.
 
 Run: ``.venv/bin/python benchmarks/bench_readouts.py [--repeat N]`` (a few seconds).
 
@@ -21,7 +21,7 @@ from _common import best_of, repeat_parser  # the checkout first on sys.path
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.viewer.compute.display import prepare_display
 from attitude_lab.viewer.compute.plots import with_cursor
-from attitude_lab.viewer.panels.readouts import (
+from attitude_lab.viewer.compute.readouts import (
     compute_physics,
     conventions_markdown,
     flip_marker_series,

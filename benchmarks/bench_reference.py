@@ -5,13 +5,13 @@ Run: ``.venv/bin/python benchmarks/bench_reference.py [--samples 7] [--no-browse
 
 (1) Cost per change, in this process, on the default scenario (Vincenzi's torque-free case,
 reference ``"exact"``) and on the constant-torque preset (reference ``dop853`` at rtol 1e-13):
-:func:`viewer.panels.reference.compute_reference` (the reference propagation, the error angle, the
+:func:`viewer.compute.reference.compute_reference` (the reference propagation, the error angle, the
 conservation series and their decimation) against the baseline of the method's own
 propagation (``propagate_scenario``) and of the whole display compute
 (:func:`viewer.compute.display.prepare_display`). Best of ``--samples``; printed with both ratios.
 
 In the tab the reference runs on a thread of its own beside the display preparation
-(:func:`viewer.panels.reference.start_reference`), so the figure that matters is the tab's whole
+(:func:`viewer.compute.reference.start_reference`), so the figure that matters is the tab's whole
 compute with the reference against the compute without it (printed last).
 
 (2) Slider -> frame latency with the reference on, default scenario, tab paused: a value
@@ -43,7 +43,7 @@ def bench_cost(samples: int) -> None:
         propagate_scenario,
     )
     from attitude_lab.viewer.compute.display import prepare_display
-    from attitude_lab.viewer.panels.reference import compute_reference, start_reference
+    from attitude_lab.viewer.compute.reference import compute_reference, start_reference
 
     print("(1) cost of the reference per change (best of", samples, "runs)")
     for name in (DEFAULT_PRESET, "seed_constant_torque"):
@@ -102,7 +102,7 @@ def bench_latency(samples: int) -> None:
                     wall.append(t1 - t0)
                     latency.append(session.last_update_latency_s)
                     box.press("Enter")
-                    assert (session._prepared.reference is not None) == on
+                    assert (session.prepared.reference is not None) == on
             off_wall = statistics.median(rows[False][0])
             for on in (False, True):
                 wall = statistics.median(rows[on][0])

@@ -230,7 +230,7 @@ def test_invariant_follow_shows_the_lecturer_and_detach_restores_own(pair):
     assert student._broadcast.following and hub.followers == 1
     lect_traj = lecturer.trajectory
     np.testing.assert_allclose(_pose(student), _expected_pose(lect_traj, 7.0), atol=1e-12)
-    assert student._broadcast._shown is lecturer._prepared  # the lecturer's, not a copy
+    assert student._broadcast._shown is lecturer.prepared  # the lecturer's, not a copy
 
     # A time change on the lecturer reaches the follower on its next tick.
     lecturer.set_time(12.5)

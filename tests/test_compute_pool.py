@@ -11,28 +11,28 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import worker_probe
 from attitude_lab.propagation.core.limits import PropagationCancelled
 from attitude_lab.propagation.dispatch import MethodNotApplicable
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
-from attitude_lab.viewer.compute.export import csv_bytes
+from attitude_lab.viewer.compute.export import AemExport, CsvExport, aem_bytes, csv_bytes
 from attitude_lab.viewer.compute.pool import (
     PIPE_BYTES,
-    AemExport,
     ComputePool,
     ComputeProcessError,
     ComputeRequest,
-    CsvExport,
     compute_prepared,
 )
 from attitude_lab.viewer.compute.worker import CancelEvent
-from attitude_lab.viewer.panels.exports import aem_bytes
 from server_process import descendants, heaviest_rate_scale
 
 
@@ -276,3 +276,29 @@ def test_invariant_pipes_widened(pool):
     for lane in pool._lanes.values():
         for queue in (lane._pool._result_queue, lane._pool._call_queue):
             assert fcntl.fcntl(queue._reader.fileno(), 1032) >= want  # F_GETPIPE_SZ
+
+
+#: Libraries a compute worker must never load (tests/test_layers.py's FORBIDDEN rule, at run time).
+_SERVER_ONLY = {"viser", "playwright", "websockets"}
+
+
+def test_invariant_a_compute_worker_loads_no_viser(pool):
+    # Oracle: the worker process's own sys.modules, after the fork server's warm compute and
+    # a real compute of this test (the same worker: the light lane has one).
+    request = ComputeRequest(load_scenario("seed_torque_free").replace(duration=5.0), poinsot=True)
+    assert len(pool.run(request).trajectory) > 1
+    loaded = pool.run(worker_probe.loaded_modules)
+    assert "attitude_lab.viewer.compute.display" in loaded  # it is a real compute worker
+    assert sorted({m.split(".")[0] for m in loaded} & _SERVER_ONLY) == []
+
+
+@pytest.mark.subprocess
+def test_invariant_importing_the_pool_loads_no_viser():
+    code = (
+        "import sys, attitude_lab.viewer.compute.pool, attitude_lab.viewer.compute.preload\n"
+        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
+    )
+    assert sorted(set(done.stdout.split()) & _SERVER_ONLY) == []

@@ -20,14 +20,10 @@ from attitude_lab.propagation.core.limits import PropagationCancelled
 from attitude_lab.propagation.io import read_aem
 from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
 from attitude_lab.viewer.compute.budget import MemoryLedger
-from attitude_lab.viewer.panels.exports import (
-    EXPORT_LABELS,
-    VIDEO_DURATION_S,
-    VIDEO_FPS,
-    aem_bytes,
-    lesson_page_bytes,
-    video_bytes,
-)
+from attitude_lab.viewer.compute.export import aem_bytes
+from attitude_lab.viewer.offline.encode import VIDEO_FPS, video_bytes
+from attitude_lab.viewer.offline.lesson_page import lesson_page_bytes
+from attitude_lab.viewer.panels.exports import EXPORT_LABELS, VIDEO_DURATION_S
 from attitude_lab.viewer.scene.views import SpacecraftModel
 from attitude_lab.viewer.tab.session import Session
 from fake_viser_client import FakeClient, wait_shown
@@ -179,7 +175,7 @@ def test_cross_session_aem_button_downloads_the_trajectory(tmp_path):
     s, client = _session()
     try:
         _click(client, EXPORT_LABELS["aem"])
-        assert s._exports.wait_idle(30.0)
+        assert s.exports.wait_idle(30.0)
         ((name, data),) = client.downloads
         assert name == "seed_torque_free.aem"
         aem = _read_back(data, tmp_path)
@@ -196,7 +192,7 @@ def test_invariant_over_budget_export_is_refused_with_a_message():
     s, client = _session(MemoryLedger(server_budget=2**30, tab_budget=32 * 2**20))
     try:
         _click(client, EXPORT_LABELS["html"])
-        assert s._exports.wait_idle(10.0)
+        assert s.exports.wait_idle(10.0)
         assert client.downloads == []
         assert "this lesson page export needs ~64 MiB" in s.status_text
         assert "32 MiB per tab" in s.status_text

@@ -125,8 +125,8 @@ def test_invariant_falls_back_to_the_public_setter_without_viser_internals():
 
 def test_cross_plot_data_and_series_match_the_public_setters(server, monkeypatch):
     # The per-second plot refresh of viewer.tab.session: data from with_cursor, series styles.
-    from attitude_lab.viewer.compute.display import add_plot, plot_series_styles
     from attitude_lab.viewer.compute.plots import PLOTS, with_cursor
+    from attitude_lab.viewer.panels.plots import add_plot, plot_series_styles
 
     spec = PLOTS[0]
     public, fast = add_plot(server.gui, spec), add_plot(server.gui, spec)

@@ -46,6 +46,12 @@ LAYERS: tuple[str, ...] = (
     "attitude_lab.viewer.compute",
     "attitude_lab.viewer.server",
     "attitude_lab.viewer.scene",
+    # The offline tools' pure parts (frames, encoders, the lesson page's private recording
+    # server) need only the scene: the tab's export panel uses them. The tools that drive the
+    # whole app in a headless browser (screenshot, video) are the offline layer above the app.
+    "attitude_lab.viewer.offline.frames",
+    "attitude_lab.viewer.offline.encode",
+    "attitude_lab.viewer.offline.lesson_page",
     "attitude_lab.viewer.panels",
     "attitude_lab.viewer.tab",
     "attitude_lab.viewer.app",

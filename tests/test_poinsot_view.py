@@ -24,14 +24,14 @@ import numpy as np
 import pytest
 from attitude_lab.propagation.analysis.poinsot import plane_frames
 from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
-from attitude_lab.viewer.scene.poinsot_view import (
-    ELEMENTS,
+from attitude_lab.viewer.compute.poinsot import (
     H_ARROW_FACTOR,
     POINSOT_RADIUS,
     hull_points,
     poinsot_pose,
     prepare_poinsot,
 )
+from attitude_lab.viewer.scene.poinsot_view import ELEMENTS
 from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.spatial.transform import Rotation
 
@@ -283,13 +283,13 @@ def test_invariant_session_builds_and_sends_the_view_only_when_shown() -> None:
     try:
         wait_shown(sess)
         view = sess.scene.poinsot
-        assert sess._prepared.poinsot is None and view._sent is None
+        assert sess.prepared.poinsot is None and view._sent is None
         sess.set_view("poinsot")
         assert view.active and view._sent is not None
         assert view.ellipsoid.vertices.shape[0] > 100  # the mesh went to the scene
         sess.apply(rates_deg_s=(1.0, 90.0, 1.0))
         wait_shown(sess)
-        assert sess._prepared.poinsot is not None and view._sent is sess._prepared.poinsot
+        assert sess.prepared.poinsot is not None and view._sent is sess.prepared.poinsot
         sess.set_view("momentum")
         assert not view.active and view.root.visible is False
     finally:

@@ -150,11 +150,8 @@ class _Client:
 @pytest.fixture(scope="module")
 def scene_setup():
     import viser
-    from attitude_lab.viewer.scene.views import (
-        SceneHandles,
-        load_spacecraft_model,
-        prepare_geometry,
-    )
+    from attitude_lab.viewer.compute.geometry import prepare_geometry
+    from attitude_lab.viewer.scene.views import SceneHandles, load_spacecraft_model
 
     server = viser.ViserServer(port=0, verbose=False)
     try:

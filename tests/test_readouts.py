@@ -24,11 +24,10 @@ from attitude_lab.propagation.analysis.stability import stability_readout
 from attitude_lab.propagation.core.conversions import EULER_SEQUENCES, GIMBAL_LOCK_THRESHOLD
 from attitude_lab.propagation.methods.exact import flip_period
 from attitude_lab.viewer.compute.display import prepare_display, with_plots
-from attitude_lab.viewer.panels.readouts import (
+from attitude_lab.viewer.compute.readouts import (
     GIMBAL_WARN_DEG,
     READOUT_SAMPLES,
     PhysicsData,
-    ReadoutController,
     compute_physics,
     conventions_markdown,
     conventions_values,
@@ -36,8 +35,8 @@ from attitude_lab.viewer.panels.readouts import (
     gimbal_distance_deg,
     gimbal_zone_series,
     physics_markdown,
-    with_extra_series,
 )
+from attitude_lab.viewer.panels.readouts import ReadoutController, with_extra_series
 from scipy.spatial.transform import Rotation
 
 NUM = r"([-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?)"

@@ -14,10 +14,8 @@ import trimesh
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
 from attitude_lab.viewer.compute.budget import COMPUTE_BYTES_PER_SAMPLE
-from attitude_lab.viewer.panels.gui import LABELS
-from attitude_lab.viewer.panels.reference import (
+from attitude_lab.viewer.compute.reference import (
     REFERENCE_ATOL,
-    REFERENCE_LABELS,
     REFERENCE_RTOL,
     VINCENZI_H_FRACTION,
     VINCENZI_T_FRACTION,
@@ -26,6 +24,8 @@ from attitude_lab.viewer.panels.reference import (
     reference_scenario,
     reference_spec,
 )
+from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.panels.reference import REFERENCE_LABELS
 from attitude_lab.viewer.scene.views import SpacecraftModel
 from attitude_lab.viewer.tab.session import Session
 from fake_viser_client import FakeClient, wait_shown
@@ -259,10 +259,10 @@ def test_invariant_toggle_shows_ghost_and_plots_and_rtol_changes_the_error(sessi
     panel = sess.gui.extra["reference"]
     assert not panel.toggle.value and ref.ghost is not None
     assert not ref.ghost.visible and not panel.error_plot.visible  # default off
-    assert sess._prepared.reference is None  # nothing computed while off
+    assert sess.prepared.reference is None  # nothing computed while off
     gui[REFERENCE_LABELS["toggle"]].user_sets(True)
     wait_shown(sess)
-    assert sess._prepared.reference is not None
+    assert sess.prepared.reference is not None
     assert ref.ghost.visible and panel.error_plot.visible
     # The ghost is posed by the reference at the playback time.
     sess.set_time(37.0)
@@ -315,7 +315,7 @@ def test_invariant_reference_on_its_own_thread_is_the_same_and_cancels():
     import threading
 
     from attitude_lab.propagation.core.limits import PropagationCancelled
-    from attitude_lab.viewer.panels.reference import start_reference
+    from attitude_lab.viewer.compute.reference import start_reference
 
     s, traj = _run(load_scenario("seed_constant_torque"), duration=100.0, rtol=1e-9, atol=1e-9)
     pending = start_reference(s)

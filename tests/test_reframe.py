@@ -1,4 +1,4 @@
-"""Re-framing on canvas changes (viewer.tab.session._reframe_if_resized), through a raw client.
+"""Re-framing on canvas changes (viewer.tab.framing.CameraFraming), through a raw client.
 
 Oracle: what the browser reports. viser's adaptive pixel ratio shrinks a slow renderer's
 drawing buffer (e.g. 956 x 720 to 836 x 630 px), moving the reported aspect by well under
@@ -14,7 +14,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from attitude_lab.viewer.tab.session import REFRAME_ASPECT_RTOL  # noqa: E402
+from attitude_lab.viewer.tab.framing import REFRAME_ASPECT_RTOL  # noqa: E402
 from raw_viser_client import RawClient  # noqa: E402
 
 
@@ -40,21 +40,22 @@ def test_invariant_pixel_ratio_flips_do_not_reframe_a_resize_does(viewer):
             await client.wait_ready(timeout=60)
             session = next(iter(viewer.sessions.values()))
             for _ in range(100):
-                if session._framed is not None and session._framed[2] == round(1280 / 720, 3):
+                framed = session.framing.framed
+                if framed is not None and framed[2] == round(1280 / 720, 3):
                     break
                 await asyncio.sleep(0.05)
-            framed = session._framed
+            framed = session.framing.framed
             # 1280 x 720 at a pixel ratio of 0.875: 1120 x 630 is the same aspect; 1119 x 630
             # (rounding of the buffer) differs by 0.09 %.
             await client.send(_camera(1119, 630))
             await asyncio.sleep(0.5)
-            after_flip = session._framed
+            after_flip = session.framing.framed
             await client.send(_camera(1280, 900))
             for _ in range(100):
-                if session._framed != framed:
+                if session.framing.framed != framed:
                     break
                 await asyncio.sleep(0.05)
-            return framed, after_flip, session._framed
+            return framed, after_flip, session.framing.framed
         finally:
             await client.close()
 

@@ -17,8 +17,9 @@ import re
 import numpy as np
 import pytest
 from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
-from attitude_lab.viewer.offline.screenshot import trajectory_caption
-from attitude_lab.viewer.offline.video import TextProgress, frame_times, render_video
+from attitude_lab.viewer.offline.encode import frame_times
+from attitude_lab.viewer.offline.frames import trajectory_caption
+from attitude_lab.viewer.offline.video import TextProgress, render_video
 
 
 @pytest.fixture(scope="module")

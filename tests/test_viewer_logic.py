@@ -384,7 +384,7 @@ def _traj(moments, rates_deg, *, torque=None, duration=60.0):
 
 
 def test_invariant_inner_surface_is_drawn_first():
-    from attitude_lab.viewer.scene.views import prepare_geometry
+    from attitude_lab.viewer.compute.geometry import prepare_geometry
 
     # Minor-axis spin: |h|^2 = (I1 w)^2 < 2 T I_i, the sphere inside the ellipsoid.
     minor = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (20.0, 2.0, 2.0)))
@@ -393,7 +393,7 @@ def test_invariant_inner_surface_is_drawn_first():
 
 
 def test_invariant_marker_is_small_against_a_small_loop_and_the_spiral_fits():
-    from attitude_lab.viewer.scene.views import MOMENTUM_RADIUS, PATH_LIFT, prepare_geometry
+    from attitude_lab.viewer.compute.geometry import MOMENTUM_RADIUS, PATH_LIFT, prepare_geometry
 
     small = prepare_geometry(_traj((800.0, 1500.0, 2000.0), (0.2, 0.2, 20.0)))
     extent = float(np.max(np.ptp(small.path.reshape(-1, 3), axis=0)))

@@ -65,8 +65,6 @@ frame) and returns; a watchdog ends the process with status 0 if anything still 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import errno
 import gc
 import logging
@@ -80,8 +78,10 @@ import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
 
+import viser
 from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, Scenario, load_scenario
 from attitude_lab.viewer.compute import budget
+from attitude_lab.viewer.compute.allocator import configure_allocator, release_free_memory
 from attitude_lab.viewer.compute.pool import ComputePool
 from attitude_lab.viewer.scene.views import SpacecraftModel, load_spacecraft_model
 from attitude_lab.viewer.server import loopsafe
@@ -180,50 +180,6 @@ def check_port_free(host: str, port: int) -> None:
             raise
 
 
-#: glibc ``mallopt`` parameters (malloc.h): M_MMAP_THRESHOLD, M_ARENA_MAX.
-_M_MMAP_THRESHOLD, _M_ARENA_MAX = -3, -8
-
-
-def _libc() -> Any:
-    libc_name = ctypes.util.find_library("c")
-    if not libc_name or not sys.platform.startswith("linux"):
-        return None
-    try:
-        return ctypes.CDLL(libc_name)
-    except OSError:
-        return None
-
-
-def configure_allocator() -> None:
-    """Make freed trajectories go back to the OS (glibc; a no-op elsewhere).
-
-    Two glibc defaults keep a server's memory at its peak after big tabs close: the mmap
-    threshold grows after the first large free (so later large arrays land on the heap, which
-    is rarely trimmed), and every compute thread may get its own arena. Fixing the threshold at
-    256 KiB (numpy arrays of trajectories are always mmapped and unmapped on free) and using
-    at most 2 arenas brings the resident memory back to its baseline (tests/test_memory.py).
-    """
-    libc = _libc()
-    if libc is None:
-        return
-    with contextlib.suppress(AttributeError):
-        libc.mallopt(_M_MMAP_THRESHOLD, 256 * 1024)
-        libc.mallopt(_M_ARENA_MAX, 2)
-
-
-def release_free_memory() -> None:
-    """Give freed heap memory back to the OS (glibc ``malloc_trim``; a no-op elsewhere).
-
-    Large trajectories are freed when a tab closes, but glibc keeps freed heap pages mapped
-    (and raises its mmap threshold after the first big free), so without this the server's
-    resident memory would stay at its peak.
-    """
-    libc = _libc()
-    if libc is not None:
-        with contextlib.suppress(AttributeError):
-            libc.malloc_trim(0)
-
-
 class ViewerApp:
     """The app: a viser server, one :class:`~viewer.tab.session.Session` per tab, a loop thread."""
 
@@ -299,8 +255,6 @@ class ViewerApp:
 
     def start(self) -> None:
         """Start the server and the loop thread; returns at once. ``PortInUseError`` if busy."""
-        import viser
-
         if self._server is not None:
             return
         check_port_free(self.host, self.port)

@@ -36,7 +36,7 @@ MIN_VALUE = 40.0 / 255.0
 
 def rgb_of(frame: np.ndarray) -> np.ndarray:
     """``(H, W, 3)`` uint8 RGB of an RGB or RGBA frame (RGBA composited over white)."""
-    from attitude_lab.viewer.offline.screenshot import flatten_rgba
+    from attitude_lab.viewer.offline.frames import flatten_rgba
 
     return flatten_rgba(np.asarray(frame))
 

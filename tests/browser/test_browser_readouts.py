@@ -95,7 +95,7 @@ def test_cross_implementation_dzhanibekov_flip_periods_in_the_page(tab):
     k = chart["labels"].index("predicted flips")
     x, marker = np.array(chart["data"][0]), np.array(chart["data"][k])
     spikes = np.sort(x[marker == 1.0])
-    expected = session._prepared.readouts.flip_times
+    expected = session.prepared.readouts.flip_times
     assert spikes.size == expected.size == 5
     # independent: consecutive markers are one predicted flip period apart
     np.testing.assert_allclose(np.diff(spikes), predicted, rtol=1e-9)

@@ -11,8 +11,9 @@ import math
 import os
 
 import numpy as np
+from attitude_lab.viewer.compute.reference import ERROR_PLOT
 from attitude_lab.viewer.panels.gui import LABELS
-from attitude_lab.viewer.panels.reference import ERROR_PLOT, REFERENCE_LABELS
+from attitude_lab.viewer.panels.reference import REFERENCE_LABELS
 from browser_helpers import (
     VIEWPORT,
     hue_saturation_value,
@@ -86,7 +87,7 @@ def test_invariant_reference_toggle_ghost_pixels_and_error_plot_react(tab_factor
     generation = session.generation
     _checkbox(page, REFERENCE_LABELS["toggle"]).check(force=True, timeout=60_000)
     wait_until(
-        lambda: session.generation > generation and session._prepared.reference is not None,
+        lambda: session.generation > generation and session.prepared.reference is not None,
         timeout=90,
         what="reference computed",
     )

@@ -26,7 +26,7 @@ LENGTH_S = 1.0
 
 
 def _idle(session) -> None:
-    wait_until(lambda: not session._exports.busy, timeout=60.0, what="the export to finish")
+    wait_until(lambda: not session.exports.busy, timeout=60.0, what="the export to finish")
 
 
 def test_cross_aem_button_downloads_the_trajectory(tab, tmp_path):

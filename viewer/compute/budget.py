@@ -41,7 +41,9 @@ __all__ = [
     "TAB_MEMORY_BUDGET",
     "BudgetExceeded",
     "MemoryLedger",
+    "AdmittedChange",
     "admit_compute",
+    "estimate_change",
     "compute_niceness",
     "export_bytes",
     "max_samples",
@@ -120,6 +122,35 @@ def compute_niceness(est: WorkEstimate | None) -> int:
     if est is None or est.seconds < LIGHT_COMPUTE_S:
         return 0
     return HEAVY_NICENESS
+
+
+@dataclass(frozen=True)
+class AdmittedChange:
+    """A change admitted against the budgets: its scenario and its one work estimate.
+
+    The estimate is computed once, where the change is admitted (:func:`admit_compute`), and
+    this object carries it to every consumer: the compute thread's niceness, the pool's lane,
+    the reference's pricing and the propagation itself.
+    """
+
+    scenario: Scenario
+    estimate: WorkEstimate | None
+
+    @property
+    def niceness(self) -> int:
+        """:func:`compute_niceness` of the estimate (heavy computes yield to light ones)."""
+        return compute_niceness(self.estimate)
+
+
+def estimate_change(scenario: Scenario) -> AdmittedChange:
+    """``scenario`` with its estimate, pricing it against no budget (a change the caller has
+    already admitted, or one that is refused later by the compute itself); an estimate that
+    fails leaves ``estimate`` None (a light compute)."""
+    try:
+        est: WorkEstimate | None = admit_compute(scenario, budget_s=math.inf, tab_budget=2**62)
+    except ValueError:
+        est = None
+    return AdmittedChange(scenario, est)
 
 
 def export_bytes(samples: int) -> int:

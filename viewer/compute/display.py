@@ -13,25 +13,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-import viser
-import viser.uplot
-from attitude_lab.propagation.core.limits import CancelToken, check_cancel
+from attitude_lab.propagation.core.limits import CancelToken, WorkEstimate, check_cancel
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.scenarios.scenario import Scenario, propagate_scenario
+from attitude_lab.viewer.compute.geometry import DisplayGeometry, prepare_geometry
 from attitude_lab.viewer.compute.plots import (
-    COMPONENT_COLORS,
-    CURSOR_COLOR,
-    CURSOR_RANGE,
-    CURSOR_SCALE,
     MAX_POINTS,
+    PLOT_POINTS,
     PLOTS,
     PlotSpec,
-    axis_size_px,
     axis_ticks,
     decimate_minmax,
     legend_label,
@@ -40,36 +33,28 @@ from attitude_lab.viewer.compute.plots import (
     plot_series,
     with_cursor,
 )
-from attitude_lab.viewer.panels.readouts import PhysicsData, compute_physics
-from attitude_lab.viewer.panels.reference import ReferenceResult
-from attitude_lab.viewer.scene.poinsot_view import PoinsotDisplay, prepare_poinsot
-from attitude_lab.viewer.scene.views import DisplayGeometry, prepare_geometry
+from attitude_lab.viewer.compute.poinsot import PoinsotDisplay, prepare_poinsot
+from attitude_lab.viewer.compute.readouts import PhysicsData, compute_physics
+from attitude_lab.viewer.compute.reference import ReferenceResult
 from numpy.typing import NDArray
 
 __all__ = [
     "DISPLAY_RATE_HZ",
     "MAX_DEG_PER_FRAME",
-    "PLOT_POINTS",
     "PlotFrame",
     "Prepared",
-    "add_plot",
     "alias_warning",
     "default_speed",
     "degrees_per_frame",
     "format_diagnostics",
-    "plot_axes",
     "plot_data",
     "plot_frame",
     "plot_legend",
-    "plot_scales",
-    "plot_series_styles",
     "plot_view",
     "prepare_display",
     "with_plots",
 ]
 
-#: Points per plot series sent to the browser (<= plots.MAX_POINTS).
-PLOT_POINTS = 1000
 #: Most rotation [deg] per displayed frame before the animation aliases (spokes turn back).
 MAX_DEG_PER_FRAME = 10.0
 #: Frames per second the app sends (viewer.app.FRAME_RATE_HZ; not imported: app imports us).
@@ -93,11 +78,11 @@ class Prepared:
     compute_s: float
     euler_sequence: str
     unwrap: bool
-    #: Physics readout figures (viewer.panels.readouts), computed once per trajectory here.
+    #: Physics readout figures (viewer.compute.readouts), computed once per trajectory here.
     readouts: PhysicsData | None = None
-    #: Reference solution and error/conservation series (viewer.panels.reference), when switched on.
+    #: Reference solution and error/conservation series (viewer.compute.reference), when on.
     reference: ReferenceResult | None = None
-    #: Poinsot's construction scaled for the scene (viewer.scene.poinsot_view; None: body at rest,
+    #: Poinsot's construction scaled for the scene (viewer.compute.poinsot; None: body at rest,
     #: or not built because the tab does not show the view).
     poinsot: PoinsotDisplay | None = None
 
@@ -143,6 +128,7 @@ def prepare_display(
     unwrap: bool = True,
     cancel: CancelToken | None = None,
     poinsot: bool = True,
+    estimate: WorkEstimate | None = None,
 ) -> Prepared:
     """Propagate ``scenario`` and build the display data (runs in the tab's compute).
 
@@ -150,10 +136,11 @@ def prepare_display(
     between the display stages; a cancelled call raises
     :class:`~propagation.core.limits.PropagationCancelled`. ``poinsot``: also build the Poinsot
     view's data (:attr:`Prepared.poinsot`; a tab not showing that view passes False and the
-    view builds it when it is picked).
+    view builds it when it is picked). ``estimate``: the work estimate computed where the
+    change was admitted, handed to the propagation.
     """
     start = time.perf_counter()
-    traj = propagate_scenario(scenario, cancel=cancel)
+    traj = propagate_scenario(scenario, cancel=cancel)  # estimate= (h1)
     elapsed = time.perf_counter() - start
     check_cancel(cancel)
     geom = prepare_geometry(traj, prescribed=scenario.kinematics is not None)
@@ -250,61 +237,7 @@ def alias_warning(speed: float, omega_max_deg_s: float) -> str:
     )
 
 
-# ---- uPlot panels ------------------------------------------------------------------------------
-
-
-def plot_scales(y_range: tuple[float, float]) -> dict[str, viser.uplot.Scale]:
-    """uPlot scales: x automatic, y fixed to ``y_range``, the cursor on its own scale."""
-    return {
-        "x": viser.uplot.Scale(time=False, auto=True),
-        "y": viser.uplot.Scale(auto=False, range=y_range),
-        CURSOR_SCALE: viser.uplot.Scale(auto=False, range=CURSOR_RANGE),
-    }
-
-
-def plot_axes(ticks: tuple[float, ...], labels: tuple[str, ...]) -> tuple[viser.uplot.Axis, ...]:
-    """x axis as uPlot draws it; y axis with our ticks, labels and width (viewer.compute.plots)."""
-    return (
-        viser.uplot.Axis(),
-        viser.uplot.Axis(splits=ticks, values=labels, size=axis_size_px(labels)),
-    )
-
-
-def plot_series_styles(
-    legend: Sequence[str], cursor_label: str = "now", *, width: float = 1.5
-) -> tuple[viser.uplot.Series, ...]:
-    """uPlot series: the time axis, one coloured line per legend label, then the cursor.
-
-    ``width`` [px]: the series' line width (the presenter setting doubles it).
-    """
-    return (
-        viser.uplot.Series(label="t [s]"),
-        *[
-            viser.uplot.Series(label=lbl, stroke=COMPONENT_COLORS[i], width=width)
-            for i, lbl in enumerate(legend)
-        ],
-        viser.uplot.Series(
-            label=cursor_label, stroke=CURSOR_COLOR, width=width + 0.5, scale=CURSOR_SCALE
-        ),
-    )
-
-
-def add_plot(gui: Any, spec: PlotSpec) -> Any:
-    """Add an empty uPlot panel for ``spec`` to ``gui`` (the ``uplot`` of :func:`build_gui`)."""
-    n = len(spec.labels)
-    x = np.array([0.0, 1.0])
-    data = (x, *[np.zeros(2) for _ in range(n)], np.zeros(2))
-    # live=False: the legend shows no "--" hover column; each label carries its value at the
-    # playback time instead (plot_legend).
-    return gui.add_uplot(
-        data=data,
-        series=plot_series_styles(spec.labels),
-        title=f"{spec.title} — {spec.y_label}",
-        scales=plot_scales((-1.0, 1.0)),
-        axes=plot_axes((-1.0, 0.0, 1.0), ("-1", "0", "1")),
-        legend=viser.uplot.Legend(show=True, live=False),
-        aspect=1.6,
-    )
+# ---- plot frames ------------------------------------------------------------------------------
 
 
 def plot_frame(spec: PlotSpec, ys: list[NDArray[np.float64]]) -> PlotFrame:

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "PLOT_POINTS",
     "MAX_POINTS",
     "PLOTS",
     "PlotSpec",
@@ -38,6 +39,8 @@ __all__ = [
 
 #: Upper bound on points per series sent to the browser (the brief's 2000).
 MAX_POINTS = 2000
+#: Points per plot series sent to the browser (<= MAX_POINTS).
+PLOT_POINTS = 1000
 
 #: Colours of the x, y, z (and w) components; also used for the scene arrows.
 COMPONENT_COLORS = ("#d62728", "#2ca02c", "#1f77b4", "#7f7f7f")

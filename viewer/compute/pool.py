@@ -49,26 +49,26 @@ try:
 except ImportError:  # pragma: no cover - not on Linux
     fcntl = None  # type: ignore[assignment]
 
-from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled, check_cancel
-from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.core.limits import (
+    CancelToken,
+    PropagationCancelled,
+    WorkEstimate,
+    check_cancel,
+)
 from attitude_lab.propagation.scenarios.scenario import Scenario
+from attitude_lab.viewer.compute.allocator import configure_allocator, release_free_memory
 from attitude_lab.viewer.compute.budget import HEAVY_NICENESS
 from attitude_lab.viewer.compute.display import Prepared, prepare_display
-from attitude_lab.viewer.compute.export import csv_bytes
-from attitude_lab.viewer.panels.exports import aem_bytes
-from attitude_lab.viewer.panels.reference import compute_reference, start_reference
+from attitude_lab.viewer.compute.reference import compute_reference, start_reference
 
 __all__ = [
     "HEAVY_WORKERS",
-    "LIGHT_EXPORT_SAMPLES",
     "LIGHT_WORKERS",
     "PIPE_BYTES",
     "POLL_S",
     "ComputePool",
     "ComputeProcessError",
-    "AemExport",
     "ComputeRequest",
-    "CsvExport",
     "PoolJob",
     "compute_prepared",
 ]
@@ -92,8 +92,6 @@ PIPE_BYTES = 4 * 2**20
 #: Cancel slots in shared memory: one per request in flight (at most two per tab: a compute
 #: and an export).
 SLOTS = 4096
-#: CSV exports of more samples than this go to the heavy lane (about 0.1 s of CPU).
-LIGHT_EXPORT_SAMPLES = 10_000
 
 T_co = TypeVar("T_co", covariant=True)
 R = TypeVar("R")
@@ -111,7 +109,8 @@ class ComputeRequest:
 
     ``euler_sequence`` and ``unwrap``: the Euler plot's choice; ``poinsot``: also build the
     Poinsot view's data; ``reference``: also compute the reference solution
-    (:mod:`viewer.panels.reference`).
+    (:mod:`viewer.compute.reference`); ``estimate``: the scenario's work estimate, computed
+    once where the change was admitted (:class:`viewer.compute.budget.AdmittedChange`).
     """
 
     scenario: Scenario
@@ -119,38 +118,10 @@ class ComputeRequest:
     unwrap: bool = True
     poinsot: bool = False
     reference: bool = False
+    estimate: WorkEstimate | None = None
 
     def __call__(self, cancel: CancelToken | None = None) -> Prepared:
         return compute_prepared(self, cancel)
-
-
-@dataclass(frozen=True)
-class CsvExport:
-    """A trajectory's CSV export (:func:`viewer.compute.export.csv_bytes`) as a pool job: its text
-    is
-    built in pure Python, seconds for the largest runs, which would hold the server's GIL."""
-
-    trajectory: Trajectory
-    sequence: str = "123"
-    unwrap: bool = False
-    #: Its arguments are a whole trajectory: see :meth:`_Lane.flush`.
-    large_arguments = True
-
-    def __call__(self, cancel: CancelToken | None = None) -> bytes:
-        return csv_bytes(self.trajectory, sequence=self.sequence, unwrap=self.unwrap, cancel=cancel)
-
-
-@dataclass(frozen=True)
-class AemExport:
-    """A run's CCSDS AEM file (:func:`viewer.panels.exports.aem_bytes`) as a pool job: its text
-    is formatted in pure Python too."""
-
-    scenario: Scenario
-    trajectory: Trajectory
-    large_arguments = True  # see CsvExport
-
-    def __call__(self, cancel: CancelToken | None = None) -> bytes:
-        return aem_bytes(self.scenario, self.trajectory, cancel=cancel)
 
 
 def compute_prepared(request: ComputeRequest, cancel: CancelToken | None = None) -> Prepared:
@@ -159,8 +130,8 @@ def compute_prepared(request: ComputeRequest, cancel: CancelToken | None = None)
     The reference (when asked for) propagates on a thread of its own beside the display
     preparation. A set ``cancel`` raises :class:`~propagation.core.limits.PropagationCancelled`.
     """
-    s = request.scenario
-    pending = start_reference(s, cancel=cancel) if request.reference else None
+    s, est = request.scenario, request.estimate
+    pending = start_reference(s, cancel=cancel, estimate=est) if request.reference else None
     try:
         p = prepare_display(
             s,
@@ -168,12 +139,13 @@ def compute_prepared(request: ComputeRequest, cancel: CancelToken | None = None)
             unwrap=request.unwrap,
             cancel=cancel,
             poinsot=request.poinsot,
+            estimate=est,
         )
         if not request.reference:
             return p
         # method_s: the method's whole propagation, as the reference's own figure is.
         ref = compute_reference(
-            s, p.trajectory, pending=pending, cancel=cancel, method_s=p.compute_s
+            s, p.trajectory, pending=pending, cancel=cancel, estimate=est, method_s=p.compute_s
         )
     except BaseException:
         if pending is not None:
@@ -245,8 +217,6 @@ def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> No
             # gives it ~10 % of a busy core).
             with contextlib.suppress(OSError):
                 os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    from attitude_lab.viewer.app import configure_allocator
-
     configure_allocator()
     _worker_trim = threading.Event()
     trim = threading.Thread(target=_trim_after_jobs, args=(_worker_trim,), daemon=True)
@@ -256,8 +226,6 @@ def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> No
 def _trim_after_jobs(wanted: threading.Event) -> None:
     """Give a finished job's freed memory back to the OS, once its answer is on its way
     (``malloc_trim`` takes a few ms: done in the job's thread it delayed every result)."""
-    from attitude_lab.viewer.app import release_free_memory
-
     while True:
         wanted.wait()
         time.sleep(TRIM_DELAY_S)
@@ -421,8 +389,8 @@ class ComputePool:
         self._lanes["light"].warm()
 
     def run(self, job: PoolJob[R], cancel: CancelToken | None = None, *, heavy: bool = False) -> R:
-        """Run ``job`` (a :class:`ComputeRequest`, a :class:`CsvExport`) in a worker of the
-        light or heavy lane and return its result.
+        """Run ``job`` (a :class:`ComputeRequest`, a :class:`viewer.compute.export.CsvExport`)
+        in a worker of the light or heavy lane and return its result.
 
         A set ``cancel`` reaches the worker at once when it is a
         :class:`viewer.compute.worker.CancelEvent` (it calls back), else within :data:`POLL_S`; the

@@ -17,7 +17,7 @@ import numpy as np
 from attitude_lab.propagation.core.conversions import EULER_SEQUENCES, dcm_to_euler, quat_to_dcm
 from attitude_lab.propagation.scenarios.scenario import InitialAttitude, Scenario
 from attitude_lab.viewer.compute.inertia import inertia_from_principal, principal_from_inertia
-from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.compute.labels import LABELS
 from numpy.typing import NDArray
 
 __all__ = [

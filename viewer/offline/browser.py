@@ -103,6 +103,7 @@ def require_chromium() -> str:
 
 def _import_sync_playwright() -> Any:
     try:
+        # Playwright is optional (the browser tools only): imported when one starts.
         from playwright.sync_api import sync_playwright
     except ImportError as exc:
         raise BrowserNotFoundError(

@@ -27,9 +27,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import viser
+from attitude_lab.propagation.core.limits import CancelToken, check_cancel
 from attitude_lab.propagation.io import atomic_write
+from attitude_lab.propagation.scenarios.scenario import propagate_scenario
+from attitude_lab.viewer.compute.geometry import prepare_geometry as _prepare_geometry
 from attitude_lab.viewer.compute.playback import state_at
-from attitude_lab.viewer.offline.screenshot import trajectory_caption
+from attitude_lab.viewer.compute.poinsot import prepare_poinsot
+from attitude_lab.viewer.offline.frames import resolve_scenario, trajectory_caption
 from attitude_lab.viewer.scene.views import (
     ELEMENTS,
     VIEWS,
@@ -38,7 +43,6 @@ from attitude_lab.viewer.scene.views import (
     frame_view,
     load_spacecraft_model,
 )
-from attitude_lab.viewer.scene.views import prepare_geometry as _prepare_geometry
 
 if TYPE_CHECKING:
     from attitude_lab.propagation.core.trajectory import Trajectory
@@ -141,8 +145,6 @@ def build_lesson_html(
     ``"separatrices"``), as the app's display toggles do. ``progress(done, total)`` is called
     after each recorded frame.
     """
-    import viser
-
     fps_, play = _validate(fps, playback_s, view, hidden)
     times = playback_times(float(trajectory.t[-1]), fps=fps_, playback_s=play)
     geom = _prepare_geometry(trajectory, prescribed=scenario.kinematics is not None)
@@ -154,8 +156,6 @@ def build_lesson_html(
         scene = SceneHandles(server.scene, model)
         scene.show_geometry(geom)
         if view == "poinsot":  # Poinsot's construction (viewer.scene.poinsot_view)
-            from attitude_lab.viewer.scene.poinsot_view import prepare_poinsot
-
             prescribed = scenario.kinematics is not None
             scene.poinsot.show_geometry(prepare_poinsot(trajectory, prescribed=prescribed))
         for key in hidden:
@@ -218,9 +218,6 @@ def export_lesson_page(
     Raises ``ValueError`` naming the field for
     a bad option or an ``out`` that is not ``.html`` in an existing directory, before any work.
     """
-    from attitude_lab.propagation.scenarios.scenario import propagate_scenario
-    from attitude_lab.viewer.offline.screenshot import _resolve_scenario
-
     fps_, play = _validate(fps, playback_s, view, hidden)
     path = Path(out)
     if path.suffix.lower() not in (".html", ".htm"):
@@ -228,7 +225,7 @@ def export_lesson_page(
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise ValueError(f"out: output directory does not exist: {str(parent)!r}")
-    scn = _resolve_scenario(scenario)
+    scn = resolve_scenario(scenario)
     traj = propagate_scenario(scn)
     html, frames = build_lesson_html(
         scn, traj, fps=fps_, playback_s=play, view=view, hidden=hidden, progress=progress
@@ -242,3 +239,33 @@ def export_lesson_page(
         playback_s=play,
         speed=float(traj.t[-1]) / play,
     )
+
+
+def lesson_page_bytes(
+    scenario: Scenario,
+    trajectory: Trajectory,
+    *,
+    view: str = "both",
+    hidden: Sequence[str] = (),
+    cancel: CancelToken | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> bytes:
+    """The lesson page of ``attitude export-html`` for ``trajectory`` as UTF-8 bytes.
+
+    ``view`` and ``hidden`` as in :func:`build_lesson_html` (the tab's
+    view
+    and the elements its display toggles hide). ``cancel`` is checked after every recorded
+    pose; ``progress(done, total)`` reports them.
+    """
+
+    def step(done: int, total: int) -> None:
+        check_cancel(cancel)  # raising here stops the private server (build's finally)
+        if progress is not None:
+            progress(done, total)
+
+    check_cancel(cancel)
+    html, _frames = build_lesson_html(
+        scenario, trajectory, view=view, hidden=tuple(hidden), progress=step
+    )
+    check_cancel(cancel)
+    return html.encode("utf-8")

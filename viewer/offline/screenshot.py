@@ -20,7 +20,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from attitude_lab.propagation.io import atomic_path
+from attitude_lab.viewer.app import ViewerApp
 from attitude_lab.viewer.offline.browser import launch_browser, require_chromium, start_playwright
+from attitude_lab.viewer.offline.encode import MAX_SIDE
+from attitude_lab.viewer.offline.frames import (
+    add_caption,
+    flatten_rgba,
+    resolve_scenario,
+    trajectory_caption,
+)
 
 if TYPE_CHECKING:
     from attitude_lab.propagation.scenarios.scenario import Scenario
@@ -28,34 +36,13 @@ if TYPE_CHECKING:
 __all__ = [
     "VIEWS",
     "Renderer",
-    "add_caption",
-    "caption_text",
-    "flatten_rgba",
     "render_to_png",
     "rendering_session",
     "take_screenshot",
-    "trajectory_caption",
 ]
 
 VIEWS = ("spacecraft", "momentum", "both", "poinsot")  # poinsot: viewer.scene.poinsot_view
-MAX_SIDE = 4096  # px; Chromium's headless canvas and SwiftShader get slow/unstable beyond this
 _HOST = "127.0.0.1"
-
-
-def _resolve_scenario(scenario: Any) -> Scenario:
-    from attitude_lab.propagation.scenarios.scenario import Scenario, load_scenario
-
-    if scenario is None:
-        from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET
-
-        return load_scenario(DEFAULT_PRESET)
-    if isinstance(scenario, Scenario):
-        return scenario
-    if isinstance(scenario, str | os.PathLike):
-        return load_scenario(scenario)
-    raise ValueError(
-        f"scenario must be a Scenario, a preset name or a TOML path; got {type(scenario).__name__}"
-    )
 
 
 def _scenario_duration(scenario: Scenario) -> float:
@@ -107,7 +94,7 @@ def render_to_png(image: np.ndarray, out: str | os.PathLike[str]) -> Path:
     An RGBA frame (viser's PNG transport leaves the background transparent) is composited over
     white, the page's background, so the file shows what the browser shows.
     """
-    import imageio.v3 as iio
+    import imageio.v3 as iio  # optional heavy (the PNG writer): imported by a screenshot only
 
     frame = np.asarray(image)
     if frame.ndim != 3 or frame.shape[2] not in (3, 4):
@@ -116,21 +103,6 @@ def render_to_png(image: np.ndarray, out: str | os.PathLike[str]) -> Path:
     with atomic_path(out) as tmp:
         iio.imwrite(tmp, frame, extension=".png")
     return Path(out)
-
-
-def flatten_rgba(
-    frame: np.ndarray, background: tuple[int, int, int] = (255, 255, 255)
-) -> np.ndarray:
-    """``(H, W, 3)`` uint8 RGB of an RGB or RGBA frame, alpha-composited over ``background``."""
-    frame = np.asarray(frame)
-    if frame.shape[-1] == 3:
-        return frame.astype(np.uint8, copy=False)
-    rgb = frame[..., :3].astype(np.float64)
-    alpha = frame[..., 3:4].astype(np.float64) / 255.0
-    # The PNG transport carries straight (not premultiplied) alpha: checked against the JPEG
-    # transport of the same frame, which the browser composites over the white page.
-    out = rgb * alpha + np.asarray(background, dtype=np.float64) * (1.0 - alpha)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
 
 
 def _remaining(deadline: float, what: str) -> float:
@@ -172,7 +144,7 @@ def take_screenshot(
     if
     Chromium or Playwright is missing. Returns the written path.
     """
-    scn = _resolve_scenario(scenario)
+    scn = resolve_scenario(scenario)
     path = _validate(
         scn, time=time, out=out, width=width, height=height, view=view, timeout=timeout
     )
@@ -196,51 +168,7 @@ def _silenced() -> Any:
         yield
 
 
-def caption_text(scenario_name: str, method: str, t: float, T: float, h_norm: float) -> str:
-    """The caption line of a frame: scenario, method, time [s], kinetic energy ``T`` [J] and
-    ``|h|`` [N m s] (shown to 6 significant digits: their variation is the run's quality)."""
-    return (
-        f"{scenario_name}   method {method}   t = {t:.2f} s   "
-        f"T = {T:.6g} J   |h| = {h_norm:.6g} N m s"
-    )
-
-
-def trajectory_caption(scenario_name: str, traj: Any, t: float) -> str:
-    """:func:`caption_text` of ``traj`` (a :class:`~propagation.core.trajectory.Trajectory`) at
-    time ``t`` [s], ``T`` and ``|h|`` linearly interpolated between samples."""
-    T = float(np.interp(t, traj.t, traj.T))
-    h = float(np.interp(t, traj.t, traj.h_norm))
-    return caption_text(scenario_name, traj.method, float(t), T, h)
-
-
-def add_caption(rgb: np.ndarray, text: str, *, size_px: int = 0) -> np.ndarray:
-    """``(H, W, 3)`` uint8 copy of ``rgb`` with ``text`` on a white band in the lower left."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    h = rgb.shape[0]
-    size = size_px or max(12, h // 40)
-    image = Image.fromarray(np.ascontiguousarray(rgb[..., :3]))
-    draw = ImageDraw.Draw(image)
-    w = rgb.shape[1]
-    try:
-        font = ImageFont.load_default(size=size)
-        x0, y0, x1, y1 = draw.textbbox((0, 0), text, font=font)
-        if x1 - x0 > 0.96 * w and not size_px:  # a narrow frame: shrink the text to fit
-            size = max(6, int(size * 0.96 * w / (x1 - x0)))
-            font = ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1: a fixed-size bitmap font
-        font = ImageFont.load_default()
-    pad = max(4, size // 3)
-    x0, y0, x1, y1 = draw.textbbox((0, 0), text, font=font)
-    top = h - (y1 - y0) - 3 * pad
-    draw.rectangle([0, top, (x1 - x0) + 3 * pad, h], fill=(255, 255, 255))
-    draw.text((pad - x0 + pad // 2, top + pad - y0), text, fill=(20, 20, 20), font=font)
-    return np.asarray(image)
-
-
 def _start_app(scenario: Scenario) -> Any:
-    from attitude_lab.viewer.app import ViewerApp
-
     # Port 0: the OS picks a free port at bind time (no probe-then-bind race); app.port is it.
     app = ViewerApp(scenario, host=_HOST, port=0, compute_processes=False)
     app.start()

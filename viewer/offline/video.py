@@ -23,6 +23,7 @@ SIGTERM, no file and no ``.part`` is left.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -30,19 +31,22 @@ import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING
 
-import numpy as np
 from attitude_lab.propagation.io import atomic_path
-from attitude_lab.viewer.offline.screenshot import (
-    MAX_SIDE,
-    VIEWS,
-    _resolve_scenario,
-    _silenced,
-    add_caption,
-    flatten_rgba,
-    rendering_session,
+from attitude_lab.viewer.offline.browser import require_chromium
+from attitude_lab.viewer.offline.encode import (
+    FORMATS,
+    GIF_MAX_PIXEL_FRAMES,
+    MAX_FRAMES,
+    GifWriter,
+    Mp4Writer,
+    check_size,
+    frame_times,
+    positive,
 )
+from attitude_lab.viewer.offline.frames import add_caption, flatten_rgba, resolve_scenario
+from attitude_lab.viewer.offline.screenshot import VIEWS, _silenced, rendering_session
 
 if TYPE_CHECKING:
     from attitude_lab.propagation.scenarios.scenario import Scenario
@@ -57,17 +61,9 @@ __all__ = [
     "render_video",
 ]
 
-FORMATS = (".mp4", ".gif")
-MAX_FPS = 120.0
-#: At most this many frames (10 min at 30 fps): a bound on the render time (~0.1-0.5 s each).
-MAX_FRAMES = 18_000
-#: A GIF keeps its palette frames (1 byte per pixel) until it is written: 250 MB at most.
-GIF_MAX_PIXEL_FRAMES = 250_000_000
 #: Seconds allowed for the app and the browser to start, and for each frame.
 START_TIMEOUT_S = 90.0
 FRAME_TIMEOUT_S = 30.0
-#: H.264 quality on imageio-ffmpeg's 0-10 scale (10 best): sharp lines, files of a few MB.
-MP4_QUALITY = 8.0
 
 
 @dataclass(frozen=True)
@@ -82,70 +78,6 @@ class VideoResult:
     height: int
     size_bytes: int
     render_s: float  # wall time of the rendering and encoding [s]
-
-
-def frame_times(
-    duration: float, *, fps: float, duration_s: float, speed: float | None = None
-) -> np.ndarray:
-    """``(n,)`` simulation times [s] of the video's frames, ``n = round(fps * duration_s)``.
-
-    ``duration``: the run's length [s]. ``speed=None`` spans ``0 .. duration`` (both ends);
-    otherwise frame ``k`` is at ``k * speed / fps`` and the last must be ``<= duration``.
-    Raises ``ValueError`` naming the field for a value that is not a positive finite number,
-    ``fps`` above :data:`MAX_FPS`, more than :data:`MAX_FRAMES` frames, or a ``speed`` that
-    runs past the end.
-    """
-    for name, value in (("fps", fps), ("duration_s", duration_s), ("duration", duration)):
-        _positive(name, value)
-    if fps > MAX_FPS:
-        raise ValueError(f"fps must be at most {MAX_FPS:g} frames per second; got {fps!r}")
-    n = max(2, int(round(fps * duration_s)))
-    if n > MAX_FRAMES:
-        raise ValueError(
-            f"fps x duration_s must be at most {MAX_FRAMES} frames; "
-            f"got {fps:g} x {duration_s:g} = {n}"
-        )
-    if speed is None:
-        return np.linspace(0.0, float(duration), n)
-    _positive("speed", speed)
-    last = (n - 1) * float(speed) / float(fps)
-    if last > float(duration) * (1.0 + 1e-12):
-        raise ValueError(
-            f"speed {speed:g} x duration_s {duration_s:g} covers {last:g} s of simulated time, "
-            f"more than the scenario's duration {duration:g} s: lower speed or duration_s "
-            f"(or leave speed out to span the whole run)"
-        )
-    return np.minimum(np.arange(n) * (float(speed) / float(fps)), float(duration))
-
-
-def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a positive finite number; got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive finite number; got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be a positive finite number; got {value!r}")
-    return x
-
-
-def _check_size(width: Any, height: Any, suffix: str, frames: int) -> None:
-    for name, value in (("width", width), ("height", height)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer):
-            raise ValueError(f"{name} must be an integer number of pixels; got {value!r}")
-        if not 16 <= value <= MAX_SIDE:
-            raise ValueError(f"{name} must be in 16..{MAX_SIDE} px; got {value}")
-        if suffix == ".mp4" and value % 2:
-            raise ValueError(
-                f"{name} must be even for an .mp4 (H.264 with 4:2:0 chroma); got {value}"
-            )
-    if suffix == ".gif" and width * height * frames > GIF_MAX_PIXEL_FRAMES:
-        raise ValueError(
-            f"a .gif of {frames} frames at {width}x{height} holds "
-            f"{width * height * frames / 1e6:.0f} MB of frames (at most "
-            f"{GIF_MAX_PIXEL_FRAMES / 1e6:.0f} MB): use .mp4, fewer frames or a smaller size"
-        )
 
 
 def _check_out(out: str | os.PathLike[str]) -> tuple[Path, str]:
@@ -213,63 +145,6 @@ class TextProgress:
             self._open = False
 
 
-class _Mp4Writer:
-    def __init__(self, path: Path, *, width: int, height: int, fps: float) -> None:
-        import imageio_ffmpeg
-
-        self._gen = imageio_ffmpeg.write_frames(
-            str(path),
-            (width, height),
-            fps=fps,
-            codec="libx264",
-            pix_fmt_in="rgb24",
-            pix_fmt_out="yuv420p",
-            quality=MP4_QUALITY,
-            macro_block_size=1,  # sizes are checked even; never let it resize the frames
-            ffmpeg_log_level="error",
-            # The temporary name ends in .part: name the container, not the extension.
-            output_params=["-f", "mp4"],
-        )
-        self._gen.send(None)
-
-    def add(self, rgb: np.ndarray) -> None:
-        self._gen.send(np.ascontiguousarray(rgb, dtype=np.uint8))
-
-    def close(self) -> None:
-        self._gen.close()  # closes ffmpeg's stdin and waits for it to finish the file
-
-    abort = close  # the file is discarded by atomic_path; ffmpeg must exit all the same
-
-
-class _GifWriter:
-    def __init__(self, path: Path, *, width: int, height: int, fps: float) -> None:
-        self._path = path
-        self._fps = fps
-        self._frames: list[Any] = []
-
-    def add(self, rgb: np.ndarray) -> None:
-        from PIL import Image
-
-        image = Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8))
-        # Octree quantisation: fast, and good enough for flat-shaded scenes on white.
-        self._frames.append(image.quantize(colors=256, method=Image.Quantize.FASTOCTREE))
-
-    def abort(self) -> None:
-        self._frames.clear()
-
-    def close(self) -> None:
-        first, *rest = self._frames
-        first.save(
-            self._path,
-            format="GIF",
-            save_all=True,
-            append_images=rest,
-            duration=1000.0 / self._fps,
-            loop=0,
-            disposal=1,
-        )
-
-
 def render_video(
     scenario: Scenario | str | os.PathLike[str] | None,
     *,
@@ -298,17 +173,13 @@ def render_video(
     :class:`~viewer.offline.browser.BrowserNotFoundError` without Chromium or Playwright;
     ``TimeoutError`` if the browser stops answering (:data:`FRAME_TIMEOUT_S` per frame).
     """
-    import contextlib
-
-    from attitude_lab.viewer.offline.browser import require_chromium
-
     path, suffix = _check_out(out)
     if view not in VIEWS:
         raise ValueError(f"view must be one of {', '.join(VIEWS)}; got {view!r}")
-    scn = _resolve_scenario(scenario)
-    fps_ = _positive("fps", fps)
+    scn = resolve_scenario(scenario)
+    fps_ = positive("fps", fps)
     times = frame_times(float(scn.duration), fps=fps_, duration_s=duration_s, speed=speed)
-    _check_size(width, height, suffix, len(times))
+    check_size(width, height, suffix, len(times))
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401 - fail before starting the browser
@@ -318,7 +189,7 @@ def render_video(
             ) from exc
     require_chromium()  # fail before starting a server when there is no browser
     speed_ = float(speed) if speed is not None else float(times[-1]) / max(len(times) - 1, 1) * fps_
-    writer_cls = _Mp4Writer if suffix == ".mp4" else _GifWriter
+    writer_cls = Mp4Writer if suffix == ".mp4" else GifWriter
     started = _time.monotonic()
     quiet = contextlib.nullcontext() if verbose else _silenced()
     with atomic_path(path) as tmp:

@@ -27,16 +27,26 @@ from __future__ import annotations
 
 import logging
 import math
-import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled, check_cancel
+from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled
 from attitude_lab.viewer.compute.budget import EXPORT_BYTES_PER_SAMPLE
+from attitude_lab.viewer.compute.export import AemExport
+from attitude_lab.viewer.offline.encode import (
+    VIDEO_FORMATS,
+    VIDEO_FPS,
+    VIDEO_HEIGHT,
+    VIDEO_WIDTH,
+    frame_times,
+    video_bytes,
+)
+from attitude_lab.viewer.offline.lesson_page import lesson_page_bytes
+from attitude_lab.viewer.panels.hints import register_hints
+from attitude_lab.viewer.panels.tab_port import TabPort
 
 if TYPE_CHECKING:
     from attitude_lab.propagation.core.trajectory import Trajectory
@@ -54,9 +64,6 @@ __all__ = [
     "AnyOf",
     "ExportsPanel",
     "add_exports_panel",
-    "aem_bytes",
-    "lesson_page_bytes",
-    "video_bytes",
     "video_export_bytes",
 ]
 
@@ -71,11 +78,6 @@ EXPORT_LABELS = {
     "video_length": "Video length [s]",
     "cancel": "Cancel export",
 }
-VIDEO_FORMATS = ("mp4", "gif")
-#: Default video: small enough to render in seconds on a shared server (one render per frame).
-VIDEO_WIDTH = 640
-VIDEO_HEIGHT = 360
-VIDEO_FPS = 15.0
 VIDEO_DURATION_S = 8.0
 #: Range of the panel's video length [s] (at VIDEO_FPS: 15 .. 900 frames).
 VIDEO_LENGTH_RANGE = (1.0, 60.0)
@@ -109,60 +111,6 @@ class AnyOf:
 # --------------------------------------------------------------------------------------------
 
 
-def aem_bytes(
-    scenario: Scenario,
-    trajectory: Trajectory,
-    *,
-    ref_frame_a: str = "EME2000",
-    cancel: CancelToken | None = None,
-) -> bytes:
-    """The trajectory as a CCSDS AEM (KVN, ADM 2.0), the bytes ``attitude propagate --out
-    run.aem`` writes for it: ``q_BN`` (N, 4) unchanged as ``Q1 Q2 Q3 QC``, time 0 at the
-    scenario's epoch, ``OBJECT_NAME`` its name in upper case (docs/conventions.md, "CCSDS AEM").
-
-    ``cancel``: checked every :data:`propagation.io.aem.CANCEL_EVERY` samples
-    (:class:`~propagation.core.limits.PropagationCancelled`). A name or epoch the AEM cannot carry
-    raises ``ValueError`` naming it.
-    """
-    from attitude_lab.propagation.io.aem import write_run_aem
-
-    with tempfile.TemporaryDirectory(prefix="attitude-aem-") as tmp:
-        path = Path(tmp) / "run.aem"
-        write_run_aem(path, scenario, trajectory, ref_frame_a=ref_frame_a, cancel=cancel)
-        return path.read_bytes()
-
-
-def lesson_page_bytes(
-    scenario: Scenario,
-    trajectory: Trajectory,
-    *,
-    view: str = "both",
-    hidden: Sequence[str] = (),
-    cancel: CancelToken | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> bytes:
-    """The lesson page of ``attitude export-html`` for ``trajectory`` as UTF-8 bytes.
-
-    ``view`` and ``hidden`` as in :func:`viewer.offline.lesson_page.build_lesson_html` (the tab's
-    view
-    and the elements its display toggles hide). ``cancel`` is checked after every recorded
-    pose; ``progress(done, total)`` reports them.
-    """
-    from attitude_lab.viewer.offline.lesson_page import build_lesson_html
-
-    def step(done: int, total: int) -> None:
-        check_cancel(cancel)  # raising here stops the private server (build's finally)
-        if progress is not None:
-            progress(done, total)
-
-    check_cancel(cancel)
-    html, _frames = build_lesson_html(
-        scenario, trajectory, view=view, hidden=tuple(hidden), progress=step
-    )
-    check_cancel(cancel)
-    return html.encode("utf-8")
-
-
 def video_export_bytes(fmt: str, *, width: int, height: int, frames: int) -> int:
     """Memory a video export is priced at [bytes]: a GIF holds one palette byte per pixel of
     every frame until it is written (Pillow), an MP4 streams its frames to ffmpeg."""
@@ -170,59 +118,6 @@ def video_export_bytes(fmt: str, *, width: int, height: int, frames: int) -> int
     if fmt == "gif":
         return base + int(1.25 * width * height * frames)
     return base
-
-
-def video_bytes(
-    frame_at: Callable[[float], np.ndarray],
-    times: Sequence[float] | np.ndarray,
-    *,
-    fmt: str = "mp4",
-    fps: float = VIDEO_FPS,
-    width: int = VIDEO_WIDTH,
-    height: int = VIDEO_HEIGHT,
-    cancel: CancelToken | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> bytes:
-    """Encode ``frame_at(t)`` for each of ``times`` [s] as an MP4 (H.264, ``yuv420p``) or GIF.
-
-    ``frame_at`` returns an ``(height, width, 3|4)`` uint8 frame (RGBA is composited over
-    white). The encoders are those of ``attitude video`` (:mod:`viewer.offline.video`); the file is
-    written in a temporary directory, removed on any exit. ``cancel`` is checked before every
-    frame, ``progress(done, total)`` called after each. Raises ``ValueError`` naming the field
-    for an unknown format, an odd MP4 size or a frame of the wrong shape.
-    """
-    from attitude_lab.viewer.offline.screenshot import flatten_rgba
-    from attitude_lab.viewer.offline.video import _check_size, _GifWriter, _Mp4Writer
-
-    if fmt not in VIDEO_FORMATS:
-        raise ValueError(f"video format must be one of {', '.join(VIDEO_FORMATS)}; got {fmt!r}")
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive finite number; got {fps!r}")
-    n = len(times)
-    if n < 1:
-        raise ValueError("times must hold at least one frame time")
-    _check_size(width, height, "." + fmt, n)
-    writer_cls = _Mp4Writer if fmt == "mp4" else _GifWriter
-    with tempfile.TemporaryDirectory(prefix="attitude-video-") as tmp:
-        path = Path(tmp) / f"video.{fmt}"
-        writer = writer_cls(path, width=width, height=height, fps=float(fps))
-        try:
-            for k, t in enumerate(times):
-                check_cancel(cancel)
-                rgb = flatten_rgba(np.asarray(frame_at(float(t))))
-                if rgb.shape != (height, width, 3):
-                    raise ValueError(
-                        f"frame {k} has shape {rgb.shape}; expected ({height}, {width}, 3)"
-                    )
-                writer.add(rgb)
-                if progress is not None:
-                    progress(k + 1, n)
-            check_cancel(cancel)
-        except BaseException:
-            writer.abort()
-            raise
-        writer.close()
-        return path.read_bytes()
 
 
 # --------------------------------------------------------------------------------------------
@@ -234,10 +129,6 @@ def add_exports_panel(gui: Any) -> dict[str, Any]:
     """Add the export buttons (inside the caller's Export folder); returns their handles:
     ``aem``, ``html``, ``video_format``, ``video_length``, ``video``, ``progress``,
     ``cancel``."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
     L = EXPORT_LABELS
     register_hints(
         {
@@ -281,7 +172,7 @@ class ExportsPanel:
     progress on the panel's bar and sends the download (``save_immediately``, as the CSV).
     """
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: TabPort) -> None:
         self._session = session
         self.handles: dict[str, Any] = session.gui.extra.get("exports", {})
         self._stop = threading.Event()  # the Cancel button's token for the running export
@@ -349,21 +240,18 @@ class ExportsPanel:
                     s.gui.status.content = f"{what[0].upper()}{what[1:]} was cancelled"
             except (ValueError, RuntimeError, TimeoutError, OSError) as exc:
                 self.last_error = f"{what} failed: {exc}"
-                with s._lock:
-                    if not s._closed:
-                        s._refuse(self.last_error)
+                s.refuse_input(self.last_error)
             finally:
-                s._ledger.release(s._tab, "export")
                 self._end()
 
-        s._start_export(job, nbytes, what)
+        s.start_export(job, nbytes, what)  # its memory reserved until the job returns
 
     # ---- the three exports -----------------------------------------------------------------
 
     def _shown(self) -> tuple[Scenario, Trajectory] | None:
         s = self._session
-        with s._lock:
-            if s.trajectory is None or s._closed:
+        with s.lock:
+            if s.trajectory is None or s.closed:
                 return None
             return s.scenario, s.trajectory
 
@@ -373,8 +261,6 @@ class ExportsPanel:
         if shown is None:
             return
         scn, traj = shown
-        from attitude_lab.viewer.compute.pool import AemExport  # the pool imports this module
-
         s = self._session
         self._run(
             lambda cancel: s.run_export(AemExport(scn, traj), cancel),
@@ -390,7 +276,7 @@ class ExportsPanel:
             return
         scn, traj = shown
         s = self._session
-        with s._lock:
+        with s.lock:
             view = s.view
             hidden = [k for k, box in s.gui.display.items() if not bool(box.value)]
         report = self._progress("Recording the lesson page")
@@ -416,8 +302,6 @@ class ExportsPanel:
     def video_times(self, duration: float) -> np.ndarray:
         """``(n,)`` frame times [s]: the whole run ``0 .. duration`` in the panel's video
         length at :data:`VIDEO_FPS`."""
-        from attitude_lab.viewer.offline.video import frame_times
-
         return frame_times(duration, fps=VIDEO_FPS, duration_s=self.video_length_s())
 
     def download_video(self) -> None:
@@ -433,20 +317,19 @@ class ExportsPanel:
         width, height = VIDEO_WIDTH, VIDEO_HEIGHT
         s = self._session
         nbytes = video_export_bytes(fmt, width=width, height=height, frames=len(times))
-        if nbytes > s._ledger.tab_budget:  # the ledger's own hint is about the trajectory
-            with s._lock:
-                s._refuse(
-                    f"a {fmt.upper()} of {len(times)} frames at {width}x{height} needs "
-                    f"~{nbytes / 2**20:.0f} MiB, above this server's limit of "
-                    f"{s._ledger.tab_budget / 2**20:.0f} MiB per tab: choose mp4 or a shorter "
-                    f"{EXPORT_LABELS['video_length']}"
-                )
+        if nbytes > s.tab_budget:  # the ledger's own hint is about the trajectory
+            s.refuse_input(
+                f"a {fmt.upper()} of {len(times)} frames at {width}x{height} needs "
+                f"~{nbytes / 2**20:.0f} MiB, above this server's limit of "
+                f"{s.tab_budget / 2**20:.0f} MiB per tab: choose mp4 or a shorter "
+                f"{EXPORT_LABELS['video_length']}"
+            )
             return
         report = self._progress("Rendering the video")
 
         def build(cancel: CancelToken) -> bytes:
             started = time.monotonic()
-            with s._lock:
+            with s.lock:
                 t_before, playing_before = s.clock.t, s.clock.playing
             s.frame_view(aspect=width / height)  # framed for the video, as `attitude video`
             warm = [False]
@@ -474,7 +357,7 @@ class ExportsPanel:
                     progress=report,
                 )
             finally:
-                if not s._closed:
+                if not s.closed:
                     s.frame_view(aspect=None)
                     s.set_time(t_before)
                     if playing_before:

@@ -15,11 +15,13 @@ parses, scientific notation included: viser's number boxes drop the ``e`` of ``1
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, TypedDict
+from typing import Any
 
 from attitude_lab.propagation.core.conversions import EULER_SEQUENCES
+from attitude_lab.viewer.compute.labels import LABELS, Labels
 from attitude_lab.viewer.compute.plots import PLOTS
 from attitude_lab.viewer.panels.exports import add_exports_panel
+from attitude_lab.viewer.panels.hints import apply_hints
 from attitude_lab.viewer.panels.lessons import add_dissipation_panel, add_lesson_panel
 from attitude_lab.viewer.panels.presentation import add_presentation_panel
 from attitude_lab.viewer.panels.readouts import add_readout_panels
@@ -28,74 +30,6 @@ from attitude_lab.viewer.panels.results_map import add_results_panel
 from attitude_lab.viewer.scene.views import CAMERA_FRAMES, ELEMENTS, VIEWS
 
 __all__ = ["LABELS", "GuiHandles", "Labels", "build_gui"]
-
-Labels3 = tuple[str, str, str]
-
-
-class Labels(TypedDict):
-    """Labels of :data:`LABELS`: one text per control, a tuple per group of components."""
-
-    preset: str
-    upload: str
-    moments: Labels3
-    axes: Labels3
-    mesh_mass: str
-    mesh_inertia: str
-    rates: Labels3
-    attitude_input: str
-    euler_sequence: str
-    euler: Labels3
-    quat: tuple[str, str, str, str]
-    torque: Labels3
-    method: str
-    rtol: str
-    atol: str
-    duration: str
-    step: str
-    play: str
-    pause: str
-    speed: str
-    time: str
-    loop: str
-    view: str
-    camera_frame: str
-    unwrap: str
-    screenshot: str
-    csv: str
-    toml: str
-
-
-#: Stable labels of the key controls (the browser tests' contract).
-LABELS: Labels = {
-    "preset": "Preset",
-    "upload": "Load scenario file",
-    "moments": ("I1 [kg m^2]", "I2 [kg m^2]", "I3 [kg m^2]"),
-    "axes": ("Axes a1 [deg]", "Axes a2 [deg]", "Axes a3 [deg]"),
-    "mesh_mass": "Mesh mass [kg]",
-    "mesh_inertia": "Inertia from mesh",
-    "rates": ("ωx [deg/s]", "ωy [deg/s]", "ωz [deg/s]"),
-    "attitude_input": "Attitude input",
-    "euler_sequence": "Euler sequence",
-    "euler": ("Euler a1 [deg]", "Euler a2 [deg]", "Euler a3 [deg]"),
-    "quat": ("qx", "qy", "qz", "qw"),
-    "torque": ("Mx [N m]", "My [N m]", "Mz [N m]"),
-    "method": "Method",
-    "rtol": "rtol",
-    "atol": "atol",
-    "duration": "Duration [s]",
-    "step": "Output step [s]",
-    "play": "Play",
-    "pause": "Pause",
-    "speed": "Speed factor [x]",
-    "time": "Time [s]",
-    "loop": "Loop",
-    "view": "View",
-    "camera_frame": "Camera frame",
-    "unwrap": "Unwrap Euler angles",
-    "screenshot": "Screenshot (PNG)",
-    "csv": "Download trajectory (CSV)",
-    "toml": "Download scenario (TOML)",
-}
 
 
 @dataclass
@@ -239,10 +173,7 @@ def build_gui(
         toml = gui.add_button(LABELS["toml"], icon="file-text")
         exports = add_exports_panel(gui)  # AEM, lesson page, video (viewer.panels.exports)
     results_map = add_results_panel(gui)  # Sweep results folder (viewer.panels.results_map)
-    # Last: tooltips for every control above (viewer.panels.hints imports this module's LABELS).
-    from attitude_lab.viewer.panels.hints import apply_hints
-
-    apply_hints(gui)
+    apply_hints(gui)  # last: tooltips for every control above
     return GuiHandles(
         status=status,
         progress=progress,

@@ -18,8 +18,8 @@ import logging
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from attitude_lab.viewer.compute.labels import LABELS
 from attitude_lab.viewer.compute.plots import PLOTS
-from attitude_lab.viewer.panels.gui import LABELS
 from attitude_lab.viewer.scene.views import ELEMENTS
 
 __all__ = ["HINTS", "apply_hints", "hint_for", "input_controls", "register_hints"]

@@ -27,9 +27,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from attitude_lab.propagation.scenarios.scenario import Scenario
-
-# viewer.compute.settings is imported inside the functions: it imports viewer.panels.gui, which
-# imports this.
+from attitude_lab.viewer.compute.settings import format_number, parse_number
+from attitude_lab.viewer.panels.hints import register_hints
 
 __all__ = [
     "LESSON_LABELS",
@@ -56,6 +55,7 @@ _NO_LESSON = (
     "*This scenario has no lesson.* The `lesson_*` presets each carry one: what to look at, "
     "a question and its answer."
 )
+
 _DISSIPATION_NOTE = (
     "Internal energy dissipation of a quasi-rigid body: h_N stays fixed while T decays "
     "(dT/dt = −λ |h × I⁻¹h|²) until the spin is about the major axis. 0 = rigid body; "
@@ -132,10 +132,6 @@ def add_lesson_panel(gui: Any) -> LessonPanel:
 
 def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
     """The ``Dissipation`` folder on ``gui``; its handles are stored in ``panel`` (returned)."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
     register_hints({LESSON_LABELS["dissipation_slider"]: _SLIDER_HINT})
     with gui.add_folder(LESSON_LABELS["dissipation_folder"], expand_by_default=False):
         panel.dissipation_slider = gui.add_slider(
@@ -220,8 +216,6 @@ class LessonController:
     def _on_dissipation(self, event: Any) -> None:
         if getattr(event, "client", None) is None or self.panel is None:
             return
-        from attitude_lab.viewer.compute.settings import parse_number
-
         field = self.panel.dissipation
         label = LESSON_LABELS["dissipation"]
         try:
@@ -258,8 +252,6 @@ class LessonController:
         if p is None:
             return
         if p.dissipation is not None:
-            from attitude_lab.viewer.compute.settings import format_number
-
             text = format_number(float(scenario.dissipation))
             self._dissipation_text = text
             self._dissipation_value = float(scenario.dissipation)

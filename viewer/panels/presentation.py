@@ -438,7 +438,7 @@ class PresentationController:
         path_t = _vertex_times(geom, path.shape[0])
         chunks = split_chunks(path.shape[0], chunk_size(path.shape[0]))
         colours = self._path_colours(path_t, coloured)
-        scene = self._scene._scene
+        scene = self._scene.api
         base = "/mom/body/trail"
         nodes = [
             scene.add_line_segments(

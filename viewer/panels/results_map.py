@@ -20,8 +20,8 @@ to the views; when the map is shown again a red ring marks the run opened last. 
 scale`` colours linearly or by log10 (:data:`COLOR_SCALES`; log refused for values <= 0).
 
 While the map is shown, the session frames the map again when the canvas aspect changes (a
-resize), as it does the views (:meth:`Session._reframe_if_resized
-<viewer.tab.session.Session._reframe_if_resized>`); the views asked for put the map away.
+resize), as it does the views (:meth:`CameraFraming.reframe_if_resized
+<viewer.tab.framing.CameraFraming.reframe_if_resized>`); the views asked for put the map away.
 
 Callbacks only record requests; :meth:`ResultsMap.tick` (from the session's loop tick) draws
 the map and moves the camera.
@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError, load_scenario_text
+from attitude_lab.viewer.panels.hints import register_hints
+from attitude_lab.viewer.panels.tab_port import TabPort
 from attitude_lab.viewer.scene.views import camera_basis
 from attitude_lab.viewer.server.security import UPLOAD_MAX_BYTES, bounded_problems
 from numpy.typing import NDArray
@@ -150,8 +152,9 @@ def parse_results(
     bytes that are not Parquet, more than ``max_rows`` rows or :data:`MAX_TABLE_BYTES`
     decompressed, a missing required column (:data:`REQUIRED_COLUMNS`), no numeric column.
     """
+    # pyarrow is optional (the sweeps' extra) and heavy: imported when a table is uploaded.
     import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # (with pyarrow above)
 
     if len(data) > max_bytes:
         raise ValueError(
@@ -395,10 +398,6 @@ def _fmt(x: float) -> str:
 def add_results_panel(gui: Any) -> dict[str, Any]:
     """Add the ``Sweep results`` folder (closed by default); returns its handles: ``upload``,
     ``x``, ``y``, ``color``, ``scale``, ``show``, ``info``."""
-    from attitude_lab.viewer.panels.hints import (
-        register_hints,  # here: viewer.panels.hints imports viewer.panels.gui, which imports us
-    )
-
     L = RESULTS_LABELS
     register_hints(
         {
@@ -439,7 +438,7 @@ class ResultsMap:
     the camera.
     """
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: TabPort) -> None:
         self._session = session
         self.handles: dict[str, Any] = session.gui.extra.get("results_map", {})
         self.table: ResultsTable | None = None
@@ -476,8 +475,7 @@ class ResultsMap:
         try:
             table = parse_results(bytes(f.content), source=shown)
         except ValueError as exc:
-            with self._session._lock:
-                self._session._refuse(f"cannot load {shown}: {exc}")
+            self._session.refuse_input(f"cannot load {shown}: {exc}")
             return
         self.load(table)
 
@@ -489,7 +487,7 @@ class ResultsMap:
         x = params[0] if params else axes[0]
         y = params[1] if len(params) > 1 else (metrics[0] if metrics and metrics[0] != x else x)
         c = next((m for m in metrics if m not in (x, y)), metrics[0] if metrics else x)
-        with s._lock:
+        with s.lock:
             self.table = table
             self._opened_row = None
             h = self.handles
@@ -501,12 +499,12 @@ class ResultsMap:
             self._want_camera = "map"
 
     def _on_axes(self) -> None:
-        with self._session._lock:
+        with self._session.lock:
             if self.table is not None:
                 self._want_draw = True
 
     def _on_show(self) -> None:
-        with self._session._lock:
+        with self._session.lock:
             shown = bool(self.handles["show"].value) and self.table is not None
             self._want_camera = "map" if shown else "views"
 
@@ -526,14 +524,13 @@ class ResultsMap:
             return
         try:
             scenario = scenario_of_row(table, row)
-            with s._lock:
-                s._admit(scenario)
+            with s.lock:
+                admitted = s.admit(scenario)
         except ValueError as exc:
-            with s._lock:
-                s._refuse(f"cannot open the run: {exc}")
+            s.refuse_input(f"cannot open the run: {exc}")
             return
-        s.load_scenario(scenario)
-        with s._lock:
+        s.load_scenario(scenario, admitted=admitted)
+        with s.lock:
             self.opened.append(table.run[row])
             self._opened_row = row
             self.handles["show"].value = False
@@ -554,7 +551,7 @@ class ResultsMap:
                 self._want_camera = "map"  # the browser has not reported its camera yet
         elif want == "views":
             self._set_visible(False)
-            self._session._set_camera(self._session.view)
+            self._session.set_camera(self._session.view)
 
     def frame_map(self) -> None:
         """Frame the map again for the canvas (the session saw its aspect change)."""
@@ -607,7 +604,7 @@ class ResultsMap:
         try:
             pts = map_points(table, h["x"].value, h["y"].value, h["color"].value, color_scale=scale)
         except ValueError as exc:
-            self._session._refuse(str(exc))
+            self._session.refuse_input(str(exc))
             if scale != "linear":  # the refused scale is not left on screen: linear, next tick
                 h["scale"].value = "linear"
                 self._want_draw = True

@@ -40,21 +40,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from attitude_lab.propagation.analysis.polhode import (
-    energy_ellipsoid_mesh,
-    momentum_sphere_mesh,
-    separatrices,
-)
 from attitude_lab.propagation.core.quaternion import (
     quat_conjugate,
     quat_from_axis_angle,
     quat_multiply,
 )
-from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.viewer.compute.frames import wxyz_of
+from attitude_lab.viewer.compute.geometry import (
+    MARKER_RADIUS_RANGE,
+    MOMENTUM_RADIUS,
+    DisplayGeometry,
+)
 from attitude_lab.viewer.compute.playback import rotate_vector
+from attitude_lab.viewer.compute.poinsot import hull_points
 from attitude_lab.viewer.scene.poinsot_view import ELEMENTS as POINSOT_ELEMENTS
-from attitude_lab.viewer.scene.poinsot_view import PoinsotView, hull_points
+from attitude_lab.viewer.scene.poinsot_view import PoinsotView
 from attitude_lab.viewer.server.fastpose import set_position, set_prop, set_wxyz
 from numpy.typing import NDArray
 
@@ -72,7 +72,6 @@ __all__ = [
     "frame_view",
     "load_spacecraft_model",
     "mesh_resource",
-    "prepare_geometry",
 ]
 
 log = logging.getLogger(__name__)
@@ -84,16 +83,11 @@ CAMERA_FRAMES = ("inertial", "body", "momentum")
 # Default placements (the 16:9 side-by-side layout); frame_view moves them per window.
 SPACECRAFT_CENTER = np.array([0.0, 4.2, 0.0])
 MOMENTUM_CENTER = np.array([0.0, -4.2, 0.0])
-#: Radius [scene m] that the largest of |h0|, max |h_B| over the run and the ellipsoid's
-#: semi-axes is drawn at (so a torque spiral stays inside the framed view).
-MOMENTUM_RADIUS = 2.6
 #: An arrow tip moving less than this [scene m] is not re-sent (far below a pixel: the views
 #: span about 6 scene m of a canvas of at most a few thousand pixels).
 TIP_RESOLUTION = 1e-4
 #: Length [scene m] of the momentum-space axes (a little beyond the surfaces).
 MOMENTUM_AXIS_LENGTH = 2.95
-#: Length [scene m] of the omega and h arrows at their largest magnitude over the run.
-ARROW_LENGTH = 3.0
 INERTIAL_AXIS_LENGTH = 3.8
 BODY_AXIS_LENGTH = 2.2
 #: Radius [scene m] of a sphere holding the turning body: mesh (3.44 m), arrows, body axes.
@@ -115,16 +109,8 @@ CAPTION_GAP = 0.35
 CAPTION_HEIGHT = 0.5
 CAPTION_FRACTION = 0.03
 CAPTION_GAP_NDC = 0.03
-#: Current-h_B marker radius: this fraction of the path's extent, within [min, max] scene m.
-MARKER_FRACTION = 0.06
-MARKER_RADIUS_RANGE = (0.02, 0.12)
 #: h_B path line width [px]: constant on screen whatever the zoom (a line, not a tube).
 PATH_WIDTH_PX = 2.5
-#: Most points of the h_B path line (a 3D line needs no more to look smooth).
-PATH_POINTS = 3000
-#: The path is drawn 1.5 % outside its true radius so the translucent surfaces it lies on
-#: (it is their intersection) do not hide or tint it.
-PATH_LIFT = 1.015
 
 GREEN = (40, 170, 70)
 BLUE = (50, 110, 230)
@@ -167,7 +153,7 @@ def load_spacecraft_model(path: str | os.PathLike[str] | None = None) -> Spacecr
 
     A box and a logged warning (naming the reason) if the mesh cannot be found or read.
     """
-    import trimesh
+    import trimesh  # heavy (scipy, networkx...): imported when the mesh is loaded, once
 
     where = str(path) if path is not None else f"{MESH_PACKAGE}/{MESH_NAME}"
     try:
@@ -180,100 +166,6 @@ def load_spacecraft_model(path: str | os.PathLike[str] | None = None) -> Spacecr
     box = trimesh.creation.box(extents=(1.2, 1.0, 1.4))
     box.visual.face_colors = (200, 170, 60, 255)
     return SpacecraftModel(glb=box.export(file_type="glb"), mesh=box, source=FALLBACK_SOURCE)
-
-
-@dataclass(frozen=True)
-class DisplayGeometry:
-    """Everything the scene needs from one trajectory, computed off the GUI path (worker thread).
-
-    Arrays in scene units (momentum space already multiplied by ``scale``), float32 where they
-    go to the browser as they are.
-    """
-
-    scale: float  # scene metres per N m s in the momentum view
-    ellipsoid: tuple[NDArray[np.float32], NDArray[np.uint32]]
-    sphere: tuple[NDArray[np.float32], NDArray[np.uint32]]
-    separatrices: NDArray[np.float32]  # (K, 2, 3) segments
-    path: NDArray[np.float32]  # (M, 2, 3) segments of the h_B path
-    omega_scale: float  # arrow metres per rad/s
-    h_scale: float  # arrow metres per N m s
-    sphere_first: bool = False  # the sphere lies mostly inside the ellipsoid: draw it first
-    marker_radius: float = MARKER_RADIUS_RANGE[1]  # scene m, relative to the path's extent
-    prescribed: bool = False  # a prescribed rate history: momentum space does not apply
-    path_t: NDArray[np.float64] | None = None  # (M + 1,) times [s] of the path's vertices
-
-
-def _segments(points: NDArray[np.float64]) -> NDArray[np.float32]:
-    return np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
-
-
-def prepare_geometry(
-    traj: Trajectory, *, mesh_resolution: tuple[int, int] = (40, 80), prescribed: bool = False
-) -> DisplayGeometry:
-    """Momentum-space geometry of ``traj`` (Vincenzi sec. 3): surfaces of the initial state.
-
-    The ellipsoid ``h^T I^-1 h = 2 T0`` and sphere ``|h| = |h0|`` are built by
-    :mod:`propagation.analysis.polhode` in principal axes and returned in body axes; under torque
-    they
-    remain those of the initial state and the path leaves them (Vincenzi Fig. 8). The scale
-    fits the largest of them and of ``max |h_B|`` into :data:`MOMENTUM_RADIUS`. ``prescribed``:
-    the rates are a prescribed history (Patera's kinematics), not torque-free dynamics, so the
-    scene says the view does not apply instead of drawing the surfaces.
-    """
-    h_B = traj.h_B
-    T0 = float(traj.T[0])
-    h0 = float(traj.h_norm[0])
-    inertia = traj.inertia_B
-    moments = np.linalg.eigvalsh(inertia)
-    semi_max = float(np.sqrt(2.0 * T0 * moments[-1])) if T0 > 0 else h0
-    reach = max(h0, semi_max, float(np.max(traj.h_norm)))
-    scale = MOMENTUM_RADIUS / reach if reach > 0 else 1.0
-    n_lat, n_lon = mesh_resolution
-    if T0 > 0 and h0 > 0:
-        ev, ef = energy_ellipsoid_mesh(inertia, T0, n_lat=n_lat, n_lon=n_lon)
-        sv, sf = momentum_sphere_mesh(h0, n_lat=n_lat, n_lon=n_lon)
-        seps = separatrices(inertia, T0)
-    else:  # a body at rest: nothing to draw in momentum space
-        ev, ef = np.zeros((3, 3)), np.array([[0, 1, 2]])
-        sv, sf = ev, ef
-        seps = []
-    sep_segments = (
-        np.concatenate([_segments(c * scale) for c in seps])
-        if seps
-        else np.zeros((1, 2, 3), np.float32)
-    )
-    stride = max(1, int(np.ceil(h_B.shape[0] / PATH_POINTS)))
-    path_pts = h_B[::stride]
-    path_t = traj.t[::stride]
-    if (h_B.shape[0] - 1) % stride:
-        path_pts = np.vstack([path_pts, h_B[-1:]])
-        path_t = np.concatenate([path_t, traj.t[-1:]])
-    w_max = float(np.max(np.linalg.norm(traj.omega_B, axis=-1)))
-    h_max = float(np.max(traj.h_norm))
-    # Transparent meshes at one origin are drawn in creation order, each writing depth: a
-    # surface drawn after one that encloses it is hidden. Draw the inner one first.
-    sphere_first = False
-    if T0 > 0 and h0 > 0:
-        inv = np.linalg.inv(inertia)
-        inside = np.einsum("ni,ij,nj->n", sv, inv, sv) < 2.0 * T0
-        sphere_first = bool(np.mean(inside) > 0.5)
-    extent = float(np.max(np.ptp(path_pts, axis=0))) * scale if path_pts.shape[0] > 1 else 0.0
-    lo, hi = MARKER_RADIUS_RANGE
-    return DisplayGeometry(
-        scale=scale,
-        ellipsoid=((ev * scale).astype(np.float32), ef.astype(np.uint32)),
-        sphere=((sv * scale).astype(np.float32), sf.astype(np.uint32)),
-        separatrices=sep_segments,
-        path=_segments(path_pts * scale * PATH_LIFT)
-        if path_pts.shape[0] > 1
-        else np.zeros((1, 2, 3), np.float32),
-        omega_scale=ARROW_LENGTH / w_max if w_max > 0 else 0.0,
-        h_scale=ARROW_LENGTH / h_max if h_max > 0 else 0.0,
-        sphere_first=sphere_first,
-        marker_radius=float(np.clip(MARKER_FRACTION * extent, lo, hi)),
-        prescribed=bool(prescribed),
-        path_t=np.asarray(path_t, dtype=np.float64) if path_pts.shape[0] > 1 else None,
-    )
 
 
 def _align_to_z(v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -527,6 +419,8 @@ class SceneHandles:
 
     def __init__(self, scene: Any, model: SpacecraftModel) -> None:
         self._scene = scene
+        #: The client's scene API (viser's ``SceneApi``): for nodes a panel adds of its own.
+        self.api = scene
         s = scene
         self.sc = s.add_frame("/sc", show_axes=False, position=SPACECRAFT_CENTER)
         self.body = s.add_frame("/sc/body", show_axes=False)
