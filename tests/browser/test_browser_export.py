@@ -173,14 +173,14 @@ def test_invariant_uploading_an_invalid_file_is_refused_visibly(tab):
 def test_invariant_long_propagation_shows_progress_and_newest_settings_win(tab, monkeypatch):
     import functools
 
-    import attitude_lab.viewer.tab.session as session_module
+    import attitude_lab.viewer.tab.changes as changes_module
 
     # A compute of several seconds, beyond the server's CPU budget (tested on its own in
     # tests/test_fairness.py): lift the budget for this tab so the bar stays up long enough.
     monkeypatch.setattr(
-        session_module,
+        changes_module,
         "admit_compute",
-        functools.partial(session_module.admit_compute, budget_s=float("inf")),
+        functools.partial(changes_module.admit_compute, budget_s=float("inf")),
     )
     session, page = ready_tab(tab)
     # The dzhanibekov body spins at 2 rad/s: scipy's pure-Python RK45 takes many small steps.

@@ -1,7 +1,7 @@
 """The panel's extra exports: CCSDS AEM, the lesson page (HTML) and a video of the playback.
 
 Three buttons in the panel's Export folder (:func:`add_exports_panel`), each a one-click
-download built on the tab's export thread (``Session._start_export``: one export per tab, a
+download built on the tab's export thread (``TabExports.start``: one export per tab, a
 repeated click merged into the running one, its memory reserved in the server's
 :class:`~viewer.compute.budget.MemoryLedger` first and refused with a message when over budget):
 
@@ -244,7 +244,7 @@ class ExportsPanel:
             finally:
                 self._end()
 
-        s.start_export(job, nbytes, what)  # its memory reserved until the job returns
+        s.exports.start(job, nbytes, what)  # its memory reserved until the job returns
 
     # ---- the three exports -----------------------------------------------------------------
 
@@ -263,7 +263,7 @@ class ExportsPanel:
         scn, traj = shown
         s = self._session
         self._run(
-            lambda cancel: s.run_export(AemExport(scn, traj), cancel),
+            lambda cancel: s.exports.run(AemExport(scn, traj), cancel),
             name=f"{scn.name}.aem",
             nbytes=len(traj) * AEM_BYTES_PER_SAMPLE,
             what="this AEM export",

@@ -261,7 +261,7 @@ class ReferenceController:
             if self.enabled and (p is None or getattr(p, "reference", None) is None):
                 self._waiting = True
                 self._request_compute()
-            s.request_redraw()  # the tick shows the ghost, the plots and the readout
+            s.playback.request_redraw()  # the tick shows the ghost, the plots and the readout
 
     def _request_compute(self) -> None:
         """Recompute the newest settings with the reference (session lock held)."""

@@ -551,7 +551,7 @@ class ResultsMap:
                 self._want_camera = "map"  # the browser has not reported its camera yet
         elif want == "views":
             self._set_visible(False)
-            self._session.set_camera(self._session.view)
+            self._session.framing.set_camera(self._session.view)
 
     def frame_map(self) -> None:
         """Frame the map again for the canvas (the session saw its aspect change)."""
@@ -709,5 +709,5 @@ class ResultsMap:
         except (AssertionError, ValueError):
             log.debug("camera not ready", exc_info=True)
             return False
-        self._session.framed_map(aspect)
+        self._session.framing.framed_map(aspect)
         return True

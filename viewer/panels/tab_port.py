@@ -19,7 +19,62 @@ from attitude_lab.propagation.scenarios.scenario import Scenario
 from attitude_lab.viewer.compute.budget import AdmittedChange
 from attitude_lab.viewer.compute.export import AemExport, CsvExport
 
-__all__ = ["TabPort"]
+__all__ = ["Camera", "DisplayRequests", "ExportRunner", "TabPort"]
+
+
+class Camera(Protocol):
+    """Where the tab's camera looks (implemented by :class:`viewer.tab.framing.CameraFraming`)."""
+
+    def set_camera(
+        self, view: str, *, aspect: float | None = None, camera_frame: str | None = None
+    ) -> None:
+        """Frame ``view`` for the canvas (lock held)."""
+        ...
+
+    def framed_map(self, aspect: float) -> None:
+        """The results map turned the camera to itself for ``aspect``."""
+        ...
+
+
+class ExportRunner(Protocol):
+    """The tab's one export at a time (implemented by :class:`viewer.tab.exports.TabExports`)."""
+
+    def start(self, job: Callable[[CancelToken], None], nbytes: int, what: str) -> None:
+        """Run ``job`` as the tab's one export, its ``nbytes`` reserved until it returns."""
+        ...
+
+    def run(self, job: CsvExport | AemExport, cancel: CancelToken) -> bytes:
+        """Build an export's bytes, in a worker process when the app has a pool."""
+        ...
+
+
+class DisplayRequests(Protocol):
+    """The display changes a tab's loop applies on its next tick (recorded, never drawn, here:
+    implemented by :class:`viewer.tab.playback.TabPlayback`)."""
+
+    def request_redraw(self) -> None:
+        """The next tick shows the pose, the plots and the readouts again."""
+        ...
+
+    def request_view(self) -> None:
+        """The next tick shows the view, its titles and its framing again (lock held)."""
+        ...
+
+    def request_time(self, t: float) -> None:
+        """Pause at simulation time ``t`` [s]; the pose, slider and plots follow on the tick."""
+        ...
+
+    def request_visible(self, key: str, visible: bool) -> None:
+        """Show or hide scene element ``key`` on the next tick."""
+        ...
+
+    def request_replot(self) -> None:
+        """The Euler sequence or the unwrap choice changed: the next tick rebuilds the plots."""
+        ...
+
+    def take_visibility_requests(self) -> dict[str, bool]:
+        """The display toggles asked for since the last tick (and forget them; lock held)."""
+        ...
 
 
 class TabPort(Protocol):
@@ -34,6 +89,21 @@ class TabPort(Protocol):
     camera_frame: str
     clock: Any
     pose_updates: int
+
+    @property
+    def playback(self) -> DisplayRequests:
+        """The display changes the tab's next tick applies."""
+        ...
+
+    @property
+    def framing(self) -> Camera:
+        """The tab's camera."""
+        ...
+
+    @property
+    def exports(self) -> ExportRunner:
+        """The tab's export runner."""
+        ...
 
     @property
     def scenario_label(self) -> str:
@@ -100,38 +170,8 @@ class TabPort(Protocol):
         """Replace the whole scenario and recompute."""
         ...
 
-    def request_redraw(self) -> None:
-        """The next tick shows the pose, the plots and the readouts again."""
-        ...
-
-    def request_view(self) -> None:
-        """The next tick shows the view, its titles and its framing again."""
-        ...
-
-    def take_visibility_requests(self) -> dict[str, bool]:
-        """The display toggles asked for since the last tick (and forget them)."""
-        ...
-
     def show_prepared(self, prepared: Any) -> None:
         """Put ``prepared`` on the scene, plots and readouts (lock held)."""
-        ...
-
-    def set_camera(
-        self, view: str, *, aspect: float | None = None, camera_frame: str | None = None
-    ) -> None:
-        """Frame ``view`` for the canvas (lock held)."""
-        ...
-
-    def framed_map(self, aspect: float) -> None:
-        """The results map turned the camera to itself for ``aspect``."""
-        ...
-
-    def start_export(self, job: Callable[[CancelToken], None], nbytes: int, what: str) -> None:
-        """Run ``job`` as the tab's one export, its ``nbytes`` reserved until it returns."""
-        ...
-
-    def run_export(self, job: CsvExport | AemExport, cancel: CancelToken) -> bytes:
-        """Build an export's bytes, in a worker process when the app has a pool."""
         ...
 
     def frame_view(self, *, aspect: float | None = None) -> None:

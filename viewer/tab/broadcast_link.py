@@ -109,7 +109,7 @@ class BroadcastLink:
             set_quiet(self.broadcast, False)
             self.session.refuse_input(str(exc))
             return
-        self.session.request_redraw()  # publish the current frame on the next tick
+        self.session.playback.request_redraw()  # publish the current frame on the next tick
 
     def _on_follow(self, event: Any) -> None:
         if event.client is None:
@@ -208,7 +208,7 @@ class BroadcastLink:
         own, self._held = (self._held or s.prepared), None
         if own is not None:
             s.show_prepared(own)  # own geometry, plots, time and status again
-        s.request_view()  # own view, titles and framing on this same tick
+        s.playback.request_view()  # own view, titles and framing on this same tick
         if self.refusal is None and self._offered:
             self._offer(True)  # the readout of the broadcast instead of the follow one
 
@@ -222,7 +222,7 @@ class BroadcastLink:
             aspect = 0.0
         view = (frame.view, frame.camera_frame, aspect)
         with s.client.atomic():
-            visible = s.take_visibility_requests()
+            visible = s.playback.take_visibility_requests()
             for key, shown in visible.items():  # the follower's own display toggles
                 scene.set_visible(key, shown)
             if self._shown is not p:
@@ -234,7 +234,7 @@ class BroadcastLink:
                 self._posed = None
                 scene.set_view(frame.view)
                 scene.set_titles(frame.camera_frame)
-                s.set_camera(frame.view, camera_frame=frame.camera_frame)
+                s.framing.set_camera(frame.view, camera_frame=frame.camera_frame)
             readout = (frame.label, frame.t, frame.view)
             if readout != self._readout and now - self._last_readout >= READOUT_INTERVAL_S:
                 self._last_readout, self._readout = now, readout

@@ -58,7 +58,8 @@ class PlaybackTab(TabPort, Protocol):
 
 
 class TabPlayback:
-    """The playback of one tab and the display requests waiting for its tick (lock held).
+    """The playback of one tab and the display requests waiting for its tick (lock held);
+    its ``request_*`` methods are :class:`~viewer.panels.tab_port.DisplayRequests`.
 
     ``tab``: the session; ``readouts``, ``reference``, ``presentation``, ``broadcast``: its
     panels' controllers, shown at the playback time by :meth:`show_time`.
@@ -107,6 +108,35 @@ class TabPlayback:
             if g.speed.min > speed:
                 g.speed.min = speed
             controls.set_quiet(g.speed, speed)
+
+    # ---- requests (callbacks and setters; the tick applies them) ---------------------------
+
+    def request_redraw(self) -> None:
+        with self._tab.lock:
+            self.want_time = True
+
+    def request_view(self) -> None:
+        self.want_view = True
+
+    def request_time(self, t: float) -> None:
+        with self._tab.lock:
+            self._tab.set_playing(False)
+            self.clock.seek(t)
+            self.want_time = True
+
+    def request_visible(self, key: str, visible: bool) -> None:
+        with self._tab.lock:
+            self.want_visible[key] = bool(visible)
+
+    def request_replot(self) -> None:
+        with self._tab.lock:
+            self.plots_dirty = True
+
+    def take_visibility_requests(self) -> dict[str, bool]:
+        visible, self.want_visible = self.want_visible, {}
+        return visible
+
+    # ---- the tick --------------------------------------------------------------------------
 
     def start_tick(self, now: float) -> float:
         """A loop tick began at ``now``: the wall time [s] since the last one."""
@@ -203,7 +233,7 @@ class TabPlayback:
         if view:
             tab.scene.set_view(tab.view)
             tab.scene.set_titles(tab.camera_frame)
-            tab.set_camera(tab.view)
+            tab.framing.set_camera(tab.view)
         if view or force is not None:
             self.show_time(force=bool(force))
         tab.ready.notify_all()

@@ -2,10 +2,11 @@
 
 The logic lives in modules named after it: :mod:`viewer.compute.settings` (GUI values parsed
 into a scenario), :mod:`viewer.panels.controls` (a scenario shown in the controls, read back),
-:mod:`viewer.tab.compute` (the compute request and a failure's message),
-:mod:`viewer.tab.exports` (the export runner), :mod:`viewer.tab.framing` (the camera),
-:mod:`viewer.tab.loading` (presets, uploads), :class:`viewer.panels.plots.PlotView` (the plots)
-and the panels' controllers, which see the tab through :class:`~viewer.panels.tab_port.TabPort`.
+:mod:`viewer.tab.compute` (requests and answers), :mod:`viewer.tab.playback` (the tick),
+:mod:`viewer.tab.wiring` (the controls' callbacks), :mod:`viewer.tab.exports` (the export
+runner), :mod:`viewer.tab.framing` (the camera), :mod:`viewer.tab.loading` (presets, uploads),
+:mod:`viewer.tab.refusals` and the panels' controllers, which see the tab through
+:class:`~viewer.panels.tab_port.TabPort` (the public methods below).
 
 Flow of a change (GUI callback or :meth:`Session.apply`): :meth:`Session.record` builds the
 candidate :class:`~propagation.scenarios.scenario.Scenario` (an unphysical value is refused
@@ -24,37 +25,20 @@ it. A session no loop ticks (driven by hand, as in the unit tests) applies it at
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import threading
 import time
-from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import Any
 
-from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.dispatch import METHODS
-from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError, list_presets
-from attitude_lab.viewer.compute.budget import (
-    COMPUTE_BYTES_PER_SAMPLE,
-    HELD_BYTES_PER_SAMPLE,
-    AdmittedChange,
-    BudgetExceeded,
-    MemoryLedger,
-    admit_compute,
-    estimate_change,
-)
-from attitude_lab.viewer.compute.display import (
-    Prepared,
-    format_diagnostics,
-)
-from attitude_lab.viewer.compute.export import AemExport, CsvExport
+from attitude_lab.propagation.scenarios.scenario import Scenario, list_presets
+from attitude_lab.viewer.compute.budget import AdmittedChange, BudgetExceeded, MemoryLedger
+from attitude_lab.viewer.compute.display import Prepared, format_diagnostics
 from attitude_lab.viewer.compute.playback import PlaybackClock
 from attitude_lab.viewer.compute.pool import ComputePool
-from attitude_lab.viewer.compute.settings import file_label, scenario_with
-from attitude_lab.viewer.compute.worker import ComputeOutcome, LatestOnlyRunner
 from attitude_lab.viewer.panels import controls
 from attitude_lab.viewer.panels.exports import ExportsPanel
 from attitude_lab.viewer.panels.gui import GuiHandles, build_gui
@@ -73,33 +57,22 @@ from attitude_lab.viewer.scene.views import (
 )
 from attitude_lab.viewer.server.broadcast import BroadcastHub
 from attitude_lab.viewer.server.fastpose import connection_closed
-from attitude_lab.viewer.server.security import RateLimitedLog, bounded_problems
 from attitude_lab.viewer.tab.broadcast_link import BroadcastLink
-from attitude_lab.viewer.tab.compute import error_message, run_compute
+from attitude_lab.viewer.tab.changes import TabChanges
+from attitude_lab.viewer.tab.compute import TabCompute
 from attitude_lab.viewer.tab.exports import TabExports
 from attitude_lab.viewer.tab.framing import CameraFraming
 from attitude_lab.viewer.tab.loading import load_preset
 from attitude_lab.viewer.tab.playback import TabPlayback
+from attitude_lab.viewer.tab.refusals import Refusals
 from attitude_lab.viewer.tab.wiring import wire_controls
 
 __all__ = ["Session"]
 
 log = logging.getLogger(__name__)
 
-#: Plot cursor refresh interval while playing [s] (each refresh re-sends the visible plots).
-CURSOR_INTERVAL_S = 1.0
-#: Time-slider refresh interval while playing [s].
-SLIDER_INTERVAL_S = 0.1
 #: A compute running longer than this shows the progress bar [s].
 PROGRESS_AFTER_S = 0.15
-#: A session not ticked for this long has no loop: display requests are applied at once [s].
-LOOP_IDLE_S = 0.5
-#: Longest a public setter waits for the loop to show its request [s] (it ticks at 40 Hz).
-SCENE_WAIT_S = 2.0
-#: Longest refusal shown in the status line and the pop-up [characters].
-_MAX_REFUSAL_CHARS = 2000
-#: Pop-ups for refusals at most this often [s] (the status line always shows the newest).
-_NOTICE_INTERVAL_S = 1.0
 
 
 class Session:
@@ -127,13 +100,10 @@ class Session:
         # executor: accepted for compatibility and ignored: each tab computes on its own thread
         # (worker.LatestOnlyRunner); pool: that thread hands the compute to a worker process.
         del executor
-        self._pool = pool
         self.client = client
         self._ledger = ledger if ledger is not None else MemoryLedger()
         self._tab = int(getattr(client, "client_id", id(self)))
         self.exports = TabExports(self, self._ledger, self._tab, pool)
-        self._refusal_log = RateLimitedLog(log)
-        self._last_notice = -math.inf
         self.scenario: Scenario = scenario
         self.trajectory: Trajectory | None = None
         self.generation = 0
@@ -144,19 +114,17 @@ class Session:
         self.clock = PlaybackClock(t_start=0.0, t_end=float(scenario.duration), speed=1.0)
         self._lock = threading.RLock()
         self._ready = threading.Condition(self._lock)
-        self._draft: Scenario = scenario  # newest valid settings requested
-        self._shown_seq = 0  # newest request whose outcome (result or error) is on screen
-        self._compute_started: float | None = None
         self._closed = False
         self.pose_updates = 0  # animation frames sent (for the benchmark's rate figure)
         self.skipped_ticks = 0  # loop ticks skipped while this tab's lock was busy
         self.held_frames = 0  # playing frames skipped: the last one was not sent yet
         self.presets = [name for name, _ in list_presets()]
         self.mesh = model.mesh  # the spacecraft mesh (its inertia button)
-        self._preset = preset
-        # What the status calls the scenario: a preset, a file, "edited from ..." after edits.
-        self._origin = preset if preset is not None else file_label(scenario)
-        self._edited = False
+        # The newest valid settings asked for and where they came from (viewer.tab.changes).
+        self._changes = TabChanges(
+            self, scenario, preset=preset, presets=self.presets, ledger=self._ledger,
+            tab_id=self._tab,
+        )  # fmt: skip
         with client.atomic():
             self.gui: GuiHandles = build_gui(
                 client.gui, presets=self.presets, methods=list(METHODS), preset=preset,
@@ -170,20 +138,22 @@ class Session:
             # Lecturer's broadcast: panel, claim of a lecturer link, follow.
             self._broadcast = BroadcastLink(self, broadcast, lecturer_token)
         self._readouts = ReadoutController(self.gui)  # Physics and Conventions readouts
+        self._refusals = Refusals(client, self.gui.status, self._tab)
         # Presenter sizes, light/dark theme, polhode trail (viewer.panels.presentation).
         self.presentation = PresentationController(
-            client, self.scene, self.gui.extra["presentation"], redraw=self.request_redraw,
+            client, self.scene, self.gui.extra["presentation"],
+            redraw=self._redraw,
             path_visible=lambda: bool(self.gui.display["path"].value),
         )  # fmt: skip
         # Lesson panel and dissipation field: edits recorded like any control.
-        self._lessons = LessonController(
+        self.lessons = LessonController(
             self.gui.extra.get("lessons"), record=self.record, refuse=self.refuse_input
         )
         self.playback = TabPlayback(
             self, self.clock, readouts=self._readouts, reference=self._reference,
             presentation=self.presentation, broadcast=self._broadcast,
         )  # fmt: skip
-        self._show_scenario(scenario)
+        self._changes.show(scenario)
         self._wire()
         self.exports_panel = ExportsPanel(self)  # AEM, lesson page and video buttons
         self.results_map = ResultsMap(self)  # Sweep results folder: map, click opens a run
@@ -191,11 +161,11 @@ class Session:
             client, self.scene, lambda: self.results_map, lambda: self.camera_frame
         )
         self._apply_plot_visibility()
-        self.set_camera(self.view)  # construction builds the scene: no loop ticks it yet
-        self._runner: LatestOnlyRunner[AdmittedChange, Prepared] = LatestOnlyRunner(
-            self._compute, self._on_result, on_start=self._on_start, cancellable=True,
-            niceness=lambda change: change.niceness, name=f"compute-{self._tab}",
-        )  # fmt: skip
+        self.framing.set_camera(self.view)  # construction builds the scene: no loop ticks it yet
+        self.compute = TabCompute(
+            self, reference=self._reference, ledger=self._ledger, tab_id=self._tab, pool=pool
+        )
+        self._runner = self.compute.runner
         with self._lock:
             try:
                 self._runner.submit(self.admit(scenario))
@@ -217,7 +187,7 @@ class Session:
     @property
     def draft(self) -> Scenario:
         """The newest valid settings asked for (computed or being computed)."""
-        return self._draft
+        return self._changes.draft
 
     @property
     def prepared(self) -> Prepared | None:
@@ -247,12 +217,12 @@ class Session:
         """
         if self.record(changes) is not None:
             with self._lock:
-                self._show_scenario(self._draft, changes=changes)
+                self._changes.show(self._changes.draft, changes=changes)
 
     def set_time(self, t: float) -> None:
         """Pause playback and show simulation time ``t`` [s] (clamped to the run)."""
         with self._lock:
-            self.request_time(t)
+            self.playback.request_time(t)
             self.playback.await_scene()
 
     def set_view(self, view: str) -> None:
@@ -291,7 +261,7 @@ class Session:
         deadline = time.monotonic() + timeout
         with self._ready:
             while (
-                self._shown_seq < self._runner.latest_seq
+                self.compute.shown_seq < self._runner.latest_seq
                 or self.playback.plots_dirty
                 or self.playback.requested()
             ):
@@ -343,42 +313,16 @@ class Session:
             if not self._closed:
                 self._refuse(message)
 
+    # The settings (viewer.tab.changes): what TabPort's methods do is documented there.
+
     def admit(self, scenario: Scenario) -> AdmittedChange:
-        """Price a compute of ``scenario`` (CPU and memory), reserve its memory and return it
-        with its work estimate; :class:`~viewer.compute.budget.BudgetExceeded` (a
-        ``ValueError`` naming what to change) if it is over a budget."""
-        est = admit_compute(scenario, tab_budget=self._ledger.tab_budget)
-        nbytes = est.samples * COMPUTE_BYTES_PER_SAMPLE + self._reference.extra_bytes(scenario)
-        self._ledger.reserve(self._tab, "compute", nbytes, what="this change")
-        return AdmittedChange(scenario, est)
+        return self._changes.admit(scenario)
 
     def record(self, changes: dict[str, Any]) -> int | None:
-        """Validate ``changes`` on the newest settings and queue a compute; None if refused."""
-        with self._lock:
-            if self._closed:
-                return None
-            try:
-                candidate = scenario_with(self._draft, changes)
-                admitted = self.admit(candidate)  # over budget: refused like a bad value
-            except ValueError as exc:
-                msg = exc.problems if isinstance(exc, ScenarioError) else [str(exc)]
-                self._refuse([str(m) for m in msg])
-                self.revert_controls()
-                return None
-            self._draft, self._edited = candidate, True
-            controls.show_tensor(self.gui, candidate.inertia_B)
-            return self._runner.submit(admitted)
+        return self._changes.record(changes)
 
     def recompute(self) -> bool:
-        """Admit and compute the newest settings again; False if refused."""
-        with self._lock:
-            try:
-                admitted = self.admit(self._draft)
-            except ValueError as exc:
-                self._refuse(str(exc))
-                return False
-            self._runner.submit(admitted)
-            return True
+        return self._changes.recompute()
 
     def load_scenario(
         self,
@@ -387,77 +331,25 @@ class Session:
         preset: str | None = None,
         admitted: AdmittedChange | None = None,
     ) -> None:
-        """Replace the whole scenario (preset or uploaded file) and recompute; ``admitted``:
-        the change as the caller admitted it (else it is estimated, unbudgeted, here)."""
-        with self._lock:
-            self._draft, self._preset, self._edited = scenario, preset, False
-            self._origin = preset if preset is not None else file_label(scenario)
-            self.playback.auto_speed = True
-            self._show_scenario(scenario)
-            self._runner.submit(admitted if admitted is not None else estimate_change(scenario))
+        """Replace the whole scenario (preset or uploaded file) and recompute."""
+        self._changes.load(scenario, preset=preset, admitted=admitted)
 
     def revert_controls(self) -> None:
-        """After a refusal: every control shows the last valid settings again (the message
-        stays in the status line until the next valid change)."""
-        try:
-            self._show_scenario(self._draft)
-        except Exception:  # a closing tab must not break the callback
-            log.debug("reverting the controls failed", exc_info=True)
+        self._changes.revert_controls()
 
-    def request_redraw(self) -> None:
-        """A display setting changed: the next tick shows the pose, plots and readouts."""
-        with self._lock:
-            self.playback.want_time = True
+    def submit(self, change: AdmittedChange) -> int:
+        """Queue ``change`` on the tab's compute (the newest one wins)."""
+        return self._runner.submit(change)
 
-    def request_view(self) -> None:
-        """The next tick shows the view, its titles and framing again (lock held)."""
-        self.playback.want_view = True
-
-    def request_time(self, t: float) -> None:
-        """Pause at simulation time ``t`` [s]; the pose, slider and plots follow on the tick."""
-        with self._lock:
-            self.set_playing(False)
-            self.clock.seek(t)
-            self.playback.want_time = True
-
-    def request_visible(self, key: str, visible: bool) -> None:
-        """Show or hide scene element ``key`` on the next tick."""
-        with self._lock:
-            self.playback.want_visible[key] = bool(visible)
-
-    def request_replot(self) -> None:
-        """The Euler sequence or the unwrap choice changed: the next tick rebuilds the plots."""
-        with self._lock:
-            self.playback.plots_dirty = True
+    def reference_bytes(self, scenario: Scenario) -> int:
+        """Memory the reference adds to a compute of ``scenario`` [bytes]."""
+        return int(self._reference.extra_bytes(scenario))
 
     def show_plot_toggles(self) -> None:
         """Show the plots whose toggles are on (their callback)."""
         with self._lock:
             self._apply_plot_visibility()
             self.playback.push_plots()
-
-    def take_visibility_requests(self) -> dict[str, bool]:
-        """The display toggles asked for since the last tick, forgotten here (lock held)."""
-        visible, self.playback.want_visible = self.playback.want_visible, {}
-        return visible
-
-    def set_camera(
-        self, view: str, *, aspect: float | None = None, camera_frame: str | None = None
-    ) -> None:
-        """Frame ``view`` for the canvas (:meth:`viewer.tab.framing.CameraFraming.set_camera`)."""
-        self.framing.set_camera(view, aspect=aspect, camera_frame=camera_frame)
-
-    def framed_map(self, aspect: float) -> None:
-        """The results map turned the camera to itself for ``aspect`` (its tick)."""
-        self.framing.framed_map(aspect)
-
-    def start_export(self, job: Callable[[CancelToken], None], nbytes: int, what: str) -> None:
-        """Run ``job`` as the tab's one export (:meth:`viewer.tab.exports.TabExports.start`)."""
-        self.exports.start(job, nbytes, what)
-
-    def run_export(self, job: CsvExport | AemExport, cancel: CancelToken) -> bytes:
-        """Build an export's bytes (:meth:`viewer.tab.exports.TabExports.run`)."""
-        return self.exports.run(job, cancel)
 
     def screenshot_png(self, height: int = 720, width: int = 1280) -> bytes:
         """A PNG of this tab's 3D view (rendered by the browser), as bytes."""
@@ -467,62 +359,14 @@ class Session:
     def scenario_label(self) -> str:
         """What the scenario on screen is called: "dzhanibekov", "my_case.toml" or
         "edited from dzhanibekov"."""
-        return f"edited from {self._origin}" if self._edited else self._origin
+        return self._changes.label
 
-    # ---- computing (the tab's compute thread, then delivery under the lock) ----------------
+    def revert_to_shown(self) -> None:
+        """A failed compute with nothing newer queued: the controls show what is on screen."""
+        self._changes.draft = self.scenario
+        self.revert_controls()
 
-    def _compute(self, change: AdmittedChange, cancel: CancelToken) -> Prepared:
-        return run_compute(
-            change, cancel, pool=self._pool, euler_sequence=self.gui.euler_sequence.value,
-            unwrap=bool(self.gui.unwrap.value), poinsot=self.view == "poinsot",
-            reference=self._reference.enabled,
-        )  # fmt: skip
-
-    def _on_start(self, seq: int) -> None:
-        # From the first of a chain of superseding computes until a result is shown: changes
-        # every 0.1 s would otherwise restart the clock and never show "Computing…".
-        if self._compute_started is None:
-            self._compute_started = time.perf_counter()
-
-    def _on_result(self, outcome: ComputeOutcome[AdmittedChange, Prepared]) -> None:
-        with self._ready:
-            self._compute_started = None
-            if self._closed:
-                return
-            try:
-                if isinstance(outcome.error, PropagationCancelled):
-                    pass  # superseded at the last moment: the newer request follows
-                elif outcome.error is not None:
-                    self._ledger.release(self._tab, "compute")
-                    self.gui.progress.visible = False
-                    self._refuse(error_message(outcome.error, outcome.settings.scenario.method))
-                    if outcome.seq >= self._runner.latest_seq and self.trajectory is not None:
-                        self._draft = self.scenario  # nothing newer: back to what is shown
-                        self.revert_controls()
-                else:
-                    assert outcome.result is not None
-                    # The shown trajectory replaces the old one in the server's account.
-                    self._ledger.release(self._tab, "compute")
-                    with contextlib.suppress(BudgetExceeded):
-                        n = len(outcome.result.trajectory)
-                        self._ledger.reserve(self._tab, "held", n * HELD_BYTES_PER_SAMPLE)
-                    delivered = time.perf_counter()
-                    self.show_prepared(outcome.result)
-                    shown = time.perf_counter()
-                    self.last_update_latency_s = shown - outcome.requested_at
-                    # Where a change's latency goes (benchmarks/bench_classroom.py reads it).
-                    log.debug(
-                        "change shown: waited %.1f ms, computed %.1f ms (method %.1f ms), "
-                        "shown in %.1f ms",
-                        (delivered - outcome.requested_at - outcome.compute_s) * 1e3,
-                        outcome.compute_s * 1e3, outcome.result.compute_s * 1e3,
-                        (shown - delivered) * 1e3,
-                    )  # fmt: skip
-            except Exception:  # never leave wait_ready hanging on a display error
-                log.exception("display update failed")
-            finally:
-                self._shown_seq = max(self._shown_seq, outcome.seq)
-                self._ready.notify_all()
+    # ---- delivery and the loop's tick (the tab's lock held) --------------------------------
 
     def show_prepared(self, p: Prepared) -> None:
         """Put ``p`` on the scene, plots, readouts and status line (lock held)."""
@@ -548,7 +392,7 @@ class Session:
                 f"Ready: {self.scenario_label}, {traj.method}, {len(traj)} samples, "
                 f"computed in {p.compute_s * 1e3:.0f} ms"
             )
-            self._show_scenario_label()
+            self._changes.show_label()
             self.generation += 1
         self.client.flush()
 
@@ -570,7 +414,7 @@ class Session:
                 return
             if self._broadcast.tick(now):  # following: posed from the lecturer's frame
                 return
-            started = self._compute_started
+            started = self.compute.started
             if started is not None and now - started > PROGRESS_AFTER_S:
                 if not self.gui.progress.visible:
                     self.gui.progress.visible = True
@@ -582,24 +426,7 @@ class Session:
     # ---- the panel's state and wiring ------------------------------------------------------
 
     def _refuse(self, message: str | list[str]) -> None:
-        """Show a refusal (at most ~20 problems listed); notify and log at most once a second."""
-        if not isinstance(message, str):
-            message = "; ".join(bounded_problems(message))
-        elif len(message) > _MAX_REFUSAL_CHARS:
-            message = message[:_MAX_REFUSAL_CHARS] + "…"
-        self.status_text = f"Refused: {message}. The last valid state stays on screen."
-        self.gui.status.content = f"⚠️ **{self.status_text}**"
-        self._refusal_log.log(logging.INFO, "refused", f"client {self._tab}: refused: {message}")
-        now = time.monotonic()
-        if now - self._last_notice < _NOTICE_INTERVAL_S:
-            return  # a flood of bad values: the status line says it, one pop-up is enough
-        self._last_notice = now
-        try:
-            self.client.add_notification(
-                "Input refused", message, color="red", auto_close_seconds=6.0
-            )
-        except Exception:  # a closing tab must not break the callback
-            log.debug("notification failed", exc_info=True)
+        self.status_text = self._refusals.show(message)
 
     @property
     def ready(self) -> threading.Condition:
@@ -614,23 +441,15 @@ class Session:
         for key, box in self.gui.plot_toggles.items():
             self.gui.plots[key].visible = bool(box.value)
 
-    def _show_scenario_label(self) -> None:
-        """The preset dropdown shows the preset only while the scenario is that preset."""
-        preset = self._preset if not self._edited else None
-        controls.show_preset_choice(self.gui, self.scenario_label, self.presets, preset)
-        self._lessons.show(self._draft, origin=self._origin, edited=self._edited)
-
-    def _show_scenario(self, s: Scenario, changes: dict[str, Any] | None = None) -> None:
-        """Show scenario ``s`` in the controls (programmatic sets: callbacks ignore them)."""
-        controls.show_scenario(self.gui, s, changes)
-        self._show_scenario_label()
+    def _redraw(self) -> None:
+        self.playback.request_redraw()
 
     def _wire(self) -> None:
         """Attach callbacks: each only records the change (or flips a flag)."""
         wire_controls(self)
         self.presentation.wire()
         self._reference.wire()
-        self._lessons.wire()
+        self.lessons.wire()
 
     def toggle_play(self) -> None:
         """The Play/Pause button: from the start again once the end was reached."""

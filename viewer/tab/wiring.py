@@ -29,12 +29,6 @@ class WiredTab(TabPort, Protocol):
     presets: list[str]
     mesh: Any
 
-    def request_time(self, t: float) -> None: ...
-
-    def request_visible(self, key: str, visible: bool) -> None: ...
-
-    def request_replot(self) -> None: ...
-
     def show_plot_toggles(self) -> None: ...
 
     def toggle_play(self) -> None: ...
@@ -64,7 +58,7 @@ def record_controls(tab: WiredTab, *groups: str) -> None:
 
 def _on_sequence(tab: WiredTab) -> None:
     """New Euler sequence: same attitude, its angles in that sequence (sliders and plots)."""
-    tab.request_replot()
+    tab.playback.request_replot()
     if tab.gui.attitude_input.value != "Quaternion":
         tab.apply(euler_sequence=tab.gui.euler_sequence.value)
     else:
@@ -83,20 +77,20 @@ def _on_view(tab: WiredTab, view: Any, frame: Any) -> None:
     with tab.lock:  # the message guard already refuses other values
         if view in VIEWS:
             tab.view = view
-            tab.request_view()
+            tab.playback.request_view()
         if frame in CAMERA_FRAMES:
             tab.camera_frame = frame
-            tab.request_view()
+            tab.playback.request_view()
 
 
 def _on_visible(tab: WiredTab, key: str, box: Any) -> None:
-    tab.request_visible(key, bool(box.value))
+    tab.playback.request_visible(key, bool(box.value))
 
 
 def _on_speed(tab: WiredTab, speed: float) -> None:
     with tab.lock:
         tab.clock.speed = speed
-    tab.request_redraw()
+    tab.playback.request_redraw()
 
 
 def wire_controls(tab: WiredTab) -> None:
@@ -124,13 +118,11 @@ def wire_controls(tab: WiredTab) -> None:
     g.play.on_click(lambda _e: tab.toggle_play())
     g.speed.on_update(user(lambda: _on_speed(tab, float(g.speed.value))))
     g.loop.on_update(user(lambda: setattr(tab.clock, "loop", bool(g.loop.value))))
-    g.time.on_update(user(lambda: tab.request_time(float(g.time.value))))
+    g.time.on_update(user(lambda: tab.playback.request_time(float(g.time.value))))
     g.view.on_update(user(lambda: _on_view(tab, g.view.value, None)))
     g.camera_frame.on_update(user(lambda: _on_view(tab, None, g.camera_frame.value)))
     for key, box in g.display.items():
-        box.on_update(
-            user(functools.partial(lambda k, b: tab.request_visible(k, b.value), key, box))
-        )
+        box.on_update(user(functools.partial(_on_visible, tab, key, box)))
     for box in g.plot_toggles.values():
         box.on_update(user(tab.show_plot_toggles))
-    g.unwrap.on_update(user(tab.request_replot))
+    g.unwrap.on_update(user(tab.playback.request_replot))
