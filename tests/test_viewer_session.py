@@ -216,3 +216,36 @@ def test_invariant_play_pause_and_visibility_api(session):
     assert session.scene.sphere.visible is True
     with pytest.raises(ValueError, match="scene element must be one of"):
         session.set_visible("teapot", True)
+
+
+def test_invariant_a_change_is_estimated_once_in_the_viewer(session, monkeypatch):
+    # Oracle: the calls of the work estimate the viewer's modules make (the budget's admission
+    # and the reference's pricing), counted per scenario: one per change, wherever it is used
+    # (admission, compute niceness, pool lane, the reference's budget).
+    import attitude_lab.viewer.compute.budget as budget
+    import attitude_lab.viewer.compute.reference as reference
+
+    calls: list[str] = []
+
+    def counting(real):
+        def estimate(scenario):
+            calls.append(scenario.method)
+            return real(scenario)
+
+        return estimate
+
+    monkeypatch.setattr(budget, "estimate_scenario_work", counting(budget.estimate_scenario_work))
+    monkeypatch.setattr(
+        reference, "estimate_scenario_work", counting(reference.estimate_scenario_work)
+    )
+    sess, _gui = session
+    method = sess.scenario.method
+    sess.apply(rates_deg_s=[1.0, 2.0, 3.0])
+    wait_shown(sess, timeout=60)
+    assert calls == [method]
+    calls.clear()
+    sess._reference.set_enabled(True)  # the reference prices itself with the same estimate
+    wait_shown(sess, timeout=60)
+    assert sess.prepared is not None and sess.prepared.reference is not None
+    assert calls.count(method) == 1
+    assert len(calls) == 2  # and its own scenario ("exact" torque-free), once

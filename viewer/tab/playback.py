@@ -92,6 +92,21 @@ class TabPlayback:
         self.auto_speed = True  # choose the playback speed when the next trajectory arrives
         self._omega_max_deg_s = 0.0  # largest |omega| of the trajectory shown [deg/s]
 
+    def show_prepared(self, p: Prepared, *, scene: Any) -> None:
+        """A new trajectory on screen (client atomic, lock held): its geometry, the clock's
+        span, the readouts, the reference, the plots and the pose at the clock's time."""
+        self.prepared = p
+        scene.show_geometry(p.geometry)
+        # Sent only while the view is shown (built then, if this compute did not).
+        scene.poinsot.show_geometry(p.poinsot, source=p)
+        self._presentation.on_geometry(p.geometry)
+        self.show_span(p.trajectory)
+        controls.show_tensor(self._tab.gui, p.scenario.inertia_B)
+        self._readouts.show_prepared(p)
+        self._reference.show_prepared(p)
+        self.push_plots()
+        self.show_time(force=True)
+
     def show_span(self, traj: Trajectory) -> None:
         """A new trajectory: the clock's span, the time slider and (for a new scenario) a
         playback speed that does not alias."""

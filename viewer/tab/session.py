@@ -375,17 +375,7 @@ class Session:
         traj, g = p.trajectory, self.gui
         with self.client.atomic():
             self.scenario, self.trajectory = p.scenario, traj
-            self.playback.prepared = p
-            self.scene.show_geometry(p.geometry)
-            # Sent only while the view is shown (built then, if this compute did not).
-            self.scene.poinsot.show_geometry(p.poinsot, source=p)
-            self.presentation.on_geometry(p.geometry)
-            self.playback.show_span(traj)
-            controls.show_tensor(g, p.scenario.inertia_B)
-            self._readouts.show_prepared(p)
-            self._reference.show_prepared(p)
-            self.playback.push_plots()
-            self.playback.show_time(force=True)
+            self.playback.show_prepared(p, scene=self.scene)
             g.diagnostics.content = format_diagnostics(traj, p.compute_s)
             g.progress.visible = False
             self.status_text = g.status.content = (
