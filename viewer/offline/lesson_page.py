@@ -180,7 +180,7 @@ def build_lesson_html(
             q, omega, h = state_at(tr.t, tr.q, tr.omega_B, tr.h_B, t)
             scene.show_state(q=q, omega_B=omega, h_B=h, camera_frame="inertial")
             # The same line as `attitude screenshot --caption`
-            # (viewer.offline.screenshot.caption_text).
+            # (viewer.offline.frames.caption_text).
             caption.text = trajectory_caption(scenario.name, tr, t)
 
         pose(float(times[0]))  # the first frame is part of the snapshot

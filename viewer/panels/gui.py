@@ -91,7 +91,7 @@ def build_gui(
     """Lay out the panel on ``gui`` (a client's ``GuiApi``); values are filled by the session.
 
     ``uplot`` is a callable ``(gui, spec) -> handle`` that adds one plot (see
-    :func:`viewer.compute.display.add_plot`), so this module stays free of plot data.
+    :func:`viewer.panels.plots.add_plot`), so this module stays free of plot data.
     """
     gui.set_panel_label("Attitude Lab")
     main_panel = getattr(gui, "main_panel", None)

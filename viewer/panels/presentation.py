@@ -67,7 +67,7 @@ PRESENTATION_LABELS = {
 PRESENTER_SCALE = 2.0
 #: Factor on the plots' line widths in presenter mode.
 PRESENTER_PLOT_SCALE = 2.0
-#: Plot line width [px] of the normal setting (viewer.compute.display.plot_series_styles' default).
+#: Plot line width [px] of the normal setting (viewer.panels.plots.plot_series_styles' default).
 PLOT_LINE_WIDTH = 1.5
 #: Label size factor in presenter mode (viser's ``font_screen_scale``; 1 = 14 px text).
 PRESENTER_LABEL_SCALE = 1.5
