@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from attitude_lab.propagation.core.conversions import EULER_SEQUENCES
+from attitude_lab.viewer.compute.labels import LABELS, Labels
 from attitude_lab.viewer.compute.plots import PLOTS
 from attitude_lab.viewer.panels.exports import add_exports_panel
 from attitude_lab.viewer.panels.hints import hint_for
-from attitude_lab.viewer.panels.labels import LABELS, Labels
 from attitude_lab.viewer.panels.lessons import add_dissipation_panel, add_lesson_panel
 from attitude_lab.viewer.panels.presentation import add_presentation_panel
 from attitude_lab.viewer.panels.readouts import add_readout_panels
@@ -93,7 +93,7 @@ def build_gui(
     """Lay out the panel on ``gui`` (a client's ``GuiApi``); values are filled by the session.
 
     ``uplot`` is a callable ``(gui, spec) -> handle`` that adds one plot (see
-    :func:`viewer.compute.display.add_plot`), so this module stays free of plot data.
+    :func:`viewer.panels.plots.add_plot`), so this module stays free of plot data.
     """
     gui.set_panel_label("Attitude Lab")
     main_panel = getattr(gui, "main_panel", None)

@@ -1,6 +1,6 @@
 """Tooltips (viser ``hint``) of the panel's controls: what each one means, in which unit.
 
-The table is keyed by the controls' stable labels (:data:`viewer.panels.labels.LABELS` and the
+The table is keyed by the controls' stable labels (:data:`viewer.compute.labels.LABELS` and the
 other labels :func:`viewer.panels.gui.build_gui` lays out), so it survives a re-ordering of the
 panel. Each control gets its tooltip where it is created, through viser's public ``hint=``
 argument of ``gui.add_*`` (``hint=hint_for(label)`` in :mod:`viewer.panels.gui`; the other
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from attitude_lab.viewer.compute.labels import LABELS
 from attitude_lab.viewer.compute.plots import PLOTS
 from attitude_lab.viewer.panels.exports import EXPORT_HINTS
-from attitude_lab.viewer.panels.labels import LABELS
 from attitude_lab.viewer.panels.presentation import PRESENTATION_HINTS
 from attitude_lab.viewer.panels.reference import REFERENCE_HINTS
 from attitude_lab.viewer.panels.results_map import RESULTS_HINTS

@@ -27,9 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from attitude_lab.propagation.scenarios.scenario import Scenario
-
-# viewer.compute.settings is imported inside the functions: it imports viewer.panels.gui, which
-# imports this.
+from attitude_lab.viewer.compute.settings import format_number, parse_number
 
 __all__ = [
     "LESSON_LABELS",
@@ -56,6 +54,7 @@ _NO_LESSON = (
     "*This scenario has no lesson.* The `lesson_*` presets each carry one: what to look at, "
     "a question and its answer."
 )
+
 _DISSIPATION_NOTE = (
     "Internal energy dissipation of a quasi-rigid body: h_N stays fixed while T decays "
     "(dT/dt = −λ |h × I⁻¹h|²) until the spin is about the major axis. 0 = rigid body; "
@@ -216,8 +215,6 @@ class LessonController:
     def _on_dissipation(self, event: Any) -> None:
         if getattr(event, "client", None) is None or self.panel is None:
             return
-        from attitude_lab.viewer.compute.settings import parse_number
-
         field = self.panel.dissipation
         label = LESSON_LABELS["dissipation"]
         try:
@@ -254,8 +251,6 @@ class LessonController:
         if p is None:
             return
         if p.dissipation is not None:
-            from attitude_lab.viewer.compute.settings import format_number
-
             text = format_number(float(scenario.dissipation))
             self._dissipation_text = text
             self._dissipation_value = float(scenario.dissipation)

@@ -85,7 +85,7 @@ PRESENTATION_HINTS: dict[str, str] = {
 PRESENTER_SCALE = 2.0
 #: Factor on the plots' line widths in presenter mode.
 PRESENTER_PLOT_SCALE = 2.0
-#: Plot line width [px] of the normal setting (viewer.compute.display.plot_series_styles' default).
+#: Plot line width [px] of the normal setting (viewer.panels.plots.plot_series_styles' default).
 PLOT_LINE_WIDTH = 1.5
 #: Label size factor in presenter mode (viser's ``font_screen_scale``; 1 = 14 px text).
 PRESENTER_LABEL_SCALE = 1.5
@@ -459,7 +459,7 @@ class PresentationController:
         path_t = _vertex_times(geom, path.shape[0])
         chunks = split_chunks(path.shape[0], chunk_size(path.shape[0]))
         colours = self._path_colours(path_t, coloured)
-        scene = self._scene._scene
+        scene = self._scene.api
         base = "/mom/body/trail"
         nodes = [
             scene.add_line_segments(

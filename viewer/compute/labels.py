@@ -1,7 +1,8 @@
-"""Stable labels of the panel's key controls: the browser tests' contract.
+"""The stable labels of a tab's controls: one text per control (the browser tests' contract).
 
-Apart from :mod:`viewer.panels.gui`, which lays the controls out, so that the tooltip table
-(:mod:`viewer.panels.hints`) can key on them and the layout can take its hints at creation.
+Pure data: the settings parser (:mod:`viewer.compute.settings`) names a refused field by its
+label, and :func:`viewer.panels.gui.build_gui` creates the controls with them. Units are in
+the labels: rates in deg/s, angles in deg, inertia in kg m^2, torque in N m, times in s.
 """
 
 from __future__ import annotations
