@@ -127,10 +127,16 @@ def imports_of(source: str, module: str, is_package: bool) -> list[Import]:
     lines = source.splitlines()
     found: list[Import] = []
 
+    said: dict[int, bool] = {}  # last line of an import statement -> it carries a comment
+
     def commented(node: ast.stmt) -> bool:
+        # a comment on the statement's first line or the line above; one comment covers a
+        # block of consecutive import statements
         here = lines[node.lineno - 1]
         above = lines[node.lineno - 2].strip() if node.lineno >= 2 else ""
-        return "#" in here or above.startswith("#")
+        ok = "#" in here or above.startswith("#") or said.get(node.lineno - 1, False)
+        said[node.end_lineno or node.lineno] = ok
+        return ok
 
     def visit(node: ast.AST, lazy: bool) -> None:
         for child in ast.iter_child_nodes(node):
@@ -336,7 +342,7 @@ def test_checker_sees_every_statement_form():
         "import os\nfrom typing import TYPE_CHECKING\nfrom . import sibling\n"
         "from ..core import quaternion as q\n"
         "if TYPE_CHECKING:\n    from attitude_lab.viewer.tab.session import Session\n"
-        "def f():\n    import viser  # lazy: why\n"
+        "def f():\n    import viser  # lazy: why\n    import trimesh\n\n    import dask\n"
         "class C:\n    def g(self):\n        from attitude_lab.cli import main\n"
     )
     got = imports_of(src, "attitude_lab.propagation.methods.rk45", False)
@@ -351,6 +357,8 @@ def test_checker_sees_every_statement_form():
     } <= targets
     lazy = {i.target: (i.lazy, i.commented) for i in got}
     assert lazy["viser"] == (True, True)
+    assert lazy["trimesh"] == (True, True)  # the block's comment covers it
+    assert lazy["dask"] == (True, False)  # a blank line ends the block
     assert lazy["attitude_lab.cli.main"] == (True, False)
     assert lazy["os"] == (False, False)
 

@@ -67,6 +67,7 @@ class CLIError(Exception):
 
 
 def _error_text(exc: BaseException) -> str:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import ScenarioError
 
     if isinstance(exc, ScenarioError):
@@ -78,6 +79,7 @@ def _error_text(exc: BaseException) -> str:
 
 
 def _load(spec: str) -> Any:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import load_scenario
 
     return load_scenario(spec)
@@ -101,6 +103,7 @@ def _check_output(path_text: str, suffixes: tuple[str, ...], option: str) -> Pat
 
 
 def _check_sequence(sequence: str, option: str) -> str:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.core.conversions import EULER_SEQUENCES
 
     if sequence not in EULER_SEQUENCES:
@@ -121,6 +124,7 @@ def _fmt(x: Any) -> str:
 
 def _write_aem(out: Path, traj: Any, scenario: Any, *, ref_frame_a: str) -> None:
     """The trajectory as a CCSDS AEM: ``q_BN`` unchanged as ``Q1 Q2 Q3 QC``, A = inertial."""
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.io.aem import write_run_aem
 
     try:
@@ -131,6 +135,7 @@ def _write_aem(out: Path, traj: Any, scenario: Any, *, ref_frame_a: str) -> None
 
 
 def _cmd_propagate(args: argparse.Namespace) -> int:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import propagate_scenario
 
     out = _check_output(args.out, (".csv", ".npz", ".aem"), "--out")
@@ -181,6 +186,7 @@ def _cmd_propagate(args: argparse.Namespace) -> int:
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, list_presets
 
     presets = list_presets()
@@ -197,6 +203,7 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.core.conversions import (
         dcm_to_euler,
         dcm_to_quat,
@@ -263,6 +270,7 @@ def _cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _import_optional(module: str, what: str) -> Any:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     import importlib
 
     try:
@@ -276,6 +284,7 @@ def _import_optional(module: str, what: str) -> Any:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET
 
     scenario = _load(args.scenario or DEFAULT_PRESET)
@@ -420,6 +429,7 @@ def _port(text: str) -> int:
 
 
 def _origin(text: str) -> str:
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.viewer.server.security import normalize_origin
 
     try:
@@ -487,6 +497,7 @@ def _add_caption_and_verbose(p: argparse.ArgumentParser, where: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``attitude`` parser: propagate, presets, convert, view, screenshot, export-html,
     video, sweep, sweep-plot."""
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.dispatch import METHODS
 
     parser = _Parser(
@@ -669,6 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``attitude`` command with ``argv`` (default ``sys.argv[1:]``); return the status."""
+    # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.dispatch import MethodNotApplicable
     from attitude_lab.propagation.scenarios.scenario import ScenarioError
 

@@ -139,6 +139,7 @@ def main_sweep(argv: Sequence[str] | None = None) -> int:
     args = parse_or_status(sweep_parser(), argv)
     if isinstance(args, int):
         return args
+    # lazy: Dask, pyarrow and matplotlib load only when a sweep command runs
     from attitude_lab.sweeps.runner import (
         SweepConnectError,
         SweepOutputError,
@@ -198,8 +199,10 @@ def main_sweep_plot(argv: Sequence[str] | None = None) -> int:
     args = parse_or_status(plot_parser(), argv)
     if isinstance(args, int):
         return args
+    # lazy: Dask, pyarrow and matplotlib load only when a sweep command runs
     import pyarrow as pa
 
+    # lazy: Dask, pyarrow and matplotlib load only when a sweep command runs
     from attitude_lab.sweeps.plot import plot_results
     from attitude_lab.sweeps.runner import read_results
 

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import urlsplit
 
+import viser
 from attitude_lab.viewer.server.viser_compat import (
     WS_MAX_BYTES,
     ServeRecord,
@@ -400,8 +401,6 @@ def _show(v: Any) -> str:
 
 def check_gui_value(handle: Any, updates: Any) -> str | None:
     """Why a client's ``updates`` of ``handle`` (a viser GUI handle) are refused, or None."""
-    import viser
-
     if not isinstance(updates, dict) or set(updates) != {"value"}:
         keys = sorted(map(str, updates)) if isinstance(updates, dict) else updates
         return f"only a control's value can be changed, not {_show(keys)}"
