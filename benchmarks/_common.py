@@ -10,6 +10,7 @@ a script's later imports find them; it is therefore each script's first import f
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -20,6 +21,19 @@ ROOT = Path(__file__).resolve().parents[1]
 for _folder in (ROOT / "tests" / "browser", ROOT / "tests", ROOT):
     if str(_folder) not in sys.path:  # run as a script from a checkout
         sys.path.insert(0, str(_folder))
+
+
+def print_load(when: str = "at start") -> None:
+    """Print the load average of the machine (1, 5, 15 min) and its core count.
+
+    These scripts run on shared machines: every figure is printed with its ratio to a baseline
+    of the same run, and this line says how busy the machine was while they were taken.
+    """
+    one, five, fifteen = os.getloadavg()
+    print(
+        f"load average {when} (1/5/15 min): {one:.2f} {five:.2f} {fifteen:.2f} "
+        f"on {os.cpu_count()} cores"
+    )
 
 
 def best_of(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:

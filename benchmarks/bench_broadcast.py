@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import print_loud_lines  # the checkout first on sys.path
+from _common import print_load, print_loud_lines  # the checkout first on sys.path
 from attitude_lab.viewer.panels.gui import LABELS as GUI_LABELS
 from attitude_lab.viewer.server.broadcast import LABELS
 from raw_viser_client import RawClient
@@ -89,6 +89,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="length of each phase (30)")
     ap.add_argument("--clients", type=int, default=30, help="students (default 30)")
     args = ap.parse_args()
+    print_load()
     server = ServerProcess("--lecturer")
     assert server.proc.stdout is not None
     line = server.proc.stdout.readline()

@@ -4,10 +4,18 @@ Run: ``.venv/bin/python benchmarks/bench_c_limit.py [--repeats N]``.
 
 The C reference (``benchmarks/c/dopri5_rigid.c``) implements the same algorithm as the numba
 kernel (scipy's RK45 step control, initial step and quartic dense output) for the same 7-state
-problem. It is built with the system C compiler (``cc``/``gcc``, ``-O3``) into a temporary
-shared library and called through ``ctypes`` in this process, so the ratios below compare
-like with like on a shared, noisy machine. Without a compiler the C rows are skipped with a
-message.
+problem. It is built with the system C compiler (``cc``/``gcc``/``clang``) into temporary
+shared libraries and called through ``ctypes`` in this process, so the ratios below compare
+like with like on a shared, noisy machine. Two builds:
+
+* ``-O3 -march=native``: the reference of the ratios, the fastest code this CPU runs; where
+  the CPU has fused multiply-add (``__FMA__`` defined by the compiler), the compiler contracts
+  ``a * b + c`` into FMA instructions, which numba's LLVM does not do by default;
+* ``-O3 -march=native -ffp-contract=off``: the same without that contraction, to show how much
+  of the gap is FMA (printed beside the first, with the ratio to it).
+
+The output says whether the native build uses FMA. Without a compiler the C rows are skipped
+with a message.
 
 Case: Vincenzi's torque-free case (full inertia tensor, 1000 s, 10 001 samples,
 rtol = atol = 1e-12). Printed: best-of-N wall times of the C kernel, the numba kernel alone
@@ -35,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(ROOT))
 
+from _common import print_load  # noqa: E402  (this folder: the load line)
 from attitude_lab.propagation import propagate  # noqa: E402
 from attitude_lab.propagation.methods import rk45 as rk45_module  # noqa: E402
 
@@ -56,17 +65,36 @@ def best_of(fn, repeats: int) -> float:
     return best
 
 
-def build_c(tmp: Path) -> ctypes.CDLL | None:
-    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if cc is None:
-        print("C reference skipped: no C compiler (cc, gcc or clang) on PATH")
-        return None
-    lib = tmp / "libdopri5_rigid.so"
+#: The C builds compared: name -> extra compiler flags. The first is the ratios' reference.
+C_BUILDS: dict[str, list[str]] = {
+    "-O3 -march=native": ["-O3", "-march=native"],
+    "-O3 -march=native -ffp-contract=off": ["-O3", "-march=native", "-ffp-contract=off"],
+}
+
+
+def c_compiler() -> str | None:
+    return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+
+
+def native_fma(cc: str) -> bool:
+    """Whether ``-march=native`` enables fused multiply-add on this CPU (``__FMA__`` defined)."""
+    res = subprocess.run(
+        [cc, "-march=native", "-dM", "-E", "-x", "c", "-"],
+        input="",
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    return "__FMA__" in res.stdout
+
+
+def build_c(tmp: Path, cc: str, name: str, flags: list[str]) -> ctypes.CDLL | None:
+    lib = tmp / f"libdopri5_rigid_{len(list(tmp.iterdir()))}.so"
     src = ROOT / "benchmarks" / "c" / "dopri5_rigid.c"
-    cmd = [cc, "-O3", "-shared", "-fPIC", "-o", str(lib), str(src), "-lm"]
+    cmd = [cc, *flags, "-shared", "-fPIC", "-o", str(lib), str(src), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if res.returncode != 0:
-        print(f"C reference skipped: {' '.join(cmd)} failed:\n{res.stderr}")
+        print(f"C build {name!r} skipped: {' '.join(cmd)} failed:\n{res.stderr}")
         return None
     dll = ctypes.CDLL(str(lib))
     dbl = ctypes.POINTER(ctypes.c_double)
@@ -83,7 +111,6 @@ def build_c(tmp: Path) -> ctypes.CDLL | None:
         dbl,
         ctypes.POINTER(ctypes.c_long),
     ]
-    print(f"C reference built with: {' '.join(cmd[:-4])} ... -lm")
     return dll
 
 
@@ -91,6 +118,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
     args = parser.parse_args()
+    print_load()
 
     t = np.linspace(0.0, DURATION, 10_001)
     y0 = np.concatenate([Q0, OMEGA0])
@@ -128,38 +156,68 @@ def main() -> None:
         f"(post-processing {(t_prop - t_kernel) * 1e3:.3f} ms)"
     )
 
-    with tempfile.TemporaryDirectory() as tmp:
-        dll = build_c(Path(tmp))
-        if dll is not None:
-            out_c = np.empty((t.shape[0], 7))
-            counters = (ctypes.c_long * 3)()
-            dbl = ctypes.POINTER(ctypes.c_double)
-            args_c = (
-                t.ctypes.data_as(dbl),
-                t.shape[0],
-                y0.ctypes.data_as(dbl),
-                np.ascontiguousarray(INERTIA).ctypes.data_as(dbl),
-                inv.ctypes.data_as(dbl),
-                torque.ctypes.data_as(dbl),
-                TOL,
-                TOL,
-                out_c.ctypes.data_as(dbl),
-                counters,
+    cc = c_compiler()
+    if cc is None:
+        print("C reference skipped: no C compiler (cc, gcc or clang) on PATH")
+    else:
+        fma = native_fma(cc)
+        print(
+            f"C compiler: {cc}; -march=native on this CPU "
+            + (
+                "has FMA (__FMA__ defined): the native build may fuse a * b + c"
+                if fma
+                else "has no FMA (__FMA__ not defined): both builds compute alike"
             )
+        )
+        t_cs: dict[str, float] = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for name, flags in C_BUILDS.items():
+                dll = build_c(Path(tmp), cc, name, flags)
+                if dll is None:
+                    continue
+                out_c = np.empty((t.shape[0], 7))
+                counters = (ctypes.c_long * 3)()
+                dbl = ctypes.POINTER(ctypes.c_double)
+                args_c = (
+                    t.ctypes.data_as(dbl),
+                    t.shape[0],
+                    y0.ctypes.data_as(dbl),
+                    np.ascontiguousarray(INERTIA).ctypes.data_as(dbl),
+                    inv.ctypes.data_as(dbl),
+                    torque.ctypes.data_as(dbl),
+                    TOL,
+                    TOL,
+                    out_c.ctypes.data_as(dbl),
+                    counters,
+                )
 
-            def run_c() -> int:
-                return dll.dopri5_rigid(*args_c)
+                def run_c(dll=dll, args_c=args_c) -> int:
+                    return dll.dopri5_rigid(*args_c)
 
-            status = run_c()
-            t_c = best_of(run_c, args.repeats)
-            diff = float(np.max(np.abs(out_c - out_nb)))
-            print(
-                f"C kernel (-O3)      : {t_c * 1e3:8.3f} ms, {counters[0]} steps, status "
-                f"{status}, {t_c / counters[0] * 1e9:.0f} ns/step"
-            )
-            print(f"max |C - numba| state difference: {diff:.2e}")
-            print(f"ratio numba kernel / C : {t_kernel / t_c:6.2f}x   (target <= 1.15x)")
-            print(f"ratio propagate / C    : {t_prop / t_c:6.2f}x   (target <= 1.3x)")
+                status = run_c()
+                t_c = best_of(run_c, args.repeats)
+                t_cs[name] = t_c
+                diff = float(np.max(np.abs(out_c - out_nb)))
+                print(
+                    f"C kernel ({name}): {t_c * 1e3:8.3f} ms, {counters[0]} steps, status "
+                    f"{status}, {t_c / counters[0] * 1e9:.0f} ns/step, "
+                    f"max |C - numba| state difference {diff:.2e}"
+                )
+        if t_cs:
+            ref_name = next(iter(C_BUILDS))
+            for name, t_c in t_cs.items():
+                tag = "reference" if name == ref_name else "without FMA contraction"
+                print(
+                    f"ratio numba kernel / C ({name}, {tag}): {t_kernel / t_c:6.2f}x"
+                    + ("   (target <= 1.15x)" if name == ref_name else "")
+                )
+                print(
+                    f"ratio propagate / C    ({name}, {tag}): {t_prop / t_c:6.2f}x"
+                    + ("   (target <= 1.3x)" if name == ref_name else "")
+                )
+            if len(t_cs) == 2:
+                a, b = (t_cs[n] for n in C_BUILDS)
+                print(f"ratio C without / with FMA contraction: {b / a:6.2f}x")
 
     print("\nper-sample cost of propagate('rk45') (1000 s, finer output):")
     per_sample = {}

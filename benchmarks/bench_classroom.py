@@ -29,7 +29,7 @@ import threading
 import time
 
 import numpy as np
-from _common import print_loud_lines  # the checkout first on sys.path
+from _common import print_load, print_loud_lines  # the checkout first on sys.path
 from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, load_scenario
 from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S
 from attitude_lab.viewer.panels.gui import LABELS
@@ -146,6 +146,7 @@ def main() -> int:
         help="run the server at DEBUG and print its animation loop's rounds/s and ms per round",
     )
     args = ap.parse_args()
+    print_load()
     if args.loop_figures:
         os.environ["ATTITUDE_LOG_LEVEL"] = "DEBUG"  # the server inherits it
     server = ServerProcess()

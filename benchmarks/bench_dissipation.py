@@ -22,7 +22,7 @@ process, on ``lesson_explorer1`` (400 s, 4001 samples, lambda = 0.00425):
 from __future__ import annotations
 
 import numpy as np
-from _common import best_of, repeat_parser  # the checkout first on sys.path
+from _common import best_of, print_load, repeat_parser  # the checkout first on sys.path
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.methods.dissipation import momentum_for_rate, state_rhs
 from attitude_lab.propagation.scenarios.scenario import (
@@ -35,6 +35,7 @@ from attitude_lab.viewer.compute.display import prepare_display
 
 def main() -> None:
     args = repeat_parser(__doc__, default=3).parse_args()
+    print_load()
     n = max(1, args.repeat)
     from scipy.integrate import solve_ivp
 

@@ -27,8 +27,8 @@ import argparse
 import math
 import time
 
-import _common  # noqa: F401  (first: puts the checkout and tests/ on sys.path)
 import numpy as np
+from _common import print_load  # first: puts the checkout and tests/ on sys.path
 from attitude_lab.propagation import propagate
 from attitude_lab.propagation.core.dynamics import (
     angular_momentum_B,
@@ -114,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="100 s scenarios instead of 1000 s")
     parser.add_argument("--state-rhs", action="store_true", help="DOP853 on dynamics.state_rhs")
     opts = parser.parse_args(argv)
+    print_load()
     duration = 100.0 if opts.quick else 1000.0
     t = np.linspace(0.0, duration, int(round(duration / 0.1)) + 1)
     scenarios = [

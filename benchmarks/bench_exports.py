@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import print_load  # the checkout first on sys.path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests" / "browser"))
@@ -121,6 +122,7 @@ def main() -> None:
     p.add_argument("--height", type=int, default=360)
     p.add_argument("--part", choices=("a", "b", "both"), default="both")
     args = p.parse_args()
+    print_load()
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     if args.part in ("b", "both"):
         _files()

@@ -22,6 +22,7 @@ for _path in (ROOT, ROOT / "tests"):  # run as a script from a checkout; the sha
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
+from _common import print_load  # noqa: E402  (this folder: the load line)
 from attitude_lab.propagation import propagate  # noqa: E402
 from attitude_lab.propagation.core.limits import DEFAULT_MAX_STEPS, PropagationCancelled  # noqa: E402
 from cancel_cases import (  # noqa: E402  (tests/cancel_cases.py: the computes of the test)
@@ -42,6 +43,7 @@ def cancel_latency(call: CancellableCall, delay: float = 0.5) -> float | str:
 
 
 def main() -> None:
+    print_load()
     propagate(inertia_B=INERTIA, omega0_B=OMEGA0, duration=1.0, step=0.1)  # kernel load
     print("cancel latency (token set 0.5 s into the compute; issue 7: < 100 ms)")
     for name, call in heavy_calls().items():

@@ -20,7 +20,7 @@ and with it (a tab showing the Poinsot view), and their ratio; and the per-frame
 
 from __future__ import annotations
 
-from _common import best_of, repeat_parser  # the checkout first on sys.path
+from _common import best_of, print_load, repeat_parser  # the checkout first on sys.path
 from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
 from attitude_lab.viewer.compute.display import prepare_display
 from attitude_lab.viewer.scene.poinsot_view import poinsot_pose, prepare_poinsot
@@ -30,6 +30,7 @@ FRAME_S = 1.0 / 40.0
 
 def main() -> None:
     args = repeat_parser(__doc__).parse_args()
+    print_load()
     repeat = max(1, args.repeat)
     print(
         f"{'scenario':30s} {'propagate ms':>12s} {'poinsot ms':>10s} {'x prop':>7s} "

@@ -44,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(ROOT))
 
+from _common import print_load  # noqa: E402  (this folder: the load line)
 from attitude_lab.propagation import (  # noqa: E402
     METHODS,
     MethodNotApplicable,
@@ -339,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write results as JSON")
     parser.add_argument("--peers-only", action="store_true", help="only the peer comparison")
     args = parser.parse_args(argv)
+    print_load()
 
     from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL
 

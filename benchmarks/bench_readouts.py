@@ -17,7 +17,7 @@ preset (6001 samples), all in this process, each figure the best of ``--repeat``
 from __future__ import annotations
 
 import numpy as np
-from _common import best_of, repeat_parser  # the checkout first on sys.path
+from _common import best_of, print_load, repeat_parser  # the checkout first on sys.path
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.viewer.compute.display import prepare_display
 from attitude_lab.viewer.compute.plots import with_cursor
@@ -32,6 +32,7 @@ from attitude_lab.viewer.panels.readouts import (
 
 def main() -> None:
     args = repeat_parser(__doc__).parse_args()
+    print_load()
     repeat = max(1, args.repeat)
     print(f"{'scenario':24s} {'step':34s} {'best ms':>9s} {'ratio':>8s}  baseline")
     for name in ("seed_torque_free", "dzhanibekov"):

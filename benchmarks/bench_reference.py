@@ -29,7 +29,7 @@ import statistics
 import time
 from typing import Any
 
-from _common import best_of, wait_until  # the checkout first on sys.path
+from _common import best_of, print_load, wait_until  # the checkout first on sys.path
 from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import control_input, open_tab
 
@@ -129,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=7, help="runs per figure")
     parser.add_argument("--no-browser", action="store_true", help="skip part (2)")
     args = parser.parse_args(argv)
+    print_load()
     if args.samples < 1:
         parser.error("--samples must be >= 1")
     bench_cost(args.samples)

@@ -26,7 +26,7 @@ import threading
 import time
 
 import numpy as np
-from _common import best_of  # the checkout first on sys.path
+from _common import best_of, print_load  # the checkout first on sys.path
 from attitude_lab.propagation import propagate
 from attitude_lab.propagation.core.limits import PropagationCancelled
 from attitude_lab.propagation.core.quaternion import quat_normalize, rotation_angle_between
@@ -167,6 +167,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, no cancel figure")
     args = parser.parse_args()
+    print_load()
     repeats = 2 if args.quick else 5
     part1(repeats)
     part2(repeats * 2)

@@ -10,8 +10,9 @@ CPU of the child, so other load on the machine counts only through cache effects
   1000 s, 10 001 samples, CSV written; target <= 1.0 s).
 
 One untimed run of the command first fills the numba cache (``propagation/__pycache__``) if it
-is cold. Printed: best and median over the repeats, and the ratio of the best to the target;
-the bare interpreter (``python -c pass``) is printed as the floor of both.
+is cold. Printed: best and median over the repeats, the ratio of the best to the target, and
+the ratio of the best to the bare interpreter (``python -c pass``), the floor of both, measured
+in the same run.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from _common import print_load  # the checkout first on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,6 +42,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
+    print_load()
     py = sys.executable
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / "x.csv")
@@ -50,10 +54,15 @@ def main() -> None:
             "attitude propagate seed_torque_free --out x.csv": (cli, 1.0),
         }
         print(f"CPU time of fresh processes, best / median of {args.repeats} (numba cache warm)")
+        floor = None
         for name, (cmd, target) in cases.items():
             times = [child_cpu(cmd) for _ in range(args.repeats)]
             best, median = min(times), statistics.median(times)
             line = f"  {name:<50s} {best:6.3f} s / {median:6.3f} s"
+            if floor is None:
+                floor = best
+            else:
+                line += f"   best / floor {best / floor:5.1f}x"
             if target is not None:
                 line += f"   best / target {best / target:4.2f}x (target <= {target:g} s)"
             print(line)

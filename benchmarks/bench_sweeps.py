@@ -40,6 +40,7 @@ if str(ROOT) not in sys.path:  # run as a script from a checkout
 
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
+from _common import print_load  # noqa: E402  (this folder: the load line)
 from attitude_lab.sweeps.runner import local_cluster, read_results, run_batch, run_sweep  # noqa: E402
 from attitude_lab.sweeps.spec import build_plan, load_sweep_text  # noqa: E402
 
@@ -184,6 +185,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-memory", action="store_true")
     args = ap.parse_args()
+    print_load()
     if args.quick:
         args.runs, args.memory_runs = 60, 2000
     import logging

@@ -16,7 +16,7 @@ same scenario's ``rk45`` propagation, for scale.
 from __future__ import annotations
 
 import numpy as np
-from _common import best_of, repeat_parser  # the checkout first on sys.path
+from _common import best_of, print_load, repeat_parser  # the checkout first on sys.path
 from attitude_lab.propagation import propagate, propagate_scenario
 from attitude_lab.propagation.analysis.poinsot import poinsot_geometry
 from attitude_lab.propagation.analysis.stability import stability_readout
@@ -25,6 +25,7 @@ from attitude_lab.propagation.scenarios.scenario import load_scenario
 
 def main() -> None:
     args = repeat_parser(__doc__).parse_args()
+    print_load()
     repeat = max(1, args.repeat)
 
     print(f"{'scenario':26s} {'step':24s} {'best ms':>9s} {'x propagation':>14s}")

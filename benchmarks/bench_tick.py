@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT))
 
+from _common import print_load  # noqa: E402  (this folder: the load line)
 from attitude_lab.viewer.app import ViewerApp  # noqa: E402
 from attitude_lab.viewer.panels import readouts as readouts_mod  # noqa: E402
 from attitude_lab.viewer.scene import views as scene_mod  # noqa: E402
@@ -153,6 +154,7 @@ def main() -> int:
     ap.add_argument("--clients", type=int, default=30)
     ap.add_argument("--seconds", type=float, default=10.0)
     args = ap.parse_args()
+    print_load()
     meter = Meter()
     meter.wrap(session_mod.Session, "tick", "tick")
     meter.wrap(session_mod.Session, "_show_time", "show_time")

@@ -44,7 +44,7 @@ import time
 from typing import Any
 
 import numpy as np
-from _common import wait_until  # the checkout first on sys.path
+from _common import print_load, wait_until  # the checkout first on sys.path
 from attitude_lab.viewer.panels.gui import LABELS
 from browser_helpers import control_input, open_tab
 
@@ -272,6 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=4.0, help="counting window in (b) [s]")
     parser.add_argument("--part", choices=("a", "b", "both"), default="both", help="what to run")
     args = parser.parse_args(argv)
+    print_load()
     if args.samples < 1 or args.tabs < 1 or args.seconds <= 0:
         parser.error("--samples and --tabs must be >= 1 and --seconds > 0")
 

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import ROOT  # the checkout first on sys.path
+from _common import ROOT, print_load  # the checkout first on sys.path
 from attitude_lab.propagation import propagate
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.io import atomic_path, atomic_write
@@ -237,6 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="frequencies 1e3 and 1e4 only")
     parser.add_argument("--verify", action="store_true", help="DOP853 check of Table 2, 40 s")
     args = parser.parse_args(argv)
+    print_load()
     freqs = args.frequencies or ([1e3, 1e4] if args.quick else [1e3, 1e4, 1e5])
     freqs = sorted(freqs)
     args.outdir.mkdir(parents=True, exist_ok=True)
