@@ -17,7 +17,7 @@ only ever produce that batch's file once: every run appears exactly once.
 
 Client memory: at most ``2 x worker threads`` tasks are in flight; finished futures are
 released once written, so the client holds the plan and a window of results, never the
-finished results (benchmarks/bench_sweeps.py measures a 10 000-run sweep).
+finished results (benchmarks/bench_sweeps.py measures a 10 000-run sweep; docs/benchmarks.md).
 
 With no scheduler address a local cluster sized to the machine is started: by default
 :data:`DEFAULT_MODE` (threads, one per core); ``--scheduler ADDRESS`` submits to a running
@@ -62,12 +62,12 @@ __all__ = [
     "summary_table",
 ]
 
-#: Local cluster kind when none is asked for. Measured on this project's 2-core machine with
-#: the seed scenario, all metrics, while other jobs kept its load average near 8
-#: (benchmarks/bench_sweeps.py): one process with a thread per core ran 1.25x serial, worker
-#: processes 0.56x (each process contends for the shared cores; start-up 5-15 s vs 0.2 s).
-#: The numba kernel releases the GIL, the metrics around it partly do. On an idle machine
-#: worker processes may win: ``--processes`` (they also isolate a run that crashes).
+#: Local cluster kind when none is asked for: one process with a thread per core. The numba
+#: kernel releases the GIL and the metrics around it partly do, so threads share the cores
+#: without the start-up and memory of a process per core; worker processes start far slower
+#: and contend for shared cores. benchmarks/bench_sweeps.py measures both against a serial
+#: run (figures in docs/benchmarks.md); where processes win, or to isolate a run that crashes,
+#: use ``--processes``.
 DEFAULT_MODE = "threads"
 MANIFEST = "_sweep.json"
 #: Column holding each run's whole scenario as TOML text (results written before it have none).
@@ -75,11 +75,11 @@ SCENARIO_COLUMN = "scenario_toml"
 _PART = "part-{:06d}.parquet"
 #: Sent messages each Dask comm opened by :func:`run_sweep` keeps for debugging (Dask's
 #: ``distributed.admin.low-level-log-length``, default 1000). Each batch's task message holds
-#: a copy of the base scenario and the batch's parameters (~22 KiB in memory for 50 runs),
-#: and the in-process scheduler of a local cluster kept the last 1000 per worker (the
-#: client's own comm kept its submissions too): a 10 000-run sweep's client grew ~0.66 MiB
-#: per 1000 runs, every batch it sent, until ~1000 batches per worker (measured with
-#: benchmarks/bench_sweeps.py and tracemalloc). 10 bounds that to a few hundred KiB.
+#: a copy of the base scenario and the batch's parameters, and the in-process scheduler of a
+#: local cluster kept the last 1000 per worker (the client's own comm kept its submissions
+#: too), so the client grew with every batch it sent, until ~1000 batches per worker.
+#: 10 bounds that to a few batches' worth (benchmarks/bench_sweeps.py measures the growth
+#: with either length; figures in docs/benchmarks.md).
 MESSAGE_LOG_LENGTH = 10
 
 

@@ -591,7 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--lecturer",
         action="store_true",
         help="print a one-time lecturer link: the tab that opens it can broadcast its "
-        "scenario, time and view to students' tabs (see the README, Lecturer broadcast)",
+        "scenario, time and view to students' tabs (see docs/cli.md, Lecturer broadcast)",
     )
     p.set_defaults(func=_cmd_view)
 

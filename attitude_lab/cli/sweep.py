@@ -43,7 +43,7 @@ def sweep_parser() -> argparse.ArgumentParser:
         description="Run a parameter sweep / Monte Carlo dispersion on a Dask cluster (a "
         "local one by default) and write one Parquet row per run.",
     )
-    p.add_argument("sweep", help="sweep file (TOML; schema in sweeps/spec.py)")
+    p.add_argument("sweep", help="sweep file (TOML; schema in docs/sweeps.md)")
     p.add_argument(
         "--out", required=True, help="results directory (a Parquet dataset), e.g. results.parquet"
     )

@@ -161,7 +161,8 @@ def prepare_display(
     x, ys = plot_data(traj, euler_sequence=euler_sequence, unwrap=unwrap)
     check_cancel(cancel)
     physics = compute_physics(traj, cancel=cancel)
-    # From <= 2000 samples, ~2-5 ms (bench_poinsot_view.py): only when the view is shown.
+    # From <= 2000 samples, a fraction of the propagation (bench_poinsot_view.py,
+    # docs/benchmarks.md): only when the view is shown.
     construction = (
         prepare_poinsot(traj, prescribed=scenario.kinematics is not None, cancel=cancel)
         if poinsot

@@ -2,9 +2,9 @@
 
 A tab's compute (propagation, display data, reference) is a pure function of its request
 (:func:`compute_prepared`). In one process it shares the GIL with the animation loop and
-viser's event loop: measured with 30 playing tabs, a compute needing 24 ms of CPU took a
-median 51 ms and a p95 169 ms of wall time, and the change -> new frame tail went past
-250 ms (``benchmarks/bench_classroom.py``). :class:`ComputePool` runs the same function in
+viser's event loop, so under a class of playing tabs its wall time grows to a multiple of its
+CPU time and the change -> new frame tail grows with it (``benchmarks/bench_classroom.py``;
+figures in docs/benchmarks.md). :class:`ComputePool` runs the same function in
 worker processes instead, each with a GIL of its own:
 
 * **two lanes**: light computes (estimated below :data:`viewer.compute.budget.LIGHT_COMPUTE_S`) go
@@ -92,7 +92,8 @@ PIPE_BYTES = 4 * 2**20
 #: Cancel slots in shared memory: one per request in flight (at most two per tab: a compute
 #: and an export).
 SLOTS = 4096
-#: CSV exports of more samples than this go to the heavy lane (about 0.1 s of CPU).
+#: CSV exports of more samples than this go to the heavy lane (an export's cost grows with
+#: its samples; ``benchmarks/bench_exports.py`` times one, figures in docs/benchmarks.md).
 LIGHT_EXPORT_SAMPLES = 10_000
 
 T_co = TypeVar("T_co", covariant=True)

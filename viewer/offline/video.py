@@ -59,7 +59,8 @@ __all__ = [
 
 FORMATS = (".mp4", ".gif")
 MAX_FPS = 120.0
-#: At most this many frames (10 min at 30 fps): a bound on the render time (~0.1-0.5 s each).
+#: At most this many frames (10 min at 30 fps): a bound on the render time (each frame is a
+#: software-rendered WebGL frame; benchmarks/bench_exports.py times them, docs/benchmarks.md).
 MAX_FRAMES = 18_000
 #: A GIF keeps its palette frames (1 byte per pixel) until it is written: 250 MB at most.
 GIF_MAX_PIXEL_FRAMES = 250_000_000

@@ -89,8 +89,9 @@ GIMBAL_WARN_DEG = 10.0
 #: the visible Dzhanibekov flips (farther out they are the small wobble of ``w2``).
 TUMBLE_DISTANCE = 0.25
 #: Shortest interval between two readout updates while playing [s]. A class of 30 playing
-#: tabs shares one loop thread: at 1 s the readouts cost a few per cent of it (at 0.25 s they
-#: took a third of it and halved every tab's pose rate; benchmarks/bench_classroom.py).
+#: tabs shares one loop thread: at 1 s the readouts cost a small share of it, at 0.25 s they
+#: took a large share and slowed every tab's pose rate (benchmarks/bench_classroom.py and
+#: bench_tick.py; figures in docs/benchmarks.md).
 READOUT_INTERVAL_S = 1.0
 #: Most samples of a run whose physics readout is evaluated in the worker (evenly spaced):
 #: at most a thousand, about what one sample alone costs (the figures are closed forms).

@@ -230,8 +230,9 @@ def _reference_seconds(ref: Scenario) -> float:
     """Estimated CPU seconds of the reference run ``ref``.
 
     ``propagation.core.limits.estimate_work`` has no model of the compiled ``dop853`` yet; it is
-    priced as ``rk45`` at the same tolerances, an over-estimate (dop853 took 0.34-0.5x the time
-    of rk45 on Vincenzi's cases, README Benchmarks).
+    priced as ``rk45`` at the same tolerances, an over-estimate (dop853 takes fewer, costlier
+    steps and less time than rk45 on Vincenzi's cases: ``benchmarks/bench_propagators.py``,
+    figures in docs/benchmarks.md).
     """
     try:
         return estimate_scenario_work(ref).seconds
