@@ -260,7 +260,7 @@ def page(results: list[Result], quick: bool, started: dt.datetime, total_s: floa
         "beside them, the ratios much less. Rerun the script to get your machine's figures:",
         "",
         "```bash",
-        ".venv/bin/python benchmarks/run_all.py --quick   # about a quarter of an hour",
+        ".venv/bin/python benchmarks/run_all.py --quick   # a few minutes on 2 cores",
         ".venv/bin/python benchmarks/run_all.py           # every script at its defaults",
         "```",
         "",

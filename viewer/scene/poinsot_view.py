@@ -5,8 +5,9 @@ into the
 scene and draws them. Two halves:
 
 * :func:`prepare_poinsot` (worker thread, numpy only): a :class:`PoinsotDisplay` of one
-  trajectory, built from at most ``max_points`` samples so it costs a few per cent of the
-  propagation (``benchmarks/bench_poinsot_view.py``); :func:`poinsot_pose` (the per-frame
+  trajectory, built from at most ``max_points`` samples so its cost does not grow with the
+  run's length (``benchmarks/bench_poinsot_view.py`` times it against the propagation; figures
+  in docs/benchmarks.md); :func:`poinsot_pose` (the per-frame
   arithmetic, plain floats) poses it at one instant.
 * :class:`PoinsotView`: the scene nodes under ``/poinsot``. Meshes and curves are sent once
   per trajectory, and only while the view is shown (a tab that never opens the view pays
