@@ -136,6 +136,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     ),
 )
 
+TABLE_HEADER = re.compile(r"(?:^|\s)x [A-Za-z]")
 RATIO_LINE = re.compile(r"ratio|\bx\s*\d|\d\s*x\b|/ (?:C|target|floor|base)", re.IGNORECASE)
 
 
@@ -237,7 +238,23 @@ def sanitize(output: str) -> str:
 
 
 def ratio_lines(output: str) -> list[str]:
-    return [line.strip() for line in output.splitlines() if RATIO_LINE.search(line)]
+    """The lines of ``output`` that carry a ratio, and whole tables with a ratio column
+    (a header such as ``x scipy`` or ``x propagation``, up to the next blank line)."""
+    found: list[str] = []
+    in_table = False
+    for line in output.splitlines():
+        text = line.rstrip()
+        if in_table:
+            if text.strip() and not text.lstrip().startswith("#"):
+                found.append(text)
+                continue
+            in_table = False
+        if TABLE_HEADER.search(text) and not re.search(r"\d\.\d", text):
+            in_table = True
+            found.append(text)
+        elif RATIO_LINE.search(text):
+            found.append(text.strip())
+    return found
 
 
 def page(results: list[Result], quick: bool, started: dt.datetime, total_s: float) -> str:
