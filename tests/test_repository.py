@@ -25,7 +25,8 @@ strings so that a rule that matches nothing (or everything) is caught.
 * The user documentation says what the code does: ``docs/cli.md`` documents every subcommand
   and option of the ``attitude`` parsers; the README names its set-up, run and test commands
   and its Python examples run; ``docs/benchmarks.md`` is the page ``benchmarks/run_all.py``
-  writes (machine, load, date, a section per benchmark).
+  writes (machine, load, date, a section per benchmark), and every figure of the README's
+  Performance table is printed on that page.
 """
 
 from __future__ import annotations
@@ -456,3 +457,20 @@ def test_invariant_benchmarks_page_is_generated_with_machine_load_and_date():
     for bench in run_all.BENCHMARKS:
         assert (ROOT / "benchmarks" / bench.script).is_file(), bench.script
         assert f"## {bench.name}\n" in page, f"docs/benchmarks.md has no section {bench.name}"
+
+
+def test_invariant_readme_headline_ratios_come_from_the_benchmarks_page():
+    # Oracle: docs/benchmarks.md, the generated page. Every number in the ratio column of the
+    # README's Performance table is printed there (so a figure cannot outlive its run).
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    page = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    section = readme.split("\n## Performance\n", 1)[1].split("\n## ", 1)[0]
+    rows = [r for r in section.splitlines() if r.startswith("|") and not r.startswith("|---")]
+    assert len(rows) > 1, "the README's Performance section has a table of ratios"
+    missing = []
+    for row in rows[1:]:
+        ratio = [c.strip() for c in row.strip().strip("|").split("|")][1]
+        numbers = re.findall(r"\d+(?:\.\d+)?", ratio)
+        assert numbers, f"no figure in {row!r}"
+        missing += [f"{n} ({row.split('|')[1].strip()})" for n in numbers if n not in page]
+    assert not missing, "README figures not in docs/benchmarks.md: " + ", ".join(missing)
