@@ -35,7 +35,8 @@ __all__ = [
     "csv_bytes",
 ]
 
-#: CSV exports of more samples than this go to the heavy lane (about 0.1 s of CPU).
+#: CSV exports of more samples than this go to the heavy lane (an export's cost grows with
+#: its samples; ``benchmarks/bench_exports.py`` times one, figures in docs/benchmarks.md).
 LIGHT_EXPORT_SAMPLES = 10_000
 #: Rows formatted between two checks of the cancel token.
 CHUNK_ROWS = 4096

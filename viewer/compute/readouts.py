@@ -77,14 +77,14 @@ __all__ = [
 #: lock": the Euler rates grow like ``1 / sin(distance)`` (about 5.8x the body rate at 10 deg)
 #: and ``a1``, ``a3`` lose ``-log10 sin(distance)`` digits; warned in words, shaded on the plot.
 GIMBAL_WARN_DEG = 10.0
-# : ``|s|`` (the separatrix distance of propagation.analysis.stability) below this reads as
-# tumbling: the
-#: polhode runs next to the separatrix and the sign changes of the intermediate-axis rate are
-#: the visible Dzhanibekov flips (farther out they are the small wobble of ``w2``).
+#: ``|s|`` (the separatrix distance of propagation.analysis.stability) below this reads as
+#: tumbling: the polhode runs next to the separatrix and the sign changes of the
+#: intermediate-axis rate are the visible Dzhanibekov flips (farther out they are the small wobble of ``w2``).
 TUMBLE_DISTANCE = 0.25
 #: Shortest interval between two readout updates while playing [s]. A class of 30 playing
-#: tabs shares one loop thread: at 1 s the readouts cost a few per cent of it (at 0.25 s they
-#: took a third of it and halved every tab's pose rate; benchmarks/bench_classroom.py).
+#: tabs shares one loop thread: at 1 s the readouts cost a small share of it, at 0.25 s they
+#: took a large share and slowed every tab's pose rate (benchmarks/bench_classroom.py and
+#: bench_tick.py; figures in docs/benchmarks.md).
 READOUT_INTERVAL_S = 1.0
 #: Most samples of a run whose physics readout is evaluated in the worker (evenly spaced):
 #: at most a thousand, about what one sample alone costs (the figures are closed forms).
