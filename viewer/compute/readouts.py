@@ -79,7 +79,8 @@ __all__ = [
 GIMBAL_WARN_DEG = 10.0
 #: ``|s|`` (the separatrix distance of propagation.analysis.stability) below this reads as
 #: tumbling: the polhode runs next to the separatrix and the sign changes of the
-#: intermediate-axis rate are the visible Dzhanibekov flips (farther out they are the small wobble of ``w2``).
+#: intermediate-axis rate are the visible Dzhanibekov flips (farther out they are the small
+#: wobble of ``w2``).
 TUMBLE_DISTANCE = 0.25
 #: Shortest interval between two readout updates while playing [s]. A class of 30 playing
 #: tabs shares one loop thread: at 1 s the readouts cost a small share of it, at 0.25 s they
