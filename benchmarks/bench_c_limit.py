@@ -32,16 +32,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
+for _folder in (ROOT / "tests", ROOT):  # run as a script from a checkout (tests: the oracles)
+    if str(_folder) not in sys.path:
+        sys.path.insert(0, str(_folder))
 
 from attitude_lab.propagation import propagate  # noqa: E402
 from attitude_lab.propagation.methods import rk45 as rk45_module  # noqa: E402
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0  # noqa: E402
 
-INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-OMEGA0 = np.array([0.02, 0.35, -0.03])
-Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])
-Q0 = Q0 / np.linalg.norm(Q0)
+INERTIA, OMEGA0 = SEED_INERTIA, SEED_OMEGA0  # Vincenzi sec. 3 (tests/oracles.py)
+Q0 = SEED_Q0 / np.linalg.norm(SEED_Q0)
 TOL = 1e-12
 DURATION = 1000.0
 

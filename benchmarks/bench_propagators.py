@@ -41,8 +41,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from a checkout
-    sys.path.insert(0, str(ROOT))
+for _folder in (ROOT / "tests", ROOT):  # run as a script from a checkout (tests: the oracles)
+    if str(_folder) not in sys.path:
+        sys.path.insert(0, str(_folder))
 
 from attitude_lab.propagation import (  # noqa: E402
     METHODS,
@@ -51,14 +52,12 @@ from attitude_lab.propagation import (  # noqa: E402
 )
 from attitude_lab.propagation.core.quaternion import rotation_angle_between  # noqa: E402
 from attitude_lab.propagation.io import atomic_write  # noqa: E402
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0  # noqa: E402
 
 BASELINE = "scipy-rk45"
 #: Methods whose tolerances are set explicitly (all others run at their own defaults).
 TOLERANCE_METHODS = {"rk45", "dop853", "scipy-rk45"}
 
-SEED_INERTIA = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
-SEED_OMEGA0 = [0.02, 0.35, -0.03]
-SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
 SEED_TORQUE = [0.0, 0.5, 0.05]
 AXI_IT, AXI_IS = 1200.0, 1500.0
 AXI_OMEGA0 = [0.05, -0.03, 0.35]

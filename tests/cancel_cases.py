@@ -11,14 +11,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 from attitude_lab.propagation import propagate
 from attitude_lab.propagation.dispatch import time_grid
 from attitude_lab.propagation.scenarios.rate_profiles import ConingProfile, propagate_prescribed
+from oracles import SEED_INERTIA, SEED_OMEGA0
 
-# Vincenzi sec. 3's torque-free spacecraft.
-INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-OMEGA0 = np.array([0.02, 0.35, -0.03])
+# Vincenzi sec. 3's torque-free spacecraft (tests/oracles.py).
+INERTIA = SEED_INERTIA
+OMEGA0 = SEED_OMEGA0
 
 CancellableCall = Callable[[threading.Event], object]
 

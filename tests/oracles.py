@@ -1,8 +1,12 @@
 """Independent oracles shared by several test files (never computed by the code under test).
 
-* :data:`SEED_INERTIA`, :data:`SEED_OMEGA0`, :data:`SEED_Q0`: Vincenzi's torque-free
-  validation case (Vincenzi sec. 3), typed in from the document, independently of the
-  ``seed_torque_free`` preset's copy (``SEED_Q0`` as printed, 8 digits: normalise it).
+* :data:`SEED_INERTIA`, :data:`SEED_OMEGA0`, :data:`SEED_Q0`: the seed body, Vincenzi's
+  torque-free validation case (Vincenzi sec. 3), the one copy every test file and benchmark
+  imports. ``SEED_Q0`` is Vincenzi's q_inertia->body as printed (8 digits: normalise it);
+  Vincenzi prints no inertia or rates, so ``SEED_INERTIA`` and ``SEED_OMEGA0`` are the
+  project's values for his description (dominant y spin), as the ``seed_torque_free`` preset
+  says. Typed in here independently of the preset's copy; tests/test_scenarios.py checks the
+  preset against them.
 * :data:`PATERA_TABLE1`, :data:`PATERA_TABLE2`: Patera's Tables 1 and 2 (Sections 6
   and 7), typed in here from the paper, independently of ``propagation.scenarios.rate_profiles``'
   copy.
@@ -27,7 +31,8 @@ from attitude_lab.propagation.core.quaternion import (
 )
 from scipy.integrate import solve_ivp
 
-#: Vincenzi sec. 3: inertia [kg m^2], body rates [rad/s], q_BN [x, y, z, w] as printed.
+#: The seed body (Vincenzi sec. 3): inertia [kg m^2], body rates [rad/s], q_BN [x, y, z, w]
+#: as printed.
 SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
 SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
 SEED_Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])

@@ -28,6 +28,7 @@ from attitude_lab.propagation.io.aem import (
     read_aem,
     write_aem,
 )
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.spatial.transform import Rotation
 
 DATA = Path(__file__).parent / "data" / "aem"
@@ -636,9 +637,9 @@ def test_round_trip_of_a_propagated_trajectory(tmp_path):
     import attitude_lab.propagation as pr
 
     traj = pr.propagate(
-        inertia_B=[[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]],
-        omega0_B=[0.02, 0.35, -0.03],
-        q0=[-0.02085965, -0.75043611, 0.32660553, 0.57422935],
+        inertia_B=SEED_INERTIA,
+        omega0_B=SEED_OMEGA0,
+        q0=SEED_Q0,
         duration=100.0,
         step=0.1,
         method="exact",

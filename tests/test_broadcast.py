@@ -291,6 +291,7 @@ def _markdown_texts(client: RawClient) -> list[str]:
     return out
 
 
+@pytest.mark.slow  # ~3-6 s
 def test_invariant_server_lecturer_link_forgery_replay_and_foreign_messages(caplog):
     from attitude_lab.viewer.app import ViewerApp
 

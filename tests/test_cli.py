@@ -22,7 +22,7 @@ from attitude_lab.propagation.core.trajectory import CSV_COLUMNS
 from attitude_lab.propagation.dispatch import MethodNotApplicable
 from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, list_presets, load_scenario
 from cli_helpers import read_csv, run_cli
-from oracles import SEED_INERTIA
+from oracles import SEED_INERTIA, SEED_OMEGA0
 from scipy.spatial.transform import Rotation
 
 from attitude_lab.cli import main as cli
@@ -39,7 +39,7 @@ def _write_scenario(path: Path, **changes) -> Path:
     doc = {
         "name": "tmp",
         "body": {"inertia": SEED_INERTIA.tolist()},
-        "initial": {"quaternion": [0.0, 0.0, 0.0, 1.0], "rates": [0.02, 0.35, -0.03]},
+        "initial": {"quaternion": [0.0, 0.0, 0.0, 1.0], "rates": SEED_OMEGA0.tolist()},
         "propagation": {"method": "rk45", "duration": 2.0, "step": 0.1},
     }
     for table, values in changes.items():
@@ -70,7 +70,7 @@ def test_invariant_propagate_csv_header_and_columns(tmp_path, capsys):
     np.testing.assert_allclose(col["T"], 0.5 * np.sum(w * (w @ SEED_INERTIA.T), axis=1))
     euler = Rotation.from_quat(q).as_euler("XYZ", degrees=True)  # sequence "123"
     np.testing.assert_allclose(data[:, 8:11], euler, atol=1e-8)
-    np.testing.assert_allclose(w[0], [0.02, 0.35, -0.03])
+    np.testing.assert_allclose(w[0], SEED_OMEGA0)
     for label in (
         "percent variation T",
         "percent variation |h|",

@@ -3,8 +3,8 @@
 Oracles: the same compute on the calling thread (cross-implementation: identical arrays); the
 process table (/proc: which worker runs, at which nice value and scheduling class); the
 pipes' buffer sizes (fcntl); the issue's bounds (a cancel
-reaches the kernel within 100 ms, asserted with margin as < 0.5 s; a light compute is not
-delayed by heavy ones).
+reaches the kernel within 100 ms, asserted with margin: tests/bounds.py; a light compute is
+not delayed by heavy ones).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from attitude_lab.viewer.compute.pool import (
 )
 from attitude_lab.viewer.compute.worker import CancelEvent
 from attitude_lab.viewer.panels.exports import aem_bytes
+from bounds import CANCEL_S
 from server_process import descendants, heaviest_rate_scale
 
 
@@ -137,7 +138,7 @@ def test_invariant_cancel_reaches_the_worker_and_stops_it(pool, heavy, token):
     t0 = time.perf_counter()
     job.cancel.set()
     assert isinstance(job.join(), PropagationCancelled)
-    assert job.ended - t0 < 0.5  # issue 7.1: 100 ms
+    assert job.ended - t0 < CANCEL_S  # issue 7.1: 100 ms (tests/bounds.py)
     # The worker is free again: the next compute of the lane runs at once.
     assert pool.run(ComputeRequest(load_scenario("seed_torque_free")), heavy=True) is not None
 
@@ -164,7 +165,8 @@ def test_invariant_light_compute_not_delayed_by_heavy_ones(pool, heavy):
         for j in jobs:
             assert isinstance(j.join(), PropagationCancelled)
     # The light lane is a process of its own at normal priority: the three niced heavy
-    # computes on two cores cost it little (in one process they shared its GIL).
+    # computes on two cores cost it little (in one process they shared its GIL). Fairness is
+    # the requirement: relative to the same compute alone, with a 1 s floor for a loaded machine.
     assert loaded < max(1.0, 10 * alone), (alone, loaded)
 
 
@@ -191,7 +193,7 @@ def test_invariant_queued_compute_cancelled_before_it_starts(heavy):
         queued.cancel.set()
         # It does not wait for the lane's one worker, which is still on the first.
         assert isinstance(queued.join(5.0), PropagationCancelled)
-        assert queued.ended - t0 < 0.5 and first.outcome is None
+        assert queued.ended - t0 < CANCEL_S and first.outcome is None  # the cancel's bound
         first.cancel.set()
         assert isinstance(first.join(), PropagationCancelled)
     finally:
@@ -205,7 +207,7 @@ def test_invariant_closed_pool_refuses_and_cancels(heavy):
     t0 = time.perf_counter()
     one.close()
     assert isinstance(job.join(), PropagationCancelled)
-    assert job.ended - t0 < 0.5
+    assert job.ended - t0 < CANCEL_S  # close() cancels: the cancel's bound
     # close() waited for the lanes' manager threads, so Python's exit handler finds none
     # left to wake through a closing pipe (CPython gh-125451).
     managers = [lane._manager for lane in one._lanes.values() if lane._manager is not None]
@@ -254,7 +256,7 @@ def test_invariant_big_csv_export_cancelled_in_the_worker(pool):
     t0 = time.perf_counter()
     job.cancel.set()
     assert isinstance(job.join(), PropagationCancelled)
-    assert job.ended - t0 < 0.5
+    assert job.ended - t0 < CANCEL_S  # the cancel's bound, in the export too
 
 
 def test_invariant_cancel_event_calls_back_once_whenever_registered():

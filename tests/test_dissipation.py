@@ -35,13 +35,15 @@ from attitude_lab.propagation.methods.dissipation import (
     momentum_for_rate,
     run_dissipative,
 )
+from bounds import CANCEL_S
 from cancel_cases import cancel_during
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 ROT = Rotation.from_euler("ZYX", [35.0, -20.0, 110.0], degrees=True).as_matrix()
-DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-DEFAULT_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
+DEFAULT_INERTIA = SEED_INERTIA
+DEFAULT_Q0 = SEED_Q0
 EPS = np.finfo(float).eps
 
 
@@ -136,7 +138,7 @@ def test_lambda_zero_reproduces_rigid_body_cross_implementation() -> None:
     """cross-implementation: the dissipative path at lambda = 0 is the rigid body: attitude
     within 1e-8 rad and rates within 1e-10 relative of propagate(method="exact") over 200 s
     on the default scenario's body (Vincenzi sec. 3), and bit for bit the rigid dop853 run."""
-    w0 = [0.02, 0.35, -0.03]
+    w0 = SEED_OMEGA0
     t = time_grid(duration=200.0, step=0.5)
     q0 = np.asarray(DEFAULT_Q0) / np.linalg.norm(DEFAULT_Q0)
     problem = Problem(t, q0, np.array(w0), DEFAULT_INERTIA, None)
@@ -169,6 +171,7 @@ def _model_in_momentum(inertia: np.ndarray, lam: float):
     return rhs
 
 
+@pytest.mark.slow  # scipy's Python stepper as the oracle: seconds on its own
 @pytest.mark.parametrize("method", ["dop853", "rk45"])
 def test_cross_compiled_kernel_matches_scipy_dop853_on_the_momentum_form(method) -> None:
     """cross-implementation: the compiled run (default tolerances) against scipy's
@@ -266,7 +269,7 @@ def test_cross_rigid_kernels_bit_identical_to_the_previous_rhs(monkeypatch, modu
     inertia), 40 s."""
     t = time_grid(duration=40.0, step=0.5)
     torque = np.array([0.0, 0.5, 0.05])  # Vincenzi sec. 4
-    problem = Problem(t, np.array([0.0, 0.0, 0.0, 1.0]), np.array([0.02, 0.35, -0.03]),
+    problem = Problem(t, np.array([0.0, 0.0, 0.0, 1.0]), SEED_OMEGA0,
                       DEFAULT_INERTIA, torque)  # fmt: skip
     compiled = module.run(problem)
     kernel = module.KERNEL
@@ -326,12 +329,13 @@ def _heavy_dissipative(method: str):
 @pytest.mark.parametrize("method", ["dop853", "rk45"])
 def test_invariant_cancel_from_another_thread_stops_a_dissipative_run(method) -> None:
     """invariant: a cancel set while the kernel runs stops it between chunks (issue 7: within
-    100 ms; asserted with margin, 0.5 s), raising PropagationCancelled, nothing partial."""
+    100 ms; asserted with margin, tests/bounds.py), raising PropagationCancelled, nothing
+    partial."""
     run = cancel_during(_heavy_dissipative(method), delay=0.3)
     assert run.alive_when_set, f"{method}: the compute is not heavy enough for this test"
     assert run.finished and isinstance(run.error, PropagationCancelled)
     assert run.result is None
-    assert run.latency_s is not None and run.latency_s < 0.5
+    assert run.latency_s is not None and run.latency_s < CANCEL_S
 
 
 def test_invariant_cancel_before_start() -> None:

@@ -16,12 +16,11 @@ from attitude_lab.propagation.core.limits import PropagationCancelled, WorkLimit
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.dispatch import METHODS, Problem, time_grid
 from attitude_lab.propagation.methods import dop853 as dop853_module
+from oracles import SEED_INERTIA, SEED_OMEGA0
+from oracles import SEED_Q0 as SEED_Q0_PRINTED
 from scipy.integrate import DOP853, solve_ivp
 
-SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
-SEED_Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])
-SEED_Q0 = SEED_Q0 / np.linalg.norm(SEED_Q0)
+SEED_Q0 = SEED_Q0_PRINTED / np.linalg.norm(SEED_Q0_PRINTED)
 SEED_TORQUE = np.array([0.0, 0.5, 0.05])  # Vincenzi sec. 4
 SEED_PV_T = 1.72e-8  # Vincenzi sec. 3 figures [%]
 SEED_PV_H = 6.74e-9
@@ -59,6 +58,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow  # scipy's Python stepper as the oracle: seconds on its own
 @pytest.mark.parametrize("name", list(CASES))
 def test_cross_scipy_dop853_step_for_step(name):
     torque, rtol, atol, options = CASES[name]

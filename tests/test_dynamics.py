@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from attitude_lab.propagation.core import dynamics as dyn
 from attitude_lab.propagation.core.quaternion import quat_multiply
-from oracles import SEED_INERTIA
+from oracles import SEED_INERTIA, SEED_OMEGA0
 from scipy.spatial.transform import Rotation
 
 
@@ -20,7 +20,7 @@ def test_published_euler_equations_axisymmetric_textbook():
 
 
 def test_invariant_euler_rhs_conserves_T_and_h_rates():
-    w = np.array([0.02, 0.35, -0.03])
+    w = SEED_OMEGA0
     wdot = dyn.euler_rhs(w, SEED_INERTIA)
     h = SEED_INERTIA @ w
     # dT/dt = omega . I omega_dot = 0 and d|h|^2/dt = 2 h . I omega_dot = 0 without torque.
@@ -100,7 +100,7 @@ def _random_states(n: int = 64, seed: int = 11):
     return q, rng.normal(scale=0.5, size=(n, 3)), rng.normal(scale=0.2, size=(n, 3))
 
 
-_FULL_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+_FULL_INERTIA = SEED_INERTIA
 
 
 def test_cross_euler_rhs_equals_solve_form_and_inverts_euler_torque():

@@ -27,6 +27,7 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario_text,
     preset_text,
 )
+from oracles import SEED_INERTIA, SEED_OMEGA0
 
 from attitude_lab.cli.main import main
 
@@ -116,7 +117,7 @@ def test_scenario_error_cli(case, tmp_path, capsys):
 
 
 # id -> (propagate keywords, exact message)
-_I = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
+_I = SEED_INERTIA
 API_CASES = {
     "step 5e-324": (
         dict(step=5e-324),
@@ -153,7 +154,7 @@ API_CASES = {
 @pytest.mark.parametrize("case", list(API_CASES))
 def test_api_error(case):
     kwargs, expected = API_CASES[case]
-    args = dict(inertia_B=_I, omega0_B=[0.02, 0.35, -0.03], duration=10.0, step=0.1)
+    args = dict(inertia_B=_I, omega0_B=SEED_OMEGA0, duration=10.0, step=0.1)
     args.update(kwargs)
     with pytest.raises(ValueError) as err:
         propagate(**args)
@@ -169,7 +170,7 @@ def test_torque_callable_that_raises_is_wrapped(method):
 
     with pytest.raises(TorqueFunctionError) as err:
         propagate(
-            inertia_B=_I, omega0_B=[0.02, 0.35, -0.03], torque_B=torque, duration=1.0, step=0.1,
+            inertia_B=_I, omega0_B=SEED_OMEGA0, torque_B=torque, duration=1.0, step=0.1,
             method=method,
         )  # fmt: skip
     msg = str(err.value)

@@ -102,6 +102,7 @@ def test_invariant_cancelled_aem_raises_and_leaves_nothing(short, private_tmp):
     assert list(private_tmp.iterdir()) == []
 
 
+@pytest.mark.server  # the page is recorded from an in-process viser server
 def test_invariant_lesson_page_holds_the_scene_and_cancels(short, private_tmp):
     scn, traj = short
     calls = []
@@ -125,7 +126,7 @@ def _frames(width: int, height: int):
     return frame_at
 
 
-@pytest.mark.parametrize("fmt", ["mp4", "gif"])
+@pytest.mark.parametrize("fmt", [pytest.param("mp4", marks=pytest.mark.subprocess), "gif"])
 def test_cross_video_bytes_decode_with_the_frame_count(fmt, tmp_path, private_tmp):
     import imageio.v3 as iio
 
@@ -149,6 +150,7 @@ def test_cross_video_bytes_decode_with_the_frame_count(fmt, tmp_path, private_tm
     assert list(private_tmp.iterdir()) == []
 
 
+@pytest.mark.subprocess  # ffmpeg (imageio) encodes the .mp4
 def test_invariant_video_refusals_and_cancel(private_tmp):
     with pytest.raises(ValueError, match="width must be even for an .mp4"):
         video_bytes(_frames(161, 96), [0.0, 1.0], fmt="mp4", width=161, height=96)

@@ -1,8 +1,8 @@
 """Issue 7.1 (viewer side): one compute per tab, superseded/abandoned computes cancelled,
 a new tab ready while other tabs run the heaviest allowed computes.
 
-Time bounds are the issue's functional ones with margin (cancel: 100 ms asserted as < 0.5 s;
-new tab: 2 s); the measured figures are in benchmarks/bench_classroom.py.
+Time bounds are the issue's functional ones with margin (cancel: 100 ms; new tab: 2 s; the
+margins in tests/bounds.py); the measured figures are in benchmarks/bench_classroom.py.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S
 from attitude_lab.viewer.compute.display import prepare_display
 from attitude_lab.viewer.compute.worker import LatestOnlyRunner
 from attitude_lab.viewer.panels.gui import LABELS
+from bounds import CANCEL_S, NEW_TAB_READY_S
 from raw_viser_client import RawClient
 from server_process import heaviest_rate_scale
 
@@ -54,10 +55,11 @@ def test_invariant_superseded_compute_is_cancelled(heavy):
     t0 = time.perf_counter()
     runner.submit(load_scenario("seed_torque_free"))
     assert runner.wait_idle(30.0)
-    assert "heavy" in ended and ended["heavy"] - t0 < 0.5  # issue: 100 ms
+    assert "heavy" in ended and ended["heavy"] - t0 < CANCEL_S  # issue 7.1: 100 ms
     assert runner.cancelled == 1 and len(results) == 1 and results[0].error is None
 
 
+@pytest.mark.slow  # ~4 s
 def test_invariant_new_tab_ready_while_others_compute_heaviest(heavy):
     app = ViewerApp(port=0)
     app.start()
@@ -98,7 +100,7 @@ def test_invariant_new_tab_ready_while_others_compute_heaviest(heavy):
         ready_s = asyncio.run(asyncio.wait_for(go(), 120.0))
     finally:
         app.stop()
-    assert ready_s < 2.0, ready_s  # issue 7.1: ready within 2 s
+    assert ready_s < NEW_TAB_READY_S, ready_s  # issue 7.1: ready within 2 s (tests/bounds.py)
     assert len(sessions) == 3
     assert all(s._runner.max_concurrent == 1 for s in sessions)  # one compute per tab
     assert all(s.wait_stopped(1.0) for s in sessions)  # closed tabs: computes cancelled

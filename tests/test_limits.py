@@ -2,7 +2,7 @@
 
 Oracles: the integrators' own step counters (the estimate is checked against real runs); an
 uninterrupted kernel run (the chunked kernel must reproduce it bit for bit); threads and a
-wall-clock bound the issue demands (cancel within 100 ms, asserted with margin: 0.5 s).
+wall-clock bound the issue demands (cancel within 100 ms, asserted with margin: tests/bounds.py).
 """
 
 from __future__ import annotations
@@ -31,10 +31,12 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario,
     propagate_scenario,
 )
+from bounds import CANCEL_S, REFUSED_AT_ONCE_S
 from cancel_cases import cancel_during, heavy_calls
+from oracles import SEED_INERTIA, SEED_OMEGA0
 
-INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-OMEGA0 = np.array([0.02, 0.35, -0.03])
+INERTIA = SEED_INERTIA
+OMEGA0 = SEED_OMEGA0
 DEG = math.pi / 180.0
 
 
@@ -71,7 +73,7 @@ def test_default_limit_refuses_hopeless_run_at_once():
         _seed(omega0_B=[0.0, 1e9 * DEG, 0.0])
     assert f"max_steps = {DEFAULT_MAX_STEPS}" in str(err.value)
     assert "estimated" in str(err.value)
-    assert time.perf_counter() - start < 5.0  # functional: it did not run the 1e12 steps
+    assert time.perf_counter() - start < REFUSED_AT_ONCE_S  # it did not run the 1e12 steps
 
 
 def test_kernel_limit_names_steps_and_time():
@@ -132,7 +134,7 @@ def test_cancel_from_another_thread_stops_quickly(name):
     assert isinstance(run.error, PropagationCancelled)
     assert run.result is None  # nothing partial comes back
     assert run.latency_s is not None
-    assert run.latency_s < 0.5  # issue 7: within 100 ms (benchmarks measure it)
+    assert run.latency_s < CANCEL_S  # issue 7: within 100 ms (benchmarks measure it)
 
 
 def test_cancel_before_start_and_through_scenario():

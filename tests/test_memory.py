@@ -21,7 +21,10 @@ from attitude_lab.viewer.panels.gui import LABELS
 from raw_viser_client import RawClient
 from server_process import ServerProcess
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+pytestmark = [
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc"),
+    pytest.mark.slow,  # minutes: seven tabs of the largest case, each exported
+]
 
 CYCLES = 5
 

@@ -32,15 +32,16 @@ from attitude_lab.propagation.analysis.poinsot import (
     pose_plane,
 )
 from attitude_lab.propagation.core.quaternion import quat_conjugate, quat_multiply
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.spatial.transform import Rotation
 
-DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-DEFAULT_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
+DEFAULT_INERTIA = SEED_INERTIA
+DEFAULT_Q0 = SEED_Q0
 ROT = Rotation.from_euler("ZYX", [35.0, -20.0, 110.0], degrees=True).as_matrix()
 
 #: name -> (inertia_B, omega0_B, q0, duration, step)
 CASES = {
-    "default": (DEFAULT_INERTIA, [0.02, 0.35, -0.03], DEFAULT_Q0, 200.0, 0.1),
+    "default": (DEFAULT_INERTIA, SEED_OMEGA0, DEFAULT_Q0, 200.0, 0.1),
     "dzhanibekov": (np.diag([1.0, 2.0, 3.0]), [0.01, 2.0, 0.01], [0, 0, 0, 1.0], 30.0, 0.01),
     "tumbling": (ROT @ np.diag([2.0, 3.0, 4.5]) @ ROT.T, [0.6, -0.4, 0.9], DEFAULT_Q0, 40.0, 0.01),
     "oblate": (
@@ -353,6 +354,7 @@ def test_plane_frames_orthonormal_and_disc_covers_herpolhode_invariant() -> None
     np.testing.assert_allclose(np.linalg.det(frames), 1.0)
 
 
+@pytest.mark.slow  # ~3 s on its own
 def test_polhode_loop_contains_run_cross_implementation() -> None:
     """cross-implementation: the closed polhode (momentum-space geometry of
     propagation.analysis.polhode, mapped by I^-1) passes through every propagated omega_B sample."""

@@ -7,12 +7,12 @@ import importlib
 import numpy as np
 import pytest
 from attitude_lab.propagation.dispatch import MethodNotApplicable, initial_quaternion, time_grid
+from oracles import SEED_Q0
 from scipy.spatial.transform import Rotation
 
 # `propagation.propagate` the attribute is the function; the module is reached by its full name.
 prop = importlib.import_module("attitude_lab.propagation.dispatch")
 
-SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
 C_SENSOR_TO_BODY = [[0, 0, -1], [0, -1, 0], [-1, 0, 0]]
 
 

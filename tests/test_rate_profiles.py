@@ -261,6 +261,7 @@ def test_invariant_profile_from_mapping_custom_where():
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # every method: ~2 s on its own
 def test_cross_propagate_prescribed_all_methods():
     # Oracle: DOP853 at rtol 1e-13 on Table 2 case 3's rates written out in tests/oracles.py, not
     # the profile's own closed form (which the "slewing"/"exact" paths evaluate).

@@ -16,13 +16,11 @@ from attitude_lab.propagation.core.dynamics import inertial_torque, state_rhs
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.dispatch import Problem, run_problem, time_grid
 from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL, run, run_scipy
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.integrate import simpson, solve_ivp
 from scipy.spatial.transform import Rotation
 
 # Vincenzi's torque-free scenario (Vincenzi sec. 3; the scenarios preset has the same values).
-SEED_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
-SEED_OMEGA0 = np.array([0.02, 0.35, -0.03])
-SEED_Q0 = np.array([-0.02085965, -0.75043611, 0.32660553, 0.57422935])
 SEED_TORQUE = np.array([0.0, 0.5, 0.05])  # constant-torque case (Vincenzi sec. 4)
 C_SENSOR_TO_BODY = np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]])
 
@@ -153,6 +151,7 @@ def test_invariant_constant_body_torque_balances():
     assert np.all(np.diff(traj.h_norm) > 0.0)
 
 
+@pytest.mark.slow  # 2-4 s each on their own
 @pytest.mark.parametrize("method", ["rk45", "scipy-rk45"])
 def test_invariant_inertial_torque_callable_hN_linear(method):
     # A torque fixed in the inertial frame: h_N(t) = h_N(0) + M_N t exactly (callable path).
@@ -170,6 +169,7 @@ def test_invariant_inertial_torque_callable_hN_linear(method):
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # scipy's Python stepper as the oracle: seconds on its own
 @pytest.mark.parametrize("torque", [None, SEED_TORQUE], ids=["torque-free", "constant-torque"])
 def test_cross_rk45_matches_scipy_rk45(torque):
     kw = dict(duration=100.0, step=0.1, torque_B=torque)

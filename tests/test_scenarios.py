@@ -25,19 +25,18 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario_text,
     propagate_scenario,
 )
+from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 from scipy.special import ellipk
 
-SEED_INERTIA = [[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]]
-SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]  # Vincenzi sec. 3
 C_SENSOR_TO_BODY = [[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]  # Vincenzi sec. 3
 PRESETS = [name for name, _ in list_presets()]
 
 BASE = {
     "name": "base",
-    "body": {"inertia": SEED_INERTIA},
-    "initial": {"quaternion": [0.0, 0.0, 0.0, 1.0], "rates": [0.02, 0.35, -0.03]},
+    "body": {"inertia": SEED_INERTIA.tolist()},
+    "initial": {"quaternion": [0.0, 0.0, 0.0, 1.0], "rates": SEED_OMEGA0.tolist()},
     "propagation": {"method": "rk45", "duration": 10.0, "step": 0.1},
 }
 
@@ -75,7 +74,7 @@ def test_published_seed_torque_free_preset_is_vincenzi_section_3():
     # Vincenzi's q_inertia->body, normalised (its 8 printed digits have norm 1 - 4e-9).
     np.testing.assert_allclose(s.q0, SEED_Q0, atol=1e-8)
     assert abs(np.linalg.norm(s.q0) - 1.0) < 1e-15
-    np.testing.assert_array_equal(s.omega0_B, [0.02, 0.35, -0.03])
+    np.testing.assert_array_equal(s.omega0_B, SEED_OMEGA0)
     assert np.argmax(np.abs(s.inertia_B @ s.omega0_B)) == 1  # "dominant ... y-axis"
     assert (s.method, s.duration, s.step, s.torque_B) == ("rk45", 1000.0, 0.1, None)
     assert s.source == "preset:seed_torque_free" and s.name == "seed_torque_free"
@@ -224,7 +223,7 @@ def test_cross_dop853_propagate_scenario_carries_every_value():
     sol = solve_ivp(
         rhs,
         (0.0, 5.0),
-        np.concatenate([q0, [0.02, 0.35, -0.03]]),
+        np.concatenate([q0, SEED_OMEGA0]),
         method="DOP853",
         t_eval=t,
         rtol=1e-13,
@@ -346,7 +345,7 @@ CONING = {"profile": "coning", "epsilon_deg": 10.0, "w": [10.0]}
 
 BAD_CASES = [
     ("unknown top-level key", _doc(colour="red"), "colour: unknown key"),
-    ("typo in body", _doc(body={"inertai": SEED_INERTIA}), "body.inertai: unknown key"),
+    ("typo in body", _doc(body={"inertai": SEED_INERTIA.tolist()}), "body.inertai: unknown key"),
     (
         "typo in propagation",
         _doc(propagation={"duraton": 5.0}),

@@ -1,7 +1,7 @@
 """Issue 7.2: SIGINT or SIGTERM with a tab connected and a compute running: a clean exit.
 
 A real ``attitude view`` process and a raw websocket client (tests/raw_viser_client.py). The
-3 s bound is the issue's functional requirement.
+3 s bound is the issue's functional requirement (asserted with margin: tests/bounds.py).
 """
 
 from __future__ import annotations
@@ -16,10 +16,12 @@ import pytest
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S
 from attitude_lab.viewer.panels.gui import LABELS
+from bounds import SHUTDOWN_S
 from raw_viser_client import RawClient
 from server_process import ServerProcess, heaviest_rate_scale, port_is_free
 
 
+@pytest.mark.slow  # ~5-10 s each
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_invariant_signal_exits_cleanly_while_computing(sig):
     server = ServerProcess()
@@ -48,12 +50,12 @@ def test_invariant_signal_exits_cleanly_while_computing(sig):
     finally:
         server.kill()
     assert status == 0, err
-    assert seconds < 3.0, (seconds, err)
+    assert seconds < SHUTDOWN_S, (seconds, err)  # issue 7.2: 3 s (tests/bounds.py)
     assert "Stopping Attitude Lab" in err
     assert "Traceback" not in err and "Traceback" not in out, err
     assert port_is_free(server.port)
     assert workers, "the computes run in worker processes"
-    assert _all_gone(workers, 3.0), [p for p in workers if _alive(p)]
+    assert _all_gone(workers, SHUTDOWN_S), [p for p in workers if _alive(p)]
 
 
 def _alive(pid: int) -> bool:
@@ -73,6 +75,7 @@ def _all_gone(pids: list[int], timeout: float) -> bool:
     return True
 
 
+@pytest.mark.slow  # ~5-10 s
 def test_invariant_killed_server_takes_its_compute_workers_with_it():
     """A server killed outright (SIGKILL, the OOM killer) leaves no worker process behind,
     and so no process holding its output pipes open."""

@@ -36,6 +36,7 @@ from attitude_lab.propagation.dispatch import Problem
 from attitude_lab.propagation.methods import slewing as sl
 from attitude_lab.propagation.methods.exact import torque_free_state as exact_state
 from attitude_lab.propagation.methods.rate_history import dense_rates
+from bounds import CANCEL_S
 from oracles import classical_axisymmetric
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
@@ -681,7 +682,7 @@ def test_invariant_slewing_cancel_stops_quickly():
             propagate(method="slewing", duration=20000.0, step=1.0, cancel=token, **kw)
         stopped = time.perf_counter() - start
         timer.join()
-        assert stopped - delay < 0.5, stopped  # 0.1 s target, measured in benchmarks/
+        assert stopped - delay < CANCEL_S, stopped  # 0.1 s target, measured in benchmarks/
     # Cancelled inside the recipe itself (exact rates: no rate history to integrate).
     t = np.arange(0.0, 20001.0, 1.0)
     omega_fn = _exact_rates(kw["inertia_B"], np.array(kw["omega0_B"]), q0)
@@ -694,7 +695,7 @@ def test_invariant_slewing_cancel_stops_quickly():
             omega_fn, t, q0, rtol=1e-12, atol=1e-12, max_subintervals=10**9, cancel=token
         )
     timer.join()
-    assert time.perf_counter() - start - 0.1 < 0.5
+    assert time.perf_counter() - start - 0.1 < CANCEL_S  # the cancel's bound (tests/bounds.py)
 
 
 def test_cross_dense_rates_equal_scipy_ode_solution():

@@ -36,9 +36,10 @@ from attitude_lab.propagation.methods.exact import (
     omega_period,
     torque_free_state,
 )
+from oracles import SEED_INERTIA
 from scipy.spatial.transform import Rotation
 
-DEFAULT_INERTIA = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+DEFAULT_INERTIA = SEED_INERTIA
 ROT = Rotation.from_euler("ZYX", [35.0, -20.0, 110.0], degrees=True).as_matrix()
 ROT_INERTIA = ROT @ np.diag([2.0, 3.0, 4.5]) @ ROT.T
 

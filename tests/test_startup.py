@@ -12,6 +12,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from attitude_lab.propagation.core.jit import blas_available
 
 
@@ -40,6 +41,7 @@ def test_invariant_rk45_run_does_not_import_scipy_linalg() -> None:
     assert result["have_blas"] is True
 
 
+@pytest.mark.slow  # ~3-6 s
 def test_cross_numba_blas_still_works_after_lean_start() -> None:
     # After the lean start-up, a jitted np.dot (BLAS through scipy.linalg.cython_blas) must
     # compile and agree with numpy's, and scipy.linalg must import normally.

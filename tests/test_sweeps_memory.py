@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 import attitude_lab.sweeps.runner as runner
+import pytest
 from attitude_lab.sweeps.spec import build_plan, load_sweep_text
 
 MANY_BATCHES = """
@@ -26,6 +27,7 @@ values = [1.0]
 """
 
 
+@pytest.mark.slow  # a local Dask cluster: 1-3 s
 def test_invariant_sent_message_logs_are_bounded(tmp_path, monkeypatch):
     plan = build_plan(load_sweep_text(MANY_BATCHES))
     assert plan.n_batches == 40 > 3 * runner.MESSAGE_LOG_LENGTH

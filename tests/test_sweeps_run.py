@@ -91,6 +91,7 @@ values = [3000.0]
 """
 
 
+@pytest.mark.slow  # ~9 s alone
 def test_resume_after_the_process_is_killed(tmp_path):
     sweep = _write(tmp_path, SLOW)
     out = tmp_path / "r.parquet"
@@ -116,6 +117,7 @@ def test_resume_after_the_process_is_killed(tmp_path):
     assert "p50" in done.stdout and "flip_period_measured_s" in done.stdout
 
 
+@pytest.mark.slow  # ~14 s alone
 def test_worker_killed_mid_sweep_every_run_once(tmp_path):
     from dask.distributed import Client, LocalCluster
 
@@ -162,7 +164,8 @@ def test_unreachable_scheduler_one_clear_message(tmp_path, capsys):
     assert code == 2
     assert f"attitude: error: --scheduler: cannot reach the Dask scheduler at {address}" in err
     assert "dask scheduler" in err and "Traceback" not in err
-    assert time.monotonic() - start < 30  # bounded by --connect-timeout, not dask's default
+    # The requirement: --connect-timeout (1 s here) bounds it, not dask's own 30 s default.
+    assert time.monotonic() - start < 30
 
 
 def test_bad_file_and_foreign_output_exit_2(tmp_path, capsys):
@@ -180,6 +183,7 @@ def test_bad_file_and_foreign_output_exit_2(tmp_path, capsys):
     assert read_results(out).num_rows == plan.n_runs
 
 
+@pytest.mark.slow  # ~4 s alone (matplotlib)
 def test_sweep_plot_writes_png_and_refuses_unknown_column(tmp_path, capsys):
     text = """
     base = "dzhanibekov"

@@ -76,6 +76,7 @@ def _check(case: dict) -> dict:
     }
 
 
+@pytest.mark.slow  # ~4 s alone
 def test_published_random_family_beats_vincenzi_10x_at_defaults():
     bodies = family(N_BODIES, SEED)
     rates = [np.linalg.norm(b["omega0_B"]) for b in bodies]

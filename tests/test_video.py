@@ -31,6 +31,7 @@ def _differ(a: np.ndarray, b: np.ndarray) -> int:
 
 
 @pytest.mark.browser  # drives headless Chromium
+@pytest.mark.slow  # ~15-40 s
 def test_invariant_mp4_has_the_requested_frames_and_size(short_scenario, tmp_path):
     import imageio.v2 as iio
 
@@ -58,6 +59,7 @@ def test_invariant_mp4_has_the_requested_frames_and_size(short_scenario, tmp_pat
 
 
 @pytest.mark.browser
+@pytest.mark.slow
 def test_invariant_gif_has_the_requested_frames_and_size(short_scenario, tmp_path):
     from PIL import Image, ImageSequence
 

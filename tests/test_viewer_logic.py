@@ -16,6 +16,7 @@ from attitude_lab.viewer.compute.inertia import (
 from attitude_lab.viewer.compute.playback import PlaybackClock, sample_position, slerp
 from attitude_lab.viewer.compute.plots import decimate_minmax, with_cursor
 from attitude_lab.viewer.compute.worker import LatestOnlyRunner
+from oracles import SEED_INERTIA
 from scipy.spatial.transform import Rotation, Slerp
 
 # ---- decimation and cursor -------------------------------------------------------------------
@@ -199,7 +200,7 @@ def test_invariant_unphysical_inertia_refused_with_field_name(moments, match):
 
 
 def test_invariant_inertia_round_trip_and_eigen():
-    J = np.array([[1200.0, -25.0, -40.0], [-25.0, 1500.0, 30.0], [-40.0, 30.0, 900.0]])
+    J = SEED_INERTIA
     moments, angles = principal_from_inertia(J)
     np.testing.assert_allclose(inertia_from_principal(moments, angles), J, atol=1e-9)
     np.testing.assert_allclose(np.sort(moments), principal_frame(J)[0], rtol=1e-12)

@@ -33,7 +33,7 @@ from test_repository import repo_files
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]  # builds and installs a wheel
 
 #: Run inside the fresh venv: where the packages come from, and what the viewer loads.
 PROBE = r"""

@@ -12,6 +12,11 @@ The resize is what made this test flaky on a loaded machine (CI): viser's adapti
 shrinks the drawing buffer when frames are slow (956 x 720 px at 0.875 is 836 x 630), the
 browser reports the new aspect, the session took it for a resize and framed the views, so the
 camera left the map and every click missed. A resized window does the same, every time.
+It was also why this file once had to run before tests/browser/test_browser_presentation.py
+(it was named ``test_browser_aa_results_map.py``): after that module's four slow screenshot
+loops the frames were slow enough for the pixel ratio to drop, so the click missed only in
+that order. Since the session keeps the map framed on an aspect change (commit f2b9dd4) the
+order does not matter: it passes after the presentation module in one process.
 
 Then the log colour scale is chosen and the map shown again in the page: the info text says
 the scale and names the opened run, and a red ring is painted around its disc.

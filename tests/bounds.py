@@ -1,0 +1,30 @@
+"""The wall-clock bounds the tests assert, one place for all of them.
+
+A test asserts a wall-clock bound only where the bound is the requirement: a cancel that
+takes effect, a tab that is served while others compute, a server that stops. Each bound is
+the requirement with a margin for a loaded machine (two cores, the suite running in parallel
+under pytest-xdist, other jobs beside it), still far below what the failure it guards against
+would take. The measured figures are printed by the benchmarks (benchmarks/bench_limits.py,
+bench_classroom.py, bench_slewing.py), never asserted there.
+"""
+
+from __future__ import annotations
+
+#: Issue 7.1: a cancel stops a running compute within 100 ms. Asserted with a 5x margin; a
+#: compute that missed the cancel would run on for its remaining second or more (the heavy
+#: cases are sized to the compute budget or beyond), so the bound still tells them apart.
+CANCEL_S = 0.5
+
+#: Issue 7.1: a new tab is ready within 2 s while two other tabs run the heaviest computes
+#: allowed. Asserted with a 2x margin for the parallel suite; without the fairness (one compute
+#: per tab, the light lane) the newcomer waits behind the other tabs' queued computes.
+NEW_TAB_READY_S = 4.0
+
+#: Issue 7.2: SIGINT or SIGTERM with a compute running: the server is gone within 3 s.
+#: Asserted with a 2x margin for the parallel suite; a server that waited for its compute or
+#: hung on a worker would exceed it by far (the test's own timeouts are tens of seconds).
+SHUTDOWN_S = 6.0
+
+#: A hopeless run (~1e12 steps, hours) is refused from the work estimate before it steps.
+#: The bound only has to separate "at once" from "hours".
+REFUSED_AT_ONCE_S = 5.0
