@@ -4,8 +4,9 @@ A test asserts a wall-clock bound only where the bound is the requirement: a can
 takes effect, a tab that is served while others compute, a server that stops. Each bound is
 the requirement with a margin for a loaded machine (two cores, the suite running in parallel
 under pytest-xdist, other jobs beside it), still far below what the failure it guards against
-would take. The measured figures are printed by the benchmarks (benchmarks/bench_limits.py,
-bench_classroom.py, bench_slewing.py), never asserted there.
+would take. The measured figures are printed by the benchmarks, never asserted there: the
+cancel latencies by benchmarks/bench_limits.py and bench_slewing.py, a new tab's ready time
+and the shutdown time by bench_bounds.py.
 """
 
 from __future__ import annotations

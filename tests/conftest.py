@@ -2,9 +2,10 @@
 ``tests/browser/conftest.py``), and the test tiers.
 
 Tiers (markers declared in pyproject.toml): ``browser`` (real Chromium), ``server`` (starts a
-viser server, in this process or another), ``subprocess`` (runs a fresh interpreter: the
-``attitude`` command, ``python -c``, the compute pool's worker processes), ``slow`` (more than
-a few seconds on its own). ``bash scripts/test.sh --fast`` runs the tests with none of them.
+viser server, in this process or another), ``subprocess`` (starts another process: the
+``attitude`` command, ``python -c``, the compute pool's or Dask's workers, ffmpeg), ``slow``
+(more than a few seconds on its own, measured). ``bash scripts/test.sh --fast`` runs the tests
+with none of them; ``bash scripts/test.sh`` runs them all, in parallel (pytest-xdist).
 
 :func:`pytest_collection_modifyitems` puts the markers on automatically where a fixture or a
 helper implies them (:data:`FIXTURE_MARKS`, :data:`HELPER_MARKS`: the names a test, its
@@ -42,7 +43,6 @@ HELPER_MARKS: dict[str, tuple[str, ...]] = {
     "ServerProcess": ("server", "subprocess"),  # tests/server_process.py: `attitude view`
     "ComputePool": ("subprocess",),  # worker processes
     "LocalCluster": ("subprocess",),  # Dask workers
-    "subprocess": ("subprocess",),
     "executable": ("subprocess",),  # sys.executable: a fresh interpreter
 }
 
@@ -110,6 +110,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             # One worker per file for tests sharing a module's server, Chromium or tab
             # (`--dist loadgroup`): a second worker would start its own and split the module.
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # Longest first, so no worker is left with a minutes-long test at the end (a stable
+        # sort: the tests of a file keep their order).
+        items.sort(key=lambda it: not any(it.get_closest_marker(m) for m in ("browser", "slow")))
 
 
 def _program(args: Any, executable: Any) -> str:

@@ -2,7 +2,8 @@
 a new tab ready while other tabs run the heaviest allowed computes.
 
 Time bounds are the issue's functional ones with margin (cancel: 100 ms; new tab: 2 s; the
-margins in tests/bounds.py); the measured figures are in benchmarks/bench_classroom.py.
+margins in tests/bounds.py); the measured figures are printed by benchmarks/bench_bounds.py
+(new tab) and bench_limits.py (cancel).
 """
 
 from __future__ import annotations
