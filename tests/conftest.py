@@ -101,6 +101,12 @@ def _shares_a_fixture(item: pytest.Item) -> bool:
     return any(defs and defs[-1].scope in SHARED_SCOPES for defs in info.name2fixturedefs.values())
 
 
+def _longest_first(item: pytest.Item) -> int:
+    browser = item.get_closest_marker("browser") is not None
+    slow = item.get_closest_marker("slow") is not None
+    return (not browser) * 2 + (not slow)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     grouped = config.pluginmanager.hasplugin("xdist")
     for item in items:
@@ -111,9 +117,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             # (`--dist loadgroup`): a second worker would start its own and split the module.
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     if os.environ.get("PYTEST_XDIST_WORKER"):
-        # Longest first, so no worker is left with a minutes-long test at the end (a stable
-        # sort: the tests of a file keep their order).
-        items.sort(key=lambda it: not any(it.get_closest_marker(m) for m in ("browser", "slow")))
+        # Longest files first (with slow browser tests, browser, slow, the rest), so no worker
+        # is left with a minutes-long module at the end: xdist hands out the first quarter of
+        # the work round-robin. A stable sort of whole files: a file's tests keep their order.
+        rank: dict[str, int] = {}
+        for item in items:
+            path = item.nodeid.split("::")[0]
+            rank[path] = min(rank.get(path, 3), _longest_first(item))
+        items.sort(key=lambda it: rank[it.nodeid.split("::")[0]])
 
 
 def _program(args: Any, executable: Any) -> str:

@@ -112,6 +112,9 @@ def open_tab(app: Any, browser: Any, *, timeout: float = 90.0, viewport: dict | 
     """
     before = frozenset(app.sessions)
     page = browser.new_page(viewport=viewport or VIEWPORT)
+    # Every action on the tab waits as long as the tab took to open (Playwright's default is
+    # 30 s): software WebGL on a shared 2-core machine, with the suite running in parallel.
+    page.set_default_timeout(timeout * 1000.0)
     page.goto(app.url, timeout=timeout * 1000.0)
     session = app.wait_for_session(timeout=timeout, exclude=before)
     session.wait_ready(timeout=timeout)

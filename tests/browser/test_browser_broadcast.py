@@ -28,6 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from raw_viser_client import RawClient  # noqa: E402
 from server_process import ServerProcess  # noqa: E402
 
+#: The longest module of the suite (three software-rendered tabs): 5-20 min.
+pytestmark = pytest.mark.slow
 MS = 180_000  # Playwright waits [ms]: generous, the machine is shared
 #: The canvas area compared between tabs: left of the docked panel, below the corner where
 #: Chromium's "software WebGL" notice may float (a DOM overlay, not the scene).

@@ -219,7 +219,7 @@ def test_invariant_attitude_screenshot_view_poinsot(size, tmp_path):
     cmd = [
         sys.executable,
         "-m",
-        "attitude",
+        "attitude_lab",  # the `attitude` command's package
         "screenshot",
         "dzhanibekov",
         "--time",

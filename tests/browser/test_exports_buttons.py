@@ -69,6 +69,7 @@ def test_invariant_lesson_page_button_downloads_the_recorded_scene(tab):
     _idle(session)
 
 
+@pytest.mark.slow  # a video recorded frame by frame from the page: minutes each
 @pytest.mark.parametrize("fmt", ["mp4", "gif"])
 def test_cross_video_button_downloads_a_decodable_video(tab, tmp_path, fmt):
     import imageio.v3 as iio
