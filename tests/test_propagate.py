@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from attitude_lab.propagation.dispatch import MethodNotApplicable, initial_quaternion, time_grid
 from attitude_lab.propagation.methods.base import Method
+from oracles import SEED_Q0
 from scipy.spatial.transform import Rotation
 
-SEED_Q0 = [-0.02085965, -0.75043611, 0.32660553, 0.57422935]
 C_SENSOR_TO_BODY = [[0, 0, -1], [0, -1, 0], [-1, 0, 0]]
 
 
