@@ -17,6 +17,7 @@ stays what it says.
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
@@ -170,7 +171,8 @@ def _guard_tiers(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
         monkeypatch.setattr(subprocess.Popen, "__init__", guarded_popen)
     viser = sys.modules.get("viser")  # loaded by the collection of any viewer test
     if viser is not None and node.get_closest_marker("server") is None:
-
+        # wraps: the adapter's probes read viser's own source (inspect follows __wrapped__)
+        @functools.wraps(viser.ViserServer.__init__)
         def refused_server(self: Any, *args: Any, **kwargs: Any) -> None:
             raise AssertionError(f"{where} starts a viser server: mark it @pytest.mark.server")
 

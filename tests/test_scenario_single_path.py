@@ -67,7 +67,7 @@ def test_invariant_loading_a_file_runs_each_check_once(monkeypatch, text):
     calls: Counter = Counter()
     _count(monkeypatch, scenarios, "_validate_fields", calls)  # the whole validator
     _count(monkeypatch, scenarios, "validate_inertia", calls)  # the inertia's rules
-    _count(monkeypatch, InitialAttitude, "_check", calls)  # the attitude's rules
+    _count(monkeypatch, InitialAttitude, "check", calls)  # the attitude's rules
     _count(monkeypatch, scenarios, "_check_run", calls)  # the [propagation] values
     _count(monkeypatch, scenarios, "_check_epoch", calls)
     _count(monkeypatch, scenarios, "magnitude_problems", calls)
@@ -76,7 +76,7 @@ def test_invariant_loading_a_file_runs_each_check_once(monkeypatch, text):
     assert dict(calls) == {
         "_validate_fields": 1,
         "validate_inertia": 1,
-        "_check": 1,
+        "check": 1,
         "_check_run": 1,
         "_check_epoch": 1,
         "magnitude_problems": 1,

@@ -158,11 +158,13 @@ class CcsdsTime:
     def date(self) -> _dt.date:
         return _dt.date.fromordinal(self.day)
 
-    def _uniform(self) -> Fraction:
+    def uniform_seconds(self) -> Fraction:
+        """Exact seconds on the time system's uniform scale (leap seconds counted)."""
         return _day_start(self.day, self.time_system) + self.seconds
 
     @classmethod
-    def _from_uniform(cls, u: Fraction, time_system: str) -> CcsdsTime:
+    def from_uniform_seconds(cls, u: Fraction, time_system: str) -> CcsdsTime:
+        """The time ``u`` exact seconds on ``time_system``'s uniform scale."""
         day = math.floor(u / 86400)
         while _day_start(day, time_system) > u:  # at most ~27 leap seconds back
             day -= 1
@@ -177,17 +179,19 @@ class CcsdsTime:
                 f"cannot subtract a {other.time_system} time from a {self.time_system} time "
                 "(no conversion between time systems is made)"
             )
-        return self._uniform() - other._uniform()
+        return self.uniform_seconds() - other.uniform_seconds()
 
     def shifted(self, seconds: float | Fraction | int) -> CcsdsTime:
         """This time plus ``seconds`` (a float is taken at its exact binary value)."""
-        return CcsdsTime._from_uniform(self._uniform() + Fraction(seconds), self.time_system)
+        return CcsdsTime.from_uniform_seconds(
+            self.uniform_seconds() + Fraction(seconds), self.time_system
+        )
 
     def rounded(self, decimals: int) -> CcsdsTime:
         """Nearest time with ``decimals`` fractional digits of seconds (half to even)."""
         scale = 10**decimals
-        u = Fraction(round(self._uniform() * scale), scale)
-        return CcsdsTime._from_uniform(u, self.time_system)
+        u = Fraction(round(self.uniform_seconds() * scale), scale)
+        return CcsdsTime.from_uniform_seconds(u, self.time_system)
 
     def format(self, decimals: int | None = None, *, day_of_year: bool = False) -> str:
         """``YYYY-MM-DDThh:mm:ss[.d...]`` (or ``YYYY-DDDT...``) in the time's own system.
@@ -925,7 +929,7 @@ def read_aem(
 
     if epoch is None:
         first, first_exp = reader.blocks[0].counts[0]
-        t0 = CcsdsTime._from_uniform(Fraction(first, 10**first_exp), ts)
+        t0 = CcsdsTime.from_uniform_seconds(Fraction(first, 10**first_exp), ts)
     elif isinstance(epoch, CcsdsTime):
         if epoch.time_system != ts:
             raise ValueError(f"epoch is in {epoch.time_system}, the file in {ts}")
@@ -951,7 +955,7 @@ def read_aem(
         if block.info["conjugated"]:
             q[:, :3] = 0.0 - q[:, :3]  # conjugate (0.0 - x: no negative zeros)
         # Exact differences in integers, one correctly rounded division per sample.
-        u0 = t0._uniform()
+        u0 = t0.uniform_seconds()
         p, r = u0.numerator, u0.denominator
         t = np.array([(c * r - p * 10**e) / (r * 10**e) for c, e in block.counts])
         info = block.info
@@ -1045,7 +1049,7 @@ def _as_time(value: object, name: str, time_system: str) -> CcsdsTime:
 def _format_ticks(ticks: list[int], exp: int, decimals: int, time_system: str) -> list[str]:
     """Calendar tags of uniform counts ``k / 10**exp`` s, with ``decimals`` <= ``exp`` digits.
 
-    Equal to ``CcsdsTime._from_uniform(...).format(decimals)`` for counts whose last
+    Equal to ``CcsdsTime.from_uniform_seconds(...).format(decimals)`` for counts whose last
     ``exp - decimals`` digits are zero, in integers (fast for long files).
     """
     scale = 10**exp
@@ -1234,7 +1238,9 @@ def write_aem(
     # "ticks" of 10**-time_decimals s on the uniform count. A t of at most time_decimals
     # decimals (every t >= 1000 s) reads back bit for bit.
     scale = 10**time_decimals
-    u0_ticks = int(t0._uniform() * scale)  # exact: the epoch has at most time_decimals digits
+    u0_ticks = int(
+        t0.uniform_seconds() * scale
+    )  # exact: the epoch has at most time_decimals digits
     ticks = []
     for i, x in enumerate(t_arr.tolist()):
         if i % CANCEL_EVERY == 0:

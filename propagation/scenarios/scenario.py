@@ -494,12 +494,13 @@ class InitialAttitude:
     def quaternion(self) -> NDArray[np.float64]:
         """The body attitude ``q_BN`` (4,) this spec describes (``ScenarioError`` if invalid)."""
         problems: list[str] = []
-        q = self._check(problems)
+        q = self.check(problems)
         if q is None:
             raise ScenarioError(problems)
         return q
 
-    def _check(self, problems: list[str]) -> NDArray[np.float64] | None:
+    def check(self, problems: list[str]) -> NDArray[np.float64] | None:
+        """``q_BN`` (4,) of this spec, or None with what is wrong appended to ``problems``."""
         n_before = len(problems)
         q0 = dcm0 = euler0 = c_bs = None
         if self.kind == "quaternion":
@@ -617,7 +618,7 @@ class Scenario:
             object.__setattr__(self, name, value)
 
     @classmethod
-    def _from_checked(cls, fields: Mapping[str, Any]) -> Scenario:
+    def from_checked(cls, fields: Mapping[str, Any]) -> Scenario:
         """A Scenario of ``fields`` that :func:`_validate_fields` has just checked and
         normalised (the loader's path: its values are not checked a second time)."""
         obj = object.__new__(cls)
@@ -899,7 +900,7 @@ def _validate_fields(
             spec = InitialAttitude.from_quaternion(q)
             out["initial_attitude"] = spec
     if isinstance(spec, InitialAttitude):
-        q_spec = spec._check(problems)
+        q_spec = spec.check(problems)
         if q_spec is not None:
             if s.q0 is not None and s.initial_attitude is not None:
                 q_given = _array(s.q0, key["q0"], (4,), problems)
@@ -1054,7 +1055,7 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
     given both or neither, the keys that exist only in files (``principal_axes_*``). Every
     value then goes, under the key the file gave it, to :func:`_validate_fields`, the one
     place where scenario values are checked, and the Scenario is built from the values it
-    checked (:meth:`Scenario._from_checked`), so nothing is checked twice.
+    checked (:meth:`Scenario.from_checked`), so nothing is checked twice.
     """
     problems: list[str] = []
     problems.extend(unknown_keys(doc, set(_SCHEMA), ""))
@@ -1191,7 +1192,7 @@ def _parse(doc: Mapping[str, Any], source: str, default_name: str) -> Scenario:
     )
     if problems:
         raise ScenarioError(problems, source)
-    return Scenario._from_checked({**fields, **values})
+    return Scenario.from_checked({**fields, **values})
 
 
 def _finite_vector(arr: NDArray[np.float64] | None) -> TypeGuard[NDArray[np.float64]]:

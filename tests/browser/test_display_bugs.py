@@ -228,7 +228,12 @@ def test_invariant_status_says_edited_from_the_preset_and_the_uploaded_file(tab)
     wait_until(lambda: session.generation > generation, timeout=60, what="upload computed")
     session.wait_ready(timeout=60)
     assert "racket.toml" in session.status_text and "edited" not in session.status_text
-    assert control_input(page, LABELS["preset"]).input_value() == "racket.toml"
+    # The server has set the dropdown; its message may still be on its way to the page.
+    wait_until(
+        lambda: control_input(page, LABELS["preset"]).input_value() == "racket.toml",
+        timeout=30,
+        what="the preset field shows the uploaded file's name",
+    )
 
 
 # ---- downloads, buttons, slider limits, playing state ---------------------------------------
