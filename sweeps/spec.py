@@ -63,6 +63,7 @@ from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, check_metr
 from attitude_lab.propagation.core.dynamics import principal_axes
 from attitude_lab.propagation.core.quaternion import quat_from_rotvec, quat_multiply
 from attitude_lab.propagation.dispatch import METHODS
+from attitude_lab.propagation.io import toml_guard
 from attitude_lab.propagation.scenarios.scenario import (
     Scenario,
     ScenarioError,
@@ -408,9 +409,11 @@ def load_sweep_text(
     Raises :class:`SweepError` listing every problem, each with its key.
     """
     try:
-        doc = tomllib.loads(text)
+        doc = toml_guard.loads(text, what="sweep file")
     except tomllib.TOMLDecodeError as exc:
         raise SweepError([f"toml: not valid TOML: {exc}"], source) from None
+    except toml_guard.TomlRefused as exc:  # before parsing: tomllib is quadratic in depth
+        raise SweepError([str(exc)], source) from None
     problems: list[str] = []
     problems.extend(unknown_keys(doc, _TOP_KEYS, ""))
     stem = Path(source).stem if not source.startswith("<") else "sweep"
@@ -547,7 +550,9 @@ def load_sweep(path: str | os.PathLike[str]) -> SweepSpec:
     """Load and validate a sweep file (:class:`SweepError` listing every problem)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = toml_guard.read_text(p, what="sweep file")
+    except toml_guard.TomlRefused as exc:
+        raise SweepError([str(exc)], str(path)) from None
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise SweepError([f"file: cannot read {os.fspath(path)}: {reason}"], str(path)) from None

@@ -114,6 +114,7 @@ from attitude_lab.propagation.dispatch import (
     run_problem,
     time_grid,
 )
+from attitude_lab.propagation.io import toml_guard
 from attitude_lab.propagation.io.aem import DEFAULT_EPOCH, CcsdsTime, parse_epoch
 from attitude_lab.propagation.methods.dissipation import (
     dissipation_problems,
@@ -1208,11 +1209,11 @@ def load_scenario_text(text: str, *, source: str = "<string>", name: str | None 
     if not isinstance(text, str):
         raise ScenarioError([f"file: expected TOML text, got {type_name(text)}"], source)
     try:
-        doc = tomllib.loads(text)
+        doc = toml_guard.loads(text, what="scenario file")
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"toml: not valid TOML: {exc}"], source) from None
-    except RecursionError:  # tomllib recurses once per nested array / inline table
-        raise ScenarioError([_TOO_DEEP], source) from None
+    except toml_guard.TomlRefused as exc:  # before parsing: tomllib is quadratic in depth
+        raise ScenarioError([str(exc)], source) from None
     if name is None:
         stem = Path(source).stem if not source.startswith("<") else ""
         name = stem.removeprefix("preset:") or "scenario"
@@ -1247,7 +1248,9 @@ def load_scenario(path_or_preset: str | os.PathLike[str]) -> Scenario:
     looks_like_path = path.suffix.lower() == ".toml" or os.sep in text_arg or "/" in text_arg
     if path.is_file() or looks_like_path or isinstance(path_or_preset, os.PathLike):
         try:
-            text = path.read_text(encoding="utf-8")
+            text = toml_guard.read_text(path, what="scenario file")
+        except toml_guard.TomlRefused as exc:
+            raise ScenarioError([str(exc)], text_arg) from None
         except (OSError, UnicodeDecodeError) as exc:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
             raise ScenarioError([f"file: cannot read {text_arg}: {reason}"], text_arg) from None
@@ -1266,9 +1269,9 @@ def list_presets() -> list[tuple[str, str]]:
     for entry in root.iterdir():
         if entry.name.endswith(".toml") and _PRESET_NAME.match(entry.name[:-5]):
             try:
-                doc = tomllib.loads(entry.read_text(encoding="utf-8"))
+                doc = toml_guard.loads(entry.read_text(encoding="utf-8"), what="preset file")
                 description = str(doc.get("description", ""))
-            except tomllib.TOMLDecodeError:
+            except (tomllib.TOMLDecodeError, toml_guard.TomlRefused):
                 description = "(unreadable preset file)"
             out.append((entry.name[:-5], description))
     out.sort(key=lambda item: (item[0] != DEFAULT_PRESET, item[0]))
