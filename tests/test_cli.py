@@ -719,3 +719,14 @@ def test_invariant_cli_view_choices_are_the_viewers_views():
     from attitude_lab.cli.main import VIEWS
 
     assert VIEWS == SCENE_VIEWS
+
+
+def test_invariant_view_share_is_off_unless_asked(monkeypatch, capsys):
+    calls = []
+    app = types.ModuleType("attitude_lab.viewer.app")
+    app.PortInUseError = _PortInUse
+    app.serve = lambda scenario, **kwargs: calls.append(kwargs)
+    monkeypatch.setitem(sys.modules, "attitude_lab.viewer.app", app)
+    assert run_cli(["view"], capsys)[0] == 0
+    assert run_cli(["view", "--share"], capsys)[0] == 0
+    assert not calls[0].get("share", False) and calls[1]["share"] is True

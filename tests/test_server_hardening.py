@@ -312,3 +312,68 @@ def test_invariant_busy_port_still_reported_as_in_use():
         busy.listen()
         with pytest.raises(PortInUseError, match="already in use"):
             check_port_free("127.0.0.1", busy.getsockname()[1])
+
+
+# ---- 19.7: a client cannot open viser's public share tunnel ----------------------------------
+
+
+def test_invariant_share_request_refused_without_share_option(viewer, capfd, caplog, monkeypatch):
+    """Oracle: viser's own share path, which prints "Share URL requested!", creates the
+    tunnel (``ViserServer._share_tunnel``) and resolves viser's share host."""
+    looked_up: list[str] = []
+    real_getaddrinfo = socket.getaddrinfo
+
+    def spy(host, *args, **kwargs):
+        looked_up.append(str(host))
+        return real_getaddrinfo(host, *args, **kwargs)
+
+    monkeypatch.setattr(socket, "getaddrinfo", spy)
+    caplog.set_level(logging.WARNING)
+
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        await client.send({"type": "ShareUrlRequest"})
+        await client.send({"type": "ShareUrlDisconnect"})
+        await client.send({"type": "ShareUrlRequest"})
+        # The tab keeps working: a value sent after them applies, the animation goes on.
+        await client.set(SPEED, 2.0)
+        await client.wait_for(lambda: session.clock.speed == 2.0, what="speed applied")
+        poses = client.poses
+        await asyncio.sleep(1.0)  # viser's thread pool would have run the request by now
+        assert client.poses > poses
+        assert not client.closed.is_set()
+        await client.close()
+
+    run(go())
+    out, err = capfd.readouterr()
+    assert "Share URL requested" not in out + err
+    assert viewer.server._share_tunnel is None
+    assert not [h for h in looked_up if "viser.studio" in h]
+    assert len(_warnings(caplog, "refused ShareUrlRequest: sharing is off")) == 1  # rate-limited
+
+
+def test_invariant_share_option_opens_the_tunnel_through_viser(monkeypatch):
+    """With ``share=True`` (``attitude view --share``) the server asks viser's public
+    ``request_share_url`` at start, and a client's request reaches it (here recorded, not
+    sent to the internet)."""
+    import viser
+
+    calls: list[str] = []
+    monkeypatch.setattr(
+        viser.ViserServer, "request_share_url", lambda self, verbose=True: calls.append("x")
+    )
+    app = ViewerApp(port=0, share=True, compute_processes=False)
+    app.start()
+    try:
+
+        async def go() -> None:
+            client, _session = await _ready_client(app)
+            before = len(calls)
+            await client.send({"type": "ShareUrlRequest"})
+            await client.wait_for(lambda: len(calls) > before, what="share request passed on")
+            await client.close()
+
+        run(go())
+        assert len(calls) >= 2  # the operator's at start, the client's
+    finally:
+        app.stop()

@@ -97,7 +97,7 @@ def test_invariant_every_hook_is_declared_with_its_fallback():
         kinds.setdefault(internal.hook, set()).add(internal.kind)
     assert all(len(k) == 1 for k in kinds.values()), f"a hook with two kinds: {kinds}"
     security_hooks = {h for h, k in kinds.items() if Kind.SECURITY in k}
-    assert security_hooks == {"http_guard", "message_guard", "upload_cap"}
+    assert security_hooks == {"http_guard", "message_guard", "upload_cap", "share_guard"}
 
 
 def test_cross_the_live_server_has_what_the_probes_read(fresh_hooks):

@@ -7,7 +7,8 @@ benchmarks/bench_viewer.py; these names are stable)::
         def __init__(self, scenario: Scenario | None = None, *, host="127.0.0.1", port=8080,
                      allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET,
                      lecturer=False, on_lecturer_link=None,  # viewer/server/broadcast.py
-                     compute_processes=True)  # computes in worker processes (compute_pool)
+                     compute_processes=True,  # computes in worker processes (compute_pool)
+                     share=False)  # viser's public share tunnel (--share); off: refused
         def start(self) -> None      # non-blocking: server + loop thread running
         def stop(self) -> None
         url: str                     # "http://127.0.0.1:PORT"
@@ -94,6 +95,7 @@ from attitude_lab.viewer.server.broadcast import (
 from attitude_lab.viewer.server.security import (
     OriginPolicy,
     guard_client_messages,
+    guard_server_messages,
     guarded_websockets,
 )
 from attitude_lab.viewer.tab.session import Session
@@ -194,7 +196,12 @@ class ViewerApp:
         lecturer: bool = False,
         on_lecturer_link: Callable[[str], None] | None = None,
         compute_processes: bool = True,
+        share: bool = False,
     ) -> None:
+        # share: the operator's --share: viser's public share tunnel is opened at start and
+        # clients may ask for its URL; off, every client's ShareUrlRequest is refused
+        # (viewer.server.security.guard_server_messages).
+        self.share = share
         # compute_processes: the tabs' computes run in worker processes (viewer.compute.pool),
         # off this process's GIL; False computes on the tabs' threads (a one-shot screenshot).
         self.compute_processes = compute_processes
@@ -286,8 +293,16 @@ class ViewerApp:
             server.stop()
             raise PortInUseError(self.host, self.port)
         self.port = bound
+        try:
+            guard_server_messages(server, share=self.share)
+        except viser_compat.ViserCompatError:
+            server.stop()
+            raise
         self._policy = OriginPolicy(self.host, bound, self.allow_origins)
         self._server = server
+        if self.share:
+            # viser's public API; blocks until the tunnel is up (viser prints the URL).
+            threading.Thread(target=server.request_share_url, name="share-url", daemon=True).start()
         server.scene.set_up_direction("+z")
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
@@ -493,12 +508,15 @@ def serve(
     port: int = 8080,
     allow_origins: Iterable[str] = (),
     lecturer: bool = False,
+    share: bool = False,
 ) -> None:
     """Run the app until Ctrl-C or SIGTERM: prints ``Attitude Lab running at http://HOST:PORT``.
 
     ``lecturer``: then prints the one-time lecturer link (:mod:`viewer.server.broadcast`) on the
     next
     line, and a new one whenever the lecturer's tab closes; it is printed nowhere else.
+    ``share``: opens viser's public share tunnel (a URL reachable from the internet, printed
+    by viser); without it no client can ask for one.
 
     On SIGINT or SIGTERM it prints "Stopping Attitude Lab", stops every compute and export and
     returns normally (further signals are ignored meanwhile); the whole shutdown is bounded by
@@ -512,6 +530,7 @@ def serve(
         port=port,
         allow_origins=allow_origins,
         lecturer=lecturer,
+        share=share,
         on_lecturer_link=lambda link: print(
             f"The lecturer's tab closed; new lecturer link: {link}", flush=True
         ),

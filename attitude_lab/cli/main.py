@@ -8,7 +8,7 @@ Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
     attitude presets
     attitude convert (--quaternion X Y Z W | --dcm C11 C12 ... C33 | --euler A1 A2 A3)
               [--sequence 123] [--to-sequence 321] [--radians] [--json]
-    attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080] [--lecturer]
+    attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080] [--lecturer] [--share]
     attitude screenshot SCENARIO_OR_PRESET --time T --out shot.png [--width W] [--height H]
               [--view spacecraft|momentum|both|poinsot] [--caption]
     attitude export-html SCENARIO_OR_PRESET --out lesson.html [--fps 25] [--playback-s 20]
@@ -294,6 +294,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
         extra: dict[str, Any] = {"allow_origins": args.allow_origin} if args.allow_origin else {}
         if args.lecturer:
             extra["lecturer"] = True
+        if args.share:
+            extra["share"] = True
         app.serve(scenario, host=args.host, port=args.port, **extra)
     except KeyboardInterrupt:
         return EXIT_OK
@@ -603,6 +605,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print a one-time lecturer link: the tab that opens it can broadcast its "
         "scenario, time and view to students' tabs (see the README, Lecturer broadcast)",
+    )
+    p.add_argument(
+        "--share",
+        action="store_true",
+        help="open viser's public share tunnel: a URL on viser's share host that anyone on "
+        "the internet can open (expires after 24 hours). Off by default; then a tab's "
+        "request for one is refused",
     )
     p.set_defaults(func=_cmd_view)
 

@@ -31,6 +31,12 @@ than :data:`UPLOAD_MAX_BYTES` (1 MB), and dropped if its parts add up to more. A
 never reaches a callback (so never the session or the animation loop); it is logged once per
 control and client (rate-limited) and reported to the tab.
 
+**Server messages** (:func:`guard_server_messages`): viser opens a public share tunnel (a URL
+on viser's share host, reachable from the internet) for any client that sends
+``ShareUrlRequest``. A lecturer's server must not expose itself because a student asked: the
+request (and ``ShareUrlDisconnect``) is refused unless the operator started the server with
+sharing on (``attitude view --share``).
+
 **Messages**: :func:`bounded_problems` keeps a refusal to the first :data:`MAX_PROBLEMS`
 problems plus "... and N more".
 """
@@ -58,6 +64,7 @@ from attitude_lab.viewer.server.viser_compat import (
     forget_upload,
     gui_input_handle,
     wrap_client_handlers,
+    wrap_server_handlers,
     wrapped_serve,
 )
 
@@ -71,6 +78,7 @@ __all__ = [
     "bounded_problems",
     "check_gui_value",
     "guard_client_messages",
+    "guard_server_messages",
     "guarded_websockets",
     "normalize_origin",
 ]
@@ -546,3 +554,29 @@ def guard_client_messages(
         },
     )
     return guard
+
+
+#: What a refused share request is logged with (once per client and minute).
+SHARE_REFUSED = "sharing is off on this server (the operator can start it with --share)"
+
+
+def guard_server_messages(server: Any, *, share: bool = False) -> None:
+    """Refuse the share-tunnel messages of every client unless ``share`` (the operator's
+    ``--share``). ``server`` is the ``viser.ViserServer``; installed through
+    :func:`viewer.server.viser_compat.wrap_server_handlers` (``ViserCompatError`` if it cannot
+    be, and the caller stops the server)."""
+    limited = RateLimitedLog(log)
+
+    def share_problem(client_id: Any, message: Any) -> str | None:
+        if share:
+            return None
+        limited.log(
+            logging.WARNING,
+            ("share", client_id),
+            f"client {client_id}: refused {type(message).__name__}: {SHARE_REFUSED}",
+        )
+        return SHARE_REFUSED
+
+    wrap_server_handlers(
+        server, {"share_request": share_problem, "share_disconnect": share_problem}
+    )

@@ -65,6 +65,7 @@ __all__ = [
     "set_wxyz",
     "versions",
     "wrap_client_handlers",
+    "wrap_server_handlers",
     "wrapped_serve",
 ]
 
@@ -289,6 +290,22 @@ INTERNALS: tuple[Internal, ...] = (
         lambda: _assigns(_GUI, "GuiApi", "_current_file_upload_states"),
         attrs=("_current_file_upload_states",),
     ),
+    Internal(
+        "viser.ViserServer._websock_server._incoming_handlers[ShareUrlRequest, ShareUrlDisconnect]",
+        "share_guard",
+        _S,
+        f"{_SEC} guard_server_messages",
+        "viser opens a public share tunnel for any client that sends ShareUrlRequest (its "
+        "server-level handler); refused unless the operator started with --share",
+        lambda: (
+            _assigns(_VISER, "ViserServer", "_websock_server")
+            and _assigns(_INFRA, "WebsockMessageHandler", "_incoming_handlers")
+            and _has(_MSGS, "ShareUrlRequest")
+            and _has(_MSGS, "ShareUrlDisconnect")
+            and "ShareUrlRequest" in _source(_attr(_VISER, "ViserServer", "__init__"))
+        ),
+        attrs=("ShareUrlRequest", "ShareUrlDisconnect"),
+    ),
     # ---- performance: one warning, then viser's public API ---------------------------------
     Internal(
         "viser.infra._async_message_buffer.AsyncMessageBuffer (message_event)",
@@ -416,6 +433,7 @@ HOOKS: Mapping[str, str] = {
     "http_guard": "refuses to start",
     "message_guard": "refuses to start",
     "upload_cap": "refuses to start",
+    "share_guard": "refuses to start",
     "loopsafe_event": "keeps viser's asyncio.Event (a rare 'deque mutated' error under load)",
     "one_wakeup": "wakes viser's event loop once per tab and frame",
     "connection_state": "writes to a closing tab until its disconnect callback runs",
@@ -627,6 +645,57 @@ def wrap_client_handlers(
         if not originals:
             raise _refuse([f"viser's handler of {GUARDED_MESSAGES[kind]} on a live tab"])
         handlers[cls] = [_guarded_handler(check_fn, originals)]
+
+
+#: The messages viser handles on the server (not the tab's connection), guarded the same way.
+GUARDED_SERVER_MESSAGES = {
+    "share_request": "ShareUrlRequest",
+    "share_disconnect": "ShareUrlDisconnect",
+}
+
+
+def wrap_server_handlers(
+    server: Any,
+    checks: Mapping[str, Callable[[Any, Any], str | None]],
+) -> None:
+    """Run ``checks[kind](client_id, message)`` before viser's server-level handlers.
+
+    ``checks`` is keyed by :data:`GUARDED_SERVER_MESSAGES`; None lets the message through, a
+    reason drops it. viser dispatches every client message to the server's handlers as well as
+    the tab's; the share-tunnel requests are handled there. Internals:
+    ``ViserServer._websock_server._incoming_handlers`` and ``viser._messages``.
+    ``ViserCompatError`` (fail closed: the caller stops the server) if they are missing or
+    viser registered no handler of a guarded kind there (it would handle it elsewhere).
+    """
+    msgs = _module(_MSGS)
+    handlers = getattr(getattr(server, "_websock_server", None), "_incoming_handlers", None)
+    if msgs is None or not isinstance(handlers, dict):
+        raise _refuse(["ViserServer._websock_server._incoming_handlers"])
+    for kind, check_fn in checks.items():
+        cls = getattr(msgs, GUARDED_SERVER_MESSAGES[kind], None)
+        originals = list(handlers.get(cls, [])) if cls is not None else []
+        if not originals:
+            raise _refuse([f"viser's server handler of {GUARDED_SERVER_MESSAGES[kind]}"])
+        handlers[cls] = [_guarded_server_handler(check_fn, originals)]
+
+
+def _guarded_server_handler(
+    check_fn: Callable[[Any, Any], str | None], originals: list[Callable[..., Any]]
+) -> Callable[..., Any]:
+    async def handler(client_id: Any, message: Any) -> None:
+        try:
+            problem = check_fn(client_id, message)
+        except Exception:  # refuse rather than pass on unchecked
+            log.debug("message check failed", exc_info=True)
+            return
+        if problem is not None:
+            return
+        for cb in originals:
+            result = cb(client_id, message)
+            if inspect.isawaitable(result):
+                await result
+
+    return handler
 
 
 def _guarded_handler(
