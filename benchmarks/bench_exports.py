@@ -40,6 +40,7 @@ def _video(frames: int, width: int, height: int) -> None:
     from attitude_lab.viewer.offline.browser import launch_browser, start_playwright
     from attitude_lab.viewer.offline.encode import video_bytes
     from attitude_lab.viewer.offline.video import render_video
+    from attitude_lab.viewer.server.security import render
     from browser_helpers import open_tab
 
     app = ViewerApp(port=0)
@@ -56,9 +57,7 @@ def _video(frames: int, width: int, height: int) -> None:
         def frame_at(t: float) -> np.ndarray:
             s.set_time(t)
             return np.asarray(
-                s.client.get_render(
-                    height=height, width=width, transport_format="jpeg", timeout=120
-                )
+                render(s.client, height=height, width=width, transport_format="jpeg", timeout=120)
             )
 
         frame_at(0.0)  # warm: shaders compiled, framing shown (the button does the same)

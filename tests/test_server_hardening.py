@@ -7,13 +7,21 @@ anything; foreign Origin/Host get 403; a refused value is logged once; a message
 
 from __future__ import annotations
 
+import ast
 import asyncio
 import errno
+import io
 import logging
 import os
 import socket
+import struct
 import threading
+import time
+import zlib
+from collections.abc import Callable
+from pathlib import Path
 
+import imageio.v3 as iio
 import numpy as np
 import pytest
 import trimesh
@@ -29,7 +37,13 @@ from attitude_lab.viewer.compute.budget import (
 )
 from attitude_lab.viewer.panels.gui import LABELS
 from attitude_lab.viewer.scene.views import SpacecraftModel
-from attitude_lab.viewer.server.security import UPLOAD_MAX_BYTES, OriginPolicy, bounded_problems
+from attitude_lab.viewer.server.security import (
+    UPLOAD_MAX_BYTES,
+    OriginPolicy,
+    RenderRefused,
+    bounded_problems,
+    image_size,
+)
 from attitude_lab.viewer.tab.session import Session
 from fake_viser_client import FakeClient
 from raw_viser_client import RawClient, http_status, upgrade_headers
@@ -377,3 +391,111 @@ def test_invariant_share_option_opens_the_tunnel_through_viser(monkeypatch):
         assert len(calls) >= 2  # the operator's at start, the client's
     finally:
         app.stop()
+
+
+# ---- 19.5: a forged render reply is refused before it is decoded -----------------------------
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def _forged_png(width: int, height: int, *, animated: bool = False) -> bytes:
+    """A PNG header declaring ``width`` x ``height`` RGBA pixels, with only 4 rows of data."""
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)
+    actl = _png_chunk(b"acTL", struct.pack(">II", 10_000, 0)) if animated else b""
+    idat = zlib.compress(b"\0" * (4 * width + 1) * 4)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + _png_chunk(b"IHDR", ihdr)
+        + actl
+        + _png_chunk(b"IDAT", idat)
+        + _png_chunk(b"IEND", b"")
+    )
+
+
+def _encoded(fmt: str, width: int, height: int) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGB", (width, height), (30, 60, 90)).save(buf, format=fmt)
+    return buf.getvalue()
+
+
+def test_cross_pillow_image_size_read_from_the_header():
+    """Oracle: Pillow writes the images; the header reader finds the size Pillow wrote."""
+    for fmt in ("PNG", "JPEG"):
+        for size in ((1280, 720), (1, 1), (65_535 if fmt == "PNG" else 4000, 3)):
+            assert image_size(_encoded(fmt, *size)) == size, (fmt, size)
+    assert image_size(_forged_png(13_000, 13_000)) == (13_000, 13_000)
+    assert image_size(_forged_png(640, 480, animated=True)) is None  # every frame decoded
+    assert image_size(_encoded("GIF", 10, 10)) is None
+    assert image_size(b"") is None and image_size(b"\xff\xd8\xff") is None
+    mpo = _encoded("JPEG", 8, 8)
+    mpo = mpo[:2] + b"\xff\xe2\x00\x08MPF\x00\x00\x00" + mpo[2:]
+    assert image_size(mpo) is None  # multi-picture JPEG
+
+
+def _answer_renders(client: RawClient, payload: Callable[[dict], bytes]) -> list[dict]:
+    """Make the raw client answer each render request with ``payload(request)``."""
+    asked: list[dict] = []
+    loop = asyncio.get_running_loop()
+
+    def on_message(m: dict) -> None:
+        if m.get("type") == "GetRenderRequestMessage":
+            asked.append(m)
+            reply = {
+                "type": "GetRenderResponseMessage",
+                "payload": payload(m),
+                "render_uuid": m["render_uuid"],
+            }
+            loop.create_task(client.send(reply))
+
+    client.on_message = on_message
+    return asked
+
+
+def test_invariant_forged_render_reply_refused_before_decoding(viewer, caplog):
+    caplog.set_level(logging.WARNING)
+    decoded: list[int] = []
+    real_imread = iio.imread
+
+    def spy(*args, **kwargs):  # viser decodes replies with imageio.v3.imread
+        decoded.append(1)
+        return real_imread(*args, **kwargs)
+
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        asked = _answer_renders(client, lambda _m: _forged_png(13_000, 13_000))
+        t0 = time.perf_counter()
+        with pytest.raises(RenderRefused, match=r"declares 13000 x 13000 pixels; 1280 x 720"):
+            await asyncio.to_thread(session.screenshot_png, 720, 1280)
+        # Bound: refused from 100 header bytes, not after decoding 676 MB of RGBA (which takes
+        # seconds); 5 s is generous for a loaded machine and still far below a decode's cost.
+        assert time.perf_counter() - t0 < 5.0
+        assert asked and (asked[0]["width"], asked[0]["height"]) == (1280, 720)
+        assert decoded == []
+        # An honest reply of the size asked is decoded, and the tab keeps working.
+        _answer_renders(client, lambda m: _encoded("PNG", m["width"], m["height"]))
+        png = await asyncio.to_thread(session.screenshot_png, 720, 1280)
+        assert image_size(png) == (1280, 720) and decoded
+        assert not client.closed.is_set()
+        await client.close()
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(iio, "imread", spy)
+        run(go())
+    assert _warnings(caplog, "refused a render reply: the image declares 13000 x 13000")
+
+
+def test_invariant_only_the_checked_render_asks_viser_for_a_render():
+    """Oracle: the sources (AST). A direct ``get_render`` would be refused by the tab's guard
+    (no render asked); every caller goes through ``security.render``."""
+    root = Path(__file__).resolve().parents[1]
+    calls = []
+    for folder in ("viewer", "attitude_lab"):
+        for path in (root / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.Attribute) and node.attr == "get_render":
+                    calls.append(str(path.relative_to(root)))
+    assert calls == ["viewer/server/security.py", "viewer/server/security.py"]

@@ -42,8 +42,9 @@ MAX_CHARS = 1 << 20
 #: Keys of one path, parts of one table header, arrays and inline tables inside each other
 #: (a shipped scenario or sweep file uses 3).
 MAX_DEPTH = 16
-#: Keys and table headers of one text (a shipped file has about 30).
-MAX_KEYS = 10_000
+#: Keys and table headers of one text (a shipped file has about 30). Well above the 20 000
+#: unknown keys that a scenario file reports as (bounded) problems by key; tomllib is linear here.
+MAX_KEYS = 50_000
 
 
 class TomlRefused(ValueError):

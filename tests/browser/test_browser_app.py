@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.server.security import render
 from browser_helpers import (
     VIEWPORT,
     class_counts,
@@ -51,7 +52,7 @@ def _render(session, *, hidden: tuple[str, ...] = ()) -> np.ndarray:
         # Scene changes and the render request travel in order on this client's websocket.
         w, h = VIEWPORT["width"], VIEWPORT["height"]
         return rgb_of(
-            session.client.get_render(height=h, width=w, transport_format="png", timeout=60.0)
+            render(session.client, height=h, width=w, transport_format="png", timeout=60.0)
         )
     finally:
         for key in hidden:

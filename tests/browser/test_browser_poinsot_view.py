@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.server.security import render as checked_render
 from browser_helpers import (
     control_input,
     hue_saturation_value,
@@ -89,7 +90,7 @@ def _render(session, page) -> np.ndarray:
     w, h = _canvas_size(page)
 
     def render() -> np.ndarray:
-        return session.client.get_render(height=h, width=w, transport_format="png", timeout=90)
+        return checked_render(session.client, height=h, width=w, transport_format="png", timeout=90)
 
     return settled_frame(render, classify, rel=0.02, floor=100, tries=8)
 

@@ -14,6 +14,7 @@ import numpy as np
 from attitude_lab.viewer.compute.reference import ERROR_PLOT
 from attitude_lab.viewer.panels.gui import LABELS
 from attitude_lab.viewer.panels.reference import REFERENCE_LABELS
+from attitude_lab.viewer.server.security import render
 from browser_helpers import (
     VIEWPORT,
     hue_saturation_value,
@@ -45,9 +46,7 @@ def _ghost_pixels(frame: np.ndarray) -> int:
 
 def _render(session) -> np.ndarray:
     w, h = VIEWPORT["width"], VIEWPORT["height"]
-    return rgb_of(
-        session.client.get_render(height=h, width=w, transport_format="png", timeout=60.0)
-    )
+    return rgb_of(render(session.client, height=h, width=w, transport_format="png", timeout=60.0))
 
 
 def _keep(frame: np.ndarray, name: str) -> None:

@@ -15,6 +15,7 @@ from attitude_lab.propagation.scenarios.scenario import load_scenario, preset_te
 from attitude_lab.viewer.compute.display import MAX_DEG_PER_FRAME
 from attitude_lab.viewer.compute.settings import nice_ceil
 from attitude_lab.viewer.panels.gui import LABELS
+from attitude_lab.viewer.server.security import render as checked_render
 from browser_helpers import (
     class_counts,
     control_input,
@@ -38,7 +39,7 @@ def _canvas_render(session, page) -> np.ndarray:
 
     def render() -> np.ndarray:
         return rgb_of(
-            session.client.get_render(height=h, width=w, transport_format="png", timeout=60)
+            checked_render(session.client, height=h, width=w, transport_format="png", timeout=60)
         )
 
     return settled_frame(render, class_counts, rel=0.05, floor=200, tries=6)

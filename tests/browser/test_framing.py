@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from attitude_lab.propagation.scenarios.scenario import load_scenario
+from attitude_lab.viewer.server.security import render
 from browser_helpers import open_tab, rgb_of, wait_until
 
 SIZES = ((1600, 1000), (1280, 720), (1024, 768))
@@ -65,7 +66,7 @@ def test_invariant_views_fill_the_free_area(sized_tab, view):
         what="camera aspect = canvas aspect",
     )
     w, h = int(cw), int(ch)
-    frame = session.client.get_render(height=h, width=w, transport_format="png", timeout=60)
+    frame = render(session.client, height=h, width=w, transport_format="png", timeout=60)
     x0, x1, y0, y1 = _content_box(frame)
     margin = 3
     assert x0 >= margin and x1 <= w - 1 - margin, (view, (x0, x1, y0, y1), (w, h))
@@ -85,7 +86,7 @@ def test_invariant_torque_spiral_stays_in_the_frame(sized_tab):
     session.set_time(float(session.trajectory.t[-1]))
     cw, ch = page.evaluate(_RECTS_JS)["canvas"][2:]
     w, h = int(cw), int(ch)
-    frame = session.client.get_render(height=h, width=w, transport_format="png", timeout=60)
+    frame = render(session.client, height=h, width=w, transport_format="png", timeout=60)
     x0, x1, y0, y1 = _content_box(frame)
     assert 3 <= x0 and x1 <= w - 4 and 3 <= y0 and y1 <= h - 4, ((x0, x1, y0, y1), (w, h))
     session.set_view("both")

@@ -29,6 +29,7 @@ from attitude_lab.viewer.offline.frames import (
     resolve_scenario,
     trajectory_caption,
 )
+from attitude_lab.viewer.server.security import render
 
 if TYPE_CHECKING:
     from attitude_lab.propagation.scenarios.scenario import Scenario
@@ -204,13 +205,15 @@ class Renderer:
             # get_render flushes pending scene messages before its request, and the browser
             # answers in order; a first (discarded) frame makes sure the pose, the view's
             # camera and any shader compilation are done before the frames we keep.
-            s.client.get_render(
+            render(
+                s.client,
                 height=self.height,
                 width=self.width,
                 timeout=_remaining(self.deadline, "the first frame"),
             )
             self._warm = True
-        return s.client.get_render(
+        return render(
+            s.client,
             height=self.height,
             width=self.width,
             transport_format="png",

@@ -46,6 +46,7 @@ from attitude_lab.viewer.offline.encode import (
 )
 from attitude_lab.viewer.offline.lesson_page import lesson_page_bytes
 from attitude_lab.viewer.panels.tab_port import TabPort
+from attitude_lab.viewer.server.security import render
 
 if TYPE_CHECKING:
     from attitude_lab.propagation.core.trajectory import Trajectory
@@ -351,11 +352,15 @@ class ExportsPanel:
             def frame_at(t: float) -> np.ndarray:
                 s.set_time(t)  # pauses; returns once the loop has sent the pose
                 if not warm[0]:  # shaders compiled and the framing shown before the first
-                    s.client.get_render(height=height, width=width, timeout=FRAME_TIMEOUT_S)
+                    render(s.client, height=height, width=width, timeout=FRAME_TIMEOUT_S)
                     warm[0] = True
                 return np.asarray(
-                    s.client.get_render(
-                        height=height, width=width, transport_format="jpeg", timeout=FRAME_TIMEOUT_S
+                    render(
+                        s.client,
+                        height=height,
+                        width=width,
+                        transport_format="jpeg",
+                        timeout=FRAME_TIMEOUT_S,
                     )
                 )
 

@@ -37,6 +37,13 @@ on viser's share host, reachable from the internet) for any client that sends
 request (and ``ShareUrlDisconnect``) is refused unless the operator started the server with
 sharing on (``attitude view --share``).
 
+**Render replies** (:func:`render`): the server asks a tab's browser for a frame
+(``client.get_render``) and the browser answers with a PNG or JPEG. A forged reply declaring
+13 000 x 13 000 pixels would decode to gigabytes behind the export budget's back, so the size
+its header declares (:func:`image_size`) is checked before viser decodes it: at most
+:data:`RENDER_SIZE_TOLERANCE` times the size asked per side, one still image (no animated PNG,
+no multi-picture JPEG), else :class:`RenderRefused`.
+
 **Messages**: :func:`bounded_problems` keeps a refusal to the first :data:`MAX_PROBLEMS`
 problems plus "... and N more".
 """
@@ -52,6 +59,7 @@ import math
 import socket
 import threading
 import time
+import weakref
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,6 +70,7 @@ from attitude_lab.viewer.server.viser_compat import (
     WS_MAX_BYTES,
     ServeRecord,
     forget_upload,
+    guard_render_replies,
     gui_input_handle,
     wrap_client_handlers,
     wrap_server_handlers,
@@ -79,11 +88,20 @@ __all__ = [
     "check_gui_value",
     "guard_client_messages",
     "guard_server_messages",
+    "image_size",
+    "render",
+    "RenderRefused",
     "guarded_websockets",
     "normalize_origin",
 ]
 
 log = logging.getLogger(__name__)
+
+#: A render reply may be this much larger than the size asked, per side: a fractional device
+#: pixel ratio's rounding. viser's own page answers with exactly the size asked (it draws the
+#: canvas into a buffer of that size); 1.25 per side is 1.56 times the pixels, within what a
+#: screenshot and a video frame are priced at.
+RENDER_SIZE_TOLERANCE = 1.25
 
 #: Largest scenario file a tab may upload [bytes] (1 MB; checked before it is buffered).
 UPLOAD_MAX_BYTES = 1_000_000
@@ -465,6 +483,9 @@ class _ClientGuard:
         self.declared: dict[str, int] = {}
         self.log = RateLimitedLog(log)
         self.refused = 0
+        # renders asked and not yet answered: (height, width, reasons of refused replies)
+        self.renders: list[tuple[int, int, list[str]]] = []
+        self._render_lock = threading.Lock()
 
     def refuse(self, what: str, reason: str) -> None:
         self.refused += 1
@@ -526,6 +547,53 @@ class _ClientGuard:
             self._done(uid)
         return None
 
+    @contextlib.contextmanager
+    def expecting_render(self, height: int, width: int) -> Iterator[list[str]]:
+        """While active, a render reply of about ``height`` x ``width`` pixels is accepted;
+        the list yielded receives the reason of a refused reply."""
+        refused: list[str] = []
+        ticket = (int(height), int(width), refused)
+        with self._render_lock:
+            self.renders.append(ticket)
+        try:
+            yield refused
+        finally:
+            with self._render_lock:  # by identity: two renders of one size are two tickets
+                self.renders = [t for t in self.renders if t is not ticket]
+
+    def render_reply_problem(self, payload: bytes) -> str | None:
+        """Why a render reply is refused before it is decoded (None: decode it)."""
+        with self._render_lock:
+            asked = list(self.renders)
+        size = image_size(payload)
+        problem: str | None
+        if not asked:
+            problem = "no render was asked"
+        elif size is None:
+            problem = "the reply is not a single still PNG or JPEG image"
+        else:
+            w, h = size
+            fits = [
+                (aw, ah)
+                for ah, aw, _ in asked
+                if 0 < w <= aw * RENDER_SIZE_TOLERANCE and 0 < h <= ah * RENDER_SIZE_TOLERANCE
+            ]
+            problem = (
+                None
+                if fits
+                else f"the image declares {w} x {h} pixels; {asked[0][1]} x {asked[0][0]} "
+                "were asked"
+            )
+        if problem is not None:
+            self.log.log(
+                logging.WARNING,
+                "render reply",
+                f"client {self.client_id}: refused a render reply: {problem}",
+            )
+            for _h, _w, refused in asked:
+                refused.append(problem)
+        return problem
+
     def _done(self, uid: str) -> None:
         self.uploads.pop(uid, None)
         self.declared.pop(uid, None)
@@ -553,7 +621,86 @@ def guard_client_messages(
             "upload_part": guard.upload_part_problem,
         },
     )
+    guard_render_replies(client, guard.render_reply_problem)
+    _GUARDS[id(client)] = guard
     return guard
+
+
+#: The guard of each guarded tab, by ``id(client)`` (a guard holds its client, so the id is
+#: not reused while the entry lives; it goes with the guard).
+_GUARDS: weakref.WeakValueDictionary[int, _ClientGuard] = weakref.WeakValueDictionary()
+
+
+class RenderRefused(RuntimeError):
+    """A tab's render reply refused before decoding (:func:`render`); the message says why."""
+
+
+def render(client: Any, *, height: int, width: int, **kwargs: Any) -> Any:
+    """``client.get_render(height=, width=, **kwargs)`` with the reply's declared size checked
+    before it is decoded (:class:`RenderRefused`; viser's ``RuntimeError`` / ``TimeoutError``
+    as before). A client without a guard (one not served by the app, a test double) is asked
+    as is: only the app's tabs have a connection to forge replies on."""
+    guard = _GUARDS.get(id(client))
+    if guard is None or guard.client is not client:
+        return client.get_render(height=height, width=width, **kwargs)
+    with guard.expecting_render(height, width) as refused:
+        try:
+            return client.get_render(height=height, width=width, **kwargs)
+        except RuntimeError:
+            if refused:
+                raise RenderRefused(f"the browser's render was refused: {refused[0]}") from None
+            raise
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# JPEG start-of-frame markers (the frame header holding the size): C0-CF but DHT, JPG, DAC.
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+
+
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """``(width, height)`` declared by a PNG's IHDR chunk or a JPEG's frame header, read
+    without decoding (a few header bytes and chunk lengths); None for anything else, for an
+    animated PNG (``acTL``, every frame would be decoded) and a multi-picture JPEG (``MPF``)."""
+    view = memoryview(data)
+    if bytes(view[:8]) == _PNG_SIGNATURE:
+        if len(view) < 24 or bytes(view[12:16]) != b"IHDR":
+            return None
+        size = (int.from_bytes(view[16:20], "big"), int.from_bytes(view[20:24], "big"))
+        pos = 8
+        while pos + 8 <= len(view):  # the chunks before the image data: no animation control
+            kind = bytes(view[pos + 4 : pos + 8])
+            if kind == b"acTL":
+                return None
+            if kind == b"IDAT":
+                return size
+            pos += 12 + int.from_bytes(view[pos : pos + 4], "big")
+        return None
+    if bytes(view[:2]) != b"\xff\xd8":
+        return None
+    pos = 2
+    while pos + 4 <= len(view):
+        if view[pos] != 0xFF:
+            return None
+        marker = view[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+            continue
+        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # markers without a length
+            pos += 2
+            continue
+        if marker == 0xDA:  # image data before any frame header
+            return None
+        length = int.from_bytes(view[pos + 2 : pos + 4], "big")
+        if marker == 0xE2 and bytes(view[pos + 4 : pos + 8]) == b"MPF\x00":
+            return None
+        if marker in _JPEG_SOF:
+            if pos + 9 > len(view):
+                return None
+            height = int.from_bytes(view[pos + 5 : pos + 7], "big")
+            width = int.from_bytes(view[pos + 7 : pos + 9], "big")
+            return width, height
+        pos += 2 + length
+    return None
 
 
 #: What a refused share request is logged with (once per client and minute).

@@ -57,6 +57,7 @@ __all__ = [
     "forget_upload",
     "frame_pending",
     "gui_input_handle",
+    "guard_render_replies",
     "install_loopsafe",
     "missing",
     "one_wakeup",
@@ -305,6 +306,23 @@ INTERNALS: tuple[Internal, ...] = (
             and "ShareUrlRequest" in _source(_attr(_VISER, "ViserServer", "__init__"))
         ),
         attrs=("ShareUrlRequest", "ShareUrlDisconnect"),
+    ),
+    Internal(
+        "viser._messages.GetRenderResponseMessage (payload, render_uuid); ClientHandle."
+        "get_render registers its handler after the guard's and treats an empty payload as "
+        "a failed capture",
+        "message_guard",
+        _S,
+        f"{_SEC} _ClientGuard.render_reply_problem",
+        "a render reply's declared image size is checked before viser decodes it; a refused "
+        "reply's payload is emptied (viser's own failure sentinel), so it is never decoded",
+        lambda: (
+            _fields(_MSGS, "GetRenderResponseMessage", "payload", "render_uuid")
+            and _reads(_VISER, "ClientHandle.get_render", "register_handler(")
+            and _reads(_VISER, "ClientHandle.get_render", "len(payload) == 0")
+            and _reads(_INFRA, "WebsockMessageHandler.register_handler", ".append(")
+        ),
+        attrs=("GetRenderResponseMessage",),
     ),
     # ---- performance: one warning, then viser's public API ---------------------------------
     Internal(
@@ -715,6 +733,34 @@ def _guarded_handler(
                 await result
 
     return handler
+
+
+def guard_render_replies(client: Any, check: Callable[[bytes], str | None]) -> None:
+    """Run ``check(payload)`` on each of the tab's render replies before viser decodes it.
+
+    viser's ``get_render`` registers its reply handler on the tab's connection when it asks
+    (after this one, and handlers run in order); a reply ``check`` refuses has its payload
+    emptied, which ``get_render`` reports as a failed capture (``RuntimeError``) without
+    decoding. Internals: ``_incoming_handlers``, ``GetRenderResponseMessage``.
+    ``ViserCompatError`` if they are missing (fail closed: the tab gets no session).
+    """
+    msgs = _module(_MSGS)
+    conn = getattr(client, "_websock_connection", None)
+    handlers = getattr(conn, "_incoming_handlers", None)
+    cls = getattr(msgs, "GetRenderResponseMessage", None)
+    if cls is None or not isinstance(handlers, dict):
+        raise _refuse(["GetRenderResponseMessage and the tab's _incoming_handlers"])
+
+    def first(client_id: Any, message: Any) -> None:
+        try:
+            problem = check(message.payload)
+        except Exception:  # a malformed reply: refused rather than decoded
+            log.debug("render reply check failed", exc_info=True)
+            problem = "unreadable"
+        if problem is not None:
+            message.payload = b""
+
+    handlers.setdefault(cls, []).insert(0, first)
 
 
 def gui_input_handle(client: Any, uuid: Any) -> Any:

@@ -18,6 +18,7 @@ from attitude_lab.viewer.compute.budget import BudgetExceeded, MemoryLedger, exp
 from attitude_lab.viewer.compute.export import AemExport, CsvExport
 from attitude_lab.viewer.compute.pool import ComputePool, ComputeProcessError
 from attitude_lab.viewer.compute.worker import SingleJob
+from attitude_lab.viewer.server.security import render
 
 __all__ = ["SCREENSHOT_BYTES", "TabExports"]
 
@@ -121,8 +122,9 @@ class TabExports:
         # imageio (the PNG writer) is imported by a screenshot only: an optional heavy library.
         import imageio.v3 as iio
 
-        image = self._tab.client.get_render(
-            height=height, width=width, transport_format="png", timeout=30.0
+        # the reply's declared size is checked before it is decoded (security.render)
+        image = render(
+            self._tab.client, height=height, width=width, transport_format="png", timeout=30.0
         )
         buf = io.BytesIO()
         iio.imwrite(buf, image, extension=".png")
