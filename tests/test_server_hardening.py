@@ -499,3 +499,30 @@ def test_invariant_only_the_checked_render_asks_viser_for_a_render():
                 if isinstance(node, ast.Attribute) and node.attr == "get_render":
                     calls.append(str(path.relative_to(root)))
     assert calls == ["viewer/server/security.py", "viewer/server/security.py"]
+
+
+# ---- 19.1: a TOML bomb uploaded through the panel --------------------------------------------
+
+
+def test_invariant_uploaded_toml_bomb_refused_quickly(viewer):
+    """Oracle: tomllib's cost (6 s and 1.6 GB traced for this 40 KB file, issue 19.1): the
+    refusal that names the rule comes before the parser could have finished."""
+    bomb = (".".join(["a"] * 20_000) + " = 1\n").encode()
+
+    async def go() -> None:
+        client, session = await _ready_client(viewer)
+        scenario = session.scenario
+        t0 = time.perf_counter()
+        await client.upload(UPLOAD, "bomb.toml", bomb)
+        await client.wait_for(
+            lambda: "keys nested deeper than 16 levels (line 1)" in client.status,
+            timeout=30,
+            what="refusal",
+        )
+        # 3 s: generous for a loaded machine (a websocket round trip and a 0.1 ms screen);
+        # tomllib alone needs 6 s on this file.
+        assert time.perf_counter() - t0 < 3.0
+        assert session.scenario is scenario  # the last valid state stays
+        await client.close()
+
+    run(go())
