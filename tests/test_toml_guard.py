@@ -9,12 +9,15 @@ screen ran first), and the project's sources (an AST scan: no other module calls
 from __future__ import annotations
 
 import ast
+import datetime as dt
 import time
 import tomllib
 import tracemalloc
 from pathlib import Path
 
+import numpy as np
 import pytest
+import tomli_w
 from attitude_lab.propagation.io import toml_guard
 from attitude_lab.propagation.scenarios.scenario import (
     ScenarioError,
@@ -232,3 +235,34 @@ def test_invariant_only_the_guard_calls_tomllib():
                 ):
                     offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert offenders == []
+
+
+def _random_value(rng, depth: int):
+    alphabet = "ab.[]{}#=,'\"\\\n\t é1 -_"
+    kind = rng.integers(0, 7 if depth < 4 else 4)
+    if kind == 0:
+        return "".join(rng.choice(list(alphabet), size=rng.integers(0, 12)))
+    if kind == 1:
+        return float(rng.normal()) if rng.random() < 0.5 else int(rng.integers(-1e6, 1e6))
+    if kind == 2:
+        return bool(rng.random() < 0.5)
+    if kind == 3:
+        return dt.datetime(1979, 5, 27, 7, 32, int(rng.integers(0, 60)))
+    if kind in (4, 5):
+        return [_random_value(rng, depth + 1) for _ in range(rng.integers(0, 4))]
+    return _random_table(rng, depth + 1)
+
+
+def _random_table(rng, depth: int) -> dict:
+    keys = ["a", "b.c", "[x]", "'q'", '"d"', "é", "k#1", "1", "a b", ""]
+    return {str(rng.choice(keys)) + str(i): _random_value(rng, depth) for i in range(4)}
+
+
+def test_cross_tomllib_random_documents_pass_and_parse_alike():
+    """Oracle: tomllib on documents written by tomli_w (quoted keys, strings full of dots,
+    brackets, quotes, escapes and newlines, nested tables and arrays within the limits)."""
+    rng = np.random.default_rng(19)
+    for _ in range(300):
+        doc = _random_table(rng, 0)
+        text = tomli_w.dumps(doc, multiline_strings=bool(rng.random() < 0.5))
+        assert repr(toml_guard.loads(text)) == repr(tomllib.loads(text)), text
