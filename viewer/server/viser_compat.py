@@ -57,6 +57,7 @@ __all__ = [
     "forget_upload",
     "frame_pending",
     "gui_input_handle",
+    "guard_render_replies",
     "install_loopsafe",
     "missing",
     "one_wakeup",
@@ -65,6 +66,7 @@ __all__ = [
     "set_wxyz",
     "versions",
     "wrap_client_handlers",
+    "wrap_server_handlers",
     "wrapped_serve",
 ]
 
@@ -289,6 +291,39 @@ INTERNALS: tuple[Internal, ...] = (
         lambda: _assigns(_GUI, "GuiApi", "_current_file_upload_states"),
         attrs=("_current_file_upload_states",),
     ),
+    Internal(
+        "viser.ViserServer._websock_server._incoming_handlers[ShareUrlRequest, ShareUrlDisconnect]",
+        "share_guard",
+        _S,
+        f"{_SEC} guard_server_messages",
+        "viser opens a public share tunnel for any client that sends ShareUrlRequest (its "
+        "server-level handler); refused unless the operator started with --share",
+        lambda: (
+            _assigns(_VISER, "ViserServer", "_websock_server")
+            and _assigns(_INFRA, "WebsockMessageHandler", "_incoming_handlers")
+            and _has(_MSGS, "ShareUrlRequest")
+            and _has(_MSGS, "ShareUrlDisconnect")
+            and "ShareUrlRequest" in _source(_attr(_VISER, "ViserServer", "__init__"))
+        ),
+        attrs=("ShareUrlRequest", "ShareUrlDisconnect"),
+    ),
+    Internal(
+        "viser._messages.GetRenderResponseMessage (payload, render_uuid); ClientHandle."
+        "get_render registers its handler after the guard's and treats an empty payload as "
+        "a failed capture",
+        "message_guard",
+        _S,
+        f"{_SEC} _ClientGuard.render_reply_problem",
+        "a render reply's declared image size is checked before viser decodes it; a refused "
+        "reply's payload is emptied (viser's own failure sentinel), so it is never decoded",
+        lambda: (
+            _fields(_MSGS, "GetRenderResponseMessage", "payload", "render_uuid")
+            and _reads(_VISER, "ClientHandle.get_render", "register_handler(")
+            and _reads(_VISER, "ClientHandle.get_render", "len(payload) == 0")
+            and _reads(_INFRA, "WebsockMessageHandler.register_handler", ".append(")
+        ),
+        attrs=("GetRenderResponseMessage",),
+    ),
     # ---- performance: one warning, then viser's public API ---------------------------------
     Internal(
         "viser.infra._async_message_buffer.AsyncMessageBuffer (message_event)",
@@ -416,6 +451,7 @@ HOOKS: Mapping[str, str] = {
     "http_guard": "refuses to start",
     "message_guard": "refuses to start",
     "upload_cap": "refuses to start",
+    "share_guard": "refuses to start",
     "loopsafe_event": "keeps viser's asyncio.Event (a rare 'deque mutated' error under load)",
     "one_wakeup": "wakes viser's event loop once per tab and frame",
     "connection_state": "writes to a closing tab until its disconnect callback runs",
@@ -629,6 +665,57 @@ def wrap_client_handlers(
         handlers[cls] = [_guarded_handler(check_fn, originals)]
 
 
+#: The messages viser handles on the server (not the tab's connection), guarded the same way.
+GUARDED_SERVER_MESSAGES = {
+    "share_request": "ShareUrlRequest",
+    "share_disconnect": "ShareUrlDisconnect",
+}
+
+
+def wrap_server_handlers(
+    server: Any,
+    checks: Mapping[str, Callable[[Any, Any], str | None]],
+) -> None:
+    """Run ``checks[kind](client_id, message)`` before viser's server-level handlers.
+
+    ``checks`` is keyed by :data:`GUARDED_SERVER_MESSAGES`; None lets the message through, a
+    reason drops it. viser dispatches every client message to the server's handlers as well as
+    the tab's; the share-tunnel requests are handled there. Internals:
+    ``ViserServer._websock_server._incoming_handlers`` and ``viser._messages``.
+    ``ViserCompatError`` (fail closed: the caller stops the server) if they are missing or
+    viser registered no handler of a guarded kind there (it would handle it elsewhere).
+    """
+    msgs = _module(_MSGS)
+    handlers = getattr(getattr(server, "_websock_server", None), "_incoming_handlers", None)
+    if msgs is None or not isinstance(handlers, dict):
+        raise _refuse(["ViserServer._websock_server._incoming_handlers"])
+    for kind, check_fn in checks.items():
+        cls = getattr(msgs, GUARDED_SERVER_MESSAGES[kind], None)
+        originals = list(handlers.get(cls, [])) if cls is not None else []
+        if not originals:
+            raise _refuse([f"viser's server handler of {GUARDED_SERVER_MESSAGES[kind]}"])
+        handlers[cls] = [_guarded_server_handler(check_fn, originals)]
+
+
+def _guarded_server_handler(
+    check_fn: Callable[[Any, Any], str | None], originals: list[Callable[..., Any]]
+) -> Callable[..., Any]:
+    async def handler(client_id: Any, message: Any) -> None:
+        try:
+            problem = check_fn(client_id, message)
+        except Exception:  # refuse rather than pass on unchecked
+            log.debug("message check failed", exc_info=True)
+            return
+        if problem is not None:
+            return
+        for cb in originals:
+            result = cb(client_id, message)
+            if inspect.isawaitable(result):
+                await result
+
+    return handler
+
+
 def _guarded_handler(
     check_fn: Callable[[Any], str | None], originals: list[Callable[..., Any]]
 ) -> Callable[..., Any]:
@@ -646,6 +733,34 @@ def _guarded_handler(
                 await result
 
     return handler
+
+
+def guard_render_replies(client: Any, check: Callable[[bytes], str | None]) -> None:
+    """Run ``check(payload)`` on each of the tab's render replies before viser decodes it.
+
+    viser's ``get_render`` registers its reply handler on the tab's connection when it asks
+    (after this one, and handlers run in order); a reply ``check`` refuses has its payload
+    emptied, which ``get_render`` reports as a failed capture (``RuntimeError``) without
+    decoding. Internals: ``_incoming_handlers``, ``GetRenderResponseMessage``.
+    ``ViserCompatError`` if they are missing (fail closed: the tab gets no session).
+    """
+    msgs = _module(_MSGS)
+    conn = getattr(client, "_websock_connection", None)
+    handlers = getattr(conn, "_incoming_handlers", None)
+    cls = getattr(msgs, "GetRenderResponseMessage", None)
+    if cls is None or not isinstance(handlers, dict):
+        raise _refuse(["GetRenderResponseMessage and the tab's _incoming_handlers"])
+
+    def first(client_id: Any, message: Any) -> None:
+        try:
+            problem = check(message.payload)
+        except Exception:  # a malformed reply: refused rather than decoded
+            log.debug("render reply check failed", exc_info=True)
+            problem = "unreadable"
+        if problem is not None:
+            message.payload = b""
+
+    handlers.setdefault(cls, []).insert(0, first)
 
 
 def gui_input_handle(client: Any, uuid: Any) -> Any:
