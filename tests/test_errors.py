@@ -75,13 +75,14 @@ SCENARIO_CASES = {
         "initial.quaternion: components too large (largest 1e+308): the norm overflows a "
         "float; must be a unit quaternion [x, y, z, w] (scalar last)",
     ),
+    # Refused by the screen before the TOML parser sees them (propagation/io/toml_guard.py).
     "nested arrays 10 000 deep": (
         "x = " + "[" * 10_000 + "]" * 10_000 + "\n",
-        "toml: nested too deeply (arrays or tables inside each other beyond the parser's limit)",
+        "scenario file: arrays or inline tables nested deeper than 16 levels (line 1)",
     ),
     "nested tables 10 000 deep": (
         "x = " + "{a = " * 10_000 + "1" + "}" * 10_000 + "\n",
-        "toml: nested too deeply (arrays or tables inside each other beyond the parser's limit)",
+        "scenario file: keys nested deeper than 16 levels (line 1)",
     ),
 }
 
