@@ -16,6 +16,12 @@ from __future__ import annotations
 #: cases are sized to the compute budget or beyond), so the bound still tells them apart.
 CANCEL_S = 0.5
 
+#: The same cancel, seen by a job in the heavy lane while the suite loads both cores: that lane
+#: runs at a raised niceness (budget.HEAVY_NICENESS), so it gets a few percent of a core until
+#: the load drops, and the time to its next cancel check stretches by as much. The export it
+#: is asserted on runs for many seconds when not cancelled, so the bound still tells them apart.
+HEAVY_CANCEL_S = 2.0
+
 #: Issue 7.1: a new tab is ready within 2 s while two other tabs run the heaviest computes
 #: allowed. Asserted with a 2x margin for the parallel suite; without the fairness (one compute
 #: per tab, the light lane) the newcomer waits behind the other tabs' queued computes.

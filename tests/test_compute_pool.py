@@ -33,7 +33,7 @@ from attitude_lab.viewer.compute.pool import (
     compute_prepared,
 )
 from attitude_lab.viewer.compute.worker import CancelEvent
-from bounds import CANCEL_S
+from bounds import CANCEL_S, HEAVY_CANCEL_S
 from server_process import descendants, heaviest_rate_scale
 
 
@@ -256,7 +256,7 @@ def test_invariant_big_csv_export_cancelled_in_the_worker(pool):
     t0 = time.perf_counter()
     job.cancel.set()
     assert isinstance(job.join(), PropagationCancelled)
-    assert job.ended - t0 < CANCEL_S  # the cancel's bound, in the export too
+    assert job.ended - t0 < HEAVY_CANCEL_S  # the cancel's bound, in the export too
 
 
 def test_invariant_cancel_event_calls_back_once_whenever_registered():

@@ -38,8 +38,9 @@ __all__ = [
 #: CSV exports of more samples than this go to the heavy lane (an export's cost grows with
 #: its samples; ``benchmarks/bench_exports.py`` times one, figures in docs/benchmarks.md).
 LIGHT_EXPORT_SAMPLES = 10_000
-#: Rows formatted between two checks of the cancel token.
-CHUNK_ROWS = 4096
+#: Rows formatted between two checks of the cancel token: a few ms of CPU, so that a heavy
+#: lane's export (run at a raised niceness, so slow under load) still sees a cancel soon.
+CHUNK_ROWS = 512
 
 
 def csv_bytes(
