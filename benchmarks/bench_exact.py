@@ -79,13 +79,8 @@ def best_time(fn, budget_s: float = 1.0, max_runs: int = 50):
 
 
 def rk45_run(t, q0, omega0, inertia):
-    """Method "rk45" through the dispatcher, or None if that method is not in this build."""
-    try:
-        propagate(inertia_B=inertia, omega0_B=omega0, q0=q0, t=t[:2], method="rk45")  # warm-up
-    except ValueError as exc:
-        if "not available" in str(exc) or "unknown method" in str(exc):
-            return None
-        raise
+    """Method "rk45" through the dispatcher (warmed up first: the JIT outside the timing)."""
+    propagate(inertia_B=inertia, omega0_B=omega0, q0=q0, t=t[:2], method="rk45")
     start = time.perf_counter()
     traj = propagate(inertia_B=inertia, omega0_B=omega0, q0=q0, t=t, method="rk45")
     return traj.q, traj.omega_B, time.perf_counter() - start
@@ -138,10 +133,9 @@ def main(argv: list[str] | None = None) -> int:
         wall_ex, (q_ex, w_ex) = best_time(lambda: torque_free_state(t, SEED_Q0, omega0, inertia))  # noqa: B023
         q_ref, w_ref, wall_ref = dop853(t, SEED_Q0, omega0, inertia, opts.state_rhs)
         rk = rk45_run(t, SEED_Q0, omega0, inertia)
-        wall_rk = rk[2] if rk is not None else None
+        wall_rk = rk[2]
         rows = [("exact", q_ex, w_ex, wall_ex), (baseline, q_ref, w_ref, wall_ref)]
-        if rk is not None:
-            rows.append(("rk45", rk[0], rk[1], rk[2]))
+        rows.append(("rk45", rk[0], rk[1], rk[2]))
         w_scale = float(np.linalg.norm(omega0))
         for method, q, w, wall in rows:
             att = "-" if method == baseline else f"{rotation_angle_between(q, q_ref).max():11.2e}"
@@ -152,8 +146,6 @@ def main(argv: list[str] | None = None) -> int:
                 f"{fmt_ratio(wall, wall_ref)} {fmt_ratio(wall, wall_rk)} {att:>11s} {werr:>9s} "
                 f"{d_t:8.1e} {d_h:8.1e} {d_hn:8.1e}"
             )
-        if rk is None:
-            print(f"{name:16s} {'rk45':18s} {'n/a':>9s}")
         print(
             f"{'':16s} regime {info['regime']}, 1-m = {info['one_minus_m']:.3g}, "
             f"flip period {info['flip_period_s']:.6g} s"

@@ -145,10 +145,6 @@ def time_method(
         traj, total = _run(kwargs, method, opts)
     except MethodNotApplicable as exc:
         return {"status": "n/a", "reason": str(exc)}
-    except ValueError as exc:
-        if "not available in this build" in str(exc):
-            return {"status": "n/a", "reason": "not available in this build"}
-        return {"status": "error", "reason": f"{type(exc).__name__}: {exc}"}
     except Exception as exc:  # another developer's method failing must not stop the table
         return {"status": "error", "reason": f"{type(exc).__name__}: {exc}"}
     totals = [total]
@@ -178,7 +174,7 @@ _COMPILE_SNIPPET = """
 import time
 import numpy as np
 t0 = time.perf_counter()
-from attitude_lab.propagation.dispatch import Problem, time_grid
+from attitude_lab.propagation.methods.base import Problem, time_grid
 from attitude_lab.propagation.methods import rk45
 t1 = time.perf_counter()
 p = Problem(time_grid(duration=1.0, step=0.5), np.array([0.0, 0.0, 0.0, 1.0]),

@@ -23,7 +23,8 @@ from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.methods.base import MethodNotApplicable, Problem
 
 if TYPE_CHECKING:
-    from attitude_lab.propagation.dispatch import METHODS, propagate, run_problem
+    from attitude_lab.propagation.dispatch import propagate, run_problem
+    from attitude_lab.propagation.methods.registry import METHODS
     from attitude_lab.propagation.scenarios.scenario import (
         Scenario,
         ScenarioError,
@@ -48,7 +49,7 @@ __all__ = [
     "run_problem",
 ]
 
-_DISPATCH_NAMES = {"METHODS", "propagate", "run_problem"}
+_DISPATCH_NAMES = {"propagate", "run_problem"}
 _SCENARIO_NAMES = {
     "Scenario",
     "ScenarioError",
@@ -63,6 +64,11 @@ def __getattr__(name: str) -> Any:
     # PEP 562: the registry imports every method (numba, scipy.special) and the scenarios TOML
     # parsing; both load on first use, so that import attitude_lab.propagation stays light
     # (benchmarks/bench_startup.py).
+    if name == "METHODS":
+        # the static method registry (imports every method, numba): on first use, start-up speed
+        from attitude_lab.propagation.methods import registry
+
+        return registry.METHODS
     if name in _DISPATCH_NAMES:
         # the dispatcher and its method registry (numba): on first use, start-up speed
         from attitude_lab.propagation import dispatch

@@ -40,7 +40,6 @@ from attitude_lab.propagation.core.limits import (
 from attitude_lab.propagation.core.quaternion import quat_normalize
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.methods.base import (
-    MAX_SAMPLES,
     Method,
     MethodNotApplicable,
     MethodResult,
@@ -57,13 +56,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "MAX_MAGNITUDE",
-    "METHODS",
-    "MAX_SAMPLES",
     "MIN_TOLERANCE",
-    "Method",
-    "MethodNotApplicable",
-    "MethodResult",
-    "Problem",
     "initial_quaternion",
     "keyword_options",
     "estimate_work",
@@ -72,7 +65,6 @@ __all__ = [
     "propagate",
     "resolve_method",
     "run_problem",
-    "time_grid",
 ]
 
 

@@ -62,8 +62,8 @@ import tomli_w
 from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, check_metric_names
 from attitude_lab.propagation.core.dynamics import principal_axes
 from attitude_lab.propagation.core.quaternion import quat_from_rotvec, quat_multiply
-from attitude_lab.propagation.dispatch import METHODS
 from attitude_lab.propagation.io import toml_guard
+from attitude_lab.propagation.methods.registry import METHODS
 from attitude_lab.propagation.scenarios.scenario import (
     Scenario,
     ScenarioError,

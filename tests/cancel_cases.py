@@ -12,7 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from attitude_lab.propagation import propagate
-from attitude_lab.propagation.dispatch import time_grid
+from attitude_lab.propagation.methods.base import time_grid
 from attitude_lab.propagation.scenarios.rate_profiles import ConingProfile, propagate_prescribed
 from oracles import SEED_INERTIA, SEED_OMEGA0
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import tomli_w
 from attitude_lab.propagation.core.trajectory import CSV_COLUMNS
-from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.methods.base import MethodNotApplicable
 from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, list_presets, load_scenario
 from cli_helpers import read_csv, run_cli
 from oracles import SEED_INERTIA, SEED_OMEGA0

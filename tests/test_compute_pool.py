@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import worker_probe
 from attitude_lab.propagation.core.limits import PropagationCancelled
-from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.methods.base import MethodNotApplicable
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.viewer.compute.budget import COMPUTE_BUDGET_S, HEAVY_NICENESS
 from attitude_lab.viewer.compute.export import AemExport, CsvExport, aem_bytes, csv_bytes

@@ -25,10 +25,10 @@ import numpy as np
 import pytest
 from attitude_lab.propagation.core.limits import PropagationCancelled, WorkLimitExceeded
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
-from attitude_lab.propagation.dispatch import MethodNotApplicable, Problem, time_grid
 from attitude_lab.propagation.methods import dop853 as dop853_module
 from attitude_lab.propagation.methods import rk45 as rk45_module
 from attitude_lab.propagation.methods import rk_driver
+from attitude_lab.propagation.methods.base import MethodNotApplicable, Problem, time_grid
 from attitude_lab.propagation.methods.dissipation import (
     DissipatedTrajectory,
     dissipative_rate,

@@ -14,8 +14,9 @@ from attitude_lab.propagation import propagate
 from attitude_lab.propagation.core.dynamics import state_rhs
 from attitude_lab.propagation.core.limits import PropagationCancelled, WorkLimitExceeded
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
-from attitude_lab.propagation.dispatch import METHODS, Problem, time_grid
 from attitude_lab.propagation.methods import dop853 as dop853_module
+from attitude_lab.propagation.methods.base import Problem, time_grid
+from attitude_lab.propagation.methods.registry import METHODS
 from oracles import SEED_INERTIA, SEED_OMEGA0
 from oracles import SEED_Q0 as SEED_Q0_PRINTED
 from scipy.integrate import DOP853, solve_ivp

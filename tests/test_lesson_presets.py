@@ -25,7 +25,7 @@ from attitude_lab.propagation.analysis.stability import (
     stability_readout,
 )
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
-from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.methods.base import MethodNotApplicable
 from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory, run_dissipative
 from attitude_lab.propagation.scenarios.scenario import (
     ScenarioError,

@@ -22,8 +22,9 @@ from attitude_lab.propagation.core.limits import (
     WorkEstimate,
     WorkLimitExceeded,
 )
-from attitude_lab.propagation.dispatch import Problem, estimate_work, run_problem, time_grid
+from attitude_lab.propagation.dispatch import estimate_work, run_problem
 from attitude_lab.propagation.methods import rk45 as rk45_module
+from attitude_lab.propagation.methods.base import Problem, time_grid
 from attitude_lab.propagation.scenarios.rate_profiles import ConingProfile, propagate_prescribed
 from attitude_lab.propagation.scenarios.scenario import (
     estimate_scenario_work,

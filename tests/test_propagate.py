@@ -6,8 +6,8 @@ import attitude_lab.propagation as propagation
 import attitude_lab.propagation.dispatch as prop
 import numpy as np
 import pytest
-from attitude_lab.propagation.dispatch import MethodNotApplicable, initial_quaternion, time_grid
-from attitude_lab.propagation.methods.base import Method
+from attitude_lab.propagation.dispatch import initial_quaternion
+from attitude_lab.propagation.methods.base import Method, MethodNotApplicable, time_grid
 from oracles import SEED_Q0
 from scipy.spatial.transform import Rotation
 

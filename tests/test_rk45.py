@@ -14,7 +14,8 @@ import pytest
 from attitude_lab.propagation import propagate
 from attitude_lab.propagation.core.dynamics import inertial_torque, state_rhs
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
-from attitude_lab.propagation.dispatch import Problem, run_problem, time_grid
+from attitude_lab.propagation.dispatch import run_problem
+from attitude_lab.propagation.methods.base import Problem, time_grid
 from attitude_lab.propagation.methods.rk45 import DEFAULT_ATOL, DEFAULT_RTOL, run, run_scipy
 from oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 from scipy.integrate import simpson, solve_ivp

@@ -32,8 +32,8 @@ from attitude_lab.propagation.core.quaternion import (
     quat_rotate,
     rotation_angle_between,
 )
-from attitude_lab.propagation.dispatch import Problem
 from attitude_lab.propagation.methods import slewing as sl
+from attitude_lab.propagation.methods.base import Problem
 from attitude_lab.propagation.methods.exact import torque_free_state as exact_state
 from attitude_lab.propagation.methods.rate_history import dense_rates
 from bounds import CANCEL_S

@@ -500,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``attitude`` parser: propagate, presets, convert, view, screenshot, export-html,
     video, sweep, sweep-plot."""
     # lazy: each subcommand imports only what it runs (start-up of `attitude`)
-    from attitude_lab.propagation.dispatch import METHODS
+    from attitude_lab.propagation.methods.registry import METHODS
 
     parser = _Parser(
         prog="attitude",
@@ -690,7 +690,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``attitude`` command with ``argv`` (default ``sys.argv[1:]``); return the status."""
     # lazy: each subcommand imports only what it runs (start-up of `attitude`)
-    from attitude_lab.propagation.dispatch import MethodNotApplicable
+    from attitude_lab.propagation.methods.base import MethodNotApplicable
     from attitude_lab.propagation.scenarios.scenario import ScenarioError
 
     argv = list(sys.argv[1:] if argv is None else argv)

@@ -57,8 +57,9 @@ from attitude_lab.propagation.core.limits import (
 )
 from attitude_lab.propagation.core.quaternion import quat_conjugate, quat_multiply, quat_normalize
 from attitude_lab.propagation.core.trajectory import Trajectory
-from attitude_lab.propagation.dispatch import keyword_options, time_grid
+from attitude_lab.propagation.dispatch import keyword_options
 from attitude_lab.propagation.methods import exact, rate_history, rk45, slewing, standard
+from attitude_lab.propagation.methods.base import time_grid
 from attitude_lab.propagation.methods.rate_history import RTOL_MIN
 from attitude_lab.propagation.methods.registry import METHODS
 from attitude_lab.propagation.methods.slewing import (

@@ -31,7 +31,7 @@ Schema (every key below; anything else is reported as an unknown key)::
     [torque]
     body = [Mx, My, Mz]          # N m, constant, body frame (omit for torque-free)
     [propagation]
-    method = "rk45"              # a key of propagation.dispatch.METHODS (default "rk45")
+    method = "rk45"              # a key of propagation.methods.registry.METHODS (default "rk45")
     duration = 1000.0            # s, > 0
     step = 0.1                   # output interval, s, 0 < step <= duration
     rtol = 1e-12                 # optional; omitted = the method's documented default
@@ -104,22 +104,21 @@ from attitude_lab.propagation.core.limits import CancelToken, WorkEstimate
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.dispatch import (
     MAX_MAGNITUDE,
-    METHODS,
     MIN_TOLERANCE,
-    Problem,
     estimate_work,
     initial_quaternion,
     magnitude_problems,
     method_options,
     run_problem,
-    time_grid,
 )
 from attitude_lab.propagation.io import toml_guard
 from attitude_lab.propagation.io.aem import DEFAULT_EPOCH, CcsdsTime, parse_epoch
+from attitude_lab.propagation.methods.base import Problem, time_grid
 from attitude_lab.propagation.methods.dissipation import (
     dissipation_problems,
     estimate_dissipative_work,
 )
+from attitude_lab.propagation.methods.registry import METHODS
 from attitude_lab.propagation.scenarios import rate_profiles
 from attitude_lab.propagation.scenarios.lessons import LESSON_KEYS, Lesson, check_lesson
 from numpy.typing import ArrayLike, NDArray
@@ -573,7 +572,7 @@ class Scenario:
     omega0_B : (3,) initial body rates [rad/s]. Required without ``kinematics``; with it,
         the profile's ``omega_B(0)`` (omit it to have it filled in; a given value must agree).
     torque_B : (3,) constant body torque [N m], or ``None`` (torque-free).
-    method : a key of :data:`propagation.dispatch.METHODS`.
+    method : a key of :data:`propagation.methods.registry.METHODS`.
     duration, step : output span and interval [s].
     rtol, atol : tolerances, ``None`` = the method's default.
     epoch : time 0 as a UTC time tag ``YYYY-MM-DDThh:mm:ss[.d...]`` (the AEM's epoch), stored

@@ -16,7 +16,7 @@ import time
 from typing import Any, Protocol
 
 from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled
-from attitude_lab.propagation.dispatch import MethodNotApplicable
+from attitude_lab.propagation.methods.base import MethodNotApplicable
 from attitude_lab.viewer.compute.budget import (
     HELD_BYTES_PER_SAMPLE,
     AdmittedChange,

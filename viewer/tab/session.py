@@ -33,7 +33,7 @@ from concurrent.futures import Executor
 from typing import Any
 
 from attitude_lab.propagation.core.trajectory import Trajectory
-from attitude_lab.propagation.dispatch import METHODS
+from attitude_lab.propagation.methods.registry import METHODS
 from attitude_lab.propagation.scenarios.scenario import Scenario, list_presets
 from attitude_lab.viewer.compute.budget import AdmittedChange, BudgetExceeded, MemoryLedger
 from attitude_lab.viewer.compute.display import Prepared, format_diagnostics
