@@ -27,6 +27,7 @@ from attitude_lab.viewer.compute.display import prepare_display, with_plots
 from attitude_lab.viewer.compute.readouts import (
     GIMBAL_WARN_DEG,
     READOUT_SAMPLES,
+    TUMBLE_DISTANCE,
     PhysicsData,
     compute_physics,
     conventions_markdown,
@@ -96,7 +97,7 @@ def test_physics_T_h_D_family_independent(dzhanibekov, t) -> None:
     assert number_after(text, "T =") == pytest.approx(T, rel=1e-6)
     assert number_after(text, "|h| =") == pytest.approx(h, rel=1e-6)
     assert number_after(text, "D = h²/2T =") == pytest.approx(h * h / (2 * T), rel=1e-6)
-    for k, name in enumerate(("I1 =", "I2 =", "I3 =")):
+    for k, name in enumerate(("I_min =", "I_mid =", "I_max =")):
         assert number_after(text, name) == pytest.approx(moments[k], rel=1e-5)
     family = "major" if h * h / (2 * T) > moments[1] else "minor"
     assert f"family: **{family}**" in text
@@ -108,15 +109,21 @@ def test_physics_T_h_D_family_independent(dzhanibekov, t) -> None:
     assert "tumbling" in text  # |s| ~ 2.5e-5: the Dzhanibekov preset hugs the separatrix
 
 
-@pytest.mark.parametrize("name", ["seed_torque_free", "seed_constant_torque"])
+@pytest.mark.parametrize("name", ["seed_torque_free", "seed_constant_torque", "dzhanibekov"])
 def test_physics_matches_the_vectorised_stability_readout_cross_implementation(name) -> None:
     """cross-implementation: the one-sample figures shown (family, s, nutation, periods) and
     the per-run ones (predicted flip times, measured period) equal the vectorised
-    propagation.analysis.stability.stability_readout of the whole
-    trajectory, torque-free and torqued."""
+    propagation.analysis.stability.stability_readout of the whole trajectory, torque-free and
+    torqued. Flip times are marked only next to the separatrix (|s| < TUMBLE_DISTANCE): the
+    seed (s ~ +0.96, a nutating major-axis spin) has none, the Dzhanibekov preset all of them."""
     p = prepare_display(pr.load_scenario(name))
     ref = stability_readout(p.trajectory)
-    np.testing.assert_array_equal(p.readouts.flip_times, ref.predicted_flip_times)
+    s0 = float(ref.separatrix_distance[0])
+    if abs(s0) < TUMBLE_DISTANCE:
+        assert ref.predicted_flip_times.size > 0
+        np.testing.assert_array_equal(p.readouts.flip_times, ref.predicted_flip_times)
+    else:
+        assert p.readouts.flip_times.size == 0
     assert p.readouts.measured_flip_period_s == ref.measured.period_s
     assert p.readouts.conservative == ref.torque_free  # no dissipation in these presets
     for i in (0, 1234, len(p.trajectory) - 1):
@@ -128,8 +135,25 @@ def test_physics_matches_the_vectorised_stability_readout_cross_implementation(n
         nutation = number_after(text, f"nutation (h from e{at['nutation_axis']}):")
         assert nutation == pytest.approx(at["nutation_deg"], abs=1e-3)
         assert number_after(text, "rate period:") == pytest.approx(at["omega_period_s"], rel=1e-6)
-    if not ref.torque_free:
-        assert "osculating at t = 0" in text and "osculating flip period at t:" in text
+        if abs(s) >= TUMBLE_DISTANCE:
+            axis = "major axis e3" if at["family"] == "major" else "minor axis e1"
+            assert f"no flips: the motion circles the {axis}" in text
+            assert "flip period" not in text and "next predicted flip" not in text
+        else:
+            assert "tumbling" in text and "no flips" not in text
+
+
+def test_stable_spins_show_no_flip_but_say_why() -> None:
+    """Issue 20.2: a stable major-axis spin (the lesson preset, ~1 deg of nutation) showed
+    predicted-flip lines; a minor-axis spin likewise. Oracle: the separatrix distance of the
+    initial state (stability_readout) is far from 0, so neither marks a flip."""
+    for name, axis in (("lesson_major_axis", "major axis e3"), ("lesson_minor_axis", "minor")):
+        p = prepare_display(pr.load_scenario(name))
+        assert abs(stability_readout(p.trajectory).separatrix_distance[0]) > TUMBLE_DISTANCE
+        assert p.readouts.flip_times.size == 0
+        text = physics_markdown(p.readouts, 1.0)
+        assert f"no flips: the motion circles the {axis}" in text, text
+        assert "predicted flip" not in text
 
 
 def test_dissipative_run_predicts_no_flip_times() -> None:
@@ -150,9 +174,25 @@ def test_dissipative_run_predicts_no_flip_times() -> None:
     data = compute_physics(traj)
     assert not data.conservative and data.flip_times.size == 0
     text = physics_markdown(data, 50.0)
-    assert "osculating at t = 0" in text and "next predicted flip" not in text
+    assert "next predicted flip" not in text and "flip period predicted" not in text
     assert number_after(text, "T =") == pytest.approx(traj.T[500], rel=1e-6)
     assert traj.T[500] < (1.0 - 1e-5) * traj.T[0]  # energy left: not conservative
+
+
+def test_dissipative_run_near_the_separatrix_calls_the_closed_form_osculating() -> None:
+    """Issue 20.2: under dissipation the readout printed "relative difference 2.4e+00" between
+    the osculating closed form and the measured flips, which reads as a failure. Oracle: the
+    Explorer 1 lesson's own run, at the sample where its separatrix distance is smallest (it
+    crosses from minor- to major-axis spin): tumbling, the closed form called osculating, no
+    comparison printed."""
+    p = prepare_display(pr.load_scenario("lesson_explorer1"))
+    ref = stability_readout(p.trajectory)
+    k = int(np.argmin(np.abs(ref.separatrix_distance)))
+    assert abs(ref.separatrix_distance[k]) < TUMBLE_DISTANCE and not p.readouts.conservative
+    text = physics_markdown(p.readouts, float(p.trajectory.t[k]))
+    assert "tumbling" in text and "osculating flip period at t:" in text, text
+    assert "predicts nothing" in text
+    assert "relative difference" not in text and "flip period predicted" not in text
 
 
 def test_physics_flip_periods_cross_implementation(dzhanibekov) -> None:

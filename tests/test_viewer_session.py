@@ -249,3 +249,29 @@ def test_invariant_a_change_is_estimated_once_in_the_viewer(session, monkeypatch
     assert sess.prepared is not None and sess.prepared.reference is not None
     assert calls.count(method) == 1
     assert len(calls) == 2  # and its own scenario ("exact" torque-free), once
+
+
+def test_invariant_plots_span_the_run_shown_after_a_preset_change_while_paused(session):
+    # Issue 20.2: after a preset change in a paused tab the omega_B plot spanned 0-1 s (the
+    # empty placeholder's range: viser's client keeps an automatic x scale relative to the
+    # old data) until double-clicked. The x range is now sent with each run.
+    sess, _ = session
+    sess.set_playing(False)
+    sess.load_scenario(load_scenario("lesson_major_axis"), preset="lesson_major_axis")
+    wait_shown(sess)
+    t = sess.trajectory.t
+    shown = [h for h in sess.gui.plots.values() if h.visible]
+    assert shown
+    for handle in shown:
+        x = handle.scales["x"]
+        assert x["auto"] is False
+        assert x["range"] == (float(t[0]), float(t[-1])) != (0.0, 1.0)
+
+
+def test_invariant_every_tick_label_lies_inside_its_plot():
+    # Issue 20.2: the top y tick sat on the plot's edge, half its label cut off.
+    from attitude_lab.viewer.compute.plots import axis_ticks, log_ticks
+
+    for (r0, r1), ticks, _ in (axis_ticks(-3.2, 17.0), axis_ticks(0.0, 1.0), log_ticks(-13, -2)):
+        margin = 0.05 * (r1 - r0)
+        assert r0 + margin < min(ticks) and max(ticks) < r1 - margin

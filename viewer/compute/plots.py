@@ -48,6 +48,9 @@ CURSOR_COLOR = "#ff9900"
 #: uPlot scale key of the cursor series, ranged so only its spike at t is visible.
 CURSOR_SCALE = "cursor"
 CURSOR_RANGE = (0.25, 1.0)
+#: The y range extends past the outer ticks by this fraction of their span: uPlot centres a
+#: tick's label on the tick, so a tick on the plot's edge had half its label cut off.
+TICK_MARGIN = 0.06
 
 
 def decimate_minmax(
@@ -182,7 +185,8 @@ def axis_ticks(
     """``(range, ticks, labels)`` of a linear y axis spanning the data ``[lo, hi]``.
 
     About ``target`` ticks at a round step (1, 2, 2.5, 5 x 10^k); the range is the ticks'
-    span, so the data fill the plot. A constant series gets a range around its value.
+    span widened by :data:`TICK_MARGIN` each side, so the data fill the plot and every label
+    is whole. A constant series gets a range around its value.
     """
     if not (np.isfinite(lo) and np.isfinite(hi)):
         lo, hi = -1.0, 1.0
@@ -195,8 +199,9 @@ def axis_ticks(
     last = np.ceil(hi / step) * step
     n = int(round((last - first) / step)) + 1
     ticks = first + step * np.arange(n)
+    margin = TICK_MARGIN * float(ticks[-1] - ticks[0])
     return (
-        (float(ticks[0]), float(ticks[-1])),
+        (float(ticks[0]) - margin, float(ticks[-1]) + margin),
         tuple(float(t) for t in ticks),
         format_ticks(ticks, step),
     )
@@ -210,7 +215,8 @@ def log_magnitude(y: NDArray[np.float64], *, floor: float = LOG_FLOOR) -> NDArra
 def log_ticks(
     lo_exp: float, hi_exp: float
 ) -> tuple[tuple[float, float], tuple[float, ...], tuple[str, ...]]:
-    """``(range, ticks, labels)`` of a ``log10`` axis: ticks at powers of ten ("1e-12")."""
+    """``(range, ticks, labels)`` of a ``log10`` axis: ticks at powers of ten ("1e-12"), the
+    range widened by :data:`TICK_MARGIN` of its span each side (whole labels)."""
     lo = int(np.floor(lo_exp)) if np.isfinite(lo_exp) else -17
     hi = int(np.ceil(hi_exp)) if np.isfinite(hi_exp) else 0
     if hi <= lo:
@@ -218,7 +224,9 @@ def log_ticks(
     every = max(1, int(np.ceil((hi - lo) / 6)))
     ticks = list(range(lo, hi + 1, every))
     labels = tuple("1" if k == 0 else f"1e{k}" for k in ticks)
-    return (float(lo), float(max(hi, ticks[-1]))), tuple(float(k) for k in ticks), labels
+    top = float(max(hi, ticks[-1]))
+    margin = TICK_MARGIN * (top - lo)
+    return (lo - margin, top + margin), tuple(float(k) for k in ticks), labels
 
 
 def axis_size_px(labels: Sequence[str]) -> float:

@@ -180,7 +180,15 @@ def compute_physics(traj: Any, *, cancel: CancelToken | None = None) -> PhysicsD
         first = stability_readout(omega_B=rates[0], inertia_B=inertia)
         measured = measure_flips(t, rates, inertia, torque_B=torque)
         flips = np.empty(0)
-        if conservative and math.isfinite(first.predicted_flip_period_s):
+        # Sign changes of w2 are flips only next to the separatrix; farther out they are the
+        # nutation of a spin about the major (minor) axis, and marking them would call a
+        # stable spin a tumble (issue 20.2). s is constant in a conservative run.
+        s0 = float(np.asarray(first.separatrix_distance).reshape(-1)[0])
+        if (
+            conservative
+            and math.isfinite(first.predicted_flip_period_s)
+            and abs(s0) < TUMBLE_DISTANCE
+        ):
             flips = predicted_flip_times(inertia, rates[0], float(t[0]), float(t[-1]))
     except ValueError as exc:
         return _no_physics(str(exc))
@@ -276,32 +284,49 @@ def physics_markdown(data: PhysicsData | None, t: float) -> str:
     lines = [
         header,
         f"- T = {T:.7g} J, |h| = {h:.7g} N m s",
-        f"- D = h²/2T = {float(r.D[j]):.7g} kg m² against I1 = {i1:.6g}, I2 = {i2:.6g}, "
-        f"I3 = {i3:.6g}",
+        # The principal moments sorted, named by rank: the panel's I1, I2, I3 boxes are the
+        # moments as entered, in any order.
+        f"- D = h²/2T = {float(r.D[j]):.7g} kg m² against the principal moments sorted, "
+        f"I_min = {i1:.6g} (e1), I_mid = {i2:.6g} (e2), I_max = {i3:.6g} (e3)",
     ]
+    tumbling = False
     if fam == FAMILY_NONE:
         lines.append("- family: none (spherical body: every axis is principal)")
     else:
         where = {
-            FAMILY_MAJOR: "D > I2: h circles the major axis e3",
-            FAMILY_MINOR: "D < I2: h circles the minor axis e1",
-            FAMILY_SEPARATRIX: "D = I2: on the separatrix",
+            FAMILY_MAJOR: "D > I_mid: h circles the major axis e3",
+            FAMILY_MINOR: "D < I_mid: h circles the minor axis e1",
+            FAMILY_SEPARATRIX: "D = I_mid: on the separatrix",
         }[fam]
         lines.append(f"- family: **{FAMILY_NAMES[fam]}** ({where})")
         lines.append(f"- separatrix distance s = {s:+.3e} (0: on it, ±1: pure major / minor spin)")
         axis = _AXIS_NAMES[int(r.nutation_axis[j])]
         lines.append(f"- nutation (h from {axis}): {math.degrees(float(r.nutation[j])):.3f}°")
+        tumbling = abs(s) < TUMBLE_DISTANCE
     lines.append(f"- rate period: {_period(float(r.omega_period_s[j]))}")
     if data.body == "triaxial":
-        if fam != FAMILY_NONE and abs(s) < TUMBLE_DISTANCE:
-            lines.append(
-                "- **tumbling** next to the separatrix: the body flips over each time ω₂ "
-                "(about the intermediate axis e2) changes sign"
-            )
-        pred = data.predicted_flip_period_s
-        meas = data.measured_flip_period_s
-        what = "torque-free from t = 0" if data.conservative else "osculating at t = 0"
-        lines.append(f"- flip period predicted: {_period(pred)} ({what})")
+        lines.extend(_flip_lines(data, r, j, i, tumbling, fam))
+    return "\n".join(lines)
+
+
+def _flip_lines(data: PhysicsData, r: Any, j: int, i: int, tumbling: bool, fam: int) -> list[str]:
+    """The flip part of the physics readout at sample ``i`` (readout row ``j``)."""
+    if not tumbling:
+        axis = "major axis e3" if fam == FAMILY_MAJOR else "minor axis e1"
+        if fam == FAMILY_NONE:
+            return []
+        return [
+            f"- no flips: the motion circles the {axis} (|s| >= {TUMBLE_DISTANCE:g}; the sign "
+            "changes of ω₂ are its nutation, a flip needs the separatrix's neighbourhood)"
+        ]
+    lines = [
+        "- **tumbling** next to the separatrix: the body flips over each time ω₂ "
+        "(about the intermediate axis e2) changes sign"
+    ]
+    pred = data.predicted_flip_period_s
+    meas = data.measured_flip_period_s
+    if data.conservative:
+        lines.append(f"- flip period predicted: {_period(pred)} (torque-free from t = 0)")
         if math.isfinite(meas):
             rel = abs(meas / pred - 1.0) if math.isfinite(pred) and pred > 0 else math.nan
             lines.append(
@@ -310,11 +335,23 @@ def physics_markdown(data: PhysicsData | None, t: float) -> str:
             )
         elif data.measured_message:
             lines.append(f"- flip period measured: {data.measured_message}")
-        if not data.conservative:
-            lines.append(f"- osculating flip period at t: {_period(float(r.flip_period_s[j]))}")
         later = data.flip_times[data.flip_times > float(data.t[i])]
         if later.size:
             lines.append(f"- next predicted flip: t = {float(later[0]):.2f} s (marked on ω_B)")
+        return lines
+    # A torque or dissipation changes T and h: the closed form only describes the torque-free
+    # motion through the state at hand (osculating), so it is no prediction to compare with.
+    lines.append(
+        f"- osculating flip period at t: {_period(float(r.flip_period_s[j]))} (the torque-free "
+        "motion through this state; the run has a torque or dissipation, so it predicts nothing)"
+    )
+    if math.isfinite(meas):
+        lines.append(
+            f"- flip period measured: {meas:.7g} s ({data.n_crossings} sign changes of ω₂)"
+        )
+    elif data.measured_message:
+        lines.append(f"- flip period measured: {data.measured_message}")
+    return lines
     return "\n".join(lines)
 
 

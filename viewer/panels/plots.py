@@ -28,10 +28,19 @@ from attitude_lab.viewer.server.fastpose import set_prop
 __all__ = ["PlotView", "add_plot", "plot_axes", "plot_scales", "plot_series_styles"]
 
 
-def plot_scales(y_range: tuple[float, float]) -> dict[str, viser.uplot.Scale]:
-    """uPlot scales: x automatic, y fixed to ``y_range``, the cursor on its own scale."""
+def plot_scales(
+    y_range: tuple[float, float], x_range: tuple[float, float] = (0.0, 1.0)
+) -> dict[str, viser.uplot.Scale]:
+    """uPlot scales: x fixed to the run's ``x_range`` [s], y to ``y_range``, the cursor on its
+    own scale.
+
+    The x range is sent, not left to uPlot's auto-ranging: viser's client keeps an automatic x
+    scale's bounds relative to the previous data, so a plot that first showed the empty 0-1 s
+    placeholder kept that span for a new run until double-clicked. A fixed range still lets the
+    user zoom (viser restores the range on a double-click).
+    """
     return {
-        "x": viser.uplot.Scale(time=False, auto=True),
+        "x": viser.uplot.Scale(time=False, auto=False, range=x_range),
         "y": viser.uplot.Scale(auto=False, range=y_range),
         CURSOR_SCALE: viser.uplot.Scale(auto=False, range=CURSOR_RANGE),
     }
@@ -118,10 +127,11 @@ class PlotView:
             x, shown, extra = readouts.plot_extras(key, p, p.plot_x, list(shown))
             data = with_cursor(x, shown, t)
             legend = plot_legend(spec, p.plot_x, p.plot_ys[key], t)
-            axes = (y_range, ticks, labels)
+            x_range = (float(p.plot_x[0]), float(p.plot_x[-1]))
+            axes = (y_range, ticks, labels, x_range)
             if self._axes_shown.get(key) != axes:  # re-sent only when they change
                 self._axes_shown[key] = axes
-                handle.scales = plot_scales(y_range)
+                handle.scales = plot_scales(y_range, x_range)
                 handle.axes = plot_axes(ticks, labels)
             styles = plot_series_styles(legend, f"now: t = {t:.2f} s", width=line_width)
             # Fresh values every refresh: sent as they are (viewer.server.fastpose), not re-cast.

@@ -351,10 +351,11 @@ class ReferenceController:
             names = list(spec.labels)
             if spec is CONSERVATION_PLOT and not r.torque_free:
                 names = [n + torque_note if i < 3 else n for i, n in enumerate(names)]
-            axes = (y_range, ticks, labels)
+            x_range = (float(r.plot_x[0]), float(r.plot_x[-1]))
+            axes = (y_range, ticks, labels, x_range)
             if self._axes_shown.get(spec.key) != axes:
                 self._axes_shown[spec.key] = axes
-                handle.scales = plot_scales(y_range)
+                handle.scales = plot_scales(y_range, x_range)
                 handle.axes = plot_axes(ticks, labels)
             legend = _legend(spec, r.plot_x, ys, t, names)
             handle.series = _series_styles(spec, legend, f"now: t = {t:.2f} s")
