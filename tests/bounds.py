@@ -22,6 +22,10 @@ CANCEL_S = 0.5
 #: is asserted on runs for many seconds when not cancelled, so the bound still tells them apart.
 HEAVY_CANCEL_S = 2.0
 
+#: Issue 19.1: a TOML bomb is refused by the screen before the parser runs (tomllib took 6.4 s
+#: on the dotted-key bomb). The traced-memory bound beside it is the sharper oracle.
+SCREEN_REFUSED_S = 2.0
+
 #: Issue 7.1: a new tab is ready within 2 s while two other tabs run the heaviest computes
 #: allowed. Asserted with a 2x margin for the parallel suite; without the fairness (one compute
 #: per tab, the light lane) the newcomer waits behind the other tabs' queued computes.

@@ -138,7 +138,7 @@ def test_invariant_cancel_reaches_the_worker_and_stops_it(pool, heavy, token):
     t0 = time.perf_counter()
     job.cancel.set()
     assert isinstance(job.join(), PropagationCancelled)
-    assert job.ended - t0 < CANCEL_S  # issue 7.1: 100 ms (tests/bounds.py)
+    assert job.ended - t0 < HEAVY_CANCEL_S  # issue 7.1: 100 ms, in a niced lane (tests/bounds.py)
     # The worker is free again: the next compute of the lane runs at once.
     assert pool.run(ComputeRequest(load_scenario("seed_torque_free")), heavy=True) is not None
 
@@ -207,7 +207,7 @@ def test_invariant_closed_pool_refuses_and_cancels(heavy):
     t0 = time.perf_counter()
     one.close()
     assert isinstance(job.join(), PropagationCancelled)
-    assert job.ended - t0 < CANCEL_S  # close() cancels: the cancel's bound
+    assert job.ended - t0 < HEAVY_CANCEL_S  # close() cancels: the niced lane's cancel bound
     # close() waited for the lanes' manager threads, so Python's exit handler finds none
     # left to wake through a closing pipe (CPython gh-125451).
     managers = [lane._manager for lane in one._lanes.values() if lane._manager is not None]

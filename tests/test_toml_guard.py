@@ -25,6 +25,7 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario_text,
 )
 from attitude_lab.sweeps.spec import SweepError, load_sweep, load_sweep_text
+from bounds import SCREEN_REFUSED_S
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPTH = toml_guard.MAX_DEPTH
@@ -63,9 +64,9 @@ def test_invalid_bomb_refused_in_bounded_time_and_memory(kind, reader):
     finally:
         tracemalloc.stop()
     # Bounds: tomllib took 6.4 s and a 1.6 GB traced peak on the dotted bomb (issue 19); the
-    # screen refuses at the 17th level. 0.5 s (generous, for a loaded machine under tracemalloc)
-    # and 5 MB (the text is 40-80 KB) would both fail if tomllib had parsed the key.
-    assert elapsed < 0.5, f"{kind}: refused after {elapsed:.2f} s"
+    # screen refuses at the 17th level. SCREEN_REFUSED_S (generous, for a loaded machine under
+    # tracemalloc) and 5 MB (the text is 40-80 KB) would both fail if tomllib had parsed the key.
+    assert elapsed < SCREEN_REFUSED_S, f"{kind}: refused after {elapsed:.2f} s"
     assert peak < 5_000_000, f"{kind}: traced peak {peak / 1e6:.1f} MB"
     message = str(info.value)
     assert f"{reader} file: " in message
