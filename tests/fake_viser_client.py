@@ -117,11 +117,12 @@ class FakeGui:
 
 
 class FakeScene:
-    """Every ``add_*`` returns a node that accepts any attribute."""
+    """Every ``add_*`` returns a node that accepts any attribute: it keeps the keyword arguments
+    as attributes and the positional ones as ``args`` (``args[0]`` is the node's name)."""
 
     def __getattr__(self, name: str) -> Any:
         if name.startswith("add_"):
-            return lambda *args, **kwargs: Handle(name)
+            return lambda *args, **kwargs: Handle(name, args=args, **kwargs)
         raise AttributeError(name)
 
 

@@ -275,3 +275,40 @@ def test_invariant_every_tick_label_lies_inside_its_plot():
     for (r0, r1), ticks, _ in (axis_ticks(-3.2, 17.0), axis_ticks(0.0, 1.0), log_ticks(-13, -2)):
         margin = 0.05 * (r1 - r0)
         assert r0 + margin < min(ticks) and max(ticks) < r1 - margin
+
+
+def test_invariant_arrows_stand_out_of_the_body_with_labels_at_their_tips(seed):
+    # Issue 20.4: along the solar wings (the Dzhanibekov and intermediate-axis presets) the
+    # omega and h arrows lay inside the body and carried no label. Oracle: the shipped mesh's
+    # radius (its farthest vertex from the centre of mass frame's origin, any orientation).
+    from attitude_lab.viewer.compute.geometry import ARROW_LENGTH
+    from attitude_lab.viewer.scene.views import ARROW_LABEL_GAP, load_spacecraft_model
+
+    model = load_spacecraft_model()
+    radius = float(np.linalg.norm(np.asarray(model.mesh.vertices), axis=1).max())
+    assert ARROW_LENGTH > 1.1 * radius
+    sess = Session(FakeClient(), load_scenario("dzhanibekov"), model=model)
+    try:
+        wait_shown(sess)
+        sess.set_time(3.0)
+        scene = sess.scene
+        for arrow, label, text in (
+            (scene.h, scene.h_label, "h"),
+            (scene.omega, scene.omega_label, "ω"),
+        ):
+            tip = np.asarray(arrow.points, dtype=float)[0, 1]
+            assert np.linalg.norm(tip) > 0.5 * ARROW_LENGTH
+            at = np.asarray(label.position, dtype=float)
+            np.testing.assert_allclose(
+                at, tip * (1 + ARROW_LABEL_GAP / np.linalg.norm(tip)), atol=1e-4
+            )
+            assert label.args[1] == text
+        # |h| is constant: its arrow has the full length, beyond the body's radius.
+        assert np.linalg.norm(np.asarray(scene.h.points, dtype=float)[0, 1]) > radius
+        sess.set_visible("labels", False)
+        assert not scene.h_label.visible and not scene.omega_label.visible
+        sess.set_visible("labels", True)
+        sess.set_visible("omega", False)
+        assert scene.h_label.visible and not scene.omega_label.visible
+    finally:
+        sess.close()

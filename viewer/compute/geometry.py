@@ -30,8 +30,11 @@ __all__ = [
 #: Radius [scene m] that the largest of |h0|, max |h_B| over the run and the ellipsoid's
 #: semi-axes is drawn at (so a torque spiral stays inside the framed view).
 MOMENTUM_RADIUS = 2.6
-#: Length [scene m] of the omega and h arrows at their largest magnitude over the run.
-ARROW_LENGTH = 3.0
+#: Length [scene m] of the omega and h arrows at their largest magnitude over the run: longer
+#: than the shipped spacecraft (3.44 m to its wing tips), so an arrow along the wings still
+#: stands out of them with its head and label (issue 20.4: the Dzhanibekov preset's arrows lay
+#: inside the solar wing).
+ARROW_LENGTH = 3.9
 #: Current-h_B marker radius: this fraction of the path's extent, within [min, max] scene m.
 MARKER_FRACTION = 0.06
 MARKER_RADIUS_RANGE = (0.02, 0.12)

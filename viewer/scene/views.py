@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import io
 import logging
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -90,8 +91,11 @@ TIP_RESOLUTION = 1e-4
 MOMENTUM_AXIS_LENGTH = 2.95
 INERTIAL_AXIS_LENGTH = 3.8
 BODY_AXIS_LENGTH = 2.2
-#: Radius [scene m] of a sphere holding the turning body: mesh (3.44 m), arrows, body axes.
-SPACECRAFT_RADIUS = 3.5
+#: Radius [scene m] of a sphere holding the turning body: mesh (3.44 m), body axes, and the
+#: arrows (geometry.ARROW_LENGTH) with their labels.
+SPACECRAFT_RADIUS = 4.1
+#: Gap [scene m] between an arrow's tip and its label.
+ARROW_LABEL_GAP = 0.2
 #: Camera direction (from the target to the camera).
 CAMERA_AZIMUTH_DEG = 35.0
 CAMERA_ELEVATION_DEG = 22.0
@@ -451,6 +455,9 @@ class SceneHandles:
             head_radius=0.1,
             head_length=0.25,
         )
+        # Labelled at their tips (moved with them), so "watch h_N not move" can be seen.
+        self.omega_label = s.add_label("/sc/omega_label", "ω", position=(0.0, 0.0, 0.0))
+        self.h_label = s.add_label("/sc/h_label", "h", position=(0.0, 0.0, 0.0))
         self.mom = s.add_frame("/mom", show_axes=False, position=MOMENTUM_CENTER)
         self.mom_body = s.add_frame("/mom/body", show_axes=False)
         self._visible: dict[str, bool] = {key: True for key in ELEMENTS}
@@ -571,6 +578,10 @@ class SceneHandles:
         hidden_by_note = self.geometry is not None and self.geometry.prescribed
         for node in self.elements()[key]:
             node.visible = visible and not (hidden_by_note and key in MOMENTUM_ONLY)
+        if key in ("omega", "h", "labels"):  # an arrow's label needs its arrow and the labels
+            on = self._visible["labels"]
+            self.omega_label.visible = on and self._visible["omega"]
+            self.h_label.visible = on and self._visible["h"]
         if key == "labels":
             self._show_captions()
 
@@ -643,8 +654,12 @@ class SceneHandles:
         self._set_wxyz(self.sc, "sc", r_dn)
         set_wxyz(self.body, wxyz_of(q))
         ws, hs = geom.omega_scale, geom.h_scale
-        self._set_tip(self.omega, "omega", (omega_N[0] * ws, omega_N[1] * ws, omega_N[2] * ws))
-        self._set_tip(self.h, "h", (h_N[0] * hs, h_N[1] * hs, h_N[2] * hs))
+        w_tip = (omega_N[0] * ws, omega_N[1] * ws, omega_N[2] * ws)
+        if self._set_tip(self.omega, "omega", w_tip):
+            set_position(self.omega_label, _beyond(w_tip))
+        h_tip = (h_N[0] * hs, h_N[1] * hs, h_N[2] * hs)
+        if self._set_tip(self.h, "h", h_tip):
+            set_position(self.h_label, _beyond(h_tip))
         if camera_frame == "momentum":
             self._set_wxyz(self.mom_body, "mom_body", quat_multiply(r_dn, q).tolist())
         else:
@@ -672,3 +687,11 @@ class SceneHandles:
         if self._last_pose.get(key) != value:
             self._last_pose[key] = value
             set_wxyz(node, wxyz_of(value))
+
+
+def _beyond(tip: Sequence[float]) -> tuple[float, float, float]:
+    """The point :data:`ARROW_LABEL_GAP` past an arrow's ``tip`` along it (its label's place)."""
+    x, y, z = (float(c) for c in tip)
+    n = math.sqrt(x * x + y * y + z * z)
+    k = 1.0 + ARROW_LABEL_GAP / n if n > 0.0 else 0.0
+    return (x * k, y * k, z * k)
