@@ -294,3 +294,55 @@ def test_invariant_session_builds_and_sends_the_view_only_when_shown() -> None:
         assert not view.active and view.root.visible is False
     finally:
         sess.close()
+
+
+def test_invariant_each_part_is_labelled_where_it_is_drawn() -> None:
+    # Issue 20.4: labels on the Poinsot view (invariable plane, polhode, herpolhode, omega, h).
+    # Oracle: the drawn geometry itself: each label sits on its part, in the frame the part
+    # moves with, and follows the part's and the labels' toggles.
+    import trimesh
+    from attitude_lab.viewer.scene.views import SpacecraftModel
+    from attitude_lab.viewer.tab.session import Session
+    from fake_viser_client import FakeClient, wait_shown
+
+    box = trimesh.creation.box(extents=(1.2, 1.0, 1.4))
+    sess = Session(
+        FakeClient(),
+        load_scenario("dzhanibekov").replace(duration=10.0),
+        model=SpacecraftModel(b"", box, "box"),
+    )
+    try:
+        wait_shown(sess)
+        sess.set_view("poinsot")
+        sess.set_time(2.0)
+        view = sess.scene.poinsot
+        d = view._sent
+        labels = view.part_labels
+        assert all(label.visible for label in labels.values())
+        assert {k: v.args[1] for k, v in labels.items()} == {
+            "invariable_plane": "invariable plane",
+            "polhode": "polhode",
+            "herpolhode": "herpolhode",
+            "omega": "ω",
+            "h": "h",
+        }
+        polhode = d.polhode.reshape(-1, 3).astype(float)
+        assert np.min(np.linalg.norm(polhode - labels["polhode"].position, axis=1)) < 1e-6
+        herpolhode = d.herpolhode.reshape(-1, 3).astype(float)
+        assert np.min(np.linalg.norm(herpolhode - labels["herpolhode"].position, axis=1)) < 1e-6
+        plane_at = np.asarray(labels["invariable_plane"].position)
+        assert plane_at[2] == 0.0  # plane-local: on the disc
+        assert np.linalg.norm(plane_at) < np.linalg.norm(d.disc[0], axis=1).max()
+        contact = np.asarray(view.omega.points, dtype=float)[0, 1]
+        w_at = np.asarray(labels["omega"].position)
+        assert np.linalg.norm(np.cross(w_at, contact)) < 1e-4 * np.linalg.norm(contact) ** 2
+        assert np.linalg.norm(w_at) > np.linalg.norm(contact)
+        sess.set_visible("polhode", False)
+        assert not labels["polhode"].visible and labels["herpolhode"].visible
+        sess.set_visible("labels", False)
+        assert not any(label.visible for label in labels.values())
+        sess.set_visible("labels", True)
+        sess.set_view("momentum")
+        assert not any(label.visible for label in labels.values())
+    finally:
+        sess.close()

@@ -148,6 +148,18 @@ class PoinsotView:
             "/captions/poinsot", CAPTION, position=(0.0, 0.0, 0.0), anchor="bottom-center"
         )
         self.caption.visible = False
+        # One label per part, each a child of the frame its part moves with (issue 20.4): the
+        # polhode's turns with the body, the plane's and the herpolhode's stay on the plane,
+        # omega's and h's follow their arrows' tips.
+        self.part_labels = {
+            "invariable_plane": s.add_label("/poinsot/N/plane/label", "invariable plane"),
+            "polhode": s.add_label("/poinsot/N/body/polhode_label", "polhode"),
+            "herpolhode": s.add_label("/poinsot/N/plane/herpolhode_label", "herpolhode"),
+            "omega": s.add_label("/poinsot/N/omega_label", "ω"),
+            "h": s.add_label("/poinsot/N/h_label", "h"),
+        }
+        for label in self.part_labels.values():
+            label.visible = False
         self.display: PoinsotDisplay | None = None
         self.active = False
         self._sent: PoinsotDisplay | None = None  # the geometry the browser has
@@ -191,6 +203,11 @@ class PoinsotView:
             else:
                 on = on and d is not None
             node.visible = on
+        for part in (key,) if key != "labels" else tuple(self.part_labels):
+            label = self.part_labels.get(part)
+            if label is not None:
+                on = self.active and d is not None and self._visible["labels"]
+                label.visible = on and self._visible[part]
 
     def set_active(self, active: bool) -> None:
         """The view is shown (or hidden): send pending geometry first."""
@@ -247,6 +264,10 @@ class PoinsotView:
             for node in (self.ellipsoid, self.polhode, self.disc, self.grid):
                 node.scale = 1.0
             self.caption.text = f"{CAPTION}\n{d.note}"
+            rim = float(np.linalg.norm(d.disc[0], axis=1).max())
+            self.part_labels["invariable_plane"].position = (0.8 * rim, 0.0, 0.0)
+            self.part_labels["polhode"].position = floats3(d.polhode[0, 0].astype(float))
+            self.part_labels["herpolhode"].position = floats3(d.herpolhode[0, 0].astype(float))
         for key in self._visible:
             self._apply_visibility(key)
 
@@ -260,6 +281,8 @@ class PoinsotView:
         self._set("contact", pose.contact, self.contact, "position")
         self.omega.points = np.array([[[0.0, 0.0, 0.0], pose.contact]], np.float32)
         self.h.points = np.array([[[0.0, 0.0, 0.0], pose.h_tip]], np.float32)
+        self._set("omega_label", _beyond(pose.contact), self.part_labels["omega"], "position")
+        self._set("h_label", _beyond(pose.h_tip), self.part_labels["h"], "position")
         self._set("plane_at", pose.plane_centre, self.plane, "position")
         self._set("plane_q", pose.plane_xyzw, self.plane, "wxyz")
         if d.plane_moves:
@@ -278,3 +301,15 @@ class PoinsotView:
             node.wxyz = wxyz_of(value)
         else:
             node.position = value
+
+
+#: Gap [scene m] between an arrow's tip and its label.
+LABEL_GAP = 0.25
+
+
+def _beyond(tip: Sequence[float]) -> tuple[float, float, float]:
+    """The point :data:`LABEL_GAP` past ``tip`` along the arrow from the origin."""
+    x, y, z = (float(c) for c in tip)
+    n = (x * x + y * y + z * z) ** 0.5
+    k = 1.0 + LABEL_GAP / n if n > 0.0 else 0.0
+    return (x * k, y * k, z * k)
