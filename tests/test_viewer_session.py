@@ -312,3 +312,26 @@ def test_invariant_arrows_stand_out_of_the_body_with_labels_at_their_tips(seed):
         assert scene.h_label.visible and not scene.omega_label.visible
     finally:
         sess.close()
+
+
+def test_invariant_the_canvas_shows_t_T_h_and_omega_of_the_run(session):
+    # Issue 20.4: an on-canvas readout (t, T, |h|, omega) under the views' titles, so a
+    # projector shows them without the panel. Oracle: the run's sample at that time, T from
+    # the inertia (1/2 w.I w) and |h| = |I w|, not the trajectory's own derived columns.
+    sess, _ = session
+    traj = sess.trajectory
+    k = len(traj) // 3
+    t = float(traj.t[k])
+    sess.set_time(t)
+    w = traj.omega_B[k]
+    inertia = np.asarray(sess.scenario.inertia_B)
+    sc = sess.scene.labels["sc_title"].text.splitlines()
+    mom = sess.scene.labels["mom_title"].text.splitlines()
+    assert len(sc) == 2 and len(mom) == 2
+    assert sc[1].startswith(f"t = {t:.2f} s") and mom[1].startswith(f"t = {t:.2f} s")
+    omega = float(sc[1].split("|ω| = ")[1].split()[0])
+    assert omega == pytest.approx(np.degrees(np.linalg.norm(w)), rel=1e-3)
+    T = float(mom[1].split("T = ")[1].split()[0])  # noqa: N806
+    h = float(mom[1].split("|h| = ")[1].split()[0])
+    assert T == pytest.approx(0.5 * w @ inertia @ w, rel=1e-5)
+    assert h == pytest.approx(np.linalg.norm(inertia @ w), rel=1e-5)

@@ -113,6 +113,8 @@ CAPTION_GAP = 0.35
 CAPTION_HEIGHT = 0.5
 CAPTION_FRACTION = 0.03
 CAPTION_GAP_NDC = 0.03
+#: Lines of a view's caption: its title and the on-canvas readout (SceneHandles.show_readout).
+CAPTION_LINES = 2
 #: h_B path line width [px]: constant on screen whatever the zoom (a line, not a tube).
 PATH_WIDTH_PX = 2.5
 
@@ -284,7 +286,8 @@ def frame_view(
 
     def ortho_box(pts: NDArray) -> NDArray:
         x, y = pts @ right, pts @ up
-        return np.array([x.min(), x.max(), y.min(), y.max() + CAPTION_GAP + CAPTION_HEIGHT])
+        top = y.max() + CAPTION_GAP + CAPTION_HEIGHT * CAPTION_LINES
+        return np.array([x.min(), x.max(), y.min(), top])
 
     sc_box, mom_box = ortho_box(sc_pts), ortho_box(mom_pts)
     zero = np.zeros(2)
@@ -299,7 +302,8 @@ def frame_view(
             ("side", np.array([mom_box[1] - sc_box[0] + VIEW_GAP, 0.0]), zero),
             ("stacked", np.array([0.0, mom_box[3] - sc_box[2] + VIEW_GAP]), zero),
         ]
-    cap_ndc = 2.0 * CAPTION_FRACTION  # caption line height in NDC units (2 = full height)
+    # the captions' height in NDC units (2 = full height)
+    cap_ndc = 2.0 * CAPTION_FRACTION * CAPTION_LINES
 
     def project(pts: NDArray, shift: NDArray, dist: float) -> tuple[NDArray, NDArray]:
         """NDC x, y of world points (relative to the look-at point ``shift`` away)."""
@@ -514,6 +518,9 @@ class SceneHandles:
             "hy": s.add_label("/mom/body/hy", "h_y", position=(0, hl, 0)),
             "hz": s.add_label("/mom/body/hz", "h_z", position=(0, 0, hl)),
         }
+        self._caption_text: dict[str, str] = {}  # the captions' text as last sent
+        self._titles = (SPACECRAFT_CAPTIONS["inertial"], MOMENTUM_CAPTION)
+        self._readout = ("", "")  # the on-canvas readout lines under them (show_readout)
         self.geometry: DisplayGeometry | None = None
         self.view = "both"
         self.framing: Framing | None = None
@@ -600,12 +607,31 @@ class SceneHandles:
         self.labels["mom_title"].visible = on and self.view in ("both", "momentum")
 
     def set_titles(self, camera_frame: str) -> None:
-        self.labels["sc_title"].text = SPACECRAFT_CAPTIONS[camera_frame]
-        self.labels["mom_title"].text = (
+        self._titles = (
+            SPACECRAFT_CAPTIONS[camera_frame],
             MOMENTUM_CAPTION
             if camera_frame != "momentum"
-            else "Momentum space h_B / |h0| - body frame B, turned so h is up"
+            else "Momentum space h_B / |h0| - body frame B, turned so h is up",
         )
+        self._write_captions()
+
+    def show_readout(self, *, t: float, T: float, h_norm: float, omega_deg_s: float) -> None:  # noqa: N803
+        """The on-canvas readout under each view's title (issue 20.4: readable on a projector
+        without the panel): ``t`` [s] and ``|ω|`` [deg/s] under the spacecraft's, ``T`` [J]
+        and ``|h|`` [N m s] under momentum space's. Sent only when the text changed."""
+        self._readout = (
+            f"t = {t:.2f} s   |ω| = {omega_deg_s:.4g} deg/s",
+            f"t = {t:.2f} s   T = {T:.6g} J   |h| = {h_norm:.6g} N m s",
+        )
+        self._write_captions()
+
+    def _write_captions(self) -> None:
+        keys = ("sc_title", "mom_title")
+        for key, title, line in zip(keys, self._titles, self._readout, strict=True):
+            text = f"{title}\n{line}" if line else title
+            if self._caption_text.get(key) != text:
+                self._caption_text[key] = text
+                self.labels[key].text = text
 
     def show_geometry(self, geom: DisplayGeometry) -> None:
         """Send a new trajectory's momentum-space geometry (once per trajectory)."""

@@ -195,9 +195,15 @@ class TabPlayback:
             if force or now - self._last_slider >= SLIDER_INTERVAL_S:
                 self._last_slider = now
                 controls.set_quiet(tab.gui.time, float(t))
+                omega_deg_s = float(np.degrees(np.linalg.norm(omega)))
                 tab.gui.time_readout.content = (
-                    f"t = {t:.2f} s  |ω| = {np.degrees(np.linalg.norm(omega)):.2f} deg/s"
+                    f"t = {t:.2f} s  |ω| = {omega_deg_s:.2f} deg/s"
                     + alias_warning(self.clock.speed, self._omega_max_deg_s)
+                )
+                # The run's own T (a dissipative run's is its rigid rate's), at t.
+                T = float(np.interp(t, traj.t, traj.T))  # noqa: N806 - the physics symbol
+                tab.scene.show_readout(
+                    t=t, T=T, h_norm=float(np.linalg.norm(h)), omega_deg_s=omega_deg_s
                 )
             if force or now - self._last_cursor >= CURSOR_INTERVAL_S:
                 self._last_cursor = now
