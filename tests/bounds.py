@@ -35,3 +35,9 @@ SHUTDOWN_S = 6.0
 #: A hopeless run (~1e12 steps, hours) is refused from the work estimate before it steps.
 #: The bound only has to separate "at once" from "hours".
 REFUSED_AT_ONCE_S = 5.0
+
+#: Issue 19.2: a results-file bomb (20 000 rows of a repeated 40 KB text, 1 500 columns) is
+#: refused at once, from the schema or after a batch or two of rows. Measured well under 0.5 s;
+#: asserted with a margin for the loaded parallel suite. Before the fix reading them took 8 s
+#: of CPU and ~2 GB, so the bound still tells them apart.
+RESULTS_BOMB_REFUSED_S = 3.0

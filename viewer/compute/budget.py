@@ -15,7 +15,8 @@ budget:
   (:func:`max_samples`), so the largest computable case can always be exported.
 * **Memory server-wide**: :data:`SERVER_MEMORY_BUDGET` (1.5 GiB) for everything held at once:
   each tab's shown trajectory (:data:`HELD_BYTES_PER_SAMPLE`),
-  its running compute and its running export (:class:`MemoryLedger`).
+  its running compute, its running export and its loaded sweep results (their decoded bytes,
+  :data:`viewer.panels.results_map.MAX_TABLE_BYTES` at most) (:class:`MemoryLedger`).
 
 The prices per sample are tracemalloc peaks of ``prepare_display``, the shown trajectory and
 the CSV export, with a margin; ``tests/test_memory.py`` checks that a server at these
@@ -163,23 +164,26 @@ class _Tab:
     held: int = 0  # the shown trajectory
     compute: int = 0  # the running compute (one per tab)
     export: int = 0  # the running export (one per tab)
+    results: int = 0  # the loaded sweep results (viewer.panels.results_map)
 
     @property
     def total(self) -> int:
-        return self.held + self.compute + self.export
+        return self.held + self.compute + self.export + self.results
 
 
 class MemoryLedger:
     """Server-wide account of the memory the tabs hold or are about to use [bytes].
 
-    ``reserve(tab, slot, nbytes)`` sets the tab's ``slot`` ("held", "compute" or "export") to
+    ``reserve(tab, slot, nbytes)`` sets the tab's ``slot`` ("held", "compute", "export" or
+    "results") to
     ``nbytes`` if the server total stays within ``server_budget`` (the slot's old value is
-    replaced, not added: a tab has one compute and one export at a time) and the request alone
-    within ``tab_budget``; else :class:`BudgetExceeded`. ``release`` zeroes a slot, ``drop``
+    replaced, not added: a tab has one compute, one export and one results table at a time) and
+    the request alone within ``tab_budget``; else :class:`BudgetExceeded` (``advice``: what to
+    change, in its message). ``release`` zeroes a slot, ``drop``
     forgets a closed tab. Thread-safe.
     """
 
-    SLOTS = ("held", "compute", "export")
+    SLOTS = ("held", "compute", "export", "results")
 
     def __init__(
         self, *, server_budget: int = SERVER_MEMORY_BUDGET, tab_budget: int = TAB_MEMORY_BUDGET
@@ -201,15 +205,23 @@ class MemoryLedger:
             t = self._tabs.get(tab)
             return 0 if t is None else t.total
 
-    def reserve(self, tab: int, slot: str, nbytes: int, *, what: str = "this request") -> None:
+    def reserve(
+        self,
+        tab: int,
+        slot: str,
+        nbytes: int,
+        *,
+        what: str = "this request",
+        advice: str | None = None,
+    ) -> None:
         if slot not in self.SLOTS:
             raise ValueError(f"slot must be one of {', '.join(self.SLOTS)}; got {slot!r}")
         nbytes = int(nbytes)
         if slot != "held" and nbytes > self.tab_budget:
             raise BudgetExceeded(
                 f"{what} needs ~{nbytes / _MIB:.0f} MiB, above this server's limit of "
-                f"{self.tab_budget / _MIB:.0f} MiB per tab; lengthen the output step or "
-                "shorten the duration"
+                f"{self.tab_budget / _MIB:.0f} MiB per tab; "
+                f"{advice or 'lengthen the output step or shorten the duration'}"
             )
         with self._lock:
             t = self._tabs.setdefault(tab, _Tab())
@@ -218,8 +230,8 @@ class MemoryLedger:
                 raise BudgetExceeded(
                     f"the server's memory budget ({self.server_budget / _MIB:.0f} MiB for all "
                     f"tabs) is taken ({others / _MIB:.0f} MiB in use by {len(self._tabs)} tab(s)) "
-                    f"and {what} needs ~{nbytes / _MIB:.0f} MiB; try a shorter duration or a "
-                    "longer output step, or again later"
+                    f"and {what} needs ~{nbytes / _MIB:.0f} MiB; "
+                    f"{advice or 'try a shorter duration or a longer output step'}, or again later"
                 )
             setattr(t, slot, nbytes)
 

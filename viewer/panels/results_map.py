@@ -44,7 +44,12 @@ from numpy.typing import NDArray
 __all__ = [
     "COLOR_SCALES",
     "MAP_CENTER",
+    "MAX_COLUMNS",
     "MAX_ROWS",
+    "MAX_ROW_GROUPS",
+    "MAX_TABLE_BYTES",
+    "MAX_TEXT_BYTES",
+    "READ_CODECS",
     "REQUIRED_COLUMNS",
     "RESULTS_LABELS",
     "SCENARIO_COLUMN",
@@ -82,8 +87,26 @@ SCENARIO_COLUMN = "scenario_toml"
 REQUIRED_COLUMNS = ("run", "status")
 #: Most rows a results file may have (each is a disc of the map; 20 000 draw in one batch).
 MAX_ROWS = 20_000
-#: Most bytes the table may take once decompressed (a small file can expand a lot).
+#: Most bytes the columns the map reads may take once decoded, counted batch by batch while
+#: reading (a 1 MB file can expand a thousandfold: a text repeated on every row).
 MAX_TABLE_BYTES = 64 * 2**20
+#: Most columns a results file may have (a sweep writes a handful of parameters and metrics;
+#: every numeric column is offered on the map's axes).
+MAX_COLUMNS = 256
+#: Most row groups (``attitude sweep`` writes one per partition file).
+MAX_ROW_GROUPS = 256
+#: Longest text of one cell [bytes] (a run's scenario TOML is a few KB).
+MAX_TEXT_BYTES = 64 * 2**10
+#: Characters of a run's status kept (a failed run's error message, shown on a click).
+MAX_STATUS_CHARS = 300
+#: Rows decoded at a time (the decoded bytes are counted after each batch).
+BATCH_ROWS = 512
+#: Codecs of the columns the map reads: their decompression ratio is bounded (snappy's ~22).
+READ_CODECS = ("SNAPPY", "UNCOMPRESSED")
+#: Bytes counted per text cell on top of its characters (a Python str's header).
+_STR_OVERHEAD = 56
+#: Bytes per row a loaded table holds besides its columns' values (the run's int, tuple slots).
+_ROW_OVERHEAD = 64
 #: Where the map lies [scene m]: behind the views' camera (never in their frame) and far to
 #: its right, so the views are outside the map camera's frame for any canvas up to ~10:1
 #: (their labels are drawn without depth test: the map's background would not hide them).
@@ -117,7 +140,8 @@ class ResultsTable:
     parameters : the numeric columns between ``batch`` and ``status`` (the swept values);
     metrics : the other numeric columns; status : ``(n,)`` strings; run : ``(n,)`` run numbers;
     scenarios : ``(n,)`` TOML texts (None for a failed run), or None when the file has no
-    :data:`SCENARIO_COLUMN`; source : the upload's name.
+    :data:`SCENARIO_COLUMN`; source : the upload's name; nbytes : what the table holds
+    [bytes] (counted against the tab's memory budget while it is loaded).
     """
 
     numeric: dict[str, NDArray[np.float64]]
@@ -127,6 +151,7 @@ class ResultsTable:
     run: tuple[int, ...]
     scenarios: tuple[str | None, ...] | None
     source: str
+    nbytes: int = 0
 
     @property
     def n_rows(self) -> int:
@@ -144,16 +169,25 @@ def parse_results(
     source: str = "the upload",
     max_bytes: int = UPLOAD_MAX_BYTES,
     max_rows: int = MAX_ROWS,
+    max_decoded: int = MAX_TABLE_BYTES,
 ) -> ResultsTable:
     """Parse the bytes of a results Parquet file (``attitude sweep``'s columns).
 
+    The schema is checked first (the footer only), then only the columns the map uses are
+    decoded (``run``, ``status``, the numeric columns, :data:`SCENARIO_COLUMN`), a batch of
+    :data:`BATCH_ROWS` rows at a time, their decoded bytes summed against ``max_decoded``: the
+    file's own size fields are never trusted. Other columns (e.g. ``family``) are never read.
+
     Raises ``ValueError`` with a message naming the rule for: more than ``max_bytes`` bytes,
-    bytes that are not Parquet, more than ``max_rows`` rows or :data:`MAX_TABLE_BYTES`
-    decompressed, a missing required column (:data:`REQUIRED_COLUMNS`), no numeric column.
+    bytes that are not (or not a whole) Parquet file, more than :data:`MAX_COLUMNS` columns or
+    :data:`MAX_ROW_GROUPS` row groups, a column name twice, a missing required column
+    (:data:`REQUIRED_COLUMNS`), a ``run`` column that is not integers or has a null, a column
+    read compressed other than :data:`READ_CODECS`, no rows or more than ``max_rows``, a text
+    longer than :data:`MAX_TEXT_BYTES`, more than ``max_decoded`` bytes decoded, no numeric
+    column.
     """
     # pyarrow is optional (the sweeps' extra) and heavy: imported when a table is uploaded.
     import pyarrow as pa
-    import pyarrow.parquet as pq  # (with pyarrow above)
 
     if len(data) > max_bytes:
         raise ValueError(
@@ -161,23 +195,52 @@ def parse_results(
             f"({max_bytes / 1e6:g} MB) can be uploaded"
         )
     try:
-        pf = pq.ParquetFile(pa.BufferReader(data))
-        meta = pf.metadata
-        if meta.num_rows > max_rows:
-            raise ValueError(
-                f"the file has {meta.num_rows} rows; the map shows at most {max_rows} runs"
-            )
-        size = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
-        if size > MAX_TABLE_BYTES:
-            raise ValueError(
-                f"the table is {size / 2**20:.0f} MiB decompressed; at most "
-                f"{MAX_TABLE_BYTES / 2**20:.0f} MiB"
-            )
-        table = pf.read()
-    except (pa.ArrowException, OSError) as exc:
+        return _read_results(data, source=source, max_rows=max_rows, max_decoded=max_decoded)
+    except (pa.ArrowException, OSError, EOFError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise ValueError(f"not a Parquet file ({first[:200]})") from None
-    names = list(table.column_names)
+        raise ValueError(f"not a Parquet file ({first[:200]}), or not a whole one") from None
+
+
+def _is_text(t: Any) -> bool:
+    """A string column's arrow type (also as a dictionary of strings)."""
+    import pyarrow as pa  # optional and heavy, see parse_results
+
+    if pa.types.is_dictionary(t):
+        t = t.value_type
+    return bool(pa.types.is_string(t) or pa.types.is_large_string(t))
+
+
+def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) -> ResultsTable:
+    """:func:`parse_results` after the size check (pyarrow's own errors pass through)."""
+    import pyarrow as pa  # optional and heavy, see parse_results
+    import pyarrow.compute as pc  # (with pyarrow above)
+    import pyarrow.parquet as pq  # (with pyarrow above)
+
+    meta = pq.ParquetFile(pa.BufferReader(data)).metadata  # the footer only
+    if meta.num_columns > MAX_COLUMNS:
+        raise ValueError(
+            f"the file has {meta.num_columns} columns; a results file may have at most "
+            f"{MAX_COLUMNS}"
+        )
+    if meta.num_row_groups > MAX_ROW_GROUPS:
+        raise ValueError(
+            f"the file has {meta.num_row_groups} row groups; at most {MAX_ROW_GROUPS} "
+            "(write it again as one table)"
+        )
+    if meta.num_rows > max_rows:  # a first refusal; the rows are counted again while reading
+        raise ValueError(
+            f"the file has {meta.num_rows} rows; the map shows at most {max_rows} runs"
+        )
+    if meta.num_rows <= 0:
+        raise ValueError("the file has no rows (no run to draw)")
+    schema = meta.schema.to_arrow_schema()
+    names = list(schema.names)
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(
+            f"column {', '.join(map(repr, twice[:5]))} appears more than once; each column "
+            "of a results file has its own name"
+        )
     missing = [c for c in REQUIRED_COLUMNS if c not in names]
     if missing:
         raise ValueError(
@@ -185,42 +248,108 @@ def parse_results(
             "a results file of `attitude sweep` has run, run_id, batch, the parameters, "
             "status and the metrics"
         )
-    status_col = table.column("status")
-    if not pa.types.is_string(status_col.type):
-        raise ValueError(f"column 'status' must hold text; got {status_col.type}")
-    run_col = table.column("run")
-    if not pa.types.is_integer(run_col.type):
-        raise ValueError(f"column 'run' must hold integers; got {run_col.type}")
-    numeric: dict[str, NDArray[np.float64]] = {}
-    for name in names:
-        col = table.column(name)
-        if name in _NOT_AXES or not (
-            pa.types.is_integer(col.type) or pa.types.is_floating(col.type)
-        ):
-            continue
-        numeric[name] = np.array(
-            [math.nan if v is None else float(v) for v in col.to_pylist()], dtype=float
-        )
+    types = {f.name: f.type for f in schema}
+    if not pa.types.is_integer(types["run"]):
+        raise ValueError(f"column 'run' must hold integers; got {types['run']}")
+    if not _is_text(types["status"]):
+        raise ValueError(f"column 'status' must hold text; got {types['status']}")
+    numeric = [
+        n for n in names
+        if n not in _NOT_AXES and (pa.types.is_integer(types[n]) or pa.types.is_floating(types[n]))
+    ]  # fmt: skip
     if not numeric:
         raise ValueError("no numeric column (parameter or metric) to draw a map of")
+    texts = ["status"]
+    if SCENARIO_COLUMN in names:
+        t = types[SCENARIO_COLUMN]
+        if not _is_text(t):
+            raise ValueError(f"column {SCENARIO_COLUMN!r} must hold TOML text; got {t}")
+        texts.append(SCENARIO_COLUMN)
+    wanted = ["run", *texts, *numeric]
+    # The codec is the one size field the reader acts on (page headers carry none): with
+    # snappy a page decompresses to at most ~22 times its bytes, so a page of a 1 MB file
+    # cannot decode to gigabytes before a batch is counted.
+    leaves = {meta.schema.column(j).path: j for j in range(meta.num_columns)}
+    for i in range(meta.num_row_groups):
+        rg = meta.row_group(i)
+        for name in wanted:
+            codec = rg.column(leaves[name]).compression
+            if codec not in READ_CODECS:
+                raise ValueError(
+                    f"column {name!r} is compressed with {codec}; the map reads "
+                    f"{' or '.join(c.lower() for c in READ_CODECS)} columns (pyarrow's "
+                    "default, what `attitude sweep` writes)"
+                )
+    # Text columns are read as dictionaries: a text repeated on every row is decoded once,
+    # and its length is counted per row before any row's text is made.
+    pf = pq.ParquetFile(pa.BufferReader(data), read_dictionary=texts)
+    decoded = 0
+    rows = 0
+    run_parts: list[NDArray[np.int64]] = []
+    num_parts: dict[str, list[NDArray[np.float64]]] = {n: [] for n in numeric}
+    text_parts: dict[str, list[str | None]] = {n: [] for n in texts}
+    for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=wanted, use_threads=False):
+        rows += batch.num_rows
+        if rows > max_rows:
+            raise ValueError(
+                f"the file has more than {max_rows} rows; the map shows at most {max_rows} runs"
+            )
+        run = batch.column("run")
+        if run.null_count:
+            raise ValueError(
+                f"column 'run' has {run.null_count} null value(s) (by row {rows}); every "
+                "row of a results file has its run number"
+            )
+        decoded += 8 * batch.num_rows
+        lengths = {}
+        for name in texts:
+            col = batch.column(name)
+            lens = (
+                pc.binary_length(col.dictionary).take(col.indices)
+                if pa.types.is_dictionary(col.type)
+                else pc.binary_length(col)
+            )
+            longest = pc.max(lens).as_py() or 0
+            if longest > MAX_TEXT_BYTES:
+                raise ValueError(
+                    f"column {name!r} has a text of {longest} bytes (by row {rows}); at most "
+                    f"{MAX_TEXT_BYTES} bytes each"
+                )
+            lengths[name] = (pc.sum(lens).as_py() or 0) + _STR_OVERHEAD * batch.num_rows
+        decoded += sum(lengths.values()) + 8 * len(numeric) * batch.num_rows
+        if decoded > max_decoded:
+            raise ValueError(
+                f"the table decodes to more than {max_decoded / 2**20:.0f} MiB (the limit for "
+                f"a results file) by row {rows} of {meta.num_rows}; the map needs only the "
+                "run, status, numeric and scenario_toml columns, their texts short"
+            )
+        run_parts.append(run.to_numpy(zero_copy_only=False).astype(np.int64))
+        for name in numeric:
+            col = pc.cast(batch.column(name), pa.float64(), safe=False)
+            num_parts[name].append(col.to_numpy(zero_copy_only=False).astype(float, copy=False))
+        for name in texts:
+            col = batch.column(name)
+            if pa.types.is_dictionary(col.type):
+                col = col.dictionary.take(col.indices)
+            text_parts[name].extend(col.to_pylist())
+    if rows == 0:
+        raise ValueError("the file has no rows (no run to draw)")
     i_status = names.index("status")
     i_batch = names.index("batch") if "batch" in names else names.index("run")
     parameters = tuple(n for n in numeric if i_batch < names.index(n) < i_status)
     metrics = tuple(n for n in numeric if n not in parameters)
     scenarios: tuple[str | None, ...] | None = None
-    if SCENARIO_COLUMN in names:
-        col = table.column(SCENARIO_COLUMN)
-        if not pa.types.is_string(col.type):
-            raise ValueError(f"column {SCENARIO_COLUMN!r} must hold TOML text; got {col.type}")
-        scenarios = tuple(col.to_pylist())
+    if SCENARIO_COLUMN in texts:
+        scenarios = tuple(text_parts[SCENARIO_COLUMN])
     return ResultsTable(
-        numeric=numeric,
+        numeric={n: np.concatenate(num_parts[n]) for n in numeric},
         parameters=parameters,
         metrics=metrics,
-        status=tuple("" if s is None else str(s) for s in status_col.to_pylist()),
-        run=tuple(int(r) for r in run_col.to_pylist()),
+        status=tuple("" if s is None else s[:MAX_STATUS_CHARS] for s in text_parts["status"]),
+        run=tuple(int(r) for r in np.concatenate(run_parts)),
         scenarios=scenarios,
         source=source,
+        nbytes=decoded + rows * _ROW_OVERHEAD,
     )
 
 
@@ -483,20 +612,30 @@ class ResultsMap:
         shown = str(f.name or "the upload")[:100]
         try:
             table = parse_results(bytes(f.content), source=shown)
-        except ValueError as exc:
+            self.load(table)
+        except ValueError as exc:  # also BudgetExceeded
             self._session.refuse_input(f"cannot load {shown}: {exc}")
-            return
-        self.load(table)
+        except Exception as exc:  # a file pyarrow chokes on otherwise: a message, no traceback
+            log.info("results file %s not read: %s: %s", shown, type(exc).__name__, exc)
+            self._session.refuse_input(
+                f"cannot load {shown}: not a results file this map can read ({type(exc).__name__})"
+            )
 
     def load(self, table: ResultsTable) -> None:
-        """Show ``table``'s map (the default axes: the first two parameters, the first metric)."""
+        """Show ``table``'s map (the default axes: the first two parameters, the first metric).
+
+        The table's bytes are counted against the tab's memory budget (the ledger's ``results``
+        slot, replacing the table loaded before): :class:`~viewer.compute.budget.BudgetExceeded`
+        if they do not fit, the map on screen staying as it was.
+        """
         s = self._session
         axes = table.axes
         params, metrics = table.parameters, table.metrics
         x = params[0] if params else axes[0]
         y = params[1] if len(params) > 1 else (metrics[0] if metrics and metrics[0] != x else x)
         c = next((m for m in metrics if m not in (x, y)), metrics[0] if metrics else x)
-        with s.lock:
+        with s.lock:  # held while counting, so a closing tab never keeps a table it let go
+            s.hold_results(table.nbytes, what=f"the results file {table.source}")
             self.table = table
             self._opened_row = None
             h = self.handles
@@ -506,6 +645,14 @@ class ResultsMap:
             h["show"].value = True
             self._want_draw = True
             self._want_camera = "map"
+
+    def close(self) -> None:
+        """The tab closed: let go of the table and the map (their budget goes with the tab)."""
+        self.table = None
+        self.points = None
+        self._nodes = []
+        self._ring = None
+        self._want_draw = False
 
     def _on_axes(self) -> None:
         with self._session.lock:
@@ -620,6 +767,11 @@ class ResultsMap:
             return
         self._clear()
         self.points = pts
+        if not len(pts.rows):  # e.g. an all-NaN column: the empty map is drawn, and says why
+            self._session.refuse_input(
+                f"no run of {table.source} can be drawn: none succeeded with a finite "
+                f"{h['x'].value} and {h['y'].value}; choose other columns for the map's axes"
+            )
         scene = self._session.client.scene
         normal, right, up = map_basis()
         half = 0.5 * MAP_SIZE * 1.08

@@ -139,6 +139,11 @@ class TabPort(Protocol):
         """Show a refusal in the status line (and a pop-up at most once a second)."""
         ...
 
+    def hold_results(self, nbytes: int, *, what: str) -> None:
+        """Count a loaded results table of ``nbytes`` against the tab's and the server's memory
+        budgets (replacing the one held before); ``BudgetExceeded`` if it does not fit."""
+        ...
+
     def record(self, changes: dict[str, Any]) -> int | None:
         """Validate ``changes`` on the newest settings and queue a compute; None if refused."""
         ...

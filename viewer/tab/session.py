@@ -295,6 +295,8 @@ class Session:
         self._runner.close()
         self.exports.close()
         self._broadcast.close()  # a lecturer's tab ends the broadcast
+        with self._lock:  # a results upload still loading sees the tab closed (hold_results)
+            self.results_map.close()  # the sweep results go with the tab
         self._ledger.drop(self._tab)
         with self._ready:
             self.playback.prepared = self.trajectory = None
@@ -312,6 +314,17 @@ class Session:
         with self._lock:
             if not self._closed:
                 self._refuse(message)
+
+    def hold_results(self, nbytes: int, *, what: str) -> None:
+        if self._closed:
+            raise BudgetExceeded(f"{what}: the tab has closed")
+        self._ledger.reserve(
+            self._tab,
+            "results",
+            nbytes,
+            what=what,
+            advice="load a smaller results file (fewer runs or columns), or close other tabs",
+        )
 
     # The settings (viewer.tab.changes): what TabPort's methods do is documented there.
 
