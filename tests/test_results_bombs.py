@@ -41,8 +41,10 @@ PEAK_BOUND = 2 * MAX_TABLE_BYTES
 
 
 def _bytes(table: pa.Table, **kw) -> bytes:
+    """``table`` as Parquet; its text columns typed as text, as `attitude sweep` writes them
+    (no stored arrow schema: the dictionaries built here are an encoding on disk only)."""
     buf = io.BytesIO()
-    pq.write_table(table, buf, **kw)
+    pq.write_table(table, buf, store_schema=False, **kw)
     return buf.getvalue()
 
 
@@ -54,7 +56,7 @@ def _repeated(text: str, n: int = ROWS) -> pa.Array:
 def _base(n: int = ROWS) -> dict[str, pa.Array]:
     return {
         "run": pa.array(np.arange(n)),
-        "status": _repeated("ok", n),
+        "status": pa.array(["ok"] * n),
         "x": pa.array(np.arange(n) % 100 / 100.0),  # a 100 x 200 grid: few distinct values
         "y": pa.array(np.arange(n) // 100 / 200.0),
     }
@@ -160,15 +162,14 @@ def _malformed() -> dict[str, tuple[bytes, str]]:
     }
 
 
-@pytest.mark.parametrize("name", list(_malformed()))
-def test_invariant_a_malformed_results_file_ends_in_a_message_in_the_tab(name, caplog):
-    data, says = _malformed()[name]
+def test_invariant_every_malformed_results_file_ends_in_a_message_in_the_tab(caplog):
     client, s = _session()
     try:
-        with caplog.at_level(logging.WARNING):
-            _upload(client, name, data)
-        assert f"cannot load {name}: {says}" in s.status_text
-        assert s.results_map.table is None
+        for name, (data, says) in _malformed().items():
+            with caplog.at_level(logging.WARNING):
+                _upload(client, name, data)
+            assert f"cannot load {name}: {says}" in s.status_text
+            assert s.results_map.table is None
         assert not [r for r in caplog.records if r.exc_info]  # no traceback logged
     finally:
         s.close()
