@@ -105,6 +105,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         quick=("--samples", "3", "--no-browser"),
     ),
     Benchmark(
+        "bench_upload_bombs.py",
+        "time and peak memory to refuse the results-file bombs, against a real file's load",
+        quick=("--repeat", "1"),
+    ),
+    Benchmark(
         "bench_sweeps.py",
         "sweep throughput: serial, local threads, local processes; client memory",
         quick=("--quick", "--skip-memory"),

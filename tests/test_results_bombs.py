@@ -36,8 +36,9 @@ from fake_viser_client import FakeClient, wait_shown
 
 ROWS = 20_000
 TEXT = "x" * 40_000  # the repeated 40 KB string
-#: Peak bytes reading a bomb may take (Python + pyarrow): twice the decoded-bytes limit.
-PEAK_BOUND = 2 * MAX_TABLE_BYTES
+#: Peak bytes refusing a bomb may take (Python + pyarrow): the rows are counted before any
+#: becomes a value, so far below the decoded-bytes limit (the old reader took ~2 GB).
+PEAK_BOUND = MAX_TABLE_BYTES // 4
 
 
 def _bytes(table: pa.Table, **kw) -> bytes:

@@ -283,12 +283,13 @@ def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) 
     # Text columns are read as dictionaries: a text repeated on every row is decoded once,
     # and its length is counted per row before any row's text is made.
     pf = pq.ParquetFile(pa.BufferReader(data), read_dictionary=texts)
+    # First pass: count, decoding only the run numbers and the texts' dictionaries, so a bomb
+    # is refused before any of its rows becomes a Python value. A numeric value is 8 bytes
+    # whatever the file says.
     decoded = 0
     rows = 0
-    run_parts: list[NDArray[np.int64]] = []
-    num_parts: dict[str, list[NDArray[np.float64]]] = {n: [] for n in numeric}
-    text_parts: dict[str, list[str | None]] = {n: [] for n in texts}
-    for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=wanted, use_threads=False):
+    counted = ["run", *texts]
+    for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=counted, use_threads=False):
         rows += batch.num_rows
         if rows > max_rows:
             raise ValueError(
@@ -300,8 +301,7 @@ def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) 
                 f"column 'run' has {run.null_count} null value(s) (by row {rows}); every "
                 "row of a results file has its run number"
             )
-        decoded += 8 * batch.num_rows
-        lengths = {}
+        decoded += 8 * (1 + len(numeric)) * batch.num_rows
         for name in texts:
             col = batch.column(name)
             lens = (
@@ -315,15 +315,19 @@ def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) 
                     f"column {name!r} has a text of {longest} bytes (by row {rows}); at most "
                     f"{MAX_TEXT_BYTES} bytes each"
                 )
-            lengths[name] = (pc.sum(lens).as_py() or 0) + _STR_OVERHEAD * batch.num_rows
-        decoded += sum(lengths.values()) + 8 * len(numeric) * batch.num_rows
+            decoded += (pc.sum(lens).as_py() or 0) + _STR_OVERHEAD * batch.num_rows
         if decoded > max_decoded:
             raise ValueError(
                 f"the table decodes to more than {max_decoded / 2**20:.0f} MiB (the limit for "
                 f"a results file) by row {rows} of {meta.num_rows}; the map needs only the "
                 "run, status, numeric and scenario_toml columns, their texts short"
             )
-        run_parts.append(run.to_numpy(zero_copy_only=False).astype(np.int64))
+    # Second pass: the same bytes, now known to fit, as the map's values.
+    run_parts: list[NDArray[np.int64]] = []
+    num_parts: dict[str, list[NDArray[np.float64]]] = {n: [] for n in numeric}
+    text_parts: dict[str, list[str | None]] = {n: [] for n in texts}
+    for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=wanted, use_threads=False):
+        run_parts.append(batch.column("run").to_numpy(zero_copy_only=False).astype(np.int64))
         for name in numeric:
             col = pc.cast(batch.column(name), pa.float64(), safe=False)
             num_parts[name].append(col.to_numpy(zero_copy_only=False).astype(float, copy=False))
@@ -332,6 +336,8 @@ def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) 
             if pa.types.is_dictionary(col.type):
                 col = col.dictionary.take(col.indices)
             text_parts[name].extend(col.to_pylist())
+    if sum(len(r) for r in run_parts) != rows:  # the same bytes read twice: never expected
+        raise ValueError("the file gave different rows when read again")
     if rows == 0:
         raise ValueError("the file has no rows (no run to draw)")
     i_status = names.index("status")
