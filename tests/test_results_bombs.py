@@ -35,6 +35,19 @@ from bounds import RESULTS_BOMB_REFUSED_S
 from fake_viser_client import FakeClient, wait_shown
 
 ROWS = 20_000
+TINY_SWEEP = """
+name = "tiny"
+base = "dzhanibekov"
+[sweep]
+batch_size = 4
+metrics = ["flip_period_predicted_s", "T_rel_error"]
+[vary.rate_y]
+linspace = [1.5, 2.5, 2]
+[vary.I2]
+values = [2.0, 2.4]
+[vary.duration]
+values = [10.0]
+"""
 TEXT = "x" * 40_000  # the issue's repeated 40 KB string
 #: Peak bytes refusing a bomb may take (Python + pyarrow): the rows are counted before any
 #: becomes a value, so far below the decoded-bytes limit (the old reader took ~2 GB).
@@ -124,6 +137,21 @@ def test_invariant_a_codec_of_unbounded_ratio_is_refused_by_name():
         parse_results(data)
     # The same table as snappy (pyarrow's default, what `attitude sweep` writes) loads.
     assert parse_results(_bytes(pa.table(_base(100)))).n_rows == 100
+
+
+@pytest.fixture(scope="module")
+def tiny_results() -> bytes:
+    """A real results file: one batch of a tiny sweep, written by the sweep's own task."""
+    from attitude_lab.sweeps.runner import output_schema, run_batch
+    from attitude_lab.sweeps.spec import build_plan, load_sweep_text
+
+    plan = build_plan(load_sweep_text(TINY_SWEEP))
+    cols = run_batch(plan.spec.base, plan.batch(0), plan.spec.metrics, 0)
+    schema = output_schema(plan)
+    table = pa.Table.from_pydict({f.name: cols[f.name] for f in schema}, schema=schema)
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    return buf.getvalue()
 
 
 def _session(ledger: MemoryLedger | None = None) -> tuple[FakeClient, Session]:
@@ -220,3 +248,41 @@ def test_invariant_a_table_over_the_server_budget_is_refused_naming_the_budget()
         assert s.results_map.table is None
     finally:
         s.close()
+
+
+def test_cross_footer_codecs_read_in_python_agree_with_pyarrow():
+    # Oracle: pyarrow's own metadata accessor, on valid files (on corrupt ones it can abort).
+    from attitude_lab.viewer.compute.parquet_footer import chunk_codecs
+
+    for codec in ("snappy", "zstd", "gzip", "none", "lz4", "brotli"):
+        data = _bytes(pa.table(_base(300)), compression=codec, row_group_size=100)
+        meta = pq.ParquetFile(pa.BufferReader(data)).metadata
+        expected = [
+            {meta.row_group(i).column(j).path_in_schema: meta.row_group(i).column(j).compression
+             for j in range(meta.num_columns)}
+            for i in range(meta.num_row_groups)
+        ]  # fmt: skip
+        # pyarrow names parquet.thrift's LZ4_RAW (what it writes for "lz4") "LZ4".
+        got = [{k: v.replace("LZ4_RAW", "LZ4") for k, v in rg.items()} for rg in chunk_codecs(data)]
+        assert got == expected, codec
+
+
+def test_invariant_corrupt_results_files_end_in_a_value_error(tiny_results):
+    """Seeded byte flips and cuts of a real results file, many in its footer: each one is
+    read or refused with a ValueError (a pyarrow metadata accessor aborted the process on
+    some; an abort here kills the test run)."""
+    import random
+
+    rng = random.Random(19)
+    footer = int.from_bytes(tiny_results[-8:-4], "little") + 8
+    for _ in range(600):
+        b = bytearray(tiny_results)
+        for _ in range(rng.choice([1, 2, 4, 16])):
+            lo = len(b) - footer if rng.random() < 0.7 else 0
+            b[rng.randrange(lo, len(b) - 4)] = rng.randrange(256)
+        if rng.random() < 0.1:
+            b = b[: rng.randrange(len(b))]
+        try:
+            parse_results(bytes(b))
+        except ValueError:
+            pass

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError, load_scenario_text
+from attitude_lab.viewer.compute.parquet_footer import FooterError, chunk_codecs
 from attitude_lab.viewer.panels.tab_port import TabPort
 from attitude_lab.viewer.scene.views import camera_basis
 from attitude_lab.viewer.server.security import UPLOAD_MAX_BYTES, bounded_problems
@@ -196,7 +197,9 @@ def parse_results(
         )
     try:
         return _read_results(data, source=source, max_rows=max_rows, max_decoded=max_decoded)
-    except (pa.ArrowException, OSError, EOFError) as exc:
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"a text of the file is not UTF-8 ({exc.reason})") from None
+    except (pa.ArrowException, OSError, EOFError, FooterError) as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ValueError(f"not a Parquet file ({first[:200]}), or not a whole one") from None
 
@@ -269,11 +272,13 @@ def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) 
     # The codec is the one size field the reader acts on (page headers carry none): with
     # snappy a page decompresses to at most ~22 times its bytes, so a page of a 1 MB file
     # cannot decode to gigabytes before a batch is counted.
-    leaves = {meta.schema.column(j).path: j for j in range(meta.num_columns)}
-    for i in range(meta.num_row_groups):
-        rg = meta.row_group(i)
+    # (Read from the footer in Python: pyarrow's accessor for it aborts the process on some
+    # malformed footers.)
+    for codecs in chunk_codecs(data):
         for name in wanted:
-            codec = rg.column(leaves[name]).compression
+            codec = codecs.get(name)
+            if codec is None:
+                raise ValueError(f"the file's footer has no data for column {name!r} (corrupt)")
             if codec not in READ_CODECS:
                 raise ValueError(
                     f"column {name!r} is compressed with {codec}; the map reads "
@@ -336,8 +341,8 @@ def _read_results(data: bytes, *, source: str, max_rows: int, max_decoded: int) 
             if pa.types.is_dictionary(col.type):
                 col = col.dictionary.take(col.indices)
             text_parts[name].extend(col.to_pylist())
-    if sum(len(r) for r in run_parts) != rows:  # the same bytes read twice: never expected
-        raise ValueError("the file gave different rows when read again")
+    if sum(len(r) for r in run_parts) != rows:  # a corrupt column chunk
+        raise ValueError("the file's columns do not have the same number of rows")
     if rows == 0:
         raise ValueError("the file has no rows (no run to draw)")
     i_status = names.index("status")
