@@ -286,3 +286,39 @@ def test_invariant_corrupt_results_files_end_in_a_value_error(tiny_results):
             parse_results(bytes(b))
         except ValueError:
             pass
+
+
+def test_invariant_a_results_bomb_uploaded_to_a_server_is_refused_and_the_tab_lets_go(viewer):
+    """End to end: a raw viser client uploads the 800 MB-decoded bomb through the Sweep results
+    folder of a running server, then a real file, then goes away."""
+    import asyncio
+
+    from raw_viser_client import RawClient
+
+    bomb = _bytes(pa.table({**_base(), "scenario_toml": _repeated(TEXT)}))
+    good = _bytes(pa.table(_base(2_000)))
+    label = rm.RESULTS_LABELS["upload"]
+
+    async def go() -> None:
+        before = set(viewer.sessions)
+        client = await RawClient(viewer.url).connect()
+        await client.wait_ready(timeout=60.0)
+        session = next(s for cid, s in viewer.sessions.items() if cid not in before)
+        t0 = time.perf_counter()
+        await client.upload(label, "bomb.parquet", bomb)
+        await client.wait_for(
+            lambda: "cannot load bomb.parquet: the table decodes to more than" in client.status,
+            timeout=30,
+            what="refusal",
+        )
+        assert time.perf_counter() - t0 < RESULTS_BOMB_REFUSED_S
+        assert session.results_map.table is None
+        await client.upload(label, "runs.parquet", good)
+        await client.wait_for(lambda: session.results_map.table is not None, what="load")
+        gone = weakref.ref(session.results_map.table)
+        await client.close()
+        await client.wait_for(lambda: session.closed, timeout=30, what="tab closed")
+        gc.collect()
+        assert gone() is None
+
+    asyncio.run(asyncio.wait_for(go(), 120.0))
