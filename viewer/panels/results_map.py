@@ -4,9 +4,13 @@ A results file is one Parquet file of ``attitude sweep`` (a partition ``part-NNN
 of the results directory, or the whole table written as one file). It is parsed from the
 uploaded bytes (:func:`parse_results`; never a path the client chose), at most
 :data:`~viewer.server.security.UPLOAD_MAX_BYTES` as a scenario upload, its columns checked with a
-message naming what is missing. Three dropdowns choose the map's x, y and colour columns
-(the numeric parameters and metrics); ``Show map`` turns the camera to the map: one disc per
-run that succeeded, on a plane of the scene facing the camera, far from the two views.
+message naming what is missing. The file is untrusted: its footer is checked first (columns,
+row groups, names, types, codecs), then only the columns the map uses are decoded, in batches
+whose decoded bytes are counted against :data:`MAX_TABLE_BYTES` before any row becomes a
+Python value; the loaded table counts against the tab's memory budget and goes with the tab.
+Three dropdowns choose the map's x, y and colour columns (the numeric parameters and metrics);
+``Show map`` turns the camera to the map: one disc per run that succeeded, on a plane of the
+scene facing the camera, far from the two views.
 
 The discs are one batched mesh (``scene.add_batched_meshes_simple``), whose clicks viser
 reports with the clicked instance's index (checked in Chromium: plotly figures in the panel
