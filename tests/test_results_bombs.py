@@ -317,7 +317,10 @@ def test_invariant_a_results_bomb_uploaded_to_a_server_is_refused_and_the_tab_le
         await client.wait_for(lambda: session.results_map.table is not None, what="load")
         gone = weakref.ref(session.results_map.table)
         await client.close()
-        await client.wait_for(lambda: session.closed, timeout=30, what="tab closed")
+        deadline = time.monotonic() + 30.0
+        while not session.closed and time.monotonic() < deadline:  # the server sees it go
+            await asyncio.sleep(0.05)
+        assert session.closed
         gc.collect()
         assert gone() is None
 
