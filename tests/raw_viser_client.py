@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import os
+import re
 import socket
 import time
 import uuid as uuidlib
@@ -75,6 +76,22 @@ def upgrade_headers(host_header: str, origin: str | None) -> dict[str, str]:
     if origin is not None:
         headers["Origin"] = origin
     return headers
+
+
+def shown_text(markdown: str) -> str:
+    """The characters a markdown text shows for an escaped value: CommonMark's backslash
+    escapes (spec sec. 2.4, any ASCII punctuation) and the entities ``&lt; &gt; &amp; &quot;``
+    (sec. 2.5) decoded; markup such as ``**`` is left in place."""
+    names = {"lt": "<", "gt": ">", "amp": "&", "quot": '"'}
+    out: list[str] = []
+    pos = 0
+    for m in re.finditer(r"\\[!-/:-@\[-`{-~]|&(?:lt|gt|amp|quot);", markdown):
+        out.append(markdown[pos : m.start()])
+        tok = m.group(0)
+        out.append(tok[1] if tok[0] == "\\" else names[tok[1:-1]])
+        pos = m.end()
+    out.append(markdown[pos:])
+    return "".join(out)
 
 
 def decode_frame(raw: bytes, dctx: Any) -> list[dict[str, Any]]:
@@ -240,6 +257,11 @@ class RawClient:
             return ""
         props = self.props[self.markdown[0]]
         return str(props.get("_markdown", props.get("content", "")))
+
+    @property
+    def status_shown(self) -> str:
+        """The status line as the page shows its text (:func:`shown_text`)."""
+        return shown_text(self.status)
 
     def download(self, suffix: str) -> bytes | None:
         """The content of the newest complete download whose name ends with ``suffix``."""

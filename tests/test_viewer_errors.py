@@ -31,7 +31,8 @@ def test_invariant_upload_of_a_bad_file_shows_the_librarys_message(viewer, case)
         name = "case.toml"
         await client.upload(LABELS["upload"], name, text.encode())
         await client.wait_for(lambda: name in client.status, timeout=60, what="the refusal")
-        assert expected in client.status, client.status
+        # The message as the page shows it (the status line is markdown, its text escaped).
+        assert expected in client.status_shown, client.status
         # Still serving: a valid file loads afterwards.
         await client.upload(LABELS["upload"], "good.toml", preset_text("seed_torque_free").encode())
         await client.wait_for(

@@ -36,6 +36,7 @@ from attitude_lab.viewer.compute.plots import (
 from attitude_lab.viewer.compute.poinsot import PoinsotDisplay, prepare_poinsot
 from attitude_lab.viewer.compute.readouts import PhysicsData, compute_physics
 from attitude_lab.viewer.compute.reference import ReferenceResult
+from attitude_lab.viewer.compute.text import Markdown, md
 from numpy.typing import NDArray
 
 __all__ = [
@@ -178,12 +179,12 @@ def with_plots(p: Prepared, *, euler_sequence: str, unwrap: bool) -> Prepared:
     )
 
 
-def format_diagnostics(traj: Trajectory, compute_s: float) -> str:
+def format_diagnostics(traj: Trajectory, compute_s: float) -> Markdown:
     """Markdown readout of Vincenzi's conservation figures and the run's counters."""
     d = traj.diagnostics
     notes = d.get("notes") or []
     lines = [
-        f"**Method** {traj.method}, {len(traj)} samples",
+        md("**Method** {method}, {n} samples", method=traj.method, n=len(traj)),
         f"- percent variation T: {d.get('percent_variation_T', float('nan')):.3e} %",
         f"- percent variation |h|: {d.get('percent_variation_h', float('nan')):.3e} %",
         f"- max | ‖q‖ − 1 |: {d.get('max_quat_norm_error', float('nan')):.2e}",
@@ -192,8 +193,9 @@ def format_diagnostics(traj: Trajectory, compute_s: float) -> str:
         f"(method {d.get('wall_time_s', 0.0) * 1e3:.1f} ms)",
         f"- steps: {d.get('n_steps', 0)}, RHS evaluations: {d.get('n_fev', 0)}",
     ]
-    lines += [f"- note: {n}" for n in notes]
-    return "\n".join(lines)
+    # A note can quote the scenario (a rate profile's description): escaped.
+    lines += [md("- note: {note}", note=n) for n in notes]
+    return Markdown("\n".join(lines))
 
 
 # ---- playback speed ----------------------------------------------------------------------------

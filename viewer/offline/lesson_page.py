@@ -7,7 +7,9 @@ scene serializer (``server.get_scene_serializer()``) and then every pose of the 
 ``serializer.insert_sleep(1 / fps)`` apart, and writes ``serializer.as_html()``: viser's client
 (about 0.8 MB of JavaScript) with the recording inlined as base64. The page plays the recording
 in a loop from ``file://``, offline; a caption label below the views says the scenario, the
-method, the simulation time, ``T`` and ``|h|``.
+method, the simulation time, ``T`` and ``|h|``, and the page's title names the scenario
+(HTML-escaped, :func:`viewer.compute.text.escape_html`; the caption is a scene label, which
+viser's client shows as text, and the recording is inlined as base64).
 
 Size: the poses are decimated to the display rate (``fps`` x ``playback_s`` frames, by default
 25 x 20 = 500, whatever the trajectory's sample count); each frame sends the body orientation,
@@ -34,6 +36,7 @@ from attitude_lab.propagation.scenarios.scenario import propagate_scenario
 from attitude_lab.viewer.compute.geometry import prepare_geometry as _prepare_geometry
 from attitude_lab.viewer.compute.playback import state_at
 from attitude_lab.viewer.compute.poinsot import prepare_poinsot
+from attitude_lab.viewer.compute.text import escape_html
 from attitude_lab.viewer.offline.frames import resolve_scenario, trajectory_caption
 from attitude_lab.viewer.scene.views import (
     ELEMENTS,
@@ -54,6 +57,7 @@ __all__ = [
     "LessonPage",
     "build_lesson_html",
     "export_lesson_page",
+    "page_titled",
     "playback_times",
 ]
 
@@ -127,6 +131,15 @@ def _caption_position(framing: Any) -> np.ndarray:
     return framing.look_at - up * (0.9 * half_height)
 
 
+def page_titled(html: str, title: str) -> str:
+    """``html`` (viser's page) with its ``<title>`` set to ``title``, HTML-escaped: the
+    scenario's name comes from a file (:mod:`viewer.compute.text`)."""
+    start, end = html.find("<title>"), html.find("</title>")
+    if start == -1 or end < start:
+        return html
+    return html[: start + len("<title>")] + escape_html(title) + html[end:]
+
+
 def build_lesson_html(
     scenario: Scenario,
     trajectory: Trajectory,
@@ -192,7 +205,7 @@ def build_lesson_html(
             if progress is not None:
                 progress(k + 1, len(times))
         serializer.insert_sleep(dt)  # hold the last frame one frame before looping
-        html = serializer.as_html()
+        html = page_titled(serializer.as_html(), f"{scenario.name}: Attitude Lab lesson")
     finally:
         with contextlib.redirect_stdout(io.StringIO()):  # "(viser) Server stopped"
             server.stop()

@@ -21,6 +21,7 @@ from attitude_lab.viewer.compute.settings import (
     parse_number,
     parse_tolerance,
 )
+from attitude_lab.viewer.compute.text import Markdown
 from attitude_lab.viewer.panels.gui import LABELS, GuiHandles
 from numpy.typing import ArrayLike
 
@@ -46,9 +47,11 @@ def set_quiet(handle: Any, value: Any) -> None:
 
 def show_tensor(gui: GuiHandles, inertia_B: ArrayLike) -> None:
     """The inertia readout shows the ``(3, 3)`` tensor [kg m^2]."""
-    gui.tensor_readout.content = "Inertia tensor [kg m^2]:\n\n" + "\n".join(
-        f"    [{r[0]:10.4g} {r[1]:10.4g} {r[2]:10.4g}]" for r in np.asarray(inertia_B)
+    rows = "\n".join(
+        f"    [{r[0]:10.4g} {r[1]:10.4g} {r[2]:10.4g}]" for r in np.asarray(inertia_B, dtype=float)
     )
+    # Numbers only (formatted here), in an indented code block, where escapes would show.
+    gui.tensor_readout.content = Markdown("Inertia tensor [kg m^2]:\n\n" + rows)
 
 
 def show_attitude(gui: GuiHandles, q0: ArrayLike, seq: str | None = None) -> None:

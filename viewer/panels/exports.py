@@ -36,6 +36,7 @@ import numpy as np
 from attitude_lab.propagation.core.limits import CancelToken, PropagationCancelled
 from attitude_lab.viewer.compute.budget import EXPORT_BYTES_PER_SAMPLE
 from attitude_lab.viewer.compute.export import AemExport
+from attitude_lab.viewer.compute.text import md
 from attitude_lab.viewer.offline.encode import (
     VIDEO_FORMATS,
     VIDEO_FPS,
@@ -214,7 +215,9 @@ class ExportsPanel:
             bar = self.handles.get("progress")
             if bar is not None:
                 bar.value = 100.0 * done / max(total, 1)
-            self._session.gui.status.content = f"{label}: {done}/{total}"
+            self._session.gui.status.content = md(
+                "{label}: {done}/{total}", label=label, done=done, total=total
+            )
 
         return report
 
@@ -249,10 +252,14 @@ class ExportsPanel:
                 data = build(token)
                 if not token.is_set():
                     s.client.send_file_download(name, data, save_immediately=True)
-                    s.gui.status.content = f"Exported {name} ({len(data) / 1e6:.2f} MB)"
+                    s.gui.status.content = md(
+                        "Exported {name} ({mb:.2f} MB)", name=name, mb=len(data) / 1e6
+                    )
             except PropagationCancelled:
                 if not cancel.is_set():  # the button, not a closing tab
-                    s.gui.status.content = f"{what[0].upper()}{what[1:]} was cancelled"
+                    s.gui.status.content = md(
+                        "{what} was cancelled", what=f"{what[0].upper()}{what[1:]}"
+                    )
             except (ValueError, RuntimeError, TimeoutError, OSError) as exc:
                 self.last_error = f"{what} failed: {exc}"
                 s.refuse_input(self.last_error)

@@ -28,6 +28,7 @@ from typing import Any
 
 from attitude_lab.propagation.scenarios.scenario import Scenario
 from attitude_lab.viewer.compute.settings import format_number, parse_number
+from attitude_lab.viewer.compute.text import Markdown, md, sanitize_markdown
 
 __all__ = [
     "LESSON_LABELS",
@@ -153,29 +154,37 @@ def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
     return panel
 
 
-def lesson_markdown(scenario: Scenario, *, origin: str, edited: bool) -> dict[str, str]:
+def lesson_markdown(scenario: Scenario, *, origin: str, edited: bool) -> dict[str, Markdown]:
     """The markdown of each part of the Lesson folder for ``scenario``.
 
     Keys ``heading``, ``text``, ``question``, ``answer`` (empty strings when the scenario has
     no lesson but ``text``, which then says so). ``origin`` is what the scenario was loaded
     as (a preset or a file's name); ``edited`` adds the "edited from" context.
+
+    The lesson comes from a file (an upload, a results map's run): its title and ``origin``
+    are shown as literal text, its text, question and answer keep their markdown formatting
+    but no HTML, link or image (:func:`viewer.compute.text.sanitize_markdown`).
     """
     lesson = scenario.lesson
     if lesson is None:
-        return {"heading": "", "text": _NO_LESSON, "question": "", "answer": ""}
-    title = lesson.title or origin
-    heading = f"### {title}"
+        return {k: Markdown(_NO_LESSON if k == "text" else "") for k in _PARTS}
+    heading = md("### {title}", title=lesson.title or origin)
     if edited:
-        heading += (
-            f"\n\n*Edited from {origin}: the lesson below was written for the preset's values; "
-            "reload the preset to see what it describes.*"
+        heading = md(
+            "{heading}\n\n*Edited from {origin}: the lesson below was written for the preset's "
+            "values; reload the preset to see what it describes.*",
+            heading=heading,
+            origin=origin,
         )
     return {
         "heading": heading,
-        "text": lesson.text,
-        "question": f"**Question.** {lesson.question}",
-        "answer": f"**Answer.** {lesson.answer}",
+        "text": sanitize_markdown(lesson.text),
+        "question": md("**Question.** {q}", q=sanitize_markdown(lesson.question)),
+        "answer": md("**Answer.** {a}", a=sanitize_markdown(lesson.answer)),
     }
+
+
+_PARTS = ("heading", "text", "question", "answer")
 
 
 class LessonController:

@@ -31,6 +31,7 @@ from attitude_lab.viewer.compute.readouts import (
     physics_markdown,
     shown_sample,
 )
+from attitude_lab.viewer.compute.text import md
 from numpy.typing import NDArray
 
 __all__ = ["ReadoutController", "add_readout_panels", "with_extra_series"]
@@ -134,7 +135,7 @@ class ReadoutController:
         try:
             text = conventions_markdown(np.asarray(q, dtype=float), self.sequence, t)
         except ValueError as exc:
-            text = f"**Conventions**: no readout ({exc})."
+            text = md("**Conventions**: no readout ({exc}).", exc=str(exc))
         self._set("conventions", text)
 
     def plot_extras(

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError, load_scenario_text
+from attitude_lab.viewer.compute.text import Markdown, md
 from attitude_lab.viewer.panels.tab_port import TabPort
 from attitude_lab.viewer.scene.views import camera_basis
 from attitude_lab.viewer.server.security import UPLOAD_MAX_BYTES, bounded_problems
@@ -544,7 +545,7 @@ class ResultsMap:
             self._opened_row = row
             self.handles["show"].value = False
             self._want_camera = "views"
-            self.handles["info"].content = self._info(f"Opened run {table.run[row]}.")
+            self.handles["info"].content = self._info(md("Opened run {run}.", run=table.run[row]))
 
     # ---- the loop's tick (lock held) -------------------------------------------------------
 
@@ -573,22 +574,40 @@ class ResultsMap:
         self.handles["show"].value = False
         self._set_visible(False)
 
-    def _info(self, lead: str = "") -> str:
+    def _info(self, lead: Markdown | None = None) -> Markdown:
+        """The map's readout: the file's name, column names and run ids escaped (they come
+        from the uploaded file)."""
         t, p = self.table, self.points
         if t is None or p is None:
-            return "No results loaded."
+            return Markdown("No results loaded.")
         x, y, c = (self.handles[k].value for k in ("x", "y", "color"))
         k = self._ringed()
         ringed = None if k is None else int(p.rows[k])
-        return (
-            f"{lead} **{t.source}**: {t.n_rows} runs, {len(p.rows)} on the map "
-            f"({p.skipped} failed or not finite). x {x} {_fmt(p.x_range[0])} .. "
-            f"{_fmt(p.x_range[1])}; y {y} {_fmt(p.y_range[0])} .. {_fmt(p.y_range[1])}; "
-            f"colour {c}{' (log scale)' if p.color_scale == 'log' else ''} "
-            f"{_fmt(p.c_range[0])} (purple) .. {_fmt(p.c_range[1])} (yellow), "
-            "grey: none. Click a point to open its run."
-            + ("" if ringed is None else f" The red ring marks run {t.run[ringed]}, opened last.")
-        ).strip()
+        text = md(
+            "{lead} **{source}**: {n} runs, {shown} on the map ({skipped} failed or not "
+            "finite). x {x} {x0} .. {x1}; y {y} {y0} .. {y1}; colour {c}{log} {c0} (purple) "
+            ".. {c1} (yellow), grey: none. Click a point to open its run.",
+            lead=lead if lead is not None else Markdown(),
+            source=t.source,
+            n=t.n_rows,
+            shown=len(p.rows),
+            skipped=p.skipped,
+            x=x,
+            x0=_fmt(p.x_range[0]),
+            x1=_fmt(p.x_range[1]),
+            y=y,
+            y0=_fmt(p.y_range[0]),
+            y1=_fmt(p.y_range[1]),
+            c=c,
+            log=" (log scale)" if p.color_scale == "log" else "",
+            c0=_fmt(p.c_range[0]),
+            c1=_fmt(p.c_range[1]),
+        )
+        if ringed is not None:
+            text = md(
+                "{text} The red ring marks run {run}, opened last.", text=text, run=t.run[ringed]
+            )
+        return Markdown(text.strip())
 
     def _clear(self) -> None:
         for node in self._nodes:

@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from attitude_lab.viewer.compute.text import md
 from attitude_lab.viewer.panels.controls import set_quiet
 from attitude_lab.viewer.panels.tab_port import TabPort
 from attitude_lab.viewer.server.broadcast import (
@@ -86,7 +87,7 @@ class BroadcastLink:
                     "and view to every tab that follows you."
                 )
             elif self.refusal is not None:
-                text = f"⚠️ **Lecturer link refused**: {self.refusal}."
+                text = md("⚠️ **Lecturer link refused**: {why}.", why=self.refusal)
             else:
                 text = ""
             self.follow = None
@@ -243,9 +244,12 @@ class BroadcastLink:
             readout = (frame.label, frame.t, frame.view)
             if readout != self._readout and now - self._last_readout >= READOUT_INTERVAL_S:
                 self._last_readout, self._readout = now, readout
-                self.note.content = (
-                    f"**Following the lecturer**: {frame.label}, t = {frame.t:.2f} s, "
-                    f"view {frame.view}. Untick **Follow lecturer** to get your own session back."
+                self.note.content = md(
+                    "**Following the lecturer**: {label}, t = {t:.2f} s, view {view}. Untick "
+                    "**Follow lecturer** to get your own session back.",
+                    label=frame.label,
+                    t=frame.t,
+                    view=frame.view,
                 )
             if frame is self._posed:
                 return  # the lecturer is paused: nothing new (the page renders on demand)

@@ -19,6 +19,7 @@ import numpy as np
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.viewer.compute.display import Prepared, alias_warning, default_speed, with_plots
 from attitude_lab.viewer.compute.playback import PlaybackClock, state_at
+from attitude_lab.viewer.compute.text import Markdown, md
 from attitude_lab.viewer.panels import controls
 from attitude_lab.viewer.panels.plots import PlotView
 from attitude_lab.viewer.panels.presentation import PresentationController
@@ -195,9 +196,11 @@ class TabPlayback:
             if force or now - self._last_slider >= SLIDER_INTERVAL_S:
                 self._last_slider = now
                 controls.set_quiet(tab.gui.time, float(t))
-                tab.gui.time_readout.content = (
-                    f"t = {t:.2f} s  |ω| = {np.degrees(np.linalg.norm(omega)):.2f} deg/s"
-                    + alias_warning(self.clock.speed, self._omega_max_deg_s)
+                tab.gui.time_readout.content = md(
+                    "t = {t:.2f} s  |ω| = {w:.2f} deg/s{warning}",
+                    t=t,
+                    w=np.degrees(np.linalg.norm(omega)),
+                    warning=Markdown(alias_warning(self.clock.speed, self._omega_max_deg_s)),
                 )
             if force or now - self._last_cursor >= CURSOR_INTERVAL_S:
                 self._last_cursor = now

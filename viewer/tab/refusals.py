@@ -12,6 +12,7 @@ import math
 import time
 from typing import Any
 
+from attitude_lab.viewer.compute.text import md
 from attitude_lab.viewer.server.security import RateLimitedLog, bounded_problems
 
 __all__ = ["MAX_REFUSAL_CHARS", "NOTICE_INTERVAL_S", "Refusals"]
@@ -39,7 +40,7 @@ class Refusals:
         elif len(message) > MAX_REFUSAL_CHARS:
             message = message[:MAX_REFUSAL_CHARS] + "…"
         text = f"Refused: {message}. The last valid state stays on screen."
-        self._status.content = f"⚠️ **{text}**"
+        self._status.content = md("⚠️ **{text}**", text=text)
         self._log.log(logging.INFO, "refused", f"client {self._tab}: refused: {message}")
         now = time.monotonic()
         if now - self._last_notice < NOTICE_INTERVAL_S:

@@ -39,6 +39,7 @@ from attitude_lab.viewer.compute.budget import AdmittedChange, BudgetExceeded, M
 from attitude_lab.viewer.compute.display import Prepared, format_diagnostics
 from attitude_lab.viewer.compute.playback import PlaybackClock
 from attitude_lab.viewer.compute.pool import ComputePool
+from attitude_lab.viewer.compute.text import escape_markdown
 from attitude_lab.viewer.panels import controls
 from attitude_lab.viewer.panels.exports import ExportsPanel
 from attitude_lab.viewer.panels.gui import GuiHandles, build_gui
@@ -378,10 +379,12 @@ class Session:
             self.playback.show_prepared(p, scene=self.scene)
             g.diagnostics.content = format_diagnostics(traj, p.compute_s)
             g.progress.visible = False
-            self.status_text = g.status.content = (
+            # Plain text (the scenario's label is a file's or a client's name), escaped whole.
+            self.status_text = (
                 f"Ready: {self.scenario_label}, {traj.method}, {len(traj)} samples, "
                 f"computed in {p.compute_s * 1e3:.0f} ms"
             )
+            g.status.content = escape_markdown(self.status_text)
             self._changes.show_label()
             self.generation += 1
         self.client.flush()
