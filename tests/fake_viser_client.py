@@ -49,6 +49,7 @@ class Handle:
 class FakeGui:
     def __init__(self) -> None:
         self.by_label: dict[str, Handle] = {}
+        self.markdown: list[Handle] = []
 
     def set_panel_label(self, label: str) -> None:
         pass
@@ -65,6 +66,8 @@ class FakeGui:
         handle = Handle(kind, label, **attrs)
         if isinstance(label, str):
             self.by_label[label] = handle
+        if kind == "markdown":
+            self.markdown.append(handle)  # every markdown block, in creation order
         return handle
 
     def add_markdown(self, content: str = "", **kwargs: Any) -> Handle:

@@ -20,7 +20,10 @@
 
 from __future__ import annotations
 
+import html
 import math
+import re
+from html.parser import HTMLParser
 
 import numpy as np
 from attitude_lab.propagation.core.quaternion import (
@@ -29,6 +32,7 @@ from attitude_lab.propagation.core.quaternion import (
     quat_normalize,
     quat_rotate,
 )
+from markdown_it import MarkdownIt
 from scipy.integrate import solve_ivp
 
 #: The seed body (Vincenzi sec. 3): inertia [kg m^2], body rates [rad/s], q_BN [x, y, z, w]
@@ -129,3 +133,80 @@ def classical_axisymmetric(inertia, omega0, q0, t):
     q = quat_multiply(quat_multiply(prec, q0), spin)
     omega = quat_rotate(quat_from_axis_angle(k, -sigma * t), omega0)
     return q, omega
+
+
+# ---- cross-site scripting: published payloads and a CommonMark parser as the judge ------------
+
+#: Payloads from the OWASP XSS Filter Evasion Cheat Sheet and the issue's report (issue 19,
+#: item 3), plus markdown's own ways to carry a URL, an image (viser's server reads a markdown
+#: image's path from its own disk) or to break a table.
+XSS_PAYLOADS: tuple[str, ...] = (
+    "<script>window.__xss=1</script>",
+    '<img src=x onerror="window.__xss=1">',
+    '<iframe srcdoc="<script>parent.__xss=1</script>"></iframe>',
+    "<svg onload=window.__xss=1>",
+    '<a href="javascript:window.__xss=1">click</a>',
+    "<IMG SRC=JaVaScRiPt:alert('XSS')>",
+    "<<SCRIPT>window.__xss=1//<</SCRIPT>",
+    '<body onload="window.__xss=1">',
+    "<!-- a comment --><style>*{display:none}</style>",
+    "[click](javascript:window.__xss=1)",
+    "[click](data:text/html;base64,PHNjcmlwdD53aW5kb3cuX194c3M9MTwvc2NyaXB0Pg==)",
+    "![x](/etc/hostname.png)",
+    "<javascript:alert(1)>",
+    "[ref]: javascript:alert(1)",
+    "&lt;script&gt;window.__xss=1&lt;/script&gt;",
+    "&#60;img src=x onerror=alert(1)&#62;",
+    "a | b | c",
+    "**bold** _em_ `code` # not a heading",
+)
+
+#: Elements a safe markdown text may render to (CommonMark and GFM tables/strikethrough),
+#: and the one attribute they may carry (a table cell's alignment).
+SAFE_MARKDOWN_TAGS = frozenset(
+    "p strong em code pre ul ol li h1 h2 h3 h4 h5 h6 blockquote hr br table thead tbody tr th "
+    "td s del".split()
+)
+
+
+def markdown_problems(markdown: str) -> list[str]:
+    """What in ``markdown`` a CommonMark renderer would turn into HTML, a link or an image.
+
+    The judge is markdown-it-py (a CommonMark implementation independent of the app, with raw
+    HTML on as in viser's client, GFM tables and strikethrough): no ``html_block`` or
+    ``html_inline`` token, no link, image or autolink, and every rendered element in
+    :data:`SAFE_MARKDOWN_TAGS` with no attribute but a cell's ``style`` and a code block's
+    ``language-`` class. Also viser's own
+    server-side image pattern (viser 1.1.1 ``_gui_handles._parse_markdown``: it reads the
+    image's path from the server's disk) must not match.
+    """
+    parser = MarkdownIt("commonmark", {"html": True}).enable(["table", "strikethrough"])
+    problems: list[str] = []
+    stack = list(parser.parse(markdown))
+    while stack:
+        tok = stack.pop()
+        if tok.type in ("html_block", "html_inline", "link_open", "image"):
+            problems.append(f"{tok.type}: {tok.content or tok.attrs!r}")
+        stack.extend(tok.children or ())
+
+    class Tags(HTMLParser):
+        def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+            allowed = [
+                (k == "style" and tag in ("td", "th"))
+                or (k == "class" and tag == "code" and str(v).startswith("language-"))
+                for k, v in attrs
+            ]
+            if tag not in SAFE_MARKDOWN_TAGS or not all(allowed):
+                problems.append(f"element <{tag} {attrs}>")
+
+    Tags().feed(parser.render(markdown))
+    if re.search(r"\!\[([^]]*)\]\(([^]]*)\)", markdown):
+        problems.append("viser's server would read a markdown image from its disk")
+    return problems
+
+
+def markdown_shown_text(markdown: str) -> str:
+    """The text a one-line markdown ``markdown`` shows (markdown-it-py's rendering, tags
+    removed, entities decoded)."""
+    rendered = MarkdownIt("commonmark", {"html": True}).renderInline(markdown)
+    return html.unescape(re.sub(r"<[^>]*>", "", rendered))

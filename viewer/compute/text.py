@@ -63,7 +63,9 @@ _MD_INLINE = frozenset("\\`*_~[]|")
 #: A line starting with one of these (or with digits and ``.`` or ``)``) is a heading, a list
 #: item, a blockquote or a setext underline; an escaped value can only start a line at its own
 #: start.
-_MD_LINE_START = re.compile(r"^( *)([#+=>-]|\d{1,9}[.)])")
+_MD_LINE_START = re.compile(
+    r"^ *(?:(?P<digits>\d{1,9})[.)](?=\s|$)|(?:#{1,6}|[-+])(?=\s|$)|>|=+\s*$|-+\s*$)"
+)
 _ENTITIES = {"&": "&amp;", "<": "&lt;"}
 
 
@@ -101,14 +103,17 @@ def escape_markdown(value: object) -> Markdown:
     leading heading, list or blockquote marker are backslash-escaped (no code, emphasis,
     link, image, table cell, heading or list); line breaks become spaces (no new block).
     Ordinary punctuation (``.,:;-()``) is left as it is, so a plain title reads the same in
-    the markdown as on screen. A :class:`Markdown` value
-    is returned unchanged.
+    the markdown as on screen. A :class:`Markdown` value is returned unchanged.
     """
     if isinstance(value, Markdown):
         return value
     text = plain_text(value)
     m = _MD_LINE_START.match(text)
-    marker = -1 if m is None else m.end() - 1  # "#", "+", "=", "-", or "." / ")" after digits
+    marker = -1  # index of the character to escape so that no line-start marker is left
+    if m is not None:
+        # The "." / ")" after a number's digits (a backslash before a digit is no escape),
+        # else the marker's first character.
+        marker = m.end("digits") if m.group("digits") else len(m.group()) - len(m.group().lstrip())
     out: list[str] = []
     for i, ch in enumerate(text):
         if ch in _ENTITIES:
