@@ -16,6 +16,8 @@ by interpolation outside :func:`viewer.compute.text.md`. The real-browser versio
 from __future__ import annotations
 
 import ast
+import asyncio
+import base64
 import html
 import io
 import json
@@ -48,6 +50,7 @@ from attitude_lab.viewer.tab.session import Session
 from fake_viser_client import FakeClient, wait_shown
 from markdown_it import MarkdownIt
 from oracles import XSS_PAYLOADS, markdown_problems, markdown_shown_text
+from raw_viser_client import RawClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -324,3 +327,48 @@ def test_invariant_sink_scan_catches_what_it_is_for():
         assert markdown_sink_violations(src, "<t>"), src
     for src in kept:
         assert not markdown_sink_violations(src, "<t>"), src
+
+
+# ---- the sinks, through a real viser server and a raw protocol client ------------------------
+
+
+def test_invariant_server_sends_no_html_and_reads_no_image_for_a_payload_upload(viewer, tmp_path):
+    # A real image on the server's disk: viser's markdown handle would read it into the page
+    # (a data: URI) if a lesson's "![..](path)" reached it.
+    png = tmp_path / "secret.png"
+    png.write_bytes(
+        base64.b64decode(
+            "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAAB"
+            "JRU5ErkJggg=="
+        )
+    )
+    text = _payload_scenario().replace("/etc/hostname.png", str(png))
+    name = XSS_PAYLOADS[2] + ".toml"
+
+    async def go() -> list[tuple[str, list[str]]]:
+        client = await RawClient(viewer.url).connect()
+        try:
+            await client.wait_ready(timeout=60.0)
+            await client.upload(LABELS["upload"], name, text.encode())
+            await client.wait_for(
+                lambda: "Ready" in client.status and "toml" in client.status,
+                timeout=60,
+                what="the upload shown",
+            )
+            await client.wait_for(
+                lambda: any("Question" in _content(client, u) for u in client.markdown),
+                timeout=30,
+                what="the lesson shown",
+            )
+            texts = [_content(client, u) for u in client.markdown]
+        finally:
+            await client.close()
+        assert not any("data:image" in t for t in texts), "the server read an image from disk"
+        return [(t, p) for t in texts if (p := markdown_problems(t))]
+
+    assert asyncio.run(asyncio.wait_for(go(), 180.0)) == []
+
+
+def _content(client: RawClient, uid: str) -> str:
+    props = client.props[uid]
+    return str(props.get("_markdown", props.get("content", "")))
