@@ -108,6 +108,14 @@ def test_invariant_md_escapes_values_not_the_template():
         md("{0}", "x")
 
 
+def test_invariant_escaped_url_is_no_gfm_autolink_literal_but_reads_the_same():
+    # GFM spec sec. 6.9: an autolink literal needs "www." or "http(s)://" in one piece.
+    for url in ("https://evil.example/x", "see www.evil.example", "HTTP://X.example"):
+        out = escape_markdown(url)
+        assert "://" not in out and "www." not in out.lower()
+        assert markdown_shown_text(out).replace("\u200b", "") == url
+
+
 def test_invariant_control_and_bidi_characters_are_not_shown():
     out = escape_markdown("evil\u202etxt.toml\x00\n# heading")
     assert "\u202e" not in out and "\x00" not in out and "\n" not in out
@@ -256,8 +264,9 @@ def test_invariant_results_file_with_payload_columns_and_name_shows_no_html(tab)
 
 # ---- the rule in the code --------------------------------------------------------------------
 
-#: Calls that build a markdown text by the rule (viewer.compute.text).
-_BUILDERS = frozenset({"md", "escape_markdown", "sanitize_markdown", "Markdown"})
+#: Calls that build a markdown text by the rule (viewer.compute.text); ``Markdown(...)``, the
+#: cast for a text that is safe already, is not one: what it is given is scanned too.
+_BUILDERS = frozenset({"md", "escape_markdown", "sanitize_markdown"})
 
 
 def _interpolations(node: ast.AST) -> list[ast.AST]:
@@ -316,12 +325,13 @@ def test_invariant_sink_scan_catches_what_it_is_for():
         'gui.add_markdown(content="%s" % name)',
         'x = h.content = "{}".format(name)',
         'h.content = (f"a {b}" if c else "")',
+        'h.content = Markdown(f"**{name}**")',
     )
     kept = (
         'h.content = md("**{n}**", n=name)',
         'gui.add_markdown("constant")',
         "h.content = text",
-        'h.content = Markdown("a" + "b")',
+        'h.content = md("{a}{b}", a=x, b=Markdown(rows))',
     )
     for src in caught:
         assert markdown_sink_violations(src, "<t>"), src

@@ -101,9 +101,10 @@ def escape_markdown(value: object) -> Markdown:
     value stays literal: ``&lt;`` shows as ``&lt;``); the inline markup characters
     (backslash, backtick, ``*``, ``_`` but inside a word, ``~``, brackets, ``|``) and a
     leading heading, list or blockquote marker are backslash-escaped (no code, emphasis,
-    link, image, table cell, heading or list); line breaks become spaces (no new block).
-    Ordinary punctuation (``.,:;-()``) is left as it is, so a plain title reads the same in
-    the markdown as on screen. A :class:`Markdown` value is returned unchanged.
+    link, image, table cell, heading or list); line breaks become spaces (no new block);
+    a zero-width space stops GFM's autolink literals (``https://``, ``www.``). Ordinary
+    punctuation (``.,:;-()``) is left as it is, so a plain title reads the same in the
+    markdown as on screen. A :class:`Markdown` value is returned unchanged.
     """
     if isinstance(value, Markdown):
         return value
@@ -126,7 +127,12 @@ def escape_markdown(value: object) -> Markdown:
             out.append("\\" + ch)
         else:
             out.append(ch)
-    return Markdown("".join(out))
+    # GFM's autolink literals ("https://...", "www....") would make a value a clickable link:
+    # a zero-width space after the scheme's ":" or the "www" stops them (nothing visible).
+    return Markdown(_AUTOLINK.sub(lambda m: m.group() + _ZWSP, "".join(out)))
+
+
+_AUTOLINK = re.compile(r"(?i)(?<=[a-z]):(?=//)|\bwww(?=\.)")
 
 
 class _Formatter(string.Formatter):

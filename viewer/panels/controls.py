@@ -21,7 +21,7 @@ from attitude_lab.viewer.compute.settings import (
     parse_number,
     parse_tolerance,
 )
-from attitude_lab.viewer.compute.text import Markdown
+from attitude_lab.viewer.compute.text import Markdown, md
 from attitude_lab.viewer.panels.gui import LABELS, GuiHandles
 from numpy.typing import ArrayLike
 
@@ -51,7 +51,7 @@ def show_tensor(gui: GuiHandles, inertia_B: ArrayLike) -> None:
         f"    [{r[0]:10.4g} {r[1]:10.4g} {r[2]:10.4g}]" for r in np.asarray(inertia_B, dtype=float)
     )
     # Numbers only (formatted here), in an indented code block, where escapes would show.
-    gui.tensor_readout.content = Markdown("Inertia tensor [kg m^2]:\n\n" + rows)
+    gui.tensor_readout.content = md("Inertia tensor [kg m^2]:\n\n{rows}", rows=Markdown(rows))
 
 
 def show_attitude(gui: GuiHandles, q0: ArrayLike, seq: str | None = None) -> None:
