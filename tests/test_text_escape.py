@@ -21,6 +21,8 @@ import base64
 import html
 import io
 import json
+import random
+import re
 from html.parser import HTMLParser
 from pathlib import Path
 from types import SimpleNamespace
@@ -74,6 +76,26 @@ def test_published_payload_in_a_lesson_renders_no_html_link_or_image(payload):
     for text in (payload, f"Intro **bold**\n\n{payload}\n\n- item `{payload}`", f"`{payload}`"):
         out = sanitize_markdown(text)
         assert markdown_problems(out) == [], (text, out)
+
+
+#: Pieces of markdown and HTML syntax that random texts are made of.
+_SOUP = (
+    *"<>&[]()!`\\*_|#=-:/~\"'",
+    *("``", "```", "~~~", "\n", "\n\n", "    ", "> ", "- ", "1. ", "a", "img", "script"),
+    *("javascript:", "http://x", "www.x", "lt;", "#60;", "<!--", "-->", "]:", "](", "!["),
+    *("<a href=x>", "<img src=x onerror=1>", "<iframe srcdoc=", "\t", "\u2028"),
+)
+
+
+def test_invariant_random_markdown_soup_never_renders_html_link_or_image():
+    rng = random.Random(19)
+    for _ in range(1500):
+        text = "".join(rng.choice(_SOUP) for _ in range(rng.randint(1, 25)))
+        lesson, value = sanitize_markdown(text), escape_markdown(text)
+        # No "<" that can open a tag, whatever a parser makes of the rest.
+        assert "<" not in value and not re.search("<(?!\u200b)", lesson), (text, lesson)
+        for out in (lesson, value, md("**{v}** | {v}", v=text)):
+            assert markdown_problems(out) == [], (text, out)
 
 
 def test_invariant_escaped_table_cell_stays_one_cell():
