@@ -19,6 +19,7 @@ import numpy as np
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.viewer.compute.display import Prepared, alias_warning, default_speed, with_plots
 from attitude_lab.viewer.compute.playback import PlaybackClock, state_at
+from attitude_lab.viewer.compute.text import Markdown, md
 from attitude_lab.viewer.panels import controls
 from attitude_lab.viewer.panels.plots import PlotView
 from attitude_lab.viewer.panels.presentation import PresentationController
@@ -196,9 +197,11 @@ class TabPlayback:
                 self._last_slider = now
                 controls.set_quiet(tab.gui.time, float(t))
                 omega_deg_s = float(np.degrees(np.linalg.norm(omega)))
-                tab.gui.time_readout.content = (
-                    f"t = {t:.2f} s  |ω| = {omega_deg_s:.2f} deg/s"
-                    + alias_warning(self.clock.speed, self._omega_max_deg_s)
+                tab.gui.time_readout.content = md(
+                    "t = {t:.2f} s  |ω| = {w:.2f} deg/s{warning}",
+                    t=t,
+                    w=omega_deg_s,
+                    warning=Markdown(alias_warning(self.clock.speed, self._omega_max_deg_s)),
                 )
                 # The run's own T (a dissipative run's is its rigid rate's), at t.
                 T = float(np.interp(t, traj.t, traj.T))  # noqa: N806 - the physics symbol
