@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from attitude_lab.propagation.analysis.lesson_values import filled_lesson
 from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory
+from attitude_lab.propagation.scenarios.lessons import PENDING
 from attitude_lab.propagation.scenarios.scenario import load_scenario, load_scenario_text
 from attitude_lab.viewer.panels.gui import LABELS
 from attitude_lab.viewer.panels.lessons import (
@@ -39,7 +41,7 @@ def session():
 
 def test_invariant_panel_shows_the_preset_lesson_and_hides_the_answer(session):
     sess, gui, panel = session
-    lesson = load_scenario("lesson_minor_axis").lesson
+    lesson = filled_lesson(sess.scenario)
     assert panel.heading.content == f"### {lesson.title}"
     assert panel.text.content == lesson.text and lesson.question in panel.question.content
     assert lesson.answer in panel.answer.content and not panel.answer.visible
@@ -48,11 +50,11 @@ def test_invariant_panel_shows_the_preset_lesson_and_hides_the_answer(session):
     # Another preset: its own lesson, answer hidden again.
     gui[LABELS["preset"]].user_sets("lesson_explorer1")
     wait_shown(sess)
-    explorer = load_scenario("lesson_explorer1")
-    assert panel.text.content == explorer.lesson.text and not panel.answer.visible
+    explorer = filled_lesson(sess.scenario, sess.trajectory)
+    assert panel.text.content == explorer.text and not panel.answer.visible
     assert gui[LESSON_LABELS["dissipation"]].value == "0.00425"
     # A preset without a lesson says so, with no answer button.
-    gui[LABELS["preset"]].user_sets("dzhanibekov")
+    gui[LABELS["preset"]].user_sets("seed_torque_free")
     wait_shown(sess)
     assert "no lesson" in panel.text.content and not panel.answer_button.visible
 
@@ -109,7 +111,9 @@ def test_invariant_lesson_markdown_without_and_with_edits():
     assert parts["heading"] == f"### {s.lesson.title}" and "Edited" not in parts["heading"]
     edited = lesson_markdown(s, origin="lesson_prolate", edited=True)
     assert "Edited from lesson_prolate" in edited["heading"]
-    none = lesson_markdown(load_scenario("dzhanibekov"), origin="dzhanibekov", edited=False)
+    none = lesson_markdown(
+        load_scenario("seed_torque_free"), origin="seed_torque_free", edited=False
+    )
     assert none["answer"] == "" and "no lesson" in none["text"]
 
 
@@ -162,3 +166,25 @@ def test_invariant_slider_recomputes_shows_the_exact_value_and_reverts_a_refusal
     wait_shown(sess)
     assert "method 'exact' describes a rigid body" in sess.status_text
     assert slider.value == SLIDER_OFF and field.value == "0" and sess.generation == gen
+
+
+def test_invariant_panel_numbers_are_the_scenario_s_own_and_the_run_s(session):
+    """The panel shows the filled lesson: the minor-axis rate period of the closed form
+    (26.66 s, not the 13.3 s once typed), and once the Explorer 1 run is in, its separatrix
+    crossing (where |h|^2/(2T) of the run reaches I2), with no placeholder or pending mark left.
+    An edit shows the edited scenario's own numbers."""
+    sess, gui, panel = session
+    gui[LESSON_LABELS["show_answer"]].user_sets(None)
+    assert "26.66 s" in panel.answer.content and "{" not in panel.answer.content
+    gui[LABELS["preset"]].user_sets("lesson_explorer1")
+    wait_shown(sess)
+    traj = sess.trajectory
+    D = traj.h_norm**2 / (2.0 * traj.T)
+    i = int(np.flatnonzero(D >= 14.0)[0])
+    crossing = traj.t[i - 1] + (traj.t[i] - traj.t[i - 1]) * (14.0 - D[i - 1]) / (D[i] - D[i - 1])
+    assert f"separatrix at t = {crossing:.1f} s" in panel.text.content
+    assert PENDING not in panel.text.content + panel.answer.content
+    gui[LABELS["preset"]].user_sets("lesson_major_axis")
+    wait_shown(sess)
+    gui[LESSON_LABELS["show_answer"]].user_sets(None)
+    assert "17.77 s" in panel.answer.content

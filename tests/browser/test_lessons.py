@@ -1,7 +1,8 @@
 """The Lesson panel and the dissipation field, driven through the page in real Chromium.
 
 Oracle: ``invariant``: what the page shows is the loaded preset's own ``[lesson]``
-(propagation/presets/lesson_explorer1.toml, read independently with ``load_scenario``); a value
+(propagation/presets/lesson_explorer1.toml, read independently with ``load_scenario``, its
+placeholders filled by ``filled_lesson`` for the scenario and run on screen); a value
 typed into the dissipation field becomes the scenario's ``dissipation`` and a new trajectory
 (``h_N`` fixed, ``T`` falling); a refused value is reverted in the page with the reason shown;
 the log-scale slider sets the same value, shown exactly in the field.
@@ -10,6 +11,7 @@ the log-scale slider sets the same value, shown exactly in the field.
 from __future__ import annotations
 
 import pytest
+from attitude_lab.propagation.analysis.lesson_values import filled_lesson
 from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.viewer.compute.settings import format_number
@@ -36,10 +38,13 @@ def _pick_preset(tab, name: str) -> None:
 
 def test_invariant_lesson_preset_shows_its_lesson_in_the_page(tab):
     session, page = tab.session, tab.page
-    lesson = load_scenario("lesson_explorer1").lesson
-    assert lesson is not None
+    template = load_scenario("lesson_explorer1").lesson
+    assert template is not None
     _pick_preset(tab, "lesson_explorer1")
     assert session.scenario.name == "lesson_explorer1"
+    # The page shows the lesson with its numbers filled from the scenario and its run.
+    lesson = filled_lesson(session.scenario, session.trajectory)
+    assert lesson.text != template.text
     page.get_by_text(lesson.title, exact=True).wait_for(state="visible", timeout=MS)
     page.get_by_text(_first_line(lesson.text), exact=False).first.wait_for(
         state="visible", timeout=MS

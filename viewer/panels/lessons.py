@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from attitude_lab.propagation.analysis.lesson_values import filled_lesson
 from attitude_lab.propagation.scenarios.scenario import Scenario
 from attitude_lab.viewer.compute.settings import format_number, parse_number
 
@@ -153,14 +154,20 @@ def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
     return panel
 
 
-def lesson_markdown(scenario: Scenario, *, origin: str, edited: bool) -> dict[str, str]:
+def lesson_markdown(
+    scenario: Scenario, *, origin: str, edited: bool, trajectory: Any | None = None
+) -> dict[str, str]:
     """The markdown of each part of the Lesson folder for ``scenario``.
 
     Keys ``heading``, ``text``, ``question``, ``answer`` (empty strings when the scenario has
     no lesson but ``text``, which then says so). ``origin`` is what the scenario was loaded
-    as (a preset or a file's name); ``edited`` adds the "edited from" context.
+    as (a preset or a file's name); ``edited`` adds the "edited from" context. The lesson's
+    placeholders are filled from ``scenario`` and, for the run quantities, ``trajectory`` (its
+    run; ``None`` while it is computed) by
+    :func:`propagation.analysis.lesson_values.filled_lesson`: plain text, escaped where it is
+    shown.
     """
-    lesson = scenario.lesson
+    lesson = filled_lesson(scenario, trajectory)
     if lesson is None:
         return {"heading": "", "text": _NO_LESSON, "question": "", "answer": ""}
     title = lesson.title or origin
@@ -200,6 +207,7 @@ class LessonController:
         self._dissipation_text = "0"
         self._dissipation_value = 0.0
         self.answer_shown = False
+        self._lesson: object = None  # the lesson (template) shown
 
     def wire(self) -> None:
         """Attach the callbacks (user changes only: programmatic sets have no client)."""
@@ -242,10 +250,13 @@ class LessonController:
         p.answer.visible = self.answer_shown
         p.answer_button.label = LESSON_LABELS["hide_answer" if self.answer_shown else "show_answer"]
 
-    def show(self, scenario: Scenario, *, origin: str, edited: bool) -> None:
+    def show(
+        self, scenario: Scenario, *, origin: str, edited: bool, trajectory: Any | None = None
+    ) -> None:
         """Show ``scenario``'s lesson and dissipation (only the parts that changed are sent).
 
-        A new lesson starts with its answer hidden.
+        ``trajectory``: the run of ``scenario`` once computed (fills the lesson's run
+        quantities). A new lesson starts with its answer hidden.
         """
         p = self.panel
         if p is None:
@@ -260,9 +271,11 @@ class LessonController:
             position = dissipation_to_slider(float(scenario.dissipation))
             if p.dissipation_slider.value != position:
                 p.dissipation_slider.value = position
-        parts = lesson_markdown(scenario, origin=origin, edited=edited)
-        if parts["answer"] != self._shown.get("answer"):
+        parts = lesson_markdown(scenario, origin=origin, edited=edited, trajectory=trajectory)
+        # A new lesson hides its answer; its numbers filling in (the run arrived) do not.
+        if scenario.lesson != self._lesson or not parts["answer"]:
             self.toggle_answer(False)
+        self._lesson = scenario.lesson
         for key in ("heading", "text", "question", "answer"):
             if self._shown.get(key) != parts[key]:
                 getattr(p, key).content = parts[key]

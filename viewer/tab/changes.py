@@ -121,7 +121,15 @@ class TabChanges:
         """The preset dropdown shows the preset only while the scenario is that preset."""
         preset = self._preset if not self._edited else None
         controls.show_preset_choice(self._tab.gui, self.label, self.presets, preset)
-        self._tab.lessons.show(self.draft, origin=self._origin, edited=self._edited)
+        tab = self._tab
+        # The run fills the lesson's run quantities once it is the draft's own run.
+        shown = getattr(tab, "trajectory", None) is not None and tab.scenario == self.draft
+        tab.lessons.show(
+            self.draft,
+            origin=self._origin,
+            edited=self._edited,
+            trajectory=tab.trajectory if shown else None,
+        )
 
     def revert_controls(self) -> None:
         """After a refusal: every control shows the last valid settings again (the message
