@@ -14,11 +14,17 @@ import trimesh
 from attitude_lab.propagation.analysis.lesson_values import filled_lesson
 from attitude_lab.propagation.methods.dissipation import DissipatedTrajectory
 from attitude_lab.propagation.scenarios.lessons import PENDING
-from attitude_lab.propagation.scenarios.scenario import load_scenario, load_scenario_text
+from attitude_lab.propagation.scenarios.scenario import (
+    load_scenario,
+    load_scenario_text,
+    propagate_scenario,
+)
 from attitude_lab.viewer.panels.gui import LABELS
 from attitude_lab.viewer.panels.lessons import (
     LESSON_LABELS,
     SLIDER_OFF,
+    LessonController,
+    LessonPanel,
     dissipation_to_slider,
     lesson_markdown,
     slider_to_dissipation,
@@ -188,3 +194,29 @@ def test_invariant_panel_numbers_are_the_scenario_s_own_and_the_run_s(session):
     wait_shown(sess)
     gui[LESSON_LABELS["show_answer"]].user_sets(None)
     assert "17.77 s" in panel.answer.content
+
+
+class _Element:
+    """A stand-in for one viser handle: what the controller sets on it."""
+
+    def __init__(self) -> None:
+        self.content, self.visible, self.label, self.value = "", True, "", None
+
+
+def test_invariant_run_numbers_fill_in_without_hiding_a_shown_answer():
+    """The lesson is shown before its run (run quantities pending), the answer is opened, then
+    the run arrives: the answer now carries the run's T_end (0.5 w.I w at the last sample),
+    and stays open. Another lesson hides it again."""
+    panel = LessonPanel(*(_Element() for _ in range(5)))
+    ctl = LessonController(panel, record=lambda changes: None, refuse=lambda message: None)
+    s = load_scenario("lesson_explorer1")
+    ctl.show(s, origin="lesson_explorer1", edited=False)
+    assert PENDING in panel.answer.content and not panel.answer.visible
+    ctl.toggle_answer(True)
+    traj = propagate_scenario(s)
+    ctl.show(s, origin="lesson_explorer1", edited=False, trajectory=traj)
+    w = traj.rigid_omega_B[-1]
+    t_end = 0.5 * float(w @ np.asarray(s.inertia_B) @ w)
+    assert f"T ends at {t_end:.3f} J" in panel.answer.content and panel.answer.visible
+    ctl.show(load_scenario("lesson_oblate"), origin="lesson_oblate", edited=False)
+    assert not panel.answer.visible

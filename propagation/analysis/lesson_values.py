@@ -12,7 +12,7 @@ Conventions (docs/conventions.md): SI units, body rates [rad/s], principal momen
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from functools import cached_property
 from typing import Any
 
@@ -31,6 +31,7 @@ from attitude_lab.propagation.scenarios.lessons import (
     Lesson,
     fill_lesson,
     has_placeholders,
+    placeholders,
 )
 from numpy.typing import NDArray
 
@@ -215,16 +216,24 @@ if set(COMPUTE) != set(QUANTITIES):  # a static registry: both lists name the sa
     raise ImportError("lesson_values.COMPUTE and lessons.QUANTITIES name different quantities")
 
 
-def lesson_values(scenario: Any, trajectory: Any | None = None) -> dict[str, float]:
+def lesson_values(
+    scenario: Any, trajectory: Any | None = None, *, names: Iterable[str] | None = None
+) -> dict[str, float]:
     """Every quantity of :data:`~propagation.scenarios.lessons.QUANTITIES` for ``scenario``
-    (and its ``trajectory``, for the run quantities: ``nan`` without one); ``nan`` where a
-    quantity is not defined for the scenario."""
-    v = _Values(scenario, trajectory)
+    (and its ``trajectory``, for the run quantities: ``nan`` without one), or only those in
+    ``names`` (``KeyError`` for an unknown one); ``nan`` where a quantity is not defined for
+    the scenario (a body at rest, a flip period of an axisymmetric body)."""
+    wanted = list(COMPUTE) if names is None else list(dict.fromkeys(names))
+    computes = {name: COMPUTE[name] for name in wanted}
+    try:
+        v = _Values(scenario, trajectory)
+    except (ValueError, np.linalg.LinAlgError):  # no state to compute from: nothing defined
+        return dict.fromkeys(computes, math.nan)
     out: dict[str, float] = {}
-    for name, compute in COMPUTE.items():
+    for name, compute in computes.items():
         try:
             out[name] = float(compute(v))
-        except (ValueError, ZeroDivisionError, FloatingPointError):
+        except (ValueError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError):
             out[name] = math.nan
     return out
 
@@ -232,8 +241,12 @@ def lesson_values(scenario: Any, trajectory: Any | None = None) -> dict[str, flo
 def filled_lesson(scenario: Any, trajectory: Any | None = None) -> Lesson | None:
     """``scenario``'s lesson with its placeholders filled
     (:func:`propagation.scenarios.lessons.fill_lesson`) from ``scenario`` and its run
-    ``trajectory`` (``None``: the run quantities show as pending); ``None`` without a lesson."""
+    ``trajectory`` (``None``: the run quantities show as pending); ``None`` without a lesson.
+    Only the quantities the lesson uses are computed."""
     lesson = scenario.lesson
     if lesson is None or not has_placeholders(lesson):
         return lesson
-    return fill_lesson(lesson, lesson_values(scenario, trajectory), pending=trajectory is None)
+    parts = (lesson.title, lesson.text, lesson.question, lesson.answer)
+    names = [name for part in parts for name, _spec in placeholders(part)]
+    values = lesson_values(scenario, trajectory, names=names)
+    return fill_lesson(lesson, values, pending=trajectory is None)

@@ -11,7 +11,10 @@
 * ``Lesson`` folder: the current scenario's ``[lesson]`` (:mod:`propagation.scenarios.lessons`): its
   title, what to look at, the question, and the answer behind a "Show answer" button. It is
   replaced when a preset or file loads, and says "edited from <preset>" once the scenario was
-  edited (the lesson was written for the preset's values).
+  edited (the lesson's words were written for the preset's values). Its numbers are
+  placeholders filled from the scenario on screen and, once computed, its run
+  (:func:`propagation.analysis.lesson_values.filled_lesson`); an answer already shown stays
+  shown when the run's numbers fill in.
 
 :func:`add_lesson_panel` and :func:`add_dissipation_panel` only lay the controls out (called
 from :func:`viewer.panels.gui.build_gui`); :class:`LessonController` (created by the session) wires
@@ -174,8 +177,9 @@ def lesson_markdown(
     heading = f"### {title}"
     if edited:
         heading += (
-            f"\n\n*Edited from {origin}: the lesson below was written for the preset's values; "
-            "reload the preset to see what it describes.*"
+            f"\n\n*Edited from {origin}: the numbers below are this scenario's own, but the "
+            "words were written for the preset's values; reload the preset to see what it "
+            "describes.*"
         )
     return {
         "heading": heading,
