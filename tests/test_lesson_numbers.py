@@ -531,6 +531,8 @@ def _symmetric_geometry(preset):
 @pytest.mark.parametrize("preset", ["lesson_prolate", "lesson_oblate"])
 def test_invariant_cones_and_sense_of_precession_from_the_run(preset):
     (body, space, nut), (psi_dot, phi_dot, omega_dot) = _symmetric_geometry(preset)
+    h_N = _run(preset).h_N  # the space cone's axis is fixed in space
+    assert np.linalg.norm(h_N - h_N[0], axis=-1).max() < 1e-9 * np.linalg.norm(h_N[0])
     v = lesson_values(load_scenario(preset))
     # Both cones keep their half-angles: the body cone about z, the space cone about h_N.
     for series, name in ((body, "omega_axis_angle_deg"), (space, "omega_h_angle_deg")):
@@ -592,3 +594,28 @@ def test_cross_coning_drift_of_the_standard_method():
         ref = propagate_scenario(s.replace(step=step))
         drift = math.degrees(float(rotation_angle_between(std.q[-1], ref.q[-1])))
         assert drift == pytest.approx(quoted, rel=0.05), step
+
+
+@pytest.mark.parametrize(
+    ("preset", "k"), [("lesson_separatrix_major_side", 2), ("lesson_separatrix_minor_side", 0)]
+)
+def test_invariant_period_grows_logarithmically_towards_the_separatrix(preset, k):
+    """The separatrix answers' claim: shrinking the nudge tenfold, again and again, adds the
+    same time to the flip period each time (the period grows like ln(1/|s|)), measured on
+    propagated runs (the spacing of ω2's zero crossings)."""
+    assert "logarithmically" in load_scenario("lesson_separatrix_major_side").lesson.answer
+    s = load_scenario(preset)
+    w = np.asarray(s.omega0_B)
+    periods, distances = [], []
+    for scale in (1.0, 0.1, 0.01):
+        nudged = w.copy()
+        nudged[k] *= scale
+        run_s = s.replace(omega0_B=nudged, duration=400.0)
+        run = propagate_scenario(run_s)
+        z = _crossings(run.t, run.omega_B[:, 1])
+        periods.append(float(np.mean(np.diff(z))))
+        distances.append(abs(lesson_values(run_s, names=["separatrix_distance"])[
+            "separatrix_distance"]))  # fmt: skip
+    step1, step2 = periods[1] - periods[0], periods[2] - periods[1]
+    assert distances[1] == pytest.approx(distances[0] / 100.0, rel=0.02)  # s ~ nudge^2
+    assert step1 > 0.0 and step2 == pytest.approx(step1, rel=0.05)
