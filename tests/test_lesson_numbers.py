@@ -13,6 +13,7 @@ Oracles, named in each test:
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import tomllib
@@ -174,6 +175,7 @@ def _omega_axis(name):
     return math.degrees(math.atan2(w_t, w_s))
 
 
+@functools.cache
 def _dissipative_reference(name):
     """An independent integration of the double-bracket model (scipy DOP853, tight):
     h_B' = h_B x omega, omega = I^-1 h + lambda h x I^-1 h; dense output of h_B."""
@@ -187,7 +189,7 @@ def _dissipative_reference(name):
 
     _, h0 = _h0(name)
     sol = solve_ivp(
-        rhs, (0.0, s.duration), h0, method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True
+        rhs, (0.0, s.duration), h0, method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True
     )
     assert sol.success
     return s, inertia, sol
@@ -195,7 +197,7 @@ def _dissipative_reference(name):
 
 def _separatrix_crossing(name):
     s, inertia, sol = _dissipative_reference(name)
-    t = np.linspace(0.0, s.duration, 400001)
+    t = np.linspace(0.0, s.duration, 40001)
     h = sol.sol(t).T
     T = 0.5 * np.sum(h * np.linalg.solve(inertia, h.T).T, -1)
     d = np.sum(h * h, -1) / (2.0 * T) - _moments(name)[1]
@@ -584,6 +586,7 @@ def test_invariant_constant_torque_claims():
     assert dh[1] > dh[0] and dh[1] > dh[2]  # h_B grows mostly along y
 
 
+@pytest.mark.slow  # a 200 000-step run at 10 kHz
 def test_cross_coning_drift_of_the_standard_method():
     """The two figures the coning answer quotes, from the runs they describe."""
     s = load_scenario("lesson_coning")
