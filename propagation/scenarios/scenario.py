@@ -73,11 +73,11 @@ and its options are checked at load time by ``propagation.scenarios.rate_profile
 Shipped presets (``propagation/scenarios/presets/*.toml``, each commented with its physics and
 sources):
 ``seed_torque_free`` (the default, Vincenzi sec. 3), ``seed_constant_torque`` (section 4),
-``dzhanibekov``, ``axisymmetric_spinner``, ``patera_table2_case3`` (Patera Table 2) and
-``pure_coning`` (Patera sec. 5, eqs. 49-51); and the lesson presets ``lesson_*`` (each with a
-``[lesson]``): spins about the major, intermediate and minor axes, the two sides of the
-separatrix, prolate and oblate axisymmetric bodies, Explorer 1's dissipation, and the
-constant-torque and coning cases of the two source documents.
+``dzhanibekov`` (with a ``[lesson]``), ``axisymmetric_spinner``, ``patera_table2_case3``
+(Patera Table 2) and ``pure_coning`` (Patera sec. 5, eqs. 49-51); and the lesson presets
+``lesson_*`` (each with a ``[lesson]``): spins about the major, intermediate and minor axes,
+the two sides of the separatrix, prolate and oblate axisymmetric bodies, Explorer 1's
+dissipation, and the constant-torque and coning cases of the two source documents.
 """
 
 from __future__ import annotations
