@@ -11,7 +11,10 @@
 * ``Lesson`` folder: the current scenario's ``[lesson]`` (:mod:`propagation.scenarios.lessons`): its
   title, what to look at, the question, and the answer behind a "Show answer" button. It is
   replaced when a preset or file loads, and says "edited from <preset>" once the scenario was
-  edited (the lesson was written for the preset's values).
+  edited (the lesson's words were written for the preset's values). Its numbers are
+  placeholders filled from the scenario on screen and, once computed, its run
+  (:func:`propagation.analysis.lesson_values.filled_lesson`); an answer already shown stays
+  shown when the run's numbers fill in.
 
 :func:`add_lesson_panel` and :func:`add_dissipation_panel` only lay the controls out (called
 from :func:`viewer.panels.gui.build_gui`); :class:`LessonController` (created by the session) wires
@@ -26,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from attitude_lab.propagation.analysis.lesson_values import filled_lesson
 from attitude_lab.propagation.scenarios.scenario import Scenario
 from attitude_lab.viewer.compute.settings import format_number, parse_number
 from attitude_lab.viewer.compute.text import Markdown, md, sanitize_markdown
@@ -154,25 +158,32 @@ def add_dissipation_panel(gui: Any, panel: LessonPanel) -> LessonPanel:
     return panel
 
 
-def lesson_markdown(scenario: Scenario, *, origin: str, edited: bool) -> dict[str, Markdown]:
+def lesson_markdown(
+    scenario: Scenario, *, origin: str, edited: bool, trajectory: Any | None = None
+) -> dict[str, Markdown]:
     """The markdown of each part of the Lesson folder for ``scenario``.
 
     Keys ``heading``, ``text``, ``question``, ``answer`` (empty strings when the scenario has
     no lesson but ``text``, which then says so). ``origin`` is what the scenario was loaded
-    as (a preset or a file's name); ``edited`` adds the "edited from" context.
+    as (a preset or a file's name); ``edited`` adds the "edited from" context. The lesson's
+    placeholders are filled from ``scenario`` and, for the run quantities, ``trajectory`` (its
+    run; ``None`` while it is computed) by
+    :func:`propagation.analysis.lesson_values.filled_lesson`: plain text, escaped where it is
+    shown.
 
     The lesson comes from a file (an upload, a results map's run): its title and ``origin``
     are shown as literal text, its text, question and answer keep their markdown formatting
     but no HTML, link or image (:func:`viewer.compute.text.sanitize_markdown`).
     """
-    lesson = scenario.lesson
+    lesson = filled_lesson(scenario, trajectory)
     if lesson is None:
         return {k: Markdown(_NO_LESSON if k == "text" else "") for k in _PARTS}
     heading = md("### {title}", title=lesson.title or origin)
     if edited:
         heading = md(
-            "{heading}\n\n*Edited from {origin}: the lesson below was written for the preset's "
-            "values; reload the preset to see what it describes.*",
+            "{heading}\n\n*Edited from {origin}: the numbers below are this scenario's own, but "
+            "the words were written for the preset's values; reload the preset to see what it "
+            "describes.*",
             heading=heading,
             origin=origin,
         )
@@ -209,6 +220,7 @@ class LessonController:
         self._dissipation_text = "0"
         self._dissipation_value = 0.0
         self.answer_shown = False
+        self._lesson: object = None  # the lesson (template) shown
 
     def wire(self) -> None:
         """Attach the callbacks (user changes only: programmatic sets have no client)."""
@@ -251,10 +263,13 @@ class LessonController:
         p.answer.visible = self.answer_shown
         p.answer_button.label = LESSON_LABELS["hide_answer" if self.answer_shown else "show_answer"]
 
-    def show(self, scenario: Scenario, *, origin: str, edited: bool) -> None:
+    def show(
+        self, scenario: Scenario, *, origin: str, edited: bool, trajectory: Any | None = None
+    ) -> None:
         """Show ``scenario``'s lesson and dissipation (only the parts that changed are sent).
 
-        A new lesson starts with its answer hidden.
+        ``trajectory``: the run of ``scenario`` once computed (fills the lesson's run
+        quantities). A new lesson starts with its answer hidden.
         """
         p = self.panel
         if p is None:
@@ -269,9 +284,11 @@ class LessonController:
             position = dissipation_to_slider(float(scenario.dissipation))
             if p.dissipation_slider.value != position:
                 p.dissipation_slider.value = position
-        parts = lesson_markdown(scenario, origin=origin, edited=edited)
-        if parts["answer"] != self._shown.get("answer"):
+        parts = lesson_markdown(scenario, origin=origin, edited=edited, trajectory=trajectory)
+        # A new lesson hides its answer; its numbers filling in (the run arrived) do not.
+        if scenario.lesson != self._lesson or not parts["answer"]:
             self.toggle_answer(False)
+        self._lesson = scenario.lesson
         for key in ("heading", "text", "question", "answer"):
             if self._shown.get(key) != parts[key]:
                 getattr(p, key).content = parts[key]
