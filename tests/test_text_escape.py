@@ -180,12 +180,16 @@ def test_published_script_json_cannot_end_or_change_the_script_element():
 def _payload_scenario() -> str:
     """The seed scenario with a payload in its name and every part of its lesson."""
     p = XSS_PAYLOADS
+
+    def literal(text: str) -> str:  # braces are placeholder syntax in a lesson: doubled
+        return json.dumps(text.replace("{", "{{").replace("}", "}}"))
+
     lesson = (
         "\n[lesson]\n"
-        f"title = {json.dumps(p[2])}\n"
-        f"text = {json.dumps(' '.join(p[:6]) + chr(10) * 2 + '![x](/etc/hostname.png)')}\n"
-        f"question = {json.dumps(' '.join(p[6:12]))}\n"
-        f"answer = {json.dumps(' '.join(p[12:]))}\n"
+        f"title = {literal(p[2])}\n"
+        f"text = {literal(' '.join(p[:6]) + chr(10) * 2 + '![x](/etc/hostname.png)')}\n"
+        f"question = {literal(' '.join(p[6:12]))}\n"
+        f"answer = {literal(' '.join(p[12:]))}\n"
     )
     body = preset_text("seed_torque_free").replace("duration = ", "duration = 20.0 # ", 1)
     body = body.replace('name = "seed_torque_free"', f"name = {json.dumps(p[1])}", 1)
