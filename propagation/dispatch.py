@@ -62,6 +62,7 @@ __all__ = [
     "estimate_work",
     "magnitude_problems",
     "method_options",
+    "preflight",
     "propagate",
     "resolve_method",
     "run_problem",
@@ -327,7 +328,7 @@ def estimate_work(
     return finish_estimate(inputs, METHODS[method].cost(inputs))
 
 
-def _preflight(
+def preflight(
     problem: Problem,
     entry: Method,
     kwargs: Mapping[str, Any],
@@ -335,7 +336,8 @@ def _preflight(
     estimate: WorkEstimate | None,
 ) -> None:
     """Refuse at once a run whose estimated work is hopelessly over its limit (methods whose
-    entry asks for it); ``estimate``, when given, is the caller's and is not recomputed.
+    entry asks for it) with :class:`WorkLimitExceeded`; ``estimate``, when given, is the
+    caller's and is not recomputed (:func:`propagation.batch.propagate_many` calls it per body).
     ``kwargs`` are the method's keywords as it will get them (options and tolerances)."""
     if not entry.preflight:
         return
@@ -469,7 +471,7 @@ def run_problem(
                 raise ValueError(f"{name} must be a positive number; got {value}")
             kwargs[name] = value
     # after the tolerances are merged: the estimate prices the run at the tolerances it gets
-    _preflight(problem, entry, kwargs, max_steps, estimate)
+    preflight(problem, entry, kwargs, max_steps, estimate)
     run = entry.run
     for name, value in (("max_steps", max_steps), ("cancel", cancel)):
         if value is not None and _accepts(run, name):

@@ -38,6 +38,8 @@ LAYERS: tuple[str, ...] = (
     "attitude_lab.propagation.core",
     "attitude_lab.propagation.methods",
     "attitude_lab.propagation.dispatch",
+    # many bodies per call through the dispatcher's own checks (propagate_many)
+    "attitude_lab.propagation.batch",
     "attitude_lab.propagation.io",
     "attitude_lab.propagation.scenarios",
     # the analyses reduce propagated scenarios (metrics.scenario_metrics); no scenario imports them
