@@ -23,8 +23,9 @@ kernels at once, and it would compile a second copy of each kernel whose results
 to be shown equal again. The default ``workers=1`` runs in the calling thread (a Dask task
 already runs in one of a pool's threads).
 
-A bad body does not stop the batch: it gets a status (:data:`STATUS_NAMES`) and a message
-naming the body and the field (``"inertia_B[3]: ..."``), and the other bodies finish.
+A bad body does not stop the batch: it gets a status (:data:`STATUS_NAMES`) and, at its
+index, the message ``propagate`` would raise for it (naming the field, ``"inertia_B[3]:
+..."`` for :func:`propagate_many`'s arrays), and the other bodies finish.
 Cancellation stops the whole batch with
 :class:`~propagation.core.limits.PropagationCancelled`, like ``propagate`` (nothing partial).
 
@@ -40,7 +41,7 @@ import itertools
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -78,6 +79,7 @@ __all__ = [
     "BatchResult",
     "BodyRun",
     "propagate_many",
+    "propagate_problems",
 ]
 
 #: The compiled methods a batch can run: name -> (kernel, chunk work units, default rtol/atol).
@@ -108,7 +110,8 @@ class BodyRun:
     thread's scratch arrays, valid only during the call (copy what must outlive it).
     ``inertia_B`` (3, 3) [kg m^2]; ``torque_B`` ``None`` or the constant (3,) [N m];
     ``figures`` the finishing pass's (``max_quat_norm_error``, ``percent_variation_T``,
-    ``percent_variation_h``, ``h_N_drift``); ``n_steps`` accepted steps.
+    ``percent_variation_h``, ``h_N_drift``); ``n_steps`` accepted steps; ``wall_time_s`` the
+    kernel's wall time [s].
     """
 
     index: int
@@ -119,6 +122,7 @@ class BodyRun:
     torque_B: NDArray[np.float64] | None
     figures: Mapping[str, float]
     n_steps: int
+    wall_time_s: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +130,8 @@ class BatchResult:
     """What :func:`propagate_many` returns for ``B`` bodies on the output times ``t`` (N,).
 
     status (B,) int: :data:`STATUS_NAMES`; messages (B,): ``""`` for a body that ran, else
-    why not (naming the body and the field). q (B, N, 4), omega_B (B, N, 3): the samples
+    why not (the message ``propagate`` would raise, naming the field). q (B, N, 4),
+    omega_B (B, N, 3): the samples
     (``None`` unless ``keep_samples``; rows of bodies that did not run are NaN).
     q_final (B, 4), omega_final (B, 3): the last sample (NaN where the body did not run).
     n_steps, n_rejected, n_fev (B,) int (-1 where it did not run); wall_time_s (B,): the
@@ -286,8 +291,6 @@ def propagate_many(
             f"method: a batch runs a compiled kernel, one of {', '.join(BATCH_METHODS)}; "
             f"got {method!r}"
         )
-    kernel, chunk_work = BATCH_METHODS[method]
-    entry = get_method(method)
     try:
         ndim = np.ndim(inertia_B)
     except (TypeError, ValueError):
@@ -310,11 +313,112 @@ def propagate_many(
             raw = np.broadcast_to(raw, (n_bodies, 3))
         torque_arr = np.ascontiguousarray(_batch_array(raw, "torque_B", (n_bodies, 3)))
     grid = time_grid(t=t, duration=duration, step=step)
+
+    def build(i: int) -> Problem:
+        inertia = validate_inertia(inertia_arr[i], name=f"inertia_B[{i}]")
+        omega0 = validate_vector(omega_arr[i], name=f"omega0_B[{i}]")
+        q_init = initial_quaternion(q0=None if q_arr is None else q_arr[i])
+        torque = None
+        if torque_arr is not None:
+            torque = validate_vector(torque_arr[i], name=f"torque_B[{i}]")
+            torque = None if not np.any(torque) else torque
+        for name, message in magnitude_problems(inertia, omega0, torque, grid[-1] - grid[0]):
+            raise ValueError(f"{name}[{i}]: {message}")
+        return Problem(grid, q_init, omega0, inertia, torque)
+
+    return _run_many(
+        build,
+        n_bodies,
+        grid,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        cancel=cancel,
+        keep_samples=keep_samples,
+        reducer=reducer,
+        workers=workers,
+        torque_arr=torque_arr,
+    )
+
+
+def propagate_problems(
+    problems: Sequence[Problem],
+    *,
+    method: str = "rk45",
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_steps: int | None = None,
+    cancel: CancelToken | None = None,
+    keep_samples: bool = True,
+    reducer: Callable[[BodyRun], Mapping[str, Any]] | None = None,
+    workers: int = 1,
+) -> BatchResult:
+    """:func:`propagate_many` on already validated :class:`Problem` s (e.g. scenarios'
+    :meth:`~propagation.scenarios.scenario.Scenario.to_problem`), as
+    :func:`~propagation.dispatch.run_problem` is ``propagate`` without the validation.
+
+    All problems must share the output times (``ValueError`` otherwise) and have a constant
+    or no torque. Body ``i`` equals ``run_problem(problems[i], method=..., rtol=..., ...)``.
+    """
+    if not problems:
+        raise ValueError("problems: give at least one Problem")
+    grid = problems[0].t
+    for i, p in enumerate(problems):
+        if p.t.shape != grid.shape or not np.array_equal(p.t, grid):
+            raise ValueError(f"problems[{i}]: every problem of a batch must share the times t")
+        if callable(p.torque_B):
+            raise ValueError(f"problems[{i}]: a callable torque cannot run in the compiled kernel")
+    torques = np.array(
+        [np.zeros(3) if p.torque_B is None else np.asarray(p.torque_B) for p in problems]
+    )
+    return _run_many(
+        lambda i: problems[i],
+        len(problems),
+        grid,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        cancel=cancel,
+        keep_samples=keep_samples,
+        reducer=reducer,
+        workers=workers,
+        torque_arr=torques if np.any(torques) else None,
+    )
+
+
+def _run_many(
+    build: Callable[[int], Problem],
+    n_bodies: int,
+    grid: NDArray[np.float64],
+    *,
+    method: str,
+    rtol: float | None,
+    atol: float | None,
+    max_steps: int | None,
+    cancel: CancelToken | None,
+    keep_samples: bool,
+    reducer: Callable[[BodyRun], Mapping[str, Any]] | None,
+    workers: int,
+    torque_arr: NDArray[np.float64] | None,
+) -> BatchResult:
+    """The batch loop: ``build(i)`` is body ``i``'s Problem (a ValueError: the body is invalid)."""
+    if method not in BATCH_METHODS:
+        raise ValueError(
+            f"method: a batch runs a compiled kernel, one of {', '.join(BATCH_METHODS)}; "
+            f"got {method!r}"
+        )
+    kernel, chunk_work = BATCH_METHODS[method]
+    entry = get_method(method)
     rtol_v = _tolerance(rtol, rk45.DEFAULT_RTOL, "rtol")
     atol_v = _tolerance(atol, rk45.DEFAULT_ATOL, "atol")
     # what run_problem hands the estimate: only the tolerances the caller gave
-    given = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
-    given = {k: (rtol_v if k == "rtol" else atol_v) for k in given}
+    given: dict[str, float] = {}
+    if rtol is not None:
+        given["rtol"] = rtol_v
+    if atol is not None:
+        given["atol"] = atol_v
     if max_steps is not None:
         resolve_max_steps(max_steps)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -338,17 +442,11 @@ def propagate_many(
     def run_body(i: int) -> None:
         stage = STATUS_INVALID
         try:
-            inertia = validate_inertia(inertia_arr[i], name=f"inertia_B[{i}]")
+            problem = build(i)
+            inertia = problem.inertia_B
             inertia_run[i] = inertia
-            omega0 = validate_vector(omega_arr[i], name=f"omega0_B[{i}]")
-            q_init = initial_quaternion(q0=None if q_arr is None else q_arr[i])
-            torque = None
-            if torque_arr is not None:
-                torque = validate_vector(torque_arr[i], name=f"torque_B[{i}]")
-                torque = None if not np.any(torque) else torque
-            for name, message in magnitude_problems(inertia, omega0, torque, grid[-1] - grid[0]):
-                raise ValueError(f"{name}[{i}]: {message}")
-            problem = Problem(grid, q_init, omega0, inertia, torque)
+            q_init = problem.q0
+            torque = problem.torque_B if isinstance(problem.torque_B, np.ndarray) else None
             stage = STATUS_LIMIT
             preflight(problem, entry, given, max_steps, None)
             stage = STATUS_FAILED
@@ -377,15 +475,23 @@ def propagate_many(
             if reducer is not None:
                 reduced[i] = reducer(
                     BodyRun(
-                        i, grid, result.q, result.omega_B, inertia, torque, figs, result.n_steps
+                        i,
+                        grid,
+                        result.q,
+                        result.omega_B,
+                        inertia,
+                        torque,
+                        figs,
+                        result.n_steps,
+                        float(wall[i]),
                     )
                 )
         except WorkLimitExceeded as exc:
             status[i] = STATUS_LIMIT
-            messages[i] = f"body {i}: {exc}"
+            messages[i] = " ".join(str(exc).split())
         except (ValueError, ArithmeticError) as exc:
             status[i] = stage if stage != STATUS_LIMIT else STATUS_INVALID
-            messages[i] = f"body {i}: {' '.join(str(exc).split())}"
+            messages[i] = " ".join(str(exc).split())
         if status[i] != STATUS_OK:
             q_final[i] = np.nan
             w_final[i] = np.nan

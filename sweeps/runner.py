@@ -40,7 +40,18 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from attitude_lab.propagation.analysis.metrics import METRIC_COLUMNS, scenario_metrics
+from attitude_lab.propagation.analysis.fused_metrics import array_metrics
+from attitude_lab.propagation.analysis.metrics import (
+    METRIC_COLUMNS,
+    reference_trajectory,
+    scenario_metrics,
+)
+from attitude_lab.propagation.batch import (
+    BATCH_METHODS,
+    STATUS_OK,
+    BodyRun,
+    propagate_problems,
+)
 from attitude_lab.propagation.core.atomic import atomic_path
 from attitude_lab.propagation.scenarios.scenario import Scenario, ScenarioError
 from attitude_lab.sweeps.spec import SweepPlan, apply_parameters
@@ -131,6 +142,13 @@ def run_batch(
     reopens its run without the sweep file (the app's results map); null when the parameters
     make no valid scenario.
 
+    The runs a compiled kernel can do together (:func:`_batchable`: ``rk45``/``dop853``, no
+    prescribed rates, rigid, no method options) go through
+    :func:`propagation.batch.propagate_problems` in groups of equal method, tolerances and
+    times, each reduced by :func:`propagation.analysis.fused_metrics.array_metrics` without a
+    Trajectory: the same numbers as :func:`~propagation.analysis.metrics.scenario_metrics`
+    (tests/test_sweeps_run.py). The others run one by one through ``scenario_metrics``.
+
     A run that cannot be done (an invalid parameter combination, a work limit, a method that
     cannot do the scenario) gets ``status = "error: ..."`` and null metrics; the batch goes on.
     """
@@ -140,27 +158,117 @@ def run_batch(
     cols["status"] = []
     cols.update({m: [] for m in (*metrics, "run_time_s")})
     cols[SCENARIO_COLUMN] = []
-    for index, run_id, params in rows:
+    results: list[tuple[str, dict[str, Any]]] = [("", {})] * len(rows)
+    scenarios: list[Scenario | None] = [None] * len(rows)
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    build_s = [0.0] * len(rows)
+    texts: list[str | None] = [None] * len(rows)
+    for k, (_index, _run_id, params) in enumerate(rows):
+        start = time.perf_counter()
+        try:
+            scenario = apply_parameters(base, params)
+            texts[k] = scenario.to_toml()
+        except (ScenarioError, ValueError, ArithmeticError) as exc:
+            elapsed = {"run_time_s": time.perf_counter() - start}
+            results[k] = ("error: " + " ".join(str(exc).split()), elapsed)
+            continue
+        scenarios[k] = scenario
+        build_s[k] = time.perf_counter() - start
+        if _batchable(scenario):
+            key = (scenario.method, scenario.rtol, scenario.atol, scenario.duration, scenario.step)
+            groups.setdefault(key, []).append(k)
+        else:
+            results[k] = _one_run(scenario, metrics, start)
+    for (method, rtol, atol, _duration, _step), members in groups.items():
+        for k, result in zip(
+            members,
+            _batch_runs([scenarios[k] for k in members], metrics, method, rtol, atol),
+            strict=True,
+        ):
+            status, values = result
+            values["run_time_s"] = values.get("run_time_s", 0.0) + build_s[k]
+            results[k] = (status, values)
+    for k, (index, run_id, params) in enumerate(rows):
         cols["run"].append(int(index))
         cols["run_id"].append(run_id)
         cols["batch"].append(int(batch))
         for n in names:
             cols[n].append(params[n])
-        start = time.perf_counter()
-        text = None
-        try:
-            scenario = apply_parameters(base, params)
-            text = scenario.to_toml()
-            values = scenario_metrics(scenario, names=metrics)
-            status = "ok"
-        except (ScenarioError, ValueError, ArithmeticError) as exc:
-            values = {"run_time_s": time.perf_counter() - start}
-            status = "error: " + " ".join(str(exc).split())
+        status, values = results[k]
         cols["status"].append(status)
         for m in (*metrics, "run_time_s"):
             cols[m].append(values.get(m))
-        cols[SCENARIO_COLUMN].append(text)
+        cols[SCENARIO_COLUMN].append(texts[k])
     return cols
+
+
+def _one_run(scenario: Scenario, metrics: tuple[str, ...], start: float) -> tuple[str, dict]:
+    """``(status, values)`` of one run through :func:`scenario_metrics` (the per-run path)."""
+    try:
+        return "ok", scenario_metrics(scenario, names=metrics)
+    except (ScenarioError, ValueError, ArithmeticError) as exc:
+        return "error: " + " ".join(str(exc).split()), {"run_time_s": time.perf_counter() - start}
+
+
+def _batchable(scenario: Scenario) -> bool:
+    """True when the scenario's run is :func:`propagate_problems`' (a compiled kernel on
+    Euler's equations with a constant or no torque, rigid, without method options)."""
+    return (
+        scenario.method in BATCH_METHODS
+        and scenario.kinematics is None
+        and float(scenario.dissipation) == 0.0
+        and not scenario.options
+    )
+
+
+def _batch_runs(
+    scenarios: list[Any],
+    metrics: tuple[str, ...],
+    method: str,
+    rtol: float | None,
+    atol: float | None,
+) -> list[tuple[str, dict[str, Any]]]:
+    """``(status, values)`` per scenario, through one :func:`propagate_problems` call."""
+    wanted = set(metrics)
+    attitude = bool(wanted & {"attitude_error_max_deg", "attitude_error_final_deg"})
+
+    def reduce(body: BodyRun) -> dict[str, Any]:
+        start = time.perf_counter()
+        ref_q = None
+        if attitude:
+            try:
+                ref_q = reference_trajectory(scenarios[body.index]).q
+            except ValueError:
+                ref_q = None  # no reference for this scenario: the error columns stay nan
+        values = array_metrics(
+            body.t,
+            body.q,
+            body.omega_B,
+            body.inertia_B,
+            torque_B=body.torque_B,
+            names=metrics,
+            reference_q=ref_q,
+            diagnostics={"wall_time_s": body.wall_time_s, "n_steps": body.n_steps},
+        )
+        values["run_time_s"] = body.wall_time_s + (time.perf_counter() - start)
+        return values
+
+    batch = propagate_problems(
+        [s.to_problem() for s in scenarios],
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        keep_samples=False,
+        reducer=reduce,
+    )
+    out: list[tuple[str, dict[str, Any]]] = []
+    for i in range(len(scenarios)):
+        reduced = batch.reduced[i]
+        if batch.status[i] == STATUS_OK and reduced is not None:
+            out.append(("ok", dict(reduced)))
+        else:
+            out.append(("error: " + batch.messages[i], {"run_time_s": 0.0}))
+    return out
 
 
 # --------------------------------------------------------------------------------------------

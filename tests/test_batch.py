@@ -99,7 +99,7 @@ def test_invariant_bad_bodies_reported_by_index_others_finish() -> None:
         STATUS_INVALID,
         STATUS_OK,
     ]
-    assert batch.messages[1].startswith("body 1: inertia_B[1]")
+    assert batch.messages[1].startswith("inertia_B[1]")
     assert "omega0_B[3]" in batch.messages[3] and "finite" in batch.messages[3]
     assert "inertia_B[4]" in batch.messages[4]
     assert np.all(np.isnan(batch.q_final[[1, 3, 4]]))

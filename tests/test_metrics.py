@@ -93,10 +93,12 @@ def test_cross_final_rate_and_attitude_error_against_closed_form():
     assert m["wall_time_s"] > 0 and m["n_steps"] > 0 and m["run_time_s"] >= m["wall_time_s"]
 
 
-def test_invariant_torqued_reference_is_rk45_and_energy_grows():
+def test_invariant_torqued_reference_is_dop853_and_energy_grows():
     s = load_scenario("seed_constant_torque").replace(duration=100.0)
     ref = reference_trajectory(s)
-    assert ref.method == "rk45"
+    # the app's reference (viewer.compute.reference): DOP853 at rtol 1e-13, atol 1e-14
+    assert ref.method == "dop853"
+    assert (ref.diagnostics["rtol"], ref.diagnostics["atol"]) == (1e-13, 1e-14)
     m = scenario_metrics(s, names=["T_rel_error", "attitude_error_max_deg"])
     traj_T = ref.T
     assert m["T_rel_error"] == pytest.approx(

@@ -27,8 +27,11 @@ Columns (:data:`METRIC_COLUMNS`; name, kind, meaning):
   ``q`` and a reference run's on the same output times
   (:func:`propagation.core.quaternion.rotation_angle_between`), largest and last. The reference
   (:func:`reference_trajectory`): the closed form (method ``"exact"``) when the scenario is
-  torque-free, else the compiled ``rk45`` at ``rtol = atol = 1e-13``
-  (:data:`REFERENCE_RTOL`). A run that *is* its reference has error 0 by construction.
+  torque-free, else the compiled ``dop853`` at ``rtol = 1e-13``, ``atol = 1e-14``
+  (:data:`REFERENCE_RTOL`, :data:`REFERENCE_ATOL`: the app's reference, docs/app.md; an
+  8th-order run at these tolerances is far more accurate than the default ``rk45`` run and
+  takes a fraction of its time); a prescribed rate history: ``rk45`` at ``rtol = atol =
+  1e-13``. A run that *is* its reference has error 0 by construction.
 * ``wall_time_s``: the propagator's wall time (``Trajectory.diagnostics``); ``n_steps``: its
   accepted steps (or closed-form evaluations).
 
@@ -48,10 +51,13 @@ import numpy as np
 from attitude_lab.propagation.analysis.stability import FAMILY_NAMES, stability_readout
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.dispatch import run_problem
 from attitude_lab.propagation.scenarios.scenario import Scenario, propagate_scenario
 
 __all__ = [
     "METRIC_COLUMNS",
+    "REFERENCE_ATOL",
+    "REFERENCE_METHOD",
     "REFERENCE_RTOL",
     "check_metric_names",
     "reference_trajectory",
@@ -59,8 +65,11 @@ __all__ = [
     "trajectory_metrics",
 ]
 
-#: Tolerances of the ``rk45`` reference for a torqued scenario (the torque-free one is exact).
+#: Method and tolerances of the reference for a torqued scenario (the torque-free one is
+#: exact): those of the app's reference (viewer.compute.reference).
+REFERENCE_METHOD = "dop853"
 REFERENCE_RTOL = 1e-13
+REFERENCE_ATOL = 1e-14
 
 #: column -> (kind, meaning); kind is ``"str"``, ``"int"`` or ``"float"``.
 METRIC_COLUMNS: Mapping[str, tuple[str, str]] = {
@@ -179,14 +188,26 @@ def reference_trajectory(scenario: Scenario) -> Trajectory:
     """The reference run of ``scenario`` on its own output times, for the attitude error.
 
     Torque-free and no prescribed rates: the closed form (``method="exact"``, Jacobi elliptic
-    functions, :mod:`propagation.methods.exact`). Otherwise the compiled ``rk45`` at
-    ``rtol = atol = REFERENCE_RTOL`` (no method options). ``ValueError`` when neither applies
-    (e.g. a prescribed rate profile that ``rk45`` cannot follow).
+    functions, :mod:`propagation.methods.exact`). A torque and no prescribed rates: the
+    compiled ``dop853`` (:data:`REFERENCE_METHOD`) at ``rtol = REFERENCE_RTOL``, ``atol =
+    REFERENCE_ATOL``. A prescribed rate history: ``rk45`` at ``rtol = atol = REFERENCE_RTOL``
+    (no method options). ``ValueError`` when none applies (e.g. a prescribed rate profile that
+    ``rk45`` cannot follow).
     """
     torque = scenario.torque_B
     torque_free = torque is None or not np.any(np.asarray(torque))
     if torque_free and scenario.kinematics is None:
         return propagate_scenario(scenario, method="exact", rtol=None, atol=None, options={})
+    if scenario.kinematics is None:
+        # run_problem on the scenario's Problem: propagate_scenario with these overrides
+        # would re-validate a replaced scenario (valid by construction) for the same run.
+        return run_problem(
+            scenario.to_problem(),
+            method=REFERENCE_METHOD,
+            rtol=REFERENCE_RTOL,
+            atol=REFERENCE_ATOL,
+            options={},
+        )
     return propagate_scenario(
         scenario, method="rk45", rtol=REFERENCE_RTOL, atol=REFERENCE_RTOL, options={}
     )

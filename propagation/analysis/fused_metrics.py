@@ -1,0 +1,208 @@
+"""The sweep metrics of :mod:`propagation.analysis.metrics` from raw arrays, in fused passes.
+
+:func:`propagation.analysis.metrics.trajectory_metrics` reduces a
+:class:`~propagation.core.trajectory.Trajectory` through the whole stability readout
+(:func:`~propagation.analysis.stability.stability_readout`: osculating periods, predicted flip
+times and ``1 - m`` at every sample, which no metric column uses) and through the trajectory's
+lazily derived series. :func:`array_metrics` computes the same columns from the arrays a
+:func:`propagation.batch.propagate_many` reducer receives, without a Trajectory:
+
+* one compiled pass over the samples (:func:`_series_pass`) for ``T_rel_error`` and
+  ``h_rel_error`` (the very operations of :func:`propagation.core.derived.derived_series`, so
+  the same floats), ``nutation_max_deg`` (triaxial bodies: the angle of ``h`` from the axis its
+  family circles, :mod:`propagation.analysis.stability`'s definition) and the attitude errors
+  (the operations of :func:`propagation.core.quaternion.rotation_angle_between`);
+* the stability readout of the first and last samples only (``family``,
+  ``separatrix_distance`` and their ``_final`` twins; ``flip_period_predicted_s``, the closed
+  form :func:`propagation.methods.exact.flip_period` at the first sample);
+* :func:`~propagation.analysis.stability.measure_flips` on the samples, only when a flip column
+  is asked for.
+
+A non-triaxial body (axisymmetric, spherical: its nutation is measured from a principal
+*plane*) falls back to :func:`~propagation.analysis.metrics.trajectory_metrics` on a
+Trajectory built from the arrays. tests/test_fused_metrics.py checks every column against
+:func:`~propagation.analysis.metrics.trajectory_metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+from attitude_lab.propagation.analysis.metrics import (
+    check_metric_names,
+    trajectory_metrics,
+)
+from attitude_lab.propagation.analysis.stability import (
+    DEFAULT_SEPARATRIX_RTOL,
+    FAMILY_NAMES,
+    measure_flips,
+    stability_readout,
+)
+from attitude_lab.propagation.core.dynamics import principal_axes
+from attitude_lab.propagation.core.jit import njit
+from attitude_lab.propagation.core.trajectory import Trajectory
+from numpy.typing import NDArray
+
+__all__ = ["array_metrics"]
+
+_FLIPS = {"flip_period_measured_s", "flip_count"}
+_ENDS = {
+    "family",
+    "family_final",
+    "separatrix_distance",
+    "separatrix_distance_final",
+    "flip_period_predicted_s",
+}
+_ATTITUDE = {"attitude_error_max_deg", "attitude_error_final_deg"}
+
+
+@njit(cache=True, nogil=True)
+def _series_pass(
+    q, omega, inertia, axes, moments, sep_tol, q_ref, has_ref, out
+):  # pragma: no cover - compiled
+    """``out`` (5,) = ``[max |T/T0 - 1|, max ||h|/|h0| - 1|, max nutation [rad], max attitude
+    error [rad], last attitude error [rad]]`` over the samples (errors 0 without a reference).
+
+    ``T`` and ``|h|`` as :func:`propagation.core.derived._derived` computes them; the nutation
+    of a triaxial body as ``stability._nutation`` (``D = |h|^2 / (2T)`` against ``I2``; on the
+    separatrix the nearest axis); the attitude error as ``quat_angle(q ⊗ q_ref^-1)``.
+    """
+    n = q.shape[0]
+    i1, i2, i3 = moments[0], moments[1], moments[2]
+    t0 = 0.0
+    h0 = 0.0
+    t_err = 0.0
+    h_err = 0.0
+    nut = 0.0
+    att = 0.0
+    last = 0.0
+    for i in range(n):
+        wx, wy, wz = omega[i, 0], omega[i, 1], omega[i, 2]
+        hx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
+        hy = inertia[1, 0] * wx + inertia[1, 1] * wy + inertia[1, 2] * wz
+        hz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
+        energy = 0.5 * (wx * hx + wy * hy + wz * hz)
+        hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if i == 0:
+            t0 = energy
+            h0 = hn
+        e = abs(energy / t0 - 1.0)
+        if e > t_err:
+            t_err = e
+        e = abs(hn / h0 - 1.0)
+        if e > h_err:
+            h_err = e
+        # h in the principal frame, h_P = (omega_B . axes[:, k]) I_k
+        d = hn * hn / (2.0 * energy) - i2
+        best = math.inf
+        pick = -1.0
+        for k in range(3):
+            a = abs((wx * axes[0, k] + wy * axes[1, k] + wz * axes[2, k]) * moments[k])
+            ang = math.atan2(math.sqrt(max(hn * hn - a * a, 0.0)), a)
+            if ang < best:
+                best = ang
+            if (k == 2 and d > 0.0) or (k == 0 and d <= 0.0):
+                pick = ang
+        if abs(d) <= sep_tol * (i3 - i1):
+            pick = best  # the separatrix: the nearest axis
+        if pick > nut:
+            nut = pick
+        if has_ref:
+            # q ⊗ conj(r): vec = qw rv' + rw' qv + qv x rv', w = qw rw' - qv . rv', rv' = -rv
+            qx, qy, qz, qw = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+            rx, ry, rz, rw = -q_ref[i, 0], -q_ref[i, 1], -q_ref[i, 2], q_ref[i, 3]
+            vx = (qw * rx + rw * qx) + (qy * rz - qz * ry)
+            vy = (qw * ry + rw * qy) + (qz * rx - qx * rz)
+            vz = (qw * rz + rw * qz) + (qx * ry - qy * rx)
+            w = qw * rw - ((qx * rx + qy * ry) + qz * rz)
+            s = math.sqrt((vx * vx + vy * vy) + vz * vz)
+            last = 2.0 * math.atan2(s, abs(w))
+            if last > att:
+                att = last
+    out[0] = t_err
+    out[1] = h_err
+    out[2] = nut
+    out[3] = att
+    out[4] = last
+
+
+def array_metrics(
+    t: NDArray[np.float64],
+    q: NDArray[np.float64],
+    omega_B: NDArray[np.float64],
+    inertia_B: NDArray[np.float64],
+    *,
+    torque_B: NDArray[np.float64] | None = None,
+    names: Iterable[str] | None = None,
+    reference_q: NDArray[np.float64] | None = None,
+    diagnostics: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The metric columns ``names`` (default all) of a finished run, from its arrays.
+
+    ``t`` (N,) [s], ``q`` (N, 4) unit and sign-continuous, ``omega_B`` (N, 3) [rad/s],
+    ``inertia_B`` (3, 3) [kg m^2], ``torque_B`` ``None`` or a constant (3,) [N m];
+    ``reference_q`` (N, 4) the reference run's attitudes on the same times (the attitude
+    errors are ``nan`` without it); ``diagnostics`` supplies ``wall_time_s`` and ``n_steps``.
+    Returns what :func:`propagation.analysis.metrics.trajectory_metrics` returns for the same
+    run (module docstring). ``ValueError`` as it raises (a body at rest: ``T = 0``).
+    """
+    cols = check_metric_names(names)
+    wanted = set(cols)
+    diag = dict(diagnostics or {})
+    moments, axes = principal_axes(inertia_B)
+    # The first and last samples' readout: the body's kind, the refusal of T = 0, and the
+    # columns of the ends (the closed-form flip period only when it is asked for).
+    ends = stability_readout(
+        omega_B=omega_B[[0, -1]], inertia_B=inertia_B, t=t[[0, -1]], measure=False,
+        torque_B=torque_B, predict="flip_period_predicted_s" in wanted,
+    )  # fmt: skip
+    triaxial = ends.body == "triaxial"
+    if not triaxial:
+        traj = Trajectory(
+            t=t, q=q, omega_B=omega_B, inertia_B=inertia_B, method="", diagnostics=diag,
+            torque_B=torque_B,
+        )  # fmt: skip
+        ref = None
+        if reference_q is not None:
+            ref = Trajectory(t=t, q=reference_q, omega_B=omega_B, inertia_B=inertia_B, method="")
+        return trajectory_metrics(traj, names=cols, reference=ref)
+    out: dict[str, Any] = {}
+    series = np.zeros(5)
+    has_ref = reference_q is not None
+    if has_ref and np.asarray(reference_q).shape != q.shape:
+        raise ValueError("reference: must be sampled at the same times as the run")
+    _series_pass(
+        np.ascontiguousarray(q),
+        np.ascontiguousarray(omega_B),
+        np.ascontiguousarray(inertia_B, dtype=np.float64),
+        np.ascontiguousarray(axes),
+        np.ascontiguousarray(moments),
+        DEFAULT_SEPARATRIX_RTOL,
+        np.ascontiguousarray(reference_q if has_ref else q),
+        has_ref,
+        series,
+    )
+    if wanted & _ENDS:
+        out["family"] = FAMILY_NAMES[int(ends.family[0])]
+        out["family_final"] = FAMILY_NAMES[int(ends.family[-1])]
+        out["separatrix_distance"] = float(ends.separatrix_distance[0])
+        out["separatrix_distance_final"] = float(ends.separatrix_distance[-1])
+        out["flip_period_predicted_s"] = float(ends.predicted_flip_period_s)
+    if "nutation_max_deg" in wanted:
+        out["nutation_max_deg"] = math.degrees(float(series[2]))
+    if wanted & _FLIPS:
+        meas = measure_flips(t, omega_B, inertia_B, torque_B=torque_B)
+        out["flip_period_measured_s"] = float(meas.period_s)
+        out["flip_count"] = int(meas.n_crossings)
+    if "omega_final_rad_s" in wanted:
+        out["omega_final_rad_s"] = float(np.linalg.norm(omega_B[-1]))
+    out["T_rel_error"] = float(series[0])
+    out["h_rel_error"] = float(series[1])
+    out["attitude_error_max_deg"] = math.degrees(float(series[3])) if has_ref else math.nan
+    out["attitude_error_final_deg"] = math.degrees(float(series[4])) if has_ref else math.nan
+    out["wall_time_s"] = float(diag.get("wall_time_s", math.nan))
+    out["n_steps"] = int(diag.get("n_steps", -1))
+    return {k: out[k] for k in cols}
