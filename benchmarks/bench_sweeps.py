@@ -41,8 +41,14 @@ if str(ROOT) not in sys.path:  # run as a script from a checkout
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from _common import print_load  # noqa: E402  (this folder: the load line)
+from attitude_lab.propagation.analysis.fused_metrics import array_metrics  # noqa: E402
+from attitude_lab.propagation.analysis.metrics import (  # noqa: E402
+    reference_trajectory,
+    scenario_metrics,
+)
+from attitude_lab.propagation.batch import propagate_problems  # noqa: E402
 from attitude_lab.sweeps.runner import local_cluster, read_results, run_batch, run_sweep  # noqa: E402
-from attitude_lab.sweeps.spec import build_plan, load_sweep_text  # noqa: E402
+from attitude_lab.sweeps.spec import apply_parameters, build_plan, load_sweep_text  # noqa: E402
 
 SEED_SWEEP = """
 base = "seed_torque_free"
@@ -73,6 +79,123 @@ def _noop(x: int) -> int:
 
 def _cores() -> int:
     return max(1, len(os.sched_getaffinity(0)))
+
+
+def _clock() -> tuple[float, float]:
+    return time.process_time(), time.perf_counter()
+
+
+def _since(c: tuple[float, float]) -> tuple[float, float]:
+    """(CPU seconds of this process, wall seconds) since ``c``."""
+    return time.process_time() - c[0], time.perf_counter() - c[1]
+
+
+def dispersion(n: int) -> None:
+    """The seed dispersion example (examples/sweeps/seed_dispersion.toml, ``n`` runs, default
+    metrics): a serial loop of propagate() + metrics (``scenario_metrics`` per run, the per-run
+    path) against one ``run_batch`` call (the batch kernel and the fused metrics), the cost of
+    each part of a run, and the same runs through local Dask clusters of 1 and ``cores``
+    worker threads (batches of the sweep's default size)."""
+    from dask.distributed import Client
+
+    text = (ROOT / "examples/sweeps/seed_dispersion.toml").read_text(encoding="utf-8")
+    text = text.replace("samples = 500", f"samples = {n}")
+    spec = load_sweep_text(text, base_dir=ROOT / "examples/sweeps")
+    plan = build_plan(spec)
+    base, metrics = spec.base, spec.metrics
+    rows = [r for b in range(plan.n_batches) for r in plan.batch(b)]
+    run_batch(base, rows[:2], metrics, 0)  # numba cache load, imports
+    scenario_metrics(apply_parameters(base, rows[0][2]), names=metrics)
+    cores = _cores()
+    print(f"seed dispersion (examples/sweeps), {n} runs, default metrics (all), {cores} cores")
+
+    c = _clock()
+    for _, _, params in rows:
+        scenario_metrics(apply_parameters(base, params), names=metrics)
+    loop_cpu, loop_wall = _since(c)
+    c = _clock()
+    cols = run_batch(base, rows, metrics, 0)
+    batch_cpu, batch_wall = _since(c)
+    assert all(st == "ok" for st in cols["status"]), cols["status"]
+    print(
+        f"  serial loop propagate()+metrics  {n / loop_cpu:6.1f} runs/s per core (CPU)  "
+        f"{n / loop_wall:6.1f} runs/s wall   1.00x"
+    )
+    print(
+        f"  run_batch (batch kernel, fused)  {n / batch_cpu:6.1f} runs/s per core (CPU)  "
+        f"{n / batch_wall:6.1f} runs/s wall   {loop_cpu / batch_cpu:.2f}x (CPU), "
+        f"{loop_wall / batch_wall:.2f}x (wall)"
+    )
+
+    # What a run costs, part by part (CPU per run).
+    scenarios = [apply_parameters(base, p) for _, _, p in rows]
+    c = _clock()
+    result = propagate_problems(
+        [sc.to_problem() for sc in scenarios], rtol=base.rtol, atol=base.atol, keep_samples=True
+    )
+    prop = _since(c)[0] / n
+    c = _clock()
+    refs = [reference_trajectory(sc).q for sc in scenarios]
+    ref = _since(c)[0] / n
+    assert result.q is not None and result.omega_B is not None
+    parts = [("propagation (propagate_problems, rk45)", prop), ("reference (dop853/exact)", ref)]
+
+    def metric_cost(names: list[str]) -> float:
+        c = _clock()
+        for i, sc in enumerate(scenarios):
+            array_metrics(
+                result.t, result.q[i], result.omega_B[i], result.inertia_B[i],
+                torque_B=sc.torque_B, names=names, reference_q=refs[i],
+            )  # fmt: skip
+        return _since(c)[0] / n
+
+    parts.append(("all default metrics (array_metrics)", metric_cost(list(metrics))))
+    groups = {
+        "family, separatrix distance (ends)": ["family", "separatrix_distance"],
+        "flip period predicted (exact.flip_period)": ["flip_period_predicted_s"],
+        "flip period measured, flip count": ["flip_period_measured_s", "flip_count"],
+        "nutation, conservation, attitude errors (one pass)": [
+            "nutation_max_deg",
+            "T_rel_error",
+            "attitude_error_max_deg",
+        ],  # fmt: skip
+        "final rate, wall time, steps": ["omega_final_rad_s", "n_steps"],
+    }
+    for label, names in groups.items():
+        parts.append((f"  {label}", metric_cost(names)))
+    total = batch_cpu / n
+    print(f"  cost per run (CPU), of {total * 1e3:.2f} ms per run in run_batch:")
+    for label, sec in parts:
+        print(f"    {label:52s} {sec * 1e3:7.3f} ms  {sec / total * 100:5.1f} %")
+
+    # Dask: the same plan through local clusters of 1 and `cores` worker threads.
+    walls: dict[int, float] = {}
+    for workers in sorted({1, cores}):
+        cluster = local_cluster("threads", workers)
+        client = Client(cluster, set_as_default=False)
+        client.run(run_batch, base, rows[:1], metrics, 0)
+        tmp = Path(tempfile.mkdtemp(prefix="bench-sweeps-disp-"))
+        try:
+            c = _clock()
+            run_sweep(plan, tmp / "r.parquet", scheduler=cluster.scheduler_address)
+            walls[workers] = _since(c)[1]
+        finally:
+            client.close()
+            cluster.close()
+            shutil.rmtree(tmp, ignore_errors=True)
+    one = walls[1]
+    print(
+        f"  Dask, 1 worker thread: {n / one:6.1f} runs/s wall; overhead "
+        f"{(one / batch_wall - 1) * 100:+.0f} % of run_batch's wall time "
+        f"(batches of {plan.batch_size})"
+    )
+    if cores > 1:
+        print(
+            f"  Dask, {cores} worker threads: {n / walls[cores] / cores:6.1f} runs/s/core wall; "
+            f"{one / walls[cores]:.2f}x one worker; {loop_wall / walls[cores]:.2f}x the serial "
+            "loop"
+        )
+    print_load("after the dispersion")
 
 
 def throughput(n: int, batch: int) -> None:
@@ -184,13 +307,18 @@ def main() -> None:
     ap.add_argument("--memory-runs", type=int, default=10_000)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--dispersion-runs", type=int, default=500)
+    ap.add_argument("--only-dispersion", action="store_true")
     args = ap.parse_args()
     print_load()
     if args.quick:
-        args.runs, args.memory_runs = 60, 2000
+        args.runs, args.memory_runs, args.dispersion_runs = 60, 2000, 60
     import logging
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
+    dispersion(args.dispersion_runs)
+    if args.only_dispersion:
+        return
     throughput(args.runs, args.batch)
     if not args.skip_memory:
         ours = memory(args.memory_runs)

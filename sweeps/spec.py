@@ -39,9 +39,10 @@ number dropped is reported, e.g. the corner of a ratio grid outside the inertia 
 a *random* draw outside is redrawn, at most :data:`MAX_REDRAWS` times, else the file is
 refused naming the dispersed keys.
 
-Default ``batch_size``: ``ceil(runs / 200)`` clamped to ``[1, 50]``: some 200 tasks, enough to
+Default ``batch_size``: ``ceil(runs / 100)`` clamped to ``[1, 100]``: some 100 tasks, enough to
 keep a cluster busy and balanced while each task stays long against dask's per-task overhead
-(benchmarks/bench_sweeps.py).
+(a few ms of CPU per task; benchmarks/bench_sweeps.py), and a task's runs go through the
+batch kernel together (:func:`propagation.batch.propagate_problems`).
 """
 
 from __future__ import annotations
@@ -684,7 +685,7 @@ def build_plan(spec: SweepSpec) -> SweepPlan:
         row = {k: (v[i] if isinstance(v[i], str) else float(v[i]).hex()) for k, v in cols.items()}
         text = json.dumps([spec.digest, i, row], sort_keys=True)
         ids[i] = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
-    batch = spec.batch_size or int(min(50, max(1, math.ceil(n / 200))))
+    batch = spec.batch_size or int(min(100, max(1, math.ceil(n / 100))))
     plan = SweepPlan(spec, cols, ids, batch, tuple(notes))
     try:  # the first run's scenario, so a structural mistake shows before any work
         apply_parameters(spec.base, plan.run_params(0))

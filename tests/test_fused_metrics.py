@@ -80,3 +80,23 @@ def test_cross_array_metrics_axisymmetric_body() -> None:
         array_metrics(traj.t, traj.q, traj.omega_B, traj.inertia_B, diagnostics=traj.diagnostics),
         trajectory_metrics(traj),
     )
+
+
+def test_cross_array_metrics_body_at_rest_refused_alike() -> None:
+    traj = propagate(inertia_B=SEED_INERTIA, omega0_B=[0.0, 0.0, 0.0], duration=2.0, step=0.5)
+    with pytest.raises(ValueError, match="T = 0") as oracle:
+        trajectory_metrics(traj)
+    with pytest.raises(ValueError, match="T = 0") as fused:
+        array_metrics(traj.t, traj.q, traj.omega_B, traj.inertia_B)
+    assert str(fused.value) == str(oracle.value)
+
+
+def test_cross_array_metrics_minor_axis_spin() -> None:
+    # a spin near the minor axis (x of the seed body's 893.6 kg m^2 principal axis)
+    traj = propagate(inertia_B=SEED_INERTIA, omega0_B=[0.02, 0.01, 0.3], duration=300.0, step=0.2)
+    fused = array_metrics(
+        traj.t, traj.q, traj.omega_B, traj.inertia_B, diagnostics=traj.diagnostics
+    )
+    oracle = trajectory_metrics(traj)
+    assert oracle["family"] == "minor"
+    _check(fused, oracle)

@@ -36,14 +36,21 @@ from attitude_lab.propagation.analysis.metrics import (
     trajectory_metrics,
 )
 from attitude_lab.propagation.analysis.stability import (
+    DEFAULT_AXISYM_RTOL,
     DEFAULT_SEPARATRIX_RTOL,
     FAMILY_NAMES,
-    measure_flips,
-    stability_readout,
+    MIN_CROSSINGS,
+    body_kind,
+    polhode_family,
 )
-from attitude_lab.propagation.core.dynamics import principal_axes
+from attitude_lab.propagation.core.dynamics import (
+    angular_momentum_B,
+    kinetic_energy,
+    principal_axes,
+)
 from attitude_lab.propagation.core.jit import njit
 from attitude_lab.propagation.core.trajectory import Trajectory
+from attitude_lab.propagation.methods.exact import classify_motion
 from numpy.typing import NDArray
 
 __all__ = ["array_metrics"]
@@ -63,8 +70,9 @@ _ATTITUDE = {"attitude_error_max_deg", "attitude_error_final_deg"}
 def _series_pass(
     q, omega, inertia, axes, moments, sep_tol, q_ref, has_ref, out
 ):  # pragma: no cover - compiled
-    """``out`` (5,) = ``[max |T/T0 - 1|, max ||h|/|h0| - 1|, max nutation [rad], max attitude
-    error [rad], last attitude error [rad]]`` over the samples (errors 0 without a reference).
+    """``out`` (6,) = ``[max |T/T0 - 1|, max ||h|/|h0| - 1|, max nutation [rad], max attitude
+    error [rad], last attitude error [rad], min T]`` over the samples (errors 0 without a
+    reference).
 
     ``T`` and ``|h|`` as :func:`propagation.core.derived._derived` computes them; the nutation
     of a triaxial body as ``stability._nutation`` (``D = |h|^2 / (2T)`` against ``I2``; on the
@@ -79,6 +87,7 @@ def _series_pass(
     nut = 0.0
     att = 0.0
     last = 0.0
+    t_min = math.inf
     for i in range(n):
         wx, wy, wz = omega[i, 0], omega[i, 1], omega[i, 2]
         hx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
@@ -86,6 +95,10 @@ def _series_pass(
         hz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
         energy = 0.5 * (wx * hx + wy * hy + wz * hz)
         hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if not energy > t_min:
+            t_min = energy
+        if not energy > 0.0:
+            break  # T = 0 (or NaN): D is undefined, the caller refuses the run
         if i == 0:
             t0 = energy
             h0 = hn
@@ -127,6 +140,75 @@ def _series_pass(
     out[2] = nut
     out[3] = att
     out[4] = last
+    out[5] = t_min
+
+
+@njit(cache=True, nogil=True)
+def _hermite_root(t0, t1, y0, y1, d0, d1):  # pragma: no cover - compiled
+    """``stability._hermite_roots`` for one bracket: 60 bisections of the cubic Hermite
+    interpolant on ``[t0, t1]`` (``y0 y1 < 0``), the bracket's midpoint."""
+    dt = t1 - t0
+    m0 = d0 * dt
+    m1 = d1 * dt
+    lo = 0.0
+    hi = 1.0
+    p_lo = y0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        s2 = mid * mid
+        s3 = s2 * mid
+        p_mid = (
+            (2 * s3 - 3 * s2 + 1) * y0
+            + (s3 - 2 * s2 + mid) * m0
+            + (-2 * s3 + 3 * s2) * y1
+            + (s3 - s2) * m1
+        )
+        if np.sign(p_mid) == np.sign(p_lo):
+            lo = mid
+            p_lo = p_mid
+        else:
+            hi = mid
+    return t0 + dt * 0.5 * (lo + hi)
+
+
+@njit(cache=True, nogil=True)
+def _flip_pass(t, omega, inertia, inv_inertia, torque, e2, times):  # pragma: no cover - compiled
+    """Zero crossings of ``w2 = e2 . omega_B`` into ``times``; returns their number.
+
+    :func:`propagation.analysis.stability.measure_flips` in one pass: every sign change
+    between successive non-zero samples; adjacent samples are bracketed by the cubic Hermite
+    interpolant with slopes ``e2 . omega_dot`` (Euler's equations), a run of exact zeros
+    gives its middle sample.
+    """
+    k = 0
+    prev = -1
+    y_prev = 0.0
+    d_prev = 0.0
+    for i in range(t.shape[0]):
+        wx, wy, wz = omega[i, 0], omega[i, 1], omega[i, 2]
+        y = wx * e2[0] + wy * e2[1] + wz * e2[2]
+        if y == 0.0:
+            continue
+        hx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
+        hy = inertia[1, 0] * wx + inertia[1, 1] * wy + inertia[1, 2] * wz
+        hz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
+        rx = torque[0] - (wy * hz - wz * hy)
+        ry = torque[1] - (wz * hx - wx * hz)
+        rz = torque[2] - (wx * hy - wy * hx)
+        ax = inv_inertia[0, 0] * rx + inv_inertia[0, 1] * ry + inv_inertia[0, 2] * rz
+        ay = inv_inertia[1, 0] * rx + inv_inertia[1, 1] * ry + inv_inertia[1, 2] * rz
+        az = inv_inertia[2, 0] * rx + inv_inertia[2, 1] * ry + inv_inertia[2, 2] * rz
+        d = ax * e2[0] + ay * e2[1] + az * e2[2]
+        if prev >= 0 and (y > 0.0) != (y_prev > 0.0):
+            if i == prev + 1:
+                times[k] = _hermite_root(t[prev], t[i], y_prev, y, d_prev, d)
+            else:
+                times[k] = t[(prev + i) // 2]
+            k += 1
+        prev = i
+        y_prev = y
+        d_prev = d
+    return k
 
 
 def array_metrics(
@@ -153,13 +235,7 @@ def array_metrics(
     wanted = set(cols)
     diag = dict(diagnostics or {})
     moments, axes = principal_axes(inertia_B)
-    # The first and last samples' readout: the body's kind, the refusal of T = 0, and the
-    # columns of the ends (the closed-form flip period only when it is asked for).
-    ends = stability_readout(
-        omega_B=omega_B[[0, -1]], inertia_B=inertia_B, t=t[[0, -1]], measure=False,
-        torque_B=torque_B, predict="flip_period_predicted_s" in wanted,
-    )  # fmt: skip
-    triaxial = ends.body == "triaxial"
+    triaxial = body_kind(moments, DEFAULT_AXISYM_RTOL) == "triaxial"
     if not triaxial:
         traj = Trajectory(
             t=t, q=q, omega_B=omega_B, inertia_B=inertia_B, method="", diagnostics=diag,
@@ -170,7 +246,7 @@ def array_metrics(
             ref = Trajectory(t=t, q=reference_q, omega_B=omega_B, inertia_B=inertia_B, method="")
         return trajectory_metrics(traj, names=cols, reference=ref)
     out: dict[str, Any] = {}
-    series = np.zeros(5)
+    series = np.zeros(6)
     has_ref = reference_q is not None
     if has_ref and np.asarray(reference_q).shape != q.shape:
         raise ValueError("reference: must be sampled at the same times as the run")
@@ -185,18 +261,43 @@ def array_metrics(
         has_ref,
         series,
     )
+    if not series[5] > 0.0:  # the readout's refusal (also NaN)
+        raise ValueError(
+            "omega_B: kinetic energy T = 0 (zero rate); D = h^2/(2T) and the axis family "
+            "are undefined for a body at rest"
+        )
     if wanted & _ENDS:
-        out["family"] = FAMILY_NAMES[int(ends.family[0])]
-        out["family_final"] = FAMILY_NAMES[int(ends.family[-1])]
-        out["separatrix_distance"] = float(ends.separatrix_distance[0])
-        out["separatrix_distance_final"] = float(ends.separatrix_distance[-1])
-        out["flip_period_predicted_s"] = float(ends.predicted_flip_period_s)
+        # The stability readout's own operations on the first and last samples only.
+        ends = omega_B[[0, -1]]
+        energy = kinetic_energy(ends, inertia_B)
+        h = np.linalg.norm(angular_momentum_B(ends, inertia_B), axis=-1)
+        fam, dist, _ = polhode_family(
+            h * h / (2.0 * energy), moments, "triaxial", DEFAULT_SEPARATRIX_RTOL
+        )
+        out["family"] = FAMILY_NAMES[int(fam[0])]
+        out["family_final"] = FAMILY_NAMES[int(fam[-1])]
+        out["separatrix_distance"] = float(dist[0])
+        out["separatrix_distance_final"] = float(dist[-1])
+    if "flip_period_predicted_s" in wanted:
+        info = classify_motion(inertia_B, omega_B[0], axisym_rtol=DEFAULT_AXISYM_RTOL)
+        out["flip_period_predicted_s"] = float(info["flip_period_s"])
     if "nutation_max_deg" in wanted:
         out["nutation_max_deg"] = math.degrees(float(series[2]))
     if wanted & _FLIPS:
-        meas = measure_flips(t, omega_B, inertia_B, torque_B=torque_B)
-        out["flip_period_measured_s"] = float(meas.period_s)
-        out["flip_count"] = int(meas.n_crossings)
+        inertia = np.ascontiguousarray(inertia_B, dtype=np.float64)
+        times = np.empty(t.shape[0])
+        k = _flip_pass(
+            np.ascontiguousarray(t),
+            np.ascontiguousarray(omega_B),
+            inertia,
+            np.linalg.inv(inertia),
+            np.zeros(3) if torque_B is None else np.asarray(torque_B, dtype=np.float64),
+            np.ascontiguousarray(axes[:, 1]),
+            times,
+        )
+        period = (times[k - 1] - times[0]) / (k - 1) if k >= MIN_CROSSINGS else math.nan
+        out["flip_period_measured_s"] = float(period)
+        out["flip_count"] = int(k)
     if "omega_final_rad_s" in wanted:
         out["omega_final_rad_s"] = float(np.linalg.norm(omega_B[-1]))
     out["T_rel_error"] = float(series[0])

@@ -67,8 +67,10 @@ __all__ = [
     "MIN_CROSSINGS",
     "FlipMeasurement",
     "StabilityReadout",
+    "body_kind",
     "effective_inertia",
     "measure_flips",
+    "polhode_family",
     "predicted_flip_times",
     "stability_readout",
 ]
@@ -113,7 +115,9 @@ def _times(t: ArrayLike, n: int) -> NDArray[np.float64]:
     return tt
 
 
-def _body_kind(moments: NDArray[np.float64], rtol: float) -> str:
+def body_kind(moments: NDArray[np.float64], rtol: float = DEFAULT_AXISYM_RTOL) -> str:
+    """``"triaxial"``, ``"oblate"``, ``"prolate"`` or ``"spherical"`` for sorted ``moments``
+    (3,) [kg m^2]: two moments within ``rtol * I3`` count as equal."""
     i1, i2, i3 = (float(x) for x in moments)
     tol = rtol * i3
     if i3 - i1 <= tol:
@@ -342,7 +346,7 @@ def measure_flips(
     if count < 2:
         raise ValueError(f"min_crossings must be an integer >= 2; got {min_crossings!r}")
     moments, axes = principal_axes(inertia)
-    if _body_kind(moments, float(axisym_rtol)) != "triaxial":
+    if body_kind(moments, float(axisym_rtol)) != "triaxial":
         return FlipMeasurement(
             np.empty(0),
             0,
@@ -476,10 +480,11 @@ class StabilityReadout:
         return out
 
 
-def _family(
-    D: NDArray, moments: NDArray, kind: str, sep_rtol: float
+def polhode_family(
+    D: NDArray, moments: NDArray, kind: str, sep_rtol: float = DEFAULT_SEPARATRIX_RTOL
 ) -> tuple[NDArray, NDArray, NDArray]:
-    """``family``, ``s`` and ``1 - m`` per sample (module docstring)."""
+    """``family``, ``s`` and ``1 - m`` per sample (module docstring) of the effective inertia
+    ``D`` (N,) [kg m^2], sorted ``moments`` (3,) and the body's :func:`body_kind`."""
     i1, i2, i3 = (float(x) for x in moments)
     if kind == "spherical":
         nan = np.full(D.shape, math.nan)
@@ -625,8 +630,8 @@ def stability_readout(
     inertia = validate_inertia(inertia_B, name="inertia_B")
     T, h, D = effective_inertia(omega, inertia)
     moments, axes = principal_axes(inertia)
-    kind = _body_kind(moments, ax_rtol)
-    fam, s, m1 = _family(D, moments, kind, sep_rtol)
+    kind = body_kind(moments, ax_rtol)
+    fam, s, m1 = polhode_family(D, moments, kind, sep_rtol)
     w_P = omega @ axes
     h_P = w_P * moments
     nut, nut_axis = _nutation(h_P, fam, kind)
