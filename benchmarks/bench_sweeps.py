@@ -1,8 +1,17 @@
-"""Throughput, per-task overhead and client memory of ``sweeps`` (issue 11), all in one run.
+"""Throughput, per-task overhead and client memory of ``sweeps`` (issues 11, 22), in one run.
 
 Run: ``.venv/bin/python benchmarks/bench_sweeps.py [--runs 200] [--memory-runs 10000]``
 (about 2 minutes on 2 cores; ``--quick`` uses 60 runs and a 2000-run memory sweep).
 
+0. The seed dispersion example (``examples/sweeps/seed_dispersion.toml``, default metrics; 500
+   runs, 60 with ``--quick``): runs per second per core (CPU time of this process, and wall
+   time) of a serial loop of propagate() + metrics (``scenario_metrics`` per run) and of one
+   ``run_batch`` call (the batch kernel ``propagate_problems`` and the fused
+   ``array_metrics``), with their ratio; the propagation alone, ``propagate()`` per body
+   against ``propagate_problems`` (one and ``cores`` threads); the CPU cost per run of the
+   propagation, the reference and each metric group; the same plan through local Dask
+   clusters of 1 and ``cores`` worker threads (default batch size), and the overhead of the
+   one-worker cluster over ``run_batch``. ``--only-dispersion`` stops after it.
 1. Throughput in runs per second per core for the seed scenario (Vincenzi sec. 3 torque-free
    case, 1000 s at 0.1 s, ``rk45``), each run reduced to every metric of
    ``propagation.analysis.metrics`` (so each run also evaluates the closed-form reference for the
@@ -47,6 +56,7 @@ from attitude_lab.propagation.analysis.metrics import (  # noqa: E402
     scenario_metrics,
 )
 from attitude_lab.propagation.batch import propagate_problems  # noqa: E402
+from attitude_lab.propagation.scenarios.scenario import propagate_scenario  # noqa: E402
 from attitude_lab.sweeps.runner import local_cluster, read_results, run_batch, run_sweep  # noqa: E402
 from attitude_lab.sweeps.spec import apply_parameters, build_plan, load_sweep_text  # noqa: E402
 
@@ -127,12 +137,29 @@ def dispersion(n: int) -> None:
         f"{loop_wall / batch_wall:.2f}x (wall)"
     )
 
-    # What a run costs, part by part (CPU per run).
+    # The propagation alone: propagate() per body against one batch call (no metrics).
     scenarios = [apply_parameters(base, p) for _, _, p in rows]
+    problems = [sc.to_problem() for sc in scenarios]
     c = _clock()
-    result = propagate_problems(
-        [sc.to_problem() for sc in scenarios], rtol=base.rtol, atol=base.atol, keep_samples=True
+    for sc in scenarios:
+        propagate_scenario(sc)
+    one_cpu, one_wall = _since(c)
+    c = _clock()
+    propagate_problems(problems, rtol=base.rtol, atol=base.atol, keep_samples=False)
+    many_cpu, many_wall = _since(c)
+    c = _clock()
+    propagate_problems(problems, rtol=base.rtol, atol=base.atol, keep_samples=False, workers=cores)
+    threads_wall = _since(c)[1]
+    print(
+        f"  propagation only: propagate() per body {n / one_cpu:6.1f} bodies/s per core (CPU); "
+        f"propagate_problems {n / many_cpu:6.1f} ({one_cpu / many_cpu:.2f}x); wall-time "
+        f"speed-up of {cores} threads: {one_wall / threads_wall:.2f}x over propagate() per "
+        f"body, {many_wall / threads_wall:.2f}x over one thread"
     )
+
+    # What a run costs, part by part (CPU per run).
+    c = _clock()
+    result = propagate_problems(problems, rtol=base.rtol, atol=base.atol, keep_samples=True)
     prop = _since(c)[0] / n
     c = _clock()
     refs = [reference_trajectory(sc).q for sc in scenarios]

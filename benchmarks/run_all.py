@@ -106,7 +106,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     ),
     Benchmark(
         "bench_sweeps.py",
-        "sweep throughput: serial, local threads, local processes; client memory",
+        "sweeps: seed dispersion batch vs a serial loop, metric costs, Dask; throughput; memory",
         quick=("--quick", "--skip-memory"),
     ),
     Benchmark(

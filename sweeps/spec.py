@@ -39,10 +39,11 @@ number dropped is reported, e.g. the corner of a ratio grid outside the inertia 
 a *random* draw outside is redrawn, at most :data:`MAX_REDRAWS` times, else the file is
 refused naming the dispersed keys.
 
-Default ``batch_size``: ``ceil(runs / 100)`` clamped to ``[1, 100]``: some 100 tasks, enough to
-keep a cluster busy and balanced while each task stays long against dask's per-task overhead
-(a few ms of CPU per task; benchmarks/bench_sweeps.py), and a task's runs go through the
-batch kernel together (:func:`propagation.batch.propagate_problems`).
+Default ``batch_size``: ``ceil(runs / 100)`` clamped to ``[10, 100]`` (all the runs when fewer
+than 10): some 100 tasks, enough to keep a cluster busy and balanced, and at least 10 runs per
+task so that dask's per-task overhead (a few ms of CPU, about half a seed run) stays a few
+percent of a task (benchmarks/bench_sweeps.py); a task's runs go through the batch kernel
+together (:func:`propagation.batch.propagate_problems`).
 """
 
 from __future__ import annotations
@@ -685,7 +686,7 @@ def build_plan(spec: SweepSpec) -> SweepPlan:
         row = {k: (v[i] if isinstance(v[i], str) else float(v[i]).hex()) for k, v in cols.items()}
         text = json.dumps([spec.digest, i, row], sort_keys=True)
         ids[i] = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
-    batch = spec.batch_size or int(min(100, max(1, math.ceil(n / 100))))
+    batch = spec.batch_size or int(min(100, max(min(10, n), math.ceil(n / 100))))
     plan = SweepPlan(spec, cols, ids, batch, tuple(notes))
     try:  # the first run's scenario, so a structural mistake shows before any work
         apply_parameters(spec.base, plan.run_params(0))
