@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(ROOT))
 
+import attitude_lab.propagation.analysis.metrics as metrics_module  # noqa: E402
 import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from _common import print_load  # noqa: E402  (this folder: the load line)
@@ -123,6 +124,17 @@ def dispersion(n: int) -> None:
     for _, _, params in rows:
         scenario_metrics(apply_parameters(base, params), names=metrics)
     loop_cpu, loop_wall = _since(c)
+    # The same loop with the per-run reference of before issue 22 (rk45 at rtol = atol = 1e-13).
+    saved = (metrics_module.REFERENCE_METHOD, metrics_module.REFERENCE_ATOL)
+    metrics_module.REFERENCE_METHOD = "rk45"
+    metrics_module.REFERENCE_ATOL = metrics_module.REFERENCE_RTOL
+    try:
+        c = _clock()
+        for _, _, params in rows:
+            scenario_metrics(apply_parameters(base, params), names=metrics)
+        old_cpu, old_wall = _since(c)
+    finally:
+        metrics_module.REFERENCE_METHOD, metrics_module.REFERENCE_ATOL = saved
     c = _clock()
     cols = run_batch(base, rows, metrics, 0)
     batch_cpu, batch_wall = _since(c)
@@ -132,9 +144,14 @@ def dispersion(n: int) -> None:
         f"{n / loop_wall:6.1f} runs/s wall   1.00x"
     )
     print(
+        f"  the same, rk45 reference (before) {n / old_cpu:6.1f} runs/s per core (CPU)  "
+        f"{n / old_wall:6.1f} runs/s wall   {loop_cpu / old_cpu:.2f}x"
+    )
+    print(
         f"  run_batch (batch kernel, fused)  {n / batch_cpu:6.1f} runs/s per core (CPU)  "
         f"{n / batch_wall:6.1f} runs/s wall   {loop_cpu / batch_cpu:.2f}x (CPU), "
-        f"{loop_wall / batch_wall:.2f}x (wall)"
+        f"{loop_wall / batch_wall:.2f}x (wall); {old_cpu / batch_cpu:.2f}x (CPU) the loop "
+        "with the rk45 reference"
     )
 
     # The propagation alone: propagate() per body against one batch call (no metrics).

@@ -17,10 +17,12 @@ from attitude_lab.propagation.batch import (
     STATUS_LIMIT,
     STATUS_OK,
     propagate_many,
+    propagate_problems,
 )
 from attitude_lab.propagation.core.limits import PropagationCancelled
 from attitude_lab.propagation.dispatch import propagate
 from attitude_lab.propagation.methods import rk45
+from attitude_lab.propagation.scenarios.scenario import load_scenario, propagate_scenario
 
 from tests.oracles import SEED_INERTIA, SEED_OMEGA0, SEED_Q0
 
@@ -171,3 +173,15 @@ def test_invariant_malformed_batch_names_the_argument() -> None:
         kwargs.update(extra)
         with pytest.raises(ValueError, match=message):
             propagate_many(**kwargs)
+
+
+def test_cross_propagate_problems_equals_propagate_scenario() -> None:
+    scenarios = [
+        load_scenario("seed_torque_free").replace(duration=30.0),
+        load_scenario("seed_constant_torque").replace(duration=30.0),
+    ]
+    batch = propagate_problems([s.to_problem() for s in scenarios])
+    for i, s in enumerate(scenarios):
+        _assert_same(batch, i, propagate_scenario(s))
+    with pytest.raises(ValueError, match=r"problems\[1\]: every problem of a batch must share"):
+        propagate_problems([scenarios[0].to_problem(), scenarios[1].replace(step=0.5).to_problem()])
