@@ -10,7 +10,8 @@ lazily derived series. :func:`array_metrics` computes the same columns from the 
 * one compiled pass over the samples (:func:`_series_pass`) for ``T_rel_error`` and
   ``h_rel_error`` (the very operations of :func:`propagation.core.derived.derived_series`, so
   the same floats), ``nutation_max_deg`` (triaxial bodies: the angle of ``h`` from the axis its
-  family circles, :mod:`propagation.analysis.stability`'s definition) and the attitude errors
+  family circles, :mod:`propagation.analysis.stability`'s definition; the largest found by
+  comparing tangents, one ``atan2`` per run instead of three per sample) and the attitude errors
   (the operations of :func:`propagation.core.quaternion.rotation_angle_between`);
 * the stability readout of the first and last samples only (``family``,
   ``separatrix_distance`` and their ``_final`` twins; ``flip_period_predicted_s``, the closed
@@ -84,9 +85,12 @@ def _series_pass(
     h0 = 0.0
     t_err = 0.0
     h_err = 0.0
-    nut = 0.0
-    att = 0.0
-    last = 0.0
+    y_nut = 0.0  # the largest nutation so far is atan2(y_nut, a_nut): 0 to start
+    a_nut = 1.0
+    s_att = 0.0  # the largest attitude error so far is 2 atan2(s_att, w_att): 0 to start
+    w_att = 1.0
+    s_last = 0.0
+    w_last = 1.0
     t_min = math.inf
     for i in range(n):
         wx, wy, wz = omega[i, 0], omega[i, 1], omega[i, 2]
@@ -108,21 +112,24 @@ def _series_pass(
         e = abs(hn / h0 - 1.0)
         if e > h_err:
             h_err = e
-        # h in the principal frame, h_P = (omega_B . axes[:, k]) I_k
+        # h in the principal frame, h_P = (omega_B . axes[:, k]) I_k. The angle of h from
+        # axis k is atan2(y_k, a_k), y_k = sqrt(|h|^2 - a_k^2), increasing in y_k / a_k: the
+        # largest is found by comparing the ratios (cross-multiplied), one atan2 at the end.
         d = hn * hn / (2.0 * energy) - i2
-        best = math.inf
-        pick = -1.0
+        a_near = -1.0
+        a_pick = 0.0
         for k in range(3):
             a = abs((wx * axes[0, k] + wy * axes[1, k] + wz * axes[2, k]) * moments[k])
-            ang = math.atan2(math.sqrt(max(hn * hn - a * a, 0.0)), a)
-            if ang < best:
-                best = ang
+            if a > a_near:
+                a_near = a  # the nearest axis has the largest component
             if (k == 2 and d > 0.0) or (k == 0 and d <= 0.0):
-                pick = ang
+                a_pick = a
         if abs(d) <= sep_tol * (i3 - i1):
-            pick = best  # the separatrix: the nearest axis
-        if pick > nut:
-            nut = pick
+            a_pick = a_near  # the separatrix: the nearest axis
+        y_pick = math.sqrt(max(hn * hn - a_pick * a_pick, 0.0))
+        if y_pick * a_nut > y_nut * a_pick:
+            y_nut = y_pick
+            a_nut = a_pick
         if has_ref:
             # q ⊗ conj(r): vec = qw rv' + rw' qv + qv x rv', w = qw rw' - qv . rv', rv' = -rv
             qx, qy, qz, qw = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
@@ -132,14 +139,18 @@ def _series_pass(
             vz = (qw * rz + rw * qz) + (qx * ry - qy * rx)
             w = qw * rw - ((qx * rx + qy * ry) + qz * rz)
             s = math.sqrt((vx * vx + vy * vy) + vz * vz)
-            last = 2.0 * math.atan2(s, abs(w))
-            if last > att:
-                att = last
+            # the angle 2 atan2(s, |w|) grows with s / |w|: compared cross-multiplied, one
+            # atan2 for the largest and one for the last sample
+            if s * w_att > s_att * abs(w):
+                s_att = s
+                w_att = abs(w)
+            s_last = s
+            w_last = abs(w)
     out[0] = t_err
     out[1] = h_err
-    out[2] = nut
-    out[3] = att
-    out[4] = last
+    out[2] = math.atan2(y_nut, a_nut)
+    out[3] = 2.0 * math.atan2(s_att, w_att)
+    out[4] = 2.0 * math.atan2(s_last, w_last)
     out[5] = t_min
 
 
