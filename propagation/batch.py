@@ -82,7 +82,7 @@ __all__ = [
     "propagate_problems",
 ]
 
-#: The compiled methods a batch can run: name -> (kernel, chunk work units, default rtol/atol).
+#: The compiled methods a batch can run: name -> (kernel, its chunk size in work units).
 BATCH_METHODS: Mapping[str, tuple[CompiledKernel, Callable[[], int]]] = {
     # chunk sizes read at call time, as rk45.run / dop853.run do (tests shrink them)
     "rk45": (rk45.KERNEL, lambda: rk45.CHUNK_WORK),
