@@ -3,8 +3,9 @@
 Oracle: :func:`propagation.analysis.metrics.scenario_metrics` on each run's scenario
 (:func:`sweeps.spec.apply_parameters`), the per-run path the runner took before batches. The
 sweep is the seed dispersion of examples/sweeps (inertia, rate, attitude and a residual
-torque dispersed), shortened; one run's parameters are made invalid and one run's work limit
-is provoked through the plan, to see both reported on their own rows.
+torque dispersed), shortened; one run's parameters are made invalid and one run's rates so
+large that its work estimate refuses it, to see both reported on their own rows with the
+per-run path's message while the others finish.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ def test_cross_batched_run_batch_equals_scenario_metrics(monkeypatch: pytest.Mon
     base = spec.base.replace(duration=60.0)
     rows = plan.batch(0)
     rows[2][2]["I1"] = -5.0  # a negative moment: an invalid scenario on row 2 only
+    rows[4][2]["rate_scale"] = 1e5  # refused by its work estimate, on row 4 only
 
     def per_run(*args: object, **kwargs: object) -> dict:
         raise AssertionError("an rk45 run went through the per-run path, not the batch")
@@ -49,6 +51,12 @@ def test_cross_batched_run_batch_equals_scenario_metrics(monkeypatch: pytest.Mon
     for k, (_index, _run_id, params) in enumerate(rows):
         if k == 2:
             assert cols["status"][k].startswith("error: ")
+            assert all(cols[m][k] is None for m in spec.metrics)
+            continue
+        if k == 4:
+            with pytest.raises(ValueError, match="work limit exceeded") as refused:
+                scenario_metrics(apply_parameters(base, params), names=spec.metrics)
+            assert cols["status"][k] == "error: " + " ".join(str(refused.value).split())
             assert all(cols[m][k] is None for m in spec.metrics)
             continue
         assert cols["status"][k] == "ok"
