@@ -157,8 +157,8 @@ class BatchResult:
     reduced: tuple[Mapping[str, Any] | None, ...]
     inertia_B: NDArray[np.float64]
     torque_B: NDArray[np.float64] | None
-    rtol: float
-    atol: float
+    rtol: NDArray[np.float64]
+    atol: NDArray[np.float64]
     note: str
 
     def __len__(self) -> int:
@@ -190,8 +190,8 @@ class BatchResult:
                 "wall_time_s": float(self.wall_time_s[i]),
                 "method": self.method,
                 "notes": [self.note],
-                "rtol": self.rtol,
-                "atol": self.atol,
+                "rtol": float(self.rtol[i]),
+                "atol": float(self.atol[i]),
                 "n_rejected": int(self.n_rejected[i]),
                 "backend": "numba",
             }
@@ -240,6 +240,24 @@ def _tolerance(value: float | None, default: float, name: str) -> float:
     return x
 
 
+def _tolerances(
+    value: float | ArrayLike | None, default: float, name: str, n_bodies: int
+) -> NDArray[np.float64]:
+    """(B,) tolerances: ``None`` the default, one number for all (checked here), or (B,) one
+    per body (each checked when its body starts, so a bad one fails that body only)."""
+    if value is None:
+        return np.full(n_bodies, default)
+    if np.ndim(value) == 0:
+        return np.full(n_bodies, _tolerance(value, default, name))  # type: ignore[arg-type]
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or {n_bodies} numbers") from None
+    if arr.shape != (n_bodies,):
+        raise ValueError(f"{name} must be a number or have shape ({n_bodies},); got {arr.shape}")
+    return arr
+
+
 def propagate_many(
     *,
     inertia_B: ArrayLike,
@@ -250,8 +268,8 @@ def propagate_many(
     duration: float | None = None,
     step: float | None = None,
     method: str = "rk45",
-    rtol: float | None = None,
-    atol: float | None = None,
+    rtol: float | ArrayLike | None = None,
+    atol: float | ArrayLike | None = None,
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
     keep_samples: bool = True,
@@ -270,7 +288,8 @@ def propagate_many(
         per body [N m]. Callable torques cannot enter the kernels and are refused.
     t, duration, step : the output times shared by all bodies (``time_grid``).
     method : ``"rk45"`` or ``"dop853"`` (:data:`BATCH_METHODS`).
-    rtol, atol : the tolerances of every body (``None``: the method's defaults).
+    rtol, atol : the tolerances, one for all bodies or (B,) one per body (``None``: the
+        method's defaults); a bad value in a (B,) array fails that body only.
     max_steps, cancel : as for ``propagate``, per body (``max_steps``) and for the batch
         (``cancel``, checked before each body and between kernel chunks).
     keep_samples : keep every body's samples in :attr:`BatchResult.q` / ``omega_B``.
@@ -346,8 +365,8 @@ def propagate_problems(
     problems: Sequence[Problem],
     *,
     method: str = "rk45",
-    rtol: float | None = None,
-    atol: float | None = None,
+    rtol: float | ArrayLike | None = None,
+    atol: float | ArrayLike | None = None,
     max_steps: int | None = None,
     cancel: CancelToken | None = None,
     keep_samples: bool = True,
@@ -394,8 +413,8 @@ def _run_many(
     grid: NDArray[np.float64],
     *,
     method: str,
-    rtol: float | None,
-    atol: float | None,
+    rtol: float | ArrayLike | None,
+    atol: float | ArrayLike | None,
     max_steps: int | None,
     cancel: CancelToken | None,
     keep_samples: bool,
@@ -411,14 +430,8 @@ def _run_many(
         )
     kernel, chunk_work = BATCH_METHODS[method]
     entry = get_method(method)
-    rtol_v = _tolerance(rtol, rk45.DEFAULT_RTOL, "rtol")
-    atol_v = _tolerance(atol, rk45.DEFAULT_ATOL, "atol")
-    # what run_problem hands the estimate: only the tolerances the caller gave
-    given: dict[str, float] = {}
-    if rtol is not None:
-        given["rtol"] = rtol_v
-    if atol is not None:
-        given["atol"] = atol_v
+    rtols = _tolerances(rtol, rk45.DEFAULT_RTOL, "rtol", n_bodies)
+    atols = _tolerances(atol, rk45.DEFAULT_ATOL, "atol", n_bodies)
     if max_steps is not None:
         resolve_max_steps(max_steps)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -447,6 +460,14 @@ def _run_many(
             inertia_run[i] = inertia
             q_init = problem.q0
             torque = problem.torque_B if isinstance(problem.torque_B, np.ndarray) else None
+            rtol_v = _tolerance(float(rtols[i]), rk45.DEFAULT_RTOL, f"rtol[{i}]")
+            atol_v = _tolerance(float(atols[i]), rk45.DEFAULT_ATOL, f"atol[{i}]")
+            # what run_problem hands the estimate: only the tolerances the caller gave
+            given: dict[str, float] = {}
+            if rtol is not None:
+                given["rtol"] = rtol_v
+            if atol is not None:
+                given["atol"] = atol_v
             stage = STATUS_LIMIT
             preflight(problem, entry, given, max_steps, None)
             stage = STATUS_FAILED
@@ -542,7 +563,7 @@ def _run_many(
         reduced=tuple(reduced),
         inertia_B=inertia_run,
         torque_B=torque_arr,
-        rtol=rtol_v,
-        atol=atol_v,
+        rtol=rtols,
+        atol=atols,
         note=kernel.note,
     )

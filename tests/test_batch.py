@@ -185,3 +185,36 @@ def test_cross_propagate_problems_equals_propagate_scenario() -> None:
         _assert_same(batch, i, propagate_scenario(s))
     with pytest.raises(ValueError, match=r"problems\[1\]: every problem of a batch must share"):
         propagate_problems([scenarios[0].to_problem(), scenarios[1].replace(step=0.5).to_problem()])
+
+
+def test_cross_per_body_tolerances_and_a_bad_one_fails_its_body_only() -> None:
+    inertia, omega, q = _bodies(3)
+    rtol = np.array([1e-9, -1.0, 1e-11])  # body 1's is not a tolerance
+    atol = np.array([1e-10, 1e-10, 1e-12])
+    batch = propagate_many(
+        inertia_B=inertia,
+        omega0_B=omega,
+        q0=q,
+        duration=DURATION,
+        step=STEP,
+        method="dop853",
+        rtol=rtol,
+        atol=atol,
+    )
+    assert batch.status.tolist() == [STATUS_OK, STATUS_INVALID, STATUS_OK]
+    assert batch.messages[1].startswith("rtol[1] must be a positive number")
+    for i in (0, 2):
+        traj = propagate(
+            inertia_B=inertia[i],
+            omega0_B=omega[i],
+            q0=q[i],
+            duration=DURATION,
+            step=STEP,
+            method="dop853",
+            rtol=rtol[i],
+            atol=atol[i],
+        )
+        _assert_same(batch, i, traj)
+        assert batch.trajectory(i).diagnostics["rtol"] == traj.diagnostics["rtol"]
+    with pytest.raises(ValueError, match=r"rtol must be a number or have shape \(3,\)"):
+        propagate_many(inertia_B=inertia, omega0_B=omega, duration=1.0, step=0.5, rtol=[1e-9])
