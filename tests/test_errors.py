@@ -14,6 +14,7 @@ import stat
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario_text,
     preset_text,
 )
+from bounds import REFUSED_AT_ONCE_S
 from oracles import SEED_INERTIA, SEED_OMEGA0
 
 from attitude_lab.cli.main import main
@@ -180,6 +182,33 @@ def test_torque_callable_that_raises_is_wrapped(method):
     assert float(msg.split("t = ")[1].split(" s:")[0]) > 0.5
     assert isinstance(err.value.__cause__, ZeroDivisionError)
     assert isinstance(err.value, ValueError)
+
+
+@pytest.mark.parametrize("method", ["rk45", "dop853", "scipy-rk45", "slewing", "standard"])
+def test_invariant_nan_torque_is_refused_at_its_first_evaluation(method):
+    # A NaN torque made scipy's step-rejection loop spin for ever, past max_steps and the
+    # cancel token (issue 19). The callable gives up after 500 calls so that the old code
+    # fails here rather than hangs; the bound separates "at once" from "never".
+    calls = []
+
+    def torque(t, q, w):
+        calls.append(t)
+        if len(calls) > 500:
+            raise RuntimeError("still being called")
+        return np.array([np.nan, 0.0, 0.0])
+
+    start = time.monotonic()
+    with pytest.raises(TorqueFunctionError) as err:
+        propagate(
+            inertia_B=_I, omega0_B=SEED_OMEGA0, torque_B=torque, duration=1.0, step=0.1,
+            method=method, max_steps=1000, cancel=threading.Event(),
+        )  # fmt: skip
+    assert time.monotonic() - start < REFUSED_AT_ONCE_S
+    assert len(calls) == 1
+    assert str(err.value) == (
+        "torque_B: the torque callable returned [nan, 0.0, 0.0] at t = 0 s; it must return "
+        "3 finite numbers (N m, body frame)"
+    )
 
 
 def test_cli_work_limit_refuses_without_output(tmp_path, capsys):

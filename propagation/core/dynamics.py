@@ -68,6 +68,12 @@ def call_torque(
             f"the torque callable returned shape {m.shape} at t = {float(t):.6g} s; "
             "it must return 3 numbers (N m, body frame)"
         )
+    if not np.isfinite(m).all():
+        # refused at once: a NaN torque would trap scipy's step-rejection loop
+        raise TorqueFunctionError(
+            f"torque_B: the torque callable returned {m.tolist()} at t = {float(t):.6g} s; "
+            "it must return 3 finite numbers (N m, body frame)"
+        )
     return m
 
 

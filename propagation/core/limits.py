@@ -27,11 +27,12 @@ method's own model lives in its entry of :mod:`propagation.methods.registry`, an
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "DEFAULT_MAX_STEPS",
@@ -46,6 +47,7 @@ __all__ = [
     "check_max_steps",
     "finish_estimate",
     "float_option",
+    "guarded_rhs",
     "limit_message",
     "product",
     "resolve_max_steps",
@@ -112,6 +114,54 @@ def check_max_steps(method: str, what: str, value: float, max_steps: int) -> Non
         whole = math.isfinite(value) and abs(value) < 1e15
         shown = f"{int(value)}" if whole else f"{value:.3g}"
         raise WorkLimitExceeded(limit_message(method, max_steps, f"{shown} {what}"))
+
+
+def guarded_rhs(
+    fun: Callable[[float, NDArray[np.float64]], NDArray[np.float64]],
+    *,
+    method: str,
+    max_steps: int,
+    stages: int,
+    t_end: float,
+    cancel: CancelToken | None,
+    state: str = "[q, omega_B]",
+) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
+    """``fun`` for a scipy solver, bounded and checked at every evaluation.
+
+    scipy's step-rejection loop runs inside one ``step()``: a NaN derivative gives a NaN error
+    norm, the step size becomes NaN, no comparison with the minimum step ever fails, and the
+    loop never returns to a step counter. So the right-hand side itself checks ``cancel``
+    (:class:`PropagationCancelled`), counts evaluations against ``max_steps * (stages + 4)``
+    (the stages of a step, the dense output and the initial-step guess;
+    :class:`WorkLimitExceeded`) and refuses a non-finite derivative at once with a
+    ``ValueError`` naming the state and the time.
+    """
+    max_fev = max_steps * (stages + 4) + 8
+    count = 0
+
+    def rhs(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        nonlocal count
+        count += 1
+        if count > max_fev:
+            raise WorkLimitExceeded(
+                limit_message(
+                    method,
+                    max_steps,
+                    f"{count} right-hand-side evaluations (about {count // stages} steps) "
+                    f"reached at t = {float(t):.6g} s of {t_end:.6g} s",
+                )
+            )
+        check_cancel(cancel)
+        dx = fun(t, x)
+        if not np.isfinite(dx).all():
+            raise ValueError(
+                f"{method}: the derivative of {state} is not finite at t = {float(t):.6g} s "
+                f"(largest state component {float(np.max(np.abs(x))):.3g}): the rates or the "
+                "torque overflow; check omega0_B, torque_B and the inertia"
+            )
+        return dx
+
+    return rhs
 
 
 # --------------------------------------------------------------------------------------------

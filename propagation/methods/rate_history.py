@@ -22,6 +22,7 @@ from attitude_lab.propagation.core.limits import (
     WorkInputs,
     WorkLimitExceeded,
     check_cancel,
+    guarded_rhs,
     limit_message,
     resolve_max_steps,
     rk_steps,
@@ -97,7 +98,17 @@ def rate_history(
     # an rk45 run leaves both unimported (start-up, tests/test_startup.py)
     from scipy.integrate import DOP853
 
-    solver = DOP853(fun, t0, x0, t1, rtol=rtol, atol=atol)
+    # the loop below checks between steps; inside one step only the RHS can stop scipy
+    rhs = guarded_rhs(
+        fun,
+        method="slewing rate history (DOP853)",
+        max_steps=limit,
+        stages=12,
+        t_end=t1,
+        cancel=cancel,
+        state="[q, omega_B]" if callable(torque) else "omega_B",
+    )
+    solver = DOP853(rhs, t0, x0, t1, rtol=rtol, atol=atol)
     times = [t0]
     interpolants: list[Any] = []
     while solver.status == "running":

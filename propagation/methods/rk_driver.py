@@ -46,6 +46,7 @@ from attitude_lab.propagation.core.limits import (
     CancelToken,
     WorkLimitExceeded,
     check_cancel,
+    guarded_rhs,
     limit_message,
     resolve_max_steps,
 )
@@ -628,8 +629,18 @@ def solve_scipy(
     options: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
     if first_step:
         options["first_step"] = first_step
-    sol = solve_ivp(
+    stages = _counting_solver(scipy_method).fev_per_step
+    # the step counter below runs between steps; inside one step only the RHS can stop scipy
+    rhs = guarded_rhs(
         fun,
+        method=method_name,
+        max_steps=max_steps,
+        stages=stages,
+        t_end=float(t[-1]),
+        cancel=cancel,
+    )
+    sol = solve_ivp(
+        rhs,
         (float(t[0]), float(t[-1])),
         initial_state(problem),
         method=_counting_solver(scipy_method),
