@@ -236,7 +236,7 @@ def _batch_done(out: Path, plan: SweepPlan, b: int) -> bool:
         ids = pq.read_table(path, columns=["run_id"]).column("run_id").to_pylist()
     except (OSError, pa.ArrowException):
         return False  # unreadable: run it again (the write replaces it atomically)
-    return ids == [str(plan.run_ids[i]) for i in plan.batch_range(b)]
+    return ids == [plan.run_id(i) for i in plan.batch_range(b)]
 
 
 def _write_partition(out: Path, b: int, cols: Mapping[str, list], schema: pa.Schema) -> int:

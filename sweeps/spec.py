@@ -39,6 +39,12 @@ number dropped is reported, e.g. the corner of a ratio grid outside the inertia 
 a *random* draw outside is redrawn, at most :data:`MAX_REDRAWS` times, else the file is
 refused naming the dispersed keys.
 
+A sweep has at most :data:`MAX_RUNS` runs (the product of the grid sizes and ``samples``):
+the count is taken from the file before anything is materialised, and a larger sweep is
+refused naming the keys that make it. Run ids are computed per batch, when a batch is
+submitted or checked on resume, so a dry run of a large sweep counts its runs without
+enumerating them.
+
 Default ``batch_size``: ``ceil(runs / 200)`` clamped to ``[1, 50]``: some 200 tasks, enough to
 keep a cluster busy and balanced while each task stays long against dask's per-task overhead
 (benchmarks/bench_sweeps.py).
@@ -47,6 +53,7 @@ keep a cluster busy and balanced while each task stays long against dask's per-t
 from __future__ import annotations
 
 import difflib
+import functools
 import hashlib
 import json
 import math
@@ -77,6 +84,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "MAX_REDRAWS",
+    "MAX_RUNS",
     "PARAMETERS",
     "Parameter",
     "SweepError",
@@ -84,6 +92,7 @@ __all__ = [
     "SweepSpec",
     "apply_parameters",
     "build_plan",
+    "count_runs",
     "load_sweep",
     "load_sweep_text",
 ]
@@ -91,6 +100,11 @@ __all__ = [
 #: A random draw outside its bounds or giving an unphysical inertia is redrawn at most this
 #: many times; then the file is refused (the dispersion is too wide for its bounds).
 MAX_REDRAWS = 100
+
+#: Most runs a sweep may have: the plan holds a float column per parameter (80 MB per
+#: parameter at this count) and the results one Parquet row per run. Larger studies are split
+#: into several sweep files.
+MAX_RUNS = 10_000_000
 
 #: Plan version: part of the digest, so a resumed sweep never mixes two plan layouts.
 _PLAN_VERSION = "sweeps-plan-1"
@@ -200,13 +214,26 @@ class SweepPlan:
 
     spec: SweepSpec
     columns: Mapping[str, NDArray]
-    run_ids: NDArray
+    n_runs: int
     batch_size: int
     notes: tuple[str, ...] = ()
 
-    @property
-    def n_runs(self) -> int:
-        return int(self.run_ids.shape[0])
+    def run_id(self, i: int) -> str:
+        """The deterministic id of run ``i``: a hash of the digest, the index and its values."""
+        row = {
+            k: (v[i] if isinstance(v[i], str) else float(v[i]).hex())
+            for k, v in self.columns.items()
+        }
+        text = json.dumps([self.spec.digest, i, row], sort_keys=True)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+    @functools.cached_property
+    def run_ids(self) -> NDArray:
+        """``(n_runs,)`` every run id, computed on first use (one hash per run)."""
+        ids = np.empty(self.n_runs, dtype=object)
+        for i in range(self.n_runs):
+            ids[i] = self.run_id(i)
+        return ids
 
     @property
     def n_batches(self) -> int:
@@ -222,7 +249,7 @@ class SweepPlan:
 
     def batch(self, b: int) -> list[tuple[int, str, dict[str, Any]]]:
         """``[(run index, run id, params), ...]`` of batch ``b`` (what one task receives)."""
-        return [(i, str(self.run_ids[i]), self.run_params(i)) for i in self.batch_range(b)]
+        return [(i, self.run_id(i), self.run_params(i)) for i in self.batch_range(b)]
 
     def describe(self) -> str:
         """A few lines for the terminal: runs, batches, parameters, notes."""
@@ -286,6 +313,8 @@ def _grid(sampler: str, value: Any, key: str, name: str, problems: list[str]) ->
     start = check_number(value[0], f"{key}[0] (start)", problems)
     stop = check_number(value[1], f"{key}[1] (stop)", problems)
     num = _int(value[2], f"{key}[2] (num)", problems, low=1)
+    if num is not None and num > MAX_RUNS:  # refused before numpy allocates it
+        problems.append(f"{key}[2] (num): at most {MAX_RUNS} values, got {num}")
     if len(problems) > n_before:
         return None
     if sampler == "logspace":
@@ -526,6 +555,7 @@ def load_sweep_text(
                     f"vary.{p.name}: the base scenario prescribes its rates ([kinematics]); "
                     "its rates and torque cannot be varied"
                 )
+    problems.extend(_count_problems(params, samples))
     if problems:
         raise SweepError(problems, source)
     assert base is not None
@@ -544,6 +574,30 @@ def load_sweep_text(
     )
     build_plan(spec)  # refuses unphysical dispersions and an invalid first run, with keys
     return spec
+
+
+def count_runs(parameters: tuple[Parameter, ...] | list[Parameter], samples: int) -> int:
+    """Runs before dropped grid points: the product of the grid sizes times ``samples``.
+
+    Python integers, so a product beyond ``int64`` is counted, not wrapped.
+    """
+    return math.prod(len(p.values) for p in parameters if not p.random) * int(samples)
+
+
+def _count_problems(params: list[Parameter], samples: int) -> list[str]:
+    """The run-count problem, naming the keys that multiply to it (empty when within)."""
+    n = count_runs(params, samples)
+    if n <= MAX_RUNS:
+        return []
+    factors = [(f"vary.{p.name}.{p.sampler}", len(p.values)) for p in params if not p.random]
+    if samples > 1:
+        factors.append(("sweep.samples", samples))
+    keys = ", ".join(k for k, _ in factors)
+    product = " x ".join(f"{k} {v}" for k, v in factors)
+    return [
+        f"{keys}: the sweep would have {n} runs ({product}); at most {MAX_RUNS} are "
+        "allowed: use fewer values or samples, or split the sweep into several files"
+    ]
 
 
 def load_sweep(path: str | os.PathLike[str]) -> SweepSpec:
@@ -617,14 +671,15 @@ def build_plan(spec: SweepSpec) -> SweepPlan:
     rand = [p for p in spec.parameters if p.random]
     notes: list[str] = []
     sizes = [len(p.values) for p in grid]
-    n_grid = int(np.prod(sizes)) if sizes else 1
+    n_grid = math.prod(sizes)
     n = n_grid * spec.samples
+    if n > MAX_RUNS:  # a spec built by hand; load_sweep_text refuses it naming the keys
+        raise SweepError(_count_problems(list(spec.parameters), spec.samples), spec.source)
     cols: dict[str, NDArray] = {}
-    if grid:
-        idx = np.indices(sizes).reshape(len(sizes), -1)  # first parameter varies slowest
-        for p, ix in zip(grid, idx, strict=True):
-            vals = np.array(p.values, dtype=object if p.name == "method" else float)
-            cols[p.name] = np.repeat(vals[ix], spec.samples)
+    for j, p in enumerate(grid):  # the first parameter varies slowest, no index arrays
+        vals = np.array(p.values, dtype=object if p.name == "method" else float)
+        inner = math.prod(sizes[j + 1 :]) * spec.samples
+        cols[p.name] = np.tile(np.repeat(vals, inner), math.prod(sizes[:j]))
     keep = np.ones(n, dtype=bool)
     grid_inertia = [p.name for p in grid if p.name in _INERTIA]
     if grid_inertia:
@@ -679,13 +734,8 @@ def build_plan(spec: SweepSpec) -> SweepPlan:
         raise SweepError(["vary: the sweep has no runs"], spec.source)
     names = [p.name for p in spec.parameters]
     cols = {k: cols[k] for k in names}
-    ids = np.empty(n, dtype=object)
-    for i in range(n):
-        row = {k: (v[i] if isinstance(v[i], str) else float(v[i]).hex()) for k, v in cols.items()}
-        text = json.dumps([spec.digest, i, row], sort_keys=True)
-        ids[i] = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
     batch = spec.batch_size or int(min(50, max(1, math.ceil(n / 200))))
-    plan = SweepPlan(spec, cols, ids, batch, tuple(notes))
+    plan = SweepPlan(spec, cols, n, batch, tuple(notes))
     try:  # the first run's scenario, so a structural mistake shows before any work
         apply_parameters(spec.base, plan.run_params(0))
     except ScenarioError as exc:

@@ -35,3 +35,8 @@ SHUTDOWN_S = 6.0
 #: A hopeless run (~1e12 steps, hours) is refused from the work estimate before it steps.
 #: The bound only has to separate "at once" from "hours".
 REFUSED_AT_ONCE_S = 5.0
+
+#: Issue 19: a sweep of 10 million runs (the most allowed) is planned and described (what
+#: ``attitude sweep --dry-run`` prints) by counting its runs, not hashing each one; it takes a
+#: few seconds here. The old plan was still running after 120 s, so the bound tells them apart.
+LARGE_SWEEP_PLAN_S = 30.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -10,12 +11,14 @@ from attitude_lab.propagation.core.dynamics import principal_axes, validate_iner
 from attitude_lab.propagation.core.quaternion import rotation_angle_between
 from attitude_lab.propagation.scenarios.scenario import load_scenario
 from attitude_lab.sweeps.spec import (
+    MAX_RUNS,
     SweepError,
     apply_parameters,
     build_plan,
     load_sweep,
     load_sweep_text,
 )
+from bounds import LARGE_SWEEP_PLAN_S, REFUSED_AT_ONCE_S
 
 
 def plan_of(text: str):
@@ -256,3 +259,83 @@ def test_digest_ignores_name_and_comments_but_not_the_plan():
     )
     assert a.digest == b.digest
     assert len({a.digest, c.digest, d.digest}) == 3
+
+
+# id -> (sweep file text, the one problem reported); a billion runs each (issue 19): the old
+# plan tried to allocate 7-22 GiB before saying anything.
+_BILLION = {
+    "grid product": (
+        """
+        base = "dzhanibekov"
+        [vary.rate_x]
+        linspace = [0.1, 1.0, 1000]
+        [vary.rate_y]
+        logspace = [0.1, 1.0, 1000]
+        [vary.duration]
+        values = [10.0]
+        [sweep]
+        samples = 1000
+        seed = 1
+        [vary.rate_z]
+        normal = {mean = 0.0, std = 0.1}
+        """,
+        "vary.rate_x.linspace, vary.rate_y.logspace, vary.duration.values, sweep.samples: the "
+        "sweep would have 1000000000 runs (vary.rate_x.linspace 1000 x vary.rate_y.logspace "
+        "1000 x vary.duration.values 1 x sweep.samples 1000); at most 10000000 are allowed: "
+        "use fewer values or samples, or split the sweep into several files",
+    ),
+    "samples": (
+        """
+        base = "dzhanibekov"
+        [sweep]
+        samples = 1000000000
+        seed = 1
+        [vary.rate_z]
+        normal = {mean = 0.0, std = 0.1}
+        """,
+        "sweep.samples: the sweep would have 1000000000 runs (sweep.samples 1000000000); at "
+        "most 10000000 are allowed: use fewer values or samples, or split the sweep into "
+        "several files",
+    ),
+    "linspace num": (
+        """
+        base = "dzhanibekov"
+        [vary.rate_x]
+        linspace = [0.1, 1.0, 1000000000]
+        """,
+        "vary.rate_x.linspace[2] (num): at most 10000000 values, got 1000000000",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(_BILLION))
+def test_invariant_billion_run_sweep_refused_at_once_naming_its_keys(case):
+    text, expected = _BILLION[case]
+    start = time.monotonic()
+    assert problems_of(text) == [expected]
+    assert time.monotonic() - start < REFUSED_AT_ONCE_S
+
+
+def test_invariant_largest_allowed_sweep_is_planned_without_enumerating_runs():
+    # 10 million runs (the cap): the old plan hashed every run id before the dry run printed
+    # anything (still running after 120 s); counting them takes a few vectorised passes.
+    assert MAX_RUNS == 10_000_000
+    text = """
+        base = "dzhanibekov"
+        [vary.rate_x]
+        linspace = [0.1, 1.0, 10000]
+        [vary.rate_y]
+        values = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4]
+        [vary.duration]
+        logspace = [1.0, 100.0, 100]
+        """
+    start = time.monotonic()
+    plan = plan_of(text)
+    described = plan.describe()
+    assert time.monotonic() - start < LARGE_SWEEP_PLAN_S
+    assert described.startswith("sweep 'sweep': 10000000 runs in 200000 batches of 50;")
+    # the Cartesian product, first slowest: the last run takes every last value
+    assert plan.run_params(plan.n_runs - 1) == {"rate_x": 1.0, "rate_y": 1.4, "duration": 100.0}
+    assert plan.run_params(999) == {"rate_x": 0.1, "rate_y": 1.4, "duration": 100.0}
+    ids = [run_id for _, run_id, _ in plan.batch(plan.n_batches - 1)]
+    assert len(ids) == 50 and len(set(ids)) == 50
