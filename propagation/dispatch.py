@@ -28,6 +28,7 @@ from attitude_lab.propagation.core.conversions import (
 from attitude_lab.propagation.core.dynamics import TorqueFunction, validate_inertia, validate_vector
 from attitude_lab.propagation.core.finish import finish_trajectory
 from attitude_lab.propagation.core.limits import (
+    MAX_RTOL,
     CancelToken,
     WorkEstimate,
     WorkLimitExceeded,
@@ -37,7 +38,7 @@ from attitude_lab.propagation.core.limits import (
     resolve_max_steps,
     work_inputs,
 )
-from attitude_lab.propagation.core.quaternion import quat_normalize
+from attitude_lab.propagation.core.quaternion import UNIT_NORM_TOL, quat_normalize
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.methods.base import (
     MAX_SAMPLES,
@@ -87,11 +88,13 @@ def initial_quaternion(
 ) -> NDArray[np.float64]:
     """The initial ``q_BN`` (4,) from exactly one of a quaternion, a DCM or Euler angles.
 
-    ``q0`` is ``[x, y, z, w]``; ``dcm0`` an inertial-to-frame DCM; ``euler0`` angles of
-    ``euler_sequence`` (degrees unless ``euler_degrees=False``). If ``sensor_to_body`` (the DCM
-    ``C_sensor->body`` of Vincenzi sec. 3, mapping sensor components to body components) is
-    given, the attitude given is that of the sensor frame S, and the body attitude is
-    ``dcm_BN = C_sensor->body @ dcm_SN``. With none of the three, the identity attitude.
+    ``q0`` is ``[x, y, z, w]``, of unit norm within ``UNIT_NORM_TOL`` (1e-2; then
+    normalised; farther off a ``ValueError``); ``dcm0`` an inertial-to-frame DCM; ``euler0``
+    angles of ``euler_sequence`` (degrees unless ``euler_degrees=False``). If
+    ``sensor_to_body`` (the DCM ``C_sensor->body`` of Vincenzi sec. 3, mapping sensor
+    components to body components) is given, the attitude given is that of the sensor frame
+    S, and the body attitude is ``dcm_BN = C_sensor->body @ dcm_SN``. With none of the three,
+    the identity attitude.
     """
     given = [name for name, v in (("q0", q0), ("dcm0", dcm0), ("euler0", euler0)) if v is not None]
     if len(given) > 1:
@@ -103,6 +106,12 @@ def initial_quaternion(
             raise ValueError(
                 f"q0 components are too large (largest {big:.3g}): their norm overflows a "
                 "float; give a unit quaternion [x, y, z, w]"
+            )
+        norm = float(np.linalg.norm(q_raw))
+        if norm > 1e-12 and abs(norm - 1.0) > UNIT_NORM_TOL:  # zero: quat_normalize says so
+            raise ValueError(
+                f"q0 must be a unit quaternion [x, y, z, w] (scalar last), norm 1 within "
+                f"{UNIT_NORM_TOL:g} (then it is normalised); got norm {norm:.6g}"
             )
         q = quat_normalize(q_raw, name="q0")
     elif dcm0 is not None:
@@ -468,6 +477,11 @@ def run_problem(
             raise ValueError(
                 f"{name} must be at least {MIN_TOLERANCE:g} (a smaller tolerance overflows the "
                 f"integrators' error norms); got {value:g}"
+            )
+        if name == "rtol" and isinstance(value, int | float) and value > MAX_RTOL:
+            raise ValueError(
+                f"rtol must be in [{MIN_TOLERANCE:g}, {MAX_RTOL:g}] (a relative error per step; "
+                f"beyond {MAX_RTOL:g} the step control controls nothing); got {value:g}"
             )
     check_cancel(cancel)
     for name, value in (("rtol", rtol), ("atol", atol)):

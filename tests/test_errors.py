@@ -77,6 +77,10 @@ SCENARIO_CASES = {
         "initial.quaternion: components too large (largest 1e+308): the norm overflows a "
         "float; must be a unit quaternion [x, y, z, w] (scalar last)",
     ),
+    "rtol 1e10": (
+        BASE.replace("[propagation]\n", "[propagation]\nrtol = 1e10\n"),
+        "propagation.rtol: must be in [1e-100, 0.1] (a relative error per step), got 1e+10",
+    ),
     # Refused by the screen before the TOML parser sees them (propagation/io/toml_guard.py).
     "nested arrays 10 000 deep": (
         "x = " + "[" * 10_000 + "]" * 10_000 + "\n",
@@ -151,6 +155,59 @@ API_CASES = {
         "q0 components are too large (largest 1e+308): their norm overflows a float; give a "
         "unit quaternion [x, y, z, w]",
     ),
+    # issue 19: silently accepted, or refused with a misleading message, before
+    "quaternion of norm 5": (
+        dict(q0=[0.0, 0.0, 3.0, 4.0]),
+        "q0 must be a unit quaternion [x, y, z, w] (scalar last), norm 1 within 0.01 (then it "
+        "is normalised); got norm 5",
+    ),
+    "rtol 1e10": (
+        dict(rtol=1e10),
+        "rtol must be in [1e-100, 0.1] (a relative error per step; beyond 0.1 the step control "
+        "controls nothing); got 1e+10",
+    ),
+    "rtol 1e10 scipy-rk45": (
+        dict(rtol=1e10, method="scipy-rk45"),
+        "rtol must be in [1e-100, 0.1] (a relative error per step; beyond 0.1 the step control "
+        "controls nothing); got 1e+10",
+    ),
+    "inertia 1e308": (
+        dict(inertia_B=[1e308, 1e308, 1e308]),
+        "inertia_B entries up to 1e+308 kg m^2 are too large: at most 1e+150 (their squares "
+        "overflow a float)",
+    ),
+    "max_steps 1e30": (dict(max_steps=10**30), "max_steps must be at most 1e+12; got 1e+30"),
+}
+
+# id -> (propagate keywords, exact message): refused with a TypeError naming the field
+TYPE_CASES = {
+    "complex inertia": (
+        dict(inertia_B=np.diag([1200.0 + 1j, 1500.0, 900.0])),
+        "inertia_B must be real numbers (a 3x3 matrix or 3 principal moments of numbers); got "
+        "complex values",
+    ),
+    "complex inertia, zero imaginary part": (
+        dict(inertia_B=np.array([1200.0, 1500.0, 900.0], dtype=complex)),
+        "inertia_B must be real numbers (a 3x3 matrix or 3 principal moments of numbers); got "
+        "complex values",
+    ),
+    "object inertia holding a complex": (
+        dict(inertia_B=np.array([1200.0, 1500.0, 900j], dtype=object)),
+        "inertia_B must be real numbers (a 3x3 matrix or 3 principal moments of numbers); got "
+        "complex values",
+    ),
+    "complex rates": (
+        dict(omega0_B=[0.02 + 0.5j, 0.35, -0.03]),
+        "omega0_B must be real numbers (a list of 3 numbers); got complex values",
+    ),
+    "text rates": (
+        dict(omega0_B=["0.02", "0.35", "-0.03"]),
+        "omega0_B must be real numbers (a list of 3 numbers); got text",
+    ),
+    "boolean torque": (
+        dict(torque_B=[True, False, False]),
+        "torque_B must be real numbers (a list of 3 numbers); got booleans",
+    ),
 }
 
 
@@ -162,6 +219,35 @@ def test_api_error(case):
     with pytest.raises(ValueError) as err:
         propagate(**args)
     assert str(err.value) == expected
+
+
+@pytest.mark.parametrize("case", list(TYPE_CASES))
+def test_api_type_error(case):
+    kwargs, expected = TYPE_CASES[case]
+    args = dict(inertia_B=_I, omega0_B=SEED_OMEGA0, duration=10.0, step=0.1)
+    args.update(kwargs)
+    with pytest.raises(TypeError) as err:
+        propagate(**args)
+    assert str(err.value) == expected
+
+
+def test_invariant_quaternion_within_the_tolerance_is_normalised():
+    # The rule documented in docs/conventions.md: within 1e-2 of unit norm, normalised.
+    q = np.array([0.0, 0.0, 0.6, 0.8]) * 1.005
+    traj = propagate(inertia_B=_I, omega0_B=SEED_OMEGA0, q0=q, duration=1.0, step=0.5)
+    np.testing.assert_allclose(traj.q[0], q / np.linalg.norm(q), rtol=0, atol=1e-15)
+
+
+def test_torque_callable_returning_complex_is_refused():
+    with pytest.raises(TorqueFunctionError) as err:
+        propagate(
+            inertia_B=_I, omega0_B=SEED_OMEGA0, torque_B=lambda t, q, w: np.array([1j, 0, 0]),
+            duration=1.0, step=0.1,
+        )  # fmt: skip
+    assert str(err.value) == (
+        "the torque callable returned ndarray at t = 0 s: torque_B must be real numbers (3 "
+        "numbers, N m, body frame); got complex values"
+    )
 
 
 @pytest.mark.parametrize("method", ["rk45", "scipy-rk45", "slewing", "standard"])
@@ -218,6 +304,78 @@ def test_cli_work_limit_refuses_without_output(tmp_path, capsys):
     assert rc == 2 and err.count("\n") == 1
     assert err.startswith("attitude: error: rk45: work limit exceeded: max_steps = 1000 (")
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------
+# Files and numbers given to the command, with real processes
+# --------------------------------------------------------------------------------------------
+
+# id -> (arguments after `attitude`, with {tmp} for the test's folder; the message lines)
+_CLI_CASES = {
+    "/dev/zero": (
+        ["propagate", "/dev/zero", "--out", "{tmp}/out.csv"],
+        "invalid scenario /dev/zero (1 problem):\n  scenario file: is a device, not a regular "
+        "file; give a .toml file",
+    ),
+    "a FIFO": (
+        ["propagate", "{tmp}/fifo.toml", "--out", "{tmp}/out.csv"],
+        "invalid scenario {tmp}/fifo.toml (1 problem):\n  scenario file: is a FIFO, not a "
+        "regular file; give a .toml file",
+    ),
+    "a directory for a preset": (
+        ["propagate", "folder", "--out", "{tmp}/out.csv"],
+        "invalid scenario folder (1 problem):\n  scenario file: is a directory, not a file",
+    ),
+    "a sweep whose base is /dev/zero": (
+        ["sweep", "{tmp}/zero_base.toml", "--out", "{tmp}/r.parquet", "--dry-run"],
+        "invalid sweep {tmp}/zero_base.toml (1 problem):\n  base (/dev/zero): scenario file: "
+        "is a device, not a regular file; give a .toml file",
+    ),
+    "--max-steps 1e30": (
+        ["propagate", "seed_torque_free", "--out", "{tmp}/out.csv", "--max-steps", "1" + "0" * 30],
+        "argument --max-steps: must be at most 1000000000000, got 1"
+        + "0" * 30
+        + " (see 'attitude propagate --help')",
+    ),
+    "full-width digits": (
+        ["propagate", "seed_torque_free", "--out", "{tmp}/out.csv", "--duration", "１００"],
+        "argument --duration: not a number: '１００' (write it with the ASCII digits 0-9, without "
+        "'_') (see 'attitude propagate --help')",
+    ),
+    "1_000": (
+        ["propagate", "seed_torque_free", "--out", "{tmp}/out.csv", "--max-steps", "1_000"],
+        "argument --max-steps: not a whole number: '1_000' (write it with the ASCII digits 0-9, "
+        "without '_') (see 'attitude propagate --help')",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(_CLI_CASES))
+def test_invariant_bad_file_or_number_ends_in_one_message(case, tmp_path):
+    # issue 19: each of these ended in a traceback, read without limit, blocked on the FIFO or
+    # was accepted as another number; now exit 2 with the message, at once, nothing written.
+    argv, expected = _CLI_CASES[case]
+    os.mkfifo(tmp_path / "fifo.toml")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "zero_base.toml").write_text('base = "/dev/zero"\n', encoding="utf-8")
+    before = sorted(os.listdir(tmp_path))
+    cmd = [sys.executable, "-m", "attitude_lab", *(a.format(tmp=tmp_path) for a in argv)]
+    start = time.monotonic()
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path, timeout=120
+    )
+    assert time.monotonic() - start < REFUSED_AT_ONCE_S + 10.0  # + the interpreter's start-up
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == f"attitude: error: {expected.format(tmp=tmp_path)}\n"
+    assert proc.stdout == "" and sorted(os.listdir(tmp_path)) == before
+
+
+def test_cross_cli_max_steps_limit_is_the_librarys():
+    from attitude_lab.propagation.core.limits import MAX_STEPS_LIMIT as LIBRARY_LIMIT
+
+    from attitude_lab.cli.main import MAX_STEPS_LIMIT
+
+    assert MAX_STEPS_LIMIT == LIBRARY_LIMIT
 
 
 # --------------------------------------------------------------------------------------------

@@ -49,6 +49,13 @@ GUI_CASES = {
     "duration 1e308": (LABELS["duration"], "1e308", "1e308"),
     "step 5e-324": (LABELS["step"], "5e-324", "1e308"),
     "text for a number": (LABELS["duration"], "ten", "number"),
+    # issue 19: float() reads these as 100 and 1000; what the box shows is not what was meant
+    "full-width digits": (LABELS["duration"], "１００", "not a number in ASCII digits 0-9"),
+    "1_000": (LABELS["duration"], "1_000", "not a number in ASCII digits 0-9"),
+    "rtol 1e10": (LABELS["rtol"], "1e10", "must be in [1e-100, 0.1]"),
+    # a raw client can send any value for a slider; the browser keeps it within the ends
+    "rate slider beyond its end": (LABELS["rates"][0], 1e6, "above the control's maximum"),
+    "speed below its end": (LABELS["speed"], -5.0, "below the control's minimum 0.1"),
 }
 
 
@@ -67,6 +74,24 @@ def test_invariant_bad_value_typed_in_the_panel_is_refused_visibly(viewer, case)
             what="the refusal",
         )
         assert rule in client.status, client.status
+        await client.close()
+
+    run(go())
+
+
+def test_invariant_slider_value_beyond_its_end_never_reaches_the_session(viewer):
+    async def go() -> None:
+        before_ids = set(viewer.sessions)
+        client = await RawClient(viewer.url).connect()
+        await client.wait_ready(timeout=60.0)
+        session = next(s for cid, s in viewer.sessions.items() if cid not in before_ids)
+        omega = session.scenario.omega0_B.copy()
+        before = client.status
+        await client.set(LABELS["rates"][1], 1e6)
+        await client.wait_for(lambda: client.status != before, timeout=60, what="the refusal")
+        assert "above the control's maximum" in client.status, client.status
+        assert float(session.gui.rates[1].value) <= float(session.gui.rates[1].max)
+        assert (session.scenario.omega0_B == omega).all()  # nothing propagated with it
         await client.close()
 
     run(go())

@@ -246,6 +246,26 @@ def test_published_box_mesh_inertia():
         mesh_inertia(box, mass=0.0)
 
 
+@pytest.mark.parametrize("mass", [1e308, 1e200, 5e-324])
+def test_invariant_mesh_mass_out_of_range_names_the_mass(mass):
+    # issue 19: 1e308 kg failed as "mesh inertia must be finite" (the user typed a mass), and
+    # 5e-324 as "mesh inertia is zero". Oracle: the box's largest moment m (a^2 + b^2) / 12 is
+    # linear in m, so the range is 1e-150 .. 1e150 kg m^2 divided by it at m = 1.
+    import trimesh
+
+    a, b, c = 1.2, 1.0, 1.4
+    box = trimesh.creation.box(extents=(a, b, c))
+    per_kg = max(b**2 + c**2, a**2 + c**2, a**2 + b**2) / 12
+    with pytest.raises(ValueError) as err:
+        mesh_inertia(box, mass=mass)
+    msg = str(err.value)
+    assert msg.startswith("Mesh mass [kg] must be in [")
+    low, high = (float(x) for x in msg.split("[", 2)[2].split("]")[0].split(", "))
+    assert low == pytest.approx(1e-150 / per_kg, rel=1e-2)
+    assert high == pytest.approx(1e150 / per_kg, rel=1e-2)
+    assert msg.endswith(f"got {mass:g}")
+
+
 # ---- display: ticks, limits, speed, framing, momentum geometry (issue 7 sections 3-4) -------
 
 

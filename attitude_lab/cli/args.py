@@ -14,15 +14,19 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 __all__ = [
     "EXIT_USAGE",
+    "MAX_NUMBER_CHARS",
     "CommandParser",
+    "bounded_int",
+    "number",
     "parse_or_status",
     "positive_float",
     "positive_int",
     "usage_error",
+    "whole_number",
 ]
 
 #: Exit status of every user error (argparse's own status for bad arguments).
@@ -37,26 +41,74 @@ class CommandParser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
+#: Longest number accepted on the command line: a longer one is a typo or an attack on
+#: ``int()`` (its cost grows with the digits).
+MAX_NUMBER_CHARS = 40
+
+
+def _ascii_number(text: str, what: str) -> str:
+    """``text`` stripped, if it is a number written in ASCII without ``_`` separators.
+
+    Python's ``float()`` and ``int()`` also read full-width or Arabic-Indic digits and
+    ``1_000``: a number that looks different from what was meant is refused instead.
+    """
+    t = text.strip()
+    if len(t) > MAX_NUMBER_CHARS:
+        raise argparse.ArgumentTypeError(
+            f"not {what}: {len(t)} characters (at most {MAX_NUMBER_CHARS})"
+        )
+    if not t.isascii() or "_" in t:
+        raise argparse.ArgumentTypeError(
+            f"not {what}: {text!r} (write it with the ASCII digits 0-9, without '_')"
+        )
+    return t
+
+
+def number(text: str) -> float:
+    """argparse type: a finite number in ASCII digits."""
     try:
-        x = float(text)
+        x = float(_ascii_number(text, "a number"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(x) or x <= 0.0:
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return x
+
+
+def whole_number(text: str) -> int:
+    """argparse type: a whole number in ASCII digits."""
+    try:
+        return int(_ascii_number(text, "a whole number"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0, in ASCII digits."""
+    x = number(text)
+    if x <= 0.0:
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
     return x
 
 
 def positive_int(text: str) -> int:
-    """argparse type: a whole number >= 1."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    """argparse type: a whole number >= 1, in ASCII digits."""
+    n = whole_number(text)
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be a positive whole number, got {n}")
     return n
+
+
+def bounded_int(high: int) -> Callable[[str], int]:
+    """argparse type: a whole number in ``[1, high]``, in ASCII digits."""
+
+    def parse(text: str) -> int:
+        n = positive_int(text)
+        if n > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high}, got {text.strip()}")
+        return n
+
+    return parse
 
 
 def parse_or_status(

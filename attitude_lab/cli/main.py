@@ -49,9 +49,11 @@ import numpy as np
 
 # Shared with the sweep subcommands (cli.sweep): the one-line error format and arg types.
 from attitude_lab.cli.args import CommandParser as _Parser
+from attitude_lab.cli.args import bounded_int as _bounded_int
+from attitude_lab.cli.args import number as _number
 from attitude_lab.cli.args import parse_or_status, usage_error  # status 2: every user error
 from attitude_lab.cli.args import positive_float as _positive_float
-from attitude_lab.cli.args import positive_int as _positive_int
+from attitude_lab.cli.args import whole_number as _whole_number
 
 __all__ = ["main"]
 
@@ -60,6 +62,9 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shell's convention for Ctrl-C
 #: The views of --view: viewer.scene.views.VIEWS, spelled out so that building the parser does not
 #: import viser (tests/test_cli.py checks that the two agree).
 VIEWS = ("both", "spacecraft", "momentum", "poinsot")
+#: Largest --max-steps: propagation.core.limits.MAX_STEPS_LIMIT, spelled out so that building the
+#: parser does not import the numerics (tests/test_errors.py checks that the two agree).
+MAX_STEPS_LIMIT = 10**12
 
 
 class CLIError(Exception):
@@ -421,10 +426,7 @@ def _cmd_sweeps(args: argparse.Namespace) -> int:
 
 
 def _port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    port = _whole_number(text)
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"must be 0 .. 65535, got {port}")
     return port
@@ -441,10 +443,7 @@ def _origin(text: str) -> str:
 
 
 def _pixels(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    n = _whole_number(text)
     if not 16 <= n <= 4096:
         raise argparse.ArgumentTypeError(f"must be 16 .. 4096 pixels, got {n}")
     return n
@@ -529,10 +528,10 @@ def build_parser() -> argparse.ArgumentParser:
         _add_positive(p, option, f"override {what}", metavar=metavar)
     p.add_argument(
         "--max-steps",
-        type=_positive_int,
+        type=_bounded_int(MAX_STEPS_LIMIT),
         metavar="N",
-        help="work limit: integrator steps / increments / evaluations (default: the method's, "
-        "20 million for rk45, about 4 s)",
+        help="work limit: integrator steps / increments / evaluations, at most 1e12 (default: "
+        "the method's, 20 million for rk45, about 4 s)",
     )
     p.add_argument(
         "--euler-sequence",
@@ -561,9 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
         "attitude given as a quaternion, a DCM (9 numbers, row by row) or Euler angles.",
     )
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--quaternion", nargs=4, type=float, metavar=("X", "Y", "Z", "W"))
-    g.add_argument("--dcm", nargs=9, type=float, metavar="C", help="dcm_BN row by row")
-    g.add_argument("--euler", nargs=3, type=float, metavar=("A1", "A2", "A3"))
+    g.add_argument("--quaternion", nargs=4, type=_number, metavar=("X", "Y", "Z", "W"))
+    g.add_argument("--dcm", nargs=9, type=_number, metavar="C", help="dcm_BN row by row")
+    g.add_argument("--euler", nargs=3, type=_number, metavar=("A1", "A2", "A3"))
     p.add_argument("--sequence", default="123", help="Euler sequence of --euler (default 123)")
     p.add_argument(
         "--to-sequence", help="Euler sequence of the output angles (default: --sequence)"
@@ -620,7 +619,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="render the viewer at one time to a PNG (headless browser)",
     )
     p.add_argument("scenario", metavar="SCENARIO_OR_PRESET", help=_SCENARIO_HELP)
-    p.add_argument("--time", type=float, required=True, metavar="T", help="time [s]")
+    p.add_argument("--time", type=_number, required=True, metavar="T", help="time [s]")
     p.add_argument("--out", required=True, metavar="FILE", help="output .png")
     _add_size(p)
     _add_view(p, "capture")

@@ -37,6 +37,8 @@ __all__ = [
     "quat_rate",
     "quat_rate_components",
     "state_rhs",
+    "MAX_INERTIA",
+    "real_array",
     "validate_inertia",
     "validate_vector",
 ]
@@ -52,16 +54,57 @@ class TorqueFunctionError(ValueError):
     """
 
 
+#: Largest principal moment [kg m^2] accepted: the eigen-decomposition squares the entries, so
+#: larger tensors overflow a float (the angular momentum is bounded the same way, 1e150 N m s).
+MAX_INERTIA = 1e150
+
+
+def real_array(v: Any, *, name: str, what: str) -> NDArray[np.float64]:
+    """``v`` as a float array; ``TypeError`` naming ``name`` for complex, boolean or text values.
+
+    ``np.asarray(v, dtype=float)`` alone drops an imaginary part with only a warning and reads
+    ``"1.5"`` as 1.5; a value that is not plainly a real number is refused instead.
+    """
+    raw = v if isinstance(v, np.ndarray) else np.asarray(v, dtype=object)
+    if raw.dtype.kind == "O":
+        found = {_kind_of(x) for x in raw.reshape(-1)} - {""}
+    else:
+        found = {_kind_of(raw.dtype.type(0))} - {""}
+    if found:
+        raise TypeError(f"{name} must be real numbers ({what}); got {', '.join(sorted(found))}")
+    try:
+        return np.asarray(raw, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be {what}") from exc
+
+
+def _kind_of(x: Any) -> str:
+    """What is wrong with one value as a real number: "complex values", "booleans", "text"."""
+    if isinstance(x, bool | np.bool_):
+        return "booleans"
+    if isinstance(x, complex | np.complexfloating):
+        return "complex values"
+    if isinstance(x, str | bytes | np.str_ | np.bytes_):
+        return "text"
+    return ""
+
+
 def call_torque(
     torque: TorqueFunction, t: float, q: NDArray[np.float64], omega_B: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """``torque(t, q, omega_B)`` as a (3,) float array; :class:`TorqueFunctionError` if it
     raises (the original exception chained as the cause) or returns a wrong shape."""
     try:
-        m = np.asarray(torque(t, q, omega_B), dtype=float)
+        out = torque(t, q, omega_B)
     except Exception as exc:  # any error of user code: name it and keep it as the cause
         raise TorqueFunctionError(
             f"the torque callable raised at t = {float(t):.6g} s: {type(exc).__name__}: {exc}"
+        ) from exc
+    try:
+        m = real_array(out, name="torque_B", what="3 numbers, N m, body frame")
+    except (TypeError, ValueError) as exc:
+        raise TorqueFunctionError(
+            f"the torque callable returned {type(out).__name__} at t = {float(t):.6g} s: {exc}"
         ) from exc
     if m.shape != (3,):
         raise TorqueFunctionError(
@@ -79,10 +122,7 @@ def call_torque(
 
 def validate_vector(v: ArrayLike, *, name: str, size: int = 3) -> NDArray[np.float64]:
     """Return ``v`` as a finite float vector ``(size,)``; ``ValueError`` naming ``name``."""
-    try:
-        arr = np.asarray(v, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a list of {size} numbers") from exc
+    arr = real_array(v, name=name, what=f"a list of {size} numbers")
     if arr.shape != (size,):
         raise ValueError(f"{name} must have {size} components; got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -101,10 +141,7 @@ def validate_inertia(
     positive definite; principal moments obey the triangle inequalities ``I1 + I2 >= I3`` (and
     cyclic), allowing ``rtol`` relative slack so a flat plate (``I1 + I2 = I3``) is accepted.
     """
-    try:
-        arr = np.asarray(inertia, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a 3x3 matrix or 3 principal moments of numbers") from exc
+    arr = real_array(inertia, name=name, what="a 3x3 matrix or 3 principal moments of numbers")
     if arr.shape == (3,):
         arr = np.diag(arr)
     if arr.shape != (3, 3):
@@ -114,6 +151,11 @@ def validate_inertia(
     scale = float(np.max(np.abs(arr)))
     if scale == 0.0:
         raise ValueError(f"{name} is zero; moments of inertia must be positive")
+    if scale > MAX_INERTIA:
+        raise ValueError(
+            f"{name} entries up to {scale:.3g} kg m^2 are too large: at most {MAX_INERTIA:g} "
+            "(their squares overflow a float)"
+        )
     asym = float(np.max(np.abs(arr - arr.T)))
     if asym > rtol * scale:
         raise ValueError(

@@ -37,6 +37,8 @@ from numpy.typing import NDArray
 __all__ = [
     "DEFAULT_MAX_STEPS",
     "DEFAULT_MAX_STEPS_PYTHON",
+    "MAX_RTOL",
+    "MAX_STEPS_LIMIT",
     "CancelToken",
     "Cost",
     "PropagationCancelled",
@@ -60,6 +62,13 @@ __all__ = [
 DEFAULT_MAX_STEPS = 20_000_000
 #: Default step budget where scipy steps in Python.
 DEFAULT_MAX_STEPS_PYTHON = 200_000
+#: The largest ``max_steps`` accepted: a trillion steps is weeks of compute for the fastest
+#: kernel, and the compiled kernels count in 64-bit integers.
+MAX_STEPS_LIMIT = 10**12
+
+#: Largest rtol accepted: beyond a tenth the error control no longer controls anything (a step
+#: is accepted whatever it does), and a diverging run then ends in an obscure step-size failure.
+MAX_RTOL = 0.1
 
 #: What the user can change, quoted in every :class:`WorkLimitExceeded` message.
 ADVICE = "shorten the duration, lower the rates or torque, loosen rtol/atol, or raise max_steps"
@@ -86,7 +95,8 @@ def check_cancel(cancel: CancelToken | None) -> None:
 
 
 def resolve_max_steps(max_steps: Any, *, default: int = DEFAULT_MAX_STEPS) -> int:
-    """``max_steps`` as a positive ``int`` (``None``: ``default``); ``ValueError`` otherwise."""
+    """``max_steps`` as an ``int`` in ``[1, MAX_STEPS_LIMIT]`` (``None``: ``default``);
+    ``ValueError`` otherwise."""
     if max_steps is None:
         return int(default)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int | float):
@@ -95,6 +105,8 @@ def resolve_max_steps(max_steps: Any, *, default: int = DEFAULT_MAX_STEPS) -> in
         raise ValueError(f"max_steps must be a positive whole number or None; got {max_steps!r}")
     if max_steps < 1:
         raise ValueError(f"max_steps must be a positive whole number or None; got {max_steps!r}")
+    if max_steps > MAX_STEPS_LIMIT:
+        raise ValueError(f"max_steps must be at most {MAX_STEPS_LIMIT:.0e}; got {max_steps:.3g}")
     return int(max_steps)
 
 

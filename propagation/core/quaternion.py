@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "UNIT_NORM_TOL",
     "as_quat_array",
     "left_matrix",
     "quat_angle",
@@ -39,6 +40,9 @@ _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 #: Smallest norm accepted before a quaternion is called "zero" rather than normalised.
 _ZERO_NORM = 1e-12
+#: A quaternion given as an initial attitude must have unit norm within this; within it, it is
+#: normalised. Farther off is a typo or a scaled quaternion, refused rather than rescaled.
+UNIT_NORM_TOL = 1e-2
 
 
 def as_quat_array(q: ArrayLike, *, name: str = "q") -> NDArray[np.float64]:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -219,11 +220,42 @@ def loads(text: str, *, what: str = "TOML file") -> dict[str, Any]:
 
 
 def read_text(path: str | os.PathLike[str], *, what: str = "TOML file") -> str:
-    """The UTF-8 text of ``path``, reading at most :data:`MAX_CHARS` characters' worth
-    (``/dev/zero`` or a huge file is refused, not read whole): :class:`TomlRefused` if larger,
-    ``OSError`` / ``UnicodeDecodeError`` as ``Path.read_text``."""
-    with Path(path).open("r", encoding="utf-8", newline=None) as f:
+    """The UTF-8 text of ``path``, read with a bound.
+
+    Before anything is read, ``path`` must be a regular file (a directory, a FIFO, a device such
+    as ``/dev/zero`` or a socket is refused: a FIFO would block the open, a device never ends)
+    of at most ``4 * MAX_CHARS`` bytes (UTF-8 takes up to 4 bytes a character); then at most
+    :data:`MAX_CHARS` characters' worth is read. :class:`TomlRefused` for each of these;
+    ``OSError`` / ``UnicodeDecodeError`` as ``Path.read_text`` (a missing file, no permission).
+    """
+    p = Path(path)
+    _check_regular(os.stat(p), what)
+    # O_NONBLOCK: a FIFO swapped in after the stat cannot block the open; checked again below
+    fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    with open(fd, encoding="utf-8", newline=None) as f:
+        _check_regular(os.fstat(fd), what)
         text = f.read(MAX_CHARS + 1)
     if len(text) > MAX_CHARS:
         raise TomlRefused(what, f"larger than {MAX_CHARS} characters", None)
     return text
+
+
+def _check_regular(st: os.stat_result, what: str) -> None:
+    """:class:`TomlRefused` unless ``st`` is a regular file of at most ``4 * MAX_CHARS`` bytes."""
+    if stat.S_ISDIR(st.st_mode):
+        raise TomlRefused(what, "is a directory, not a file", None)
+    if not stat.S_ISREG(st.st_mode):
+        kind = (
+            "a FIFO"
+            if stat.S_ISFIFO(st.st_mode)
+            else "a device"
+            if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "a socket"
+            if stat.S_ISSOCK(st.st_mode)
+            else "not a regular file"
+        )
+        raise TomlRefused(what, f"is {kind}, not a regular file; give a .toml file", None)
+    if st.st_size > 4 * MAX_CHARS:
+        raise TomlRefused(
+            what, f"{st.st_size} bytes, larger than {MAX_CHARS} characters (not read)", None
+        )

@@ -18,6 +18,7 @@ import numpy as np
 from attitude_lab.propagation.core.dynamics import euler_rhs_function, fast_state_rhs
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS_PYTHON,
+    MAX_RTOL,
     CancelToken,
     WorkInputs,
     WorkLimitExceeded,
@@ -71,9 +72,9 @@ def rate_history(
     (the tolerances used, ``atol`` defaulted).
     """
     rtol = _as_number(rtol, "rtol")
-    if not np.isfinite(rtol) or rtol < RTOL_MIN:
+    if not np.isfinite(rtol) or rtol < RTOL_MIN or rtol > MAX_RTOL:
         # scipy would warn and silently clip a smaller rtol; refuse it, as "rk45" does.
-        raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
+        raise ValueError(f"rtol must be in [{RTOL_MIN:.3g} (100 eps), {MAX_RTOL:g}]; got {rtol}")
     w0 = np.asarray(problem.omega0_B, dtype=float)
     atol = default_atol(rtol, w0) if atol is None else _as_number(atol, "atol")
     if not np.isfinite(atol) or atol <= 0.0:

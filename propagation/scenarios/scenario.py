@@ -100,7 +100,8 @@ import numpy as np
 import tomli_w
 from attitude_lab.propagation.core.conversions import EULER_SEQUENCES, euler_to_dcm, validate_dcm
 from attitude_lab.propagation.core.dynamics import validate_inertia
-from attitude_lab.propagation.core.limits import CancelToken, WorkEstimate
+from attitude_lab.propagation.core.limits import MAX_RTOL, CancelToken, WorkEstimate
+from attitude_lab.propagation.core.quaternion import UNIT_NORM_TOL
 from attitude_lab.propagation.core.trajectory import Trajectory
 from attitude_lab.propagation.dispatch import (
     MAX_MAGNITUDE,
@@ -146,7 +147,7 @@ DEFAULT_PRESET = "seed_torque_free"
 
 #: An initial quaternion whose norm differs from 1 by more than this is refused (a typo, or a
 #: scalar-first quaternion with a scale); within it the quaternion is normalised.
-QUATERNION_NORM_TOL = 1e-2
+QUATERNION_NORM_TOL = UNIT_NORM_TOL
 
 _PRESET_PACKAGE = "attitude_lab.propagation.scenarios.presets"
 _PRESET_NAME = re.compile(r"^[A-Za-z0-9_]+$")
@@ -841,6 +842,11 @@ def _check_run(
                     f"propagation.{name}: must be >= {MIN_TOLERANCE:g} (a smaller tolerance "
                     f"overflows the integrators' error norms), got {_show(value)}"
                 )
+            elif x is not None and name == "rtol" and x > MAX_RTOL:
+                problems.append(
+                    f"propagation.rtol: must be in [{MIN_TOLERANCE:g}, {MAX_RTOL:g}] (a relative "
+                    f"error per step), got {x:g}"
+                )
             elif x is not None:
                 out[name] = x
     opts = _check_options(options, problems)
@@ -1241,13 +1247,17 @@ def load_scenario(path_or_preset: str | os.PathLike[str]) -> Scenario:
     """Load a scenario from a ``.toml`` file or by preset name (see :func:`list_presets`).
 
     An existing file wins; an argument that looks like a path (a ``.toml`` suffix or a
-    directory separator) but does not exist is a missing-file error; anything else is looked
-    up as a preset. Raises :class:`ScenarioError` (a ``ValueError``) listing every problem.
+    directory separator) but does not exist is a missing-file error; an existing directory, a
+    FIFO or a device is refused as such (unless a directory has a preset's name); anything
+    else is looked up as a preset. Raises :class:`ScenarioError` (a ``ValueError``) listing
+    every problem.
     """
     text_arg = os.fspath(path_or_preset)
     path = Path(text_arg)
     looks_like_path = path.suffix.lower() == ".toml" or os.sep in text_arg or "/" in text_arg
-    if path.is_file() or looks_like_path or isinstance(path_or_preset, os.PathLike):
+    is_preset = _PRESET_NAME.match(text_arg) is not None and text_arg in dict(list_presets())
+    exists = path.exists() and not (is_preset and path.is_dir())  # a folder named like a preset
+    if exists or looks_like_path or isinstance(path_or_preset, os.PathLike):
         try:
             text = toml_guard.read_text(path, what="scenario file")
         except toml_guard.TomlRefused as exc:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 from attitude_lab.propagation.core.conversions import dcm_to_euler, euler_to_dcm
-from attitude_lab.propagation.core.dynamics import principal_axes, validate_inertia
+from attitude_lab.propagation.core.dynamics import MAX_INERTIA, principal_axes, validate_inertia
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -124,9 +124,18 @@ def mesh_inertia(
     volume = float(abs(mesh.volume))
     if not np.isfinite(volume) or volume <= 0.0:
         raise ValueError("the spacecraft mesh encloses no volume; inertia from mesh unavailable")
-    rho = value / volume if mass is not None else value
     # trimesh reports moment_inertia about the centre of mass at its density (default 1).
     unit = np.asarray(mesh.moment_inertia, dtype=float) / float(mesh.density)
+    # the inertia is linear in the mass: say which mass (or density) range the mesh allows,
+    # rather than let an overflowing or vanishing tensor fail as "mesh inertia must be finite"
+    per_unit = float(np.max(np.abs(unit))) * (1.0 / volume if mass is not None else 1.0)
+    low, high = 1e-150 / per_unit, MAX_INERTIA / per_unit
+    if not low <= value <= high:
+        raise ValueError(
+            f"{name} must be in [{low:.3g}, {high:.3g}] for this mesh (its moments of inertia "
+            f"must lie in [1e-150, {MAX_INERTIA:g}] kg m^2); got {value:g}"
+        )
+    rho = value / volume if mass is not None else value
     tensor = np.abs(rho) * unit
     if np.linalg.det(tensor) < 0:  # inward-wound mesh: flip the sign of the whole tensor
         tensor = -tensor

@@ -124,6 +124,25 @@ def scenario_with(base: Scenario, changes: dict[str, Any]) -> Scenario:
     return base.replace(**fields) if fields else base
 
 
+#: Longest number text a GUI box accepts (a longer one is a typo or an attack on ``float()``).
+MAX_NUMBER_CHARS = 40
+
+
+def _check_ascii_number(text: str, shown: Any, label: str) -> None:
+    """``ValueError`` naming the field unless ``text`` is written in ASCII without ``_``.
+
+    Python's ``float()`` also reads full-width or Arabic-Indic digits and ``1_000``: what the
+    box shows would then differ from what was meant, so such text is refused instead.
+    """
+    if len(text) > MAX_NUMBER_CHARS:
+        raise ValueError(f"{label}: {len(text)} characters is too long for a number")
+    if not text.isascii() or "_" in text:
+        raise ValueError(
+            f"{label}: {shown!r} is not a number in ASCII digits 0-9 (without '_'); "
+            "write e.g. 12.5, -3 or 1e-3"
+        )
+
+
 def parse_number(value: Any, label: str) -> float:
     """A GUI field's number: a float, or text such as ``12.5``, ``-3``, ``1e-3`` or ``2.5E+4``.
 
@@ -132,6 +151,7 @@ def parse_number(value: Any, label: str) -> float:
     """
     if isinstance(value, str):
         text = value.strip().replace("\u2212", "-")  # a typographic minus sign
+        _check_ascii_number(text, value, label)
         try:
             out = float(text)
         except ValueError:
@@ -150,6 +170,7 @@ def parse_tolerance(text: str, label: str) -> float | None:
     text = text.strip()
     if not text or text.lower() == "default":
         return None
+    _check_ascii_number(text, text, label)
     try:
         value = float(text)
     except ValueError:

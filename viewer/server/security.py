@@ -456,9 +456,25 @@ def check_gui_value(handle: Any, updates: Any) -> str | None:
             return f"{_show(value)} is not {len(current)} finite numbers"
         return None
     if isinstance(current, int | float) and not isinstance(current, bool):
-        return None if _finite_number(value) else f"{_show(value)} is not a finite number"
+        if not _finite_number(value):
+            return f"{_show(value)} is not a finite number"
+        return _range_problem(handle, value)
     if type(value) is not type(current):
         return f"{_show(value)} is not a {type(current).__name__}"
+    return None
+
+
+def _range_problem(handle: Any, value: float) -> str | None:
+    """Why ``value`` is outside the range a slider or number box offers, or None.
+
+    The browser keeps a slider within its ends, a raw client need not: the handlers would
+    otherwise propagate with, say, a speed of 1e9 or a rate far beyond the slider's end.
+    """
+    lo, hi = getattr(handle, "min", None), getattr(handle, "max", None)
+    if isinstance(lo, int | float) and _finite_number(lo) and value < lo:
+        return f"{_show(value)} is below the control's minimum {lo:g}"
+    if isinstance(hi, int | float) and _finite_number(hi) and value > hi:
+        return f"{_show(value)} is above the control's maximum {hi:g}"
     return None
 
 
