@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -25,7 +26,12 @@ from attitude_lab.propagation.core.conversions import (
     quat_to_dcm,
     validate_dcm,
 )
-from attitude_lab.propagation.core.dynamics import TorqueFunction, validate_inertia, validate_vector
+from attitude_lab.propagation.core.dynamics import (
+    NotRealNumbersError,
+    TorqueFunction,
+    validate_inertia,
+    validate_vector,
+)
 from attitude_lab.propagation.core.finish import finish_trajectory
 from attitude_lab.propagation.core.limits import (
     MAX_RTOL,
@@ -424,6 +430,36 @@ def method_options(method: str) -> frozenset[str] | None:
     return keyword_options(resolve_method(method))
 
 
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def _check_call_arguments(
+    rtol: Any, atol: Any, options: Mapping[str, Any] | None, cancel: Any
+) -> None:
+    """:class:`NotRealNumbersError` (a ``TypeError`` and a ``ValueError``) naming the
+    argument: a tolerance that is not a real number (``"1e-6"`` or ``1j`` would be read as
+    another number or fail as an obscure work limit), options that are not a mapping, a cancel
+    token without ``is_set()``."""
+    if options is not None and not isinstance(options, Mapping):
+        raise NotRealNumbersError(
+            f"options must be a dict of method options; got {type(options).__name__}"
+        )
+    for name, value in (
+        ("rtol", rtol),
+        ("atol", atol),
+        ("options.rtol", (options or {}).get("rtol")),
+        ("options.atol", (options or {}).get("atol")),
+    ):
+        if value is not None and not _is_real(value):
+            raise NotRealNumbersError(f"{name} must be a real number; got {value!r}")
+    if cancel is not None and not callable(getattr(cancel, "is_set", None)):
+        raise NotRealNumbersError(
+            f"cancel must have an is_set() method (e.g. a threading.Event); got "
+            f"{type(cancel).__name__}"
+        )
+
+
 def run_problem(
     problem: Problem,
     *,
@@ -442,6 +478,7 @@ def run_problem(
     first two are passed to the method's ``run``).
     """
     entry = get_method(method)  # the unknown-method message, before the dissipation rules
+    _check_call_arguments(rtol, atol, options, cancel)
     bad_value = dissipation_value_problem(dissipation)
     if bad_value is not None:
         raise ValueError(f"dissipation: {bad_value}")

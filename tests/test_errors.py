@@ -177,6 +177,11 @@ API_CASES = {
         "overflow a float)",
     ),
     "max_steps 1e30": (dict(max_steps=10**30), "max_steps must be at most 1e+12; got 1e+30"),
+    "inertia 1e-320": (
+        dict(inertia_B=[1e-320, 1e-320, 1e-320]),
+        "inertia_B entries up to 1e-320 kg m^2 are too small: the largest must be at "
+        "least 1e-150 (their squares underflow a float)",
+    ),
 }
 
 # id -> (propagate keywords, exact message): refused with a TypeError naming the field
@@ -208,6 +213,19 @@ TYPE_CASES = {
         dict(torque_B=[True, False, False]),
         "torque_B must be real numbers (a list of 3 numbers); got booleans",
     ),
+    "rtol as text": (dict(rtol="1e-6"), "rtol must be a real number; got '1e-6'"),
+    "complex rtol in options": (
+        dict(options={"rtol": 1e-9j}),
+        "options.rtol must be a real number; got 1e-09j",
+    ),
+    "options as text": (
+        dict(options="rtol=1e-9"),
+        "options must be a dict of method options; got str",
+    ),
+    "cancel without is_set": (
+        dict(cancel=object()),
+        "cancel must have an is_set() method (e.g. a threading.Event); got object",
+    ),
 }
 
 
@@ -231,11 +249,16 @@ def test_api_type_error(case):
     assert str(err.value) == expected
 
 
-def test_invariant_quaternion_within_the_tolerance_is_normalised():
-    # The rule documented in docs/conventions.md: within 1e-2 of unit norm, normalised.
-    q = np.array([0.0, 0.0, 0.6, 0.8]) * 1.005
-    traj = propagate(inertia_B=_I, omega0_B=SEED_OMEGA0, q0=q, duration=1.0, step=0.5)
-    np.testing.assert_allclose(traj.q[0], q / np.linalg.norm(q), rtol=0, atol=1e-15)
+def test_invariant_initial_quaternion_normalised_within_the_tolerance_refused_beyond():
+    # The rule of docs/conventions.md: within 1e-2 of unit norm, normalised; beyond, refused
+    # (the norm-5 quaternion of issue 19 was normalised silently).
+    q = np.array([0.0, 0.0, 0.6, 0.8])
+    traj = propagate(inertia_B=_I, omega0_B=SEED_OMEGA0, q0=1.005 * q, duration=1.0, step=0.5)
+    np.testing.assert_allclose(traj.q[0], q, rtol=0, atol=1e-15)
+    with pytest.raises(
+        ValueError, match=r"norm 1 within 0.01 \(then it is normalised\); got norm 1.02$"
+    ):
+        propagate(inertia_B=_I, omega0_B=SEED_OMEGA0, q0=1.02 * q, duration=1.0, step=0.5)
 
 
 def test_torque_callable_returning_complex_is_refused():
@@ -322,6 +345,11 @@ _CLI_CASES = {
         "invalid scenario {tmp}/fifo.toml (1 problem):\n  scenario file: is a FIFO, not a "
         "regular file; give a .toml file",
     ),
+    "a sparse file of 5 MiB": (
+        ["propagate", "{tmp}/big.toml", "--out", "{tmp}/out.csv"],
+        "invalid scenario {tmp}/big.toml (1 problem):\n  scenario file: 5242880 bytes, larger "
+        "than 1048576 characters (not read)",
+    ),
     "a directory for a preset": (
         ["propagate", "folder", "--out", "{tmp}/out.csv"],
         "invalid scenario folder (1 problem):\n  scenario file: is a directory, not a file",
@@ -357,6 +385,8 @@ def test_invariant_bad_file_or_number_ends_in_one_message(case, tmp_path):
     argv, expected = _CLI_CASES[case]
     os.mkfifo(tmp_path / "fifo.toml")
     (tmp_path / "folder").mkdir()
+    with open(tmp_path / "big.toml", "wb") as f:
+        f.truncate(5 << 20)
     (tmp_path / "zero_base.toml").write_text('base = "/dev/zero"\n', encoding="utf-8")
     before = sorted(os.listdir(tmp_path))
     cmd = [sys.executable, "-m", "attitude_lab", *(a.format(tmp=tmp_path) for a in argv)]

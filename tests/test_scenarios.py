@@ -602,7 +602,8 @@ def test_invalid_toml_syntax_and_files(tmp_path):
         load_scenario(str(tmp_path / "missing.toml"))
     with pytest.raises(ScenarioError, match=r"preset: unknown preset 'no_such'.*seed_torque_free"):
         load_scenario("no_such")
-    with pytest.raises(ScenarioError, match=r"unknown preset '\.\.'"):
+    # an existing directory is named as one, not as an unknown preset (issue 19)
+    with pytest.raises(ScenarioError, match=r"scenario file: is a directory, not a file"):
         load_scenario("..")
 
 

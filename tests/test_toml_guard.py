@@ -208,11 +208,12 @@ def test_invalid_endless_file_is_not_read_whole(tmp_path):
     if not Path("/dev/zero").exists():
         pytest.skip("no /dev/zero")
     t0 = time.perf_counter()
-    with pytest.raises(ScenarioError, match=f"larger than {toml_guard.MAX_CHARS} characters"):
+    # a device is refused before anything is read (issue 19); a read of it would never end
+    with pytest.raises(ScenarioError, match="is a device, not a regular file"):
         load_scenario("/dev/zero")
-    with pytest.raises(SweepError, match=f"larger than {toml_guard.MAX_CHARS} characters"):
+    with pytest.raises(SweepError, match="is a device, not a regular file"):
         load_sweep("/dev/zero")
-    assert time.perf_counter() - t0 < 5.0  # reads 1 MiB twice; an unbounded read never ends
+    assert time.perf_counter() - t0 < 5.0
 
 
 def test_invariant_only_the_guard_calls_tomllib():

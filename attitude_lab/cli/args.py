@@ -65,14 +65,12 @@ def _ascii_number(text: str, what: str) -> str:
 
 
 def number(text: str) -> float:
-    """argparse type: a finite number in ASCII digits."""
+    """argparse type: a number in ASCII digits (``inf``/``nan`` are left to the command,
+    whose message names the rule they break)."""
     try:
-        x = float(_ascii_number(text, "a number"))
+        return float(_ascii_number(text, "a number"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return x
 
 
 def whole_number(text: str) -> int:
@@ -86,7 +84,7 @@ def whole_number(text: str) -> int:
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0, in ASCII digits."""
     x = number(text)
-    if x <= 0.0:
+    if not math.isfinite(x) or x <= 0.0:
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}")
     return x
 

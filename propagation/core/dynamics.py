@@ -38,6 +38,8 @@ __all__ = [
     "quat_rate_components",
     "state_rhs",
     "MAX_INERTIA",
+    "NotRealNumbersError",
+    "MIN_INERTIA",
     "real_array",
     "validate_inertia",
     "validate_vector",
@@ -57,10 +59,18 @@ class TorqueFunctionError(ValueError):
 #: Largest principal moment [kg m^2] accepted: the eigen-decomposition squares the entries, so
 #: larger tensors overflow a float (the angular momentum is bounded the same way, 1e150 N m s).
 MAX_INERTIA = 1e150
+#: Smallest largest entry [kg m^2]: below it the squares underflow and I^-1 overflows.
+MIN_INERTIA = 1e-150
+
+
+class NotRealNumbersError(TypeError, ValueError):
+    """A value that is not plainly real numbers (complex, boolean, text): a ``TypeError``, and a
+    ``ValueError`` too, so that every caller that reports bad input values reports it."""
 
 
 def real_array(v: Any, *, name: str, what: str) -> NDArray[np.float64]:
-    """``v`` as a float array; ``TypeError`` naming ``name`` for complex, boolean or text values.
+    """``v`` as a float array; :class:`NotRealNumbersError` naming ``name`` for complex,
+    boolean or text values.
 
     ``np.asarray(v, dtype=float)`` alone drops an imaginary part with only a warning and reads
     ``"1.5"`` as 1.5; a value that is not plainly a real number is refused instead.
@@ -71,7 +81,9 @@ def real_array(v: Any, *, name: str, what: str) -> NDArray[np.float64]:
     else:
         found = {_kind_of(raw.dtype.type(0))} - {""}
     if found:
-        raise TypeError(f"{name} must be real numbers ({what}); got {', '.join(sorted(found))}")
+        raise NotRealNumbersError(
+            f"{name} must be real numbers ({what}); got {', '.join(sorted(found))}"
+        )
     try:
         return np.asarray(raw, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -155,6 +167,11 @@ def validate_inertia(
         raise ValueError(
             f"{name} entries up to {scale:.3g} kg m^2 are too large: at most {MAX_INERTIA:g} "
             "(their squares overflow a float)"
+        )
+    if scale < MIN_INERTIA:
+        raise ValueError(
+            f"{name} entries up to {scale:.3g} kg m^2 are too small: the largest must be at "
+            f"least {MIN_INERTIA:g} (their squares underflow a float)"
         )
     asym = float(np.max(np.abs(arr - arr.T)))
     if asym > rtol * scale:

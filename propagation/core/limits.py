@@ -99,6 +99,8 @@ def resolve_max_steps(max_steps: Any, *, default: int = DEFAULT_MAX_STEPS) -> in
     ``ValueError`` otherwise."""
     if max_steps is None:
         return int(default)
+    if isinstance(max_steps, np.integer):  # a numpy count is as good as an int
+        max_steps = int(max_steps)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int | float):
         raise ValueError(f"max_steps must be a positive whole number or None; got {max_steps!r}")
     if isinstance(max_steps, float) and not (math.isfinite(max_steps) and max_steps.is_integer()):

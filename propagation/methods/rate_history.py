@@ -72,8 +72,10 @@ def rate_history(
     (the tolerances used, ``atol`` defaulted).
     """
     rtol = _as_number(rtol, "rtol")
-    if not np.isfinite(rtol) or rtol < RTOL_MIN or rtol > MAX_RTOL:
+    if not np.isfinite(rtol) or rtol < RTOL_MIN:
         # scipy would warn and silently clip a smaller rtol; refuse it, as "rk45" does.
+        raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
+    if rtol > MAX_RTOL:
         raise ValueError(f"rtol must be in [{RTOL_MIN:.3g} (100 eps), {MAX_RTOL:g}]; got {rtol}")
     w0 = np.asarray(problem.omega0_B, dtype=float)
     atol = default_atol(rtol, w0) if atol is None else _as_number(atol, "atol")

@@ -350,7 +350,9 @@ def check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float, 
     rtol = _as_float(rtol, "rtol")
     atol = _as_float(atol, "atol")
     max_step = _as_float(max_step, "max_step")
-    if not np.isfinite(rtol) or rtol < RTOL_MIN or rtol > MAX_RTOL:
+    if not np.isfinite(rtol) or rtol < RTOL_MIN:
+        raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
+    if rtol > MAX_RTOL:
         raise ValueError(f"rtol must be in [{RTOL_MIN:.3g} (100 eps), {MAX_RTOL:g}]; got {rtol}")
     if not np.isfinite(atol) or atol <= 0.0:
         raise ValueError(f"atol must be a positive finite number; got {atol}")

@@ -18,7 +18,12 @@ from typing import Any
 
 import numpy as np
 from attitude_lab.propagation.core.conversions import dcm_to_euler, euler_to_dcm
-from attitude_lab.propagation.core.dynamics import MAX_INERTIA, principal_axes, validate_inertia
+from attitude_lab.propagation.core.dynamics import (
+    MAX_INERTIA,
+    MIN_INERTIA,
+    principal_axes,
+    validate_inertia,
+)
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -129,11 +134,11 @@ def mesh_inertia(
     # the inertia is linear in the mass: say which mass (or density) range the mesh allows,
     # rather than let an overflowing or vanishing tensor fail as "mesh inertia must be finite"
     per_unit = float(np.max(np.abs(unit))) * (1.0 / volume if mass is not None else 1.0)
-    low, high = 1e-150 / per_unit, MAX_INERTIA / per_unit
+    low, high = MIN_INERTIA / per_unit, MAX_INERTIA / per_unit
     if not low <= value <= high:
         raise ValueError(
             f"{name} must be in [{low:.3g}, {high:.3g}] for this mesh (its moments of inertia "
-            f"must lie in [1e-150, {MAX_INERTIA:g}] kg m^2); got {value:g}"
+            f"must lie in [{MIN_INERTIA:g}, {MAX_INERTIA:g}] kg m^2); got {value:g}"
         )
     rho = value / volume if mass is not None else value
     tensor = np.abs(rho) * unit
