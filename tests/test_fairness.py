@@ -70,6 +70,9 @@ def test_invariant_new_tab_ready_while_others_compute_heaviest(heavy):
         hogs = [await RawClient(app.url).connect() for _ in range(2)]
         for h in hogs:
             await h.wait_ready(timeout=60.0)
+            # loaded from a file: the rate sliders' ends then reach the heaviest rates (a value
+            # beyond a slider's end is refused, issue 19)
+            await h.upload(LABELS["upload"], "heavy.toml", heavy.to_toml().encode())
 
         async def hammer(client: RawClient, stop: asyncio.Event) -> None:
             k = 0

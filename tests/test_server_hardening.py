@@ -272,7 +272,8 @@ def test_invariant_upload_size_capped_before_buffering(viewer):
 @pytest.mark.parametrize(
     ("label", "value", "advice"),
     [
-        (LABELS["rates"][0], 1e9, "lower the rates"),
+        # a typed duration: a slider beyond its end is refused before any budget (issue 19)
+        (LABELS["duration"], "1.9e5", "shorten the duration"),
         (LABELS["torque"][0], "1e12", "lower the rates or the torque"),
     ],
 )

@@ -32,9 +32,10 @@ def test_invariant_signal_exits_cleanly_while_computing(sig):
         async def connect_and_load() -> RawClient:
             client = await RawClient(server.url).connect()
             await client.wait_ready(timeout=90.0)
-            rates = np.degrees(load_scenario("seed_torque_free").omega0_B) * scale
-            await client.set(LABELS["rates"][0], float(rates[0]))  # the heaviest allowed
-            await client.set(LABELS["rates"][1], float(rates[1]))
+            seed = load_scenario("seed_torque_free")
+            heavy = seed.replace(omega0_B=np.asarray(seed.omega0_B) * scale)  # the heaviest allowed
+            # uploaded: a rate slider refuses a value beyond its end (issue 19)
+            await client.upload(LABELS["upload"], "heavy.toml", heavy.to_toml().encode())
             await client.wait_for(lambda: "Computing" in client.status, what="a running compute")
             return client
 
