@@ -165,9 +165,11 @@ def guarded_rhs(
                     f"reached at t = {float(t):.6g} s of {t_end:.6g} s",
                 )
             )
-        check_cancel(cancel)
+        if cancel is not None and cancel.is_set():
+            raise PropagationCancelled("propagation cancelled")
         dx = fun(t, x)
-        if not np.isfinite(dx).all():
+        # math.isfinite on Python floats: a fraction of np.isfinite's cost on 7 numbers
+        if not all(map(math.isfinite, np.asarray(dx).ravel().tolist())):
             raise ValueError(
                 f"{method}: the derivative of {state} is not finite at t = {float(t):.6g} s "
                 f"(largest state component {float(np.max(np.abs(x))):.3g}): the rates or the "
