@@ -208,8 +208,9 @@ class SweepPlan:
     """The runs of a sweep, in order (:func:`build_plan`).
 
     columns : parameter name -> ``(n_runs,)`` values (float, or str for ``method``).
-    run_ids : ``(n_runs,)`` deterministic ids (hex strings); notes : what the plan did
-    (grid points dropped, draws redrawn).
+    n_runs : the number of runs; notes : what the plan did (grid points dropped, draws
+    redrawn). A run's deterministic id (hex string) is :meth:`run_id`, computed when asked
+    (per batch); :attr:`run_ids` computes them all.
     """
 
     spec: SweepSpec
