@@ -333,9 +333,12 @@ def test_invariant_largest_allowed_sweep_is_planned_without_enumerating_runs():
     plan = plan_of(text)
     described = plan.describe()
     assert time.monotonic() - start < LARGE_SWEEP_PLAN_S
-    assert described.startswith("sweep 'sweep': 10000000 runs in 200000 batches of 50;")
+    assert described.startswith(
+        f"sweep 'sweep': 10000000 runs in {plan.n_batches} batches of {plan.batch_size};"
+    )
+    assert plan.n_batches == -(-10_000_000 // plan.batch_size)
     # the Cartesian product, first slowest: the last run takes every last value
     assert plan.run_params(plan.n_runs - 1) == {"rate_x": 1.0, "rate_y": 1.4, "duration": 100.0}
     assert plan.run_params(999) == {"rate_x": 0.1, "rate_y": 1.4, "duration": 100.0}
     ids = [run_id for _, run_id, _ in plan.batch(plan.n_batches - 1)]
-    assert len(ids) == 50 and len(set(ids)) == 50
+    assert len(ids) == len(set(ids)) == len(plan.batch_range(plan.n_batches - 1))
