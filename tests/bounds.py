@@ -45,3 +45,7 @@ REFUSED_AT_ONCE_S = 5.0
 #: asserted with a margin for the loaded parallel suite. Before the fix reading them took 8 s
 #: of CPU and ~2 GB, so the bound still tells them apart.
 RESULTS_BOMB_REFUSED_S = 3.0
+#: Issue 19: a sweep of 10 million runs (the most allowed) is planned and described (what
+#: ``attitude sweep --dry-run`` prints) by counting its runs, not hashing each one; it takes a
+#: few seconds here. The old plan was still running after 120 s, so the bound tells them apart.
+LARGE_SWEEP_PLAN_S = 30.0

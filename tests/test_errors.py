@@ -14,6 +14,7 @@ import stat
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario_text,
     preset_text,
 )
+from bounds import REFUSED_AT_ONCE_S
 from oracles import SEED_INERTIA, SEED_OMEGA0
 
 from attitude_lab.cli.main import main
@@ -74,6 +76,10 @@ SCENARIO_CASES = {
         BASE.replace("quaternion = [-0.02085965,", "quaternion = [1e308,"),
         "initial.quaternion: components too large (largest 1e+308): the norm overflows a "
         "float; must be a unit quaternion [x, y, z, w] (scalar last)",
+    ),
+    "rtol 1e10": (
+        BASE.replace("[propagation]\n", "[propagation]\nrtol = 1e10\n"),
+        "propagation.rtol: must be in [1e-100, 0.1] (a relative error per step), got 1e+10",
     ),
     # Refused by the screen before the TOML parser sees them (propagation/io/toml_guard.py).
     "nested arrays 10 000 deep": (
@@ -149,6 +155,77 @@ API_CASES = {
         "q0 components are too large (largest 1e+308): their norm overflows a float; give a "
         "unit quaternion [x, y, z, w]",
     ),
+    # issue 19: silently accepted, or refused with a misleading message, before
+    "quaternion of norm 5": (
+        dict(q0=[0.0, 0.0, 3.0, 4.0]),
+        "q0 must be a unit quaternion [x, y, z, w] (scalar last), norm 1 within 0.01 (then it "
+        "is normalised); got norm 5",
+    ),
+    "rtol 1e10": (
+        dict(rtol=1e10),
+        "rtol must be in [1e-100, 0.1] (a relative error per step; beyond 0.1 the step control "
+        "controls nothing); got 1e+10",
+    ),
+    "rtol 1e10 scipy-rk45": (
+        dict(rtol=1e10, method="scipy-rk45"),
+        "rtol must be in [1e-100, 0.1] (a relative error per step; beyond 0.1 the step control "
+        "controls nothing); got 1e+10",
+    ),
+    "inertia 1e308": (
+        dict(inertia_B=[1e308, 1e308, 1e308]),
+        "inertia_B entries up to 1e+308 kg m^2 are too large: at most 1e+150 (their squares "
+        "overflow a float)",
+    ),
+    "max_steps 1e30": (dict(max_steps=10**30), "max_steps must be at most 1e+12; got 1e+30"),
+    "inertia 1e-320": (
+        dict(inertia_B=[1e-320, 1e-320, 1e-320]),
+        "inertia_B entries up to 1e-320 kg m^2 are too small: the largest must be at "
+        "least 1e-150 (their squares underflow a float)",
+    ),
+}
+
+# id -> (propagate keywords, exact message): refused with a TypeError naming the field
+TYPE_CASES = {
+    "complex inertia": (
+        dict(inertia_B=np.diag([1200.0 + 1j, 1500.0, 900.0])),
+        "inertia_B must be real numbers (a 3x3 matrix or 3 principal moments of numbers); got "
+        "complex values",
+    ),
+    "complex inertia, zero imaginary part": (
+        dict(inertia_B=np.array([1200.0, 1500.0, 900.0], dtype=complex)),
+        "inertia_B must be real numbers (a 3x3 matrix or 3 principal moments of numbers); got "
+        "complex values",
+    ),
+    "object inertia holding a complex": (
+        dict(inertia_B=np.array([1200.0, 1500.0, 900j], dtype=object)),
+        "inertia_B must be real numbers (a 3x3 matrix or 3 principal moments of numbers); got "
+        "complex values",
+    ),
+    "complex rates": (
+        dict(omega0_B=[0.02 + 0.5j, 0.35, -0.03]),
+        "omega0_B must be real numbers (a list of 3 numbers); got complex values",
+    ),
+    "text rates": (
+        dict(omega0_B=["0.02", "0.35", "-0.03"]),
+        "omega0_B must be real numbers (a list of 3 numbers); got text",
+    ),
+    "boolean torque": (
+        dict(torque_B=[True, False, False]),
+        "torque_B must be real numbers (a list of 3 numbers); got booleans",
+    ),
+    "rtol as text": (dict(rtol="1e-6"), "rtol must be a real number; got '1e-6'"),
+    "complex rtol in options": (
+        dict(options={"rtol": 1e-9j}),
+        "options.rtol must be a real number; got 1e-09j",
+    ),
+    "options as text": (
+        dict(options="rtol=1e-9"),
+        "options must be a dict of method options; got str",
+    ),
+    "cancel without is_set": (
+        dict(cancel=object()),
+        "cancel must have an is_set() method (e.g. a threading.Event); got object",
+    ),
 }
 
 
@@ -160,6 +237,40 @@ def test_api_error(case):
     with pytest.raises(ValueError) as err:
         propagate(**args)
     assert str(err.value) == expected
+
+
+@pytest.mark.parametrize("case", list(TYPE_CASES))
+def test_api_type_error(case):
+    kwargs, expected = TYPE_CASES[case]
+    args = dict(inertia_B=_I, omega0_B=SEED_OMEGA0, duration=10.0, step=0.1)
+    args.update(kwargs)
+    with pytest.raises(TypeError) as err:
+        propagate(**args)
+    assert str(err.value) == expected
+
+
+def test_invariant_initial_quaternion_normalised_within_the_tolerance_refused_beyond():
+    # The rule of docs/conventions.md: within 1e-2 of unit norm, normalised; beyond, refused
+    # (the norm-5 quaternion of issue 19 was normalised silently).
+    q = np.array([0.0, 0.0, 0.6, 0.8])
+    traj = propagate(inertia_B=_I, omega0_B=SEED_OMEGA0, q0=1.005 * q, duration=1.0, step=0.5)
+    np.testing.assert_allclose(traj.q[0], q, rtol=0, atol=1e-15)
+    with pytest.raises(
+        ValueError, match=r"norm 1 within 0.01 \(then it is normalised\); got norm 1.02$"
+    ):
+        propagate(inertia_B=_I, omega0_B=SEED_OMEGA0, q0=1.02 * q, duration=1.0, step=0.5)
+
+
+def test_torque_callable_returning_complex_is_refused():
+    with pytest.raises(TorqueFunctionError) as err:
+        propagate(
+            inertia_B=_I, omega0_B=SEED_OMEGA0, torque_B=lambda t, q, w: np.array([1j, 0, 0]),
+            duration=1.0, step=0.1,
+        )  # fmt: skip
+    assert str(err.value) == (
+        "the torque callable returned ndarray at t = 0 s: torque_B must be real numbers (3 "
+        "numbers, N m, body frame); got complex values"
+    )
 
 
 @pytest.mark.parametrize("method", ["rk45", "scipy-rk45", "slewing", "standard"])
@@ -182,6 +293,33 @@ def test_torque_callable_that_raises_is_wrapped(method):
     assert isinstance(err.value, ValueError)
 
 
+@pytest.mark.parametrize("method", ["rk45", "dop853", "scipy-rk45", "slewing", "standard"])
+def test_invariant_nan_torque_is_refused_at_its_first_evaluation(method):
+    # A NaN torque made scipy's step-rejection loop spin for ever, past max_steps and the
+    # cancel token (issue 19). The callable gives up after 500 calls so that the old code
+    # fails here rather than hangs; the bound separates "at once" from "never".
+    calls = []
+
+    def torque(t, q, w):
+        calls.append(t)
+        if len(calls) > 500:
+            raise RuntimeError("still being called")
+        return np.array([np.nan, 0.0, 0.0])
+
+    start = time.monotonic()
+    with pytest.raises(TorqueFunctionError) as err:
+        propagate(
+            inertia_B=_I, omega0_B=SEED_OMEGA0, torque_B=torque, duration=1.0, step=0.1,
+            method=method, max_steps=1000, cancel=threading.Event(),
+        )  # fmt: skip
+    assert time.monotonic() - start < REFUSED_AT_ONCE_S
+    assert len(calls) == 1
+    assert str(err.value) == (
+        "torque_B: the torque callable returned [nan, 0.0, 0.0] at t = 0 s; it must return "
+        "3 finite numbers (N m, body frame)"
+    )
+
+
 def test_cli_work_limit_refuses_without_output(tmp_path, capsys):
     out = tmp_path / "run.csv"
     rc = main(["propagate", "seed_torque_free", "--out", str(out), "--max-steps", "1000"])
@@ -189,6 +327,85 @@ def test_cli_work_limit_refuses_without_output(tmp_path, capsys):
     assert rc == 2 and err.count("\n") == 1
     assert err.startswith("attitude: error: rk45: work limit exceeded: max_steps = 1000 (")
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------------------------
+# Files and numbers given to the command, with real processes
+# --------------------------------------------------------------------------------------------
+
+# id -> (arguments after `attitude`, with {tmp} for the test's folder; the message lines)
+_CLI_CASES = {
+    "/dev/zero": (
+        ["propagate", "/dev/zero", "--out", "{tmp}/out.csv"],
+        "invalid scenario /dev/zero (1 problem):\n  scenario file: is a device, not a regular "
+        "file; give a .toml file",
+    ),
+    "a FIFO": (
+        ["propagate", "{tmp}/fifo.toml", "--out", "{tmp}/out.csv"],
+        "invalid scenario {tmp}/fifo.toml (1 problem):\n  scenario file: is a FIFO, not a "
+        "regular file; give a .toml file",
+    ),
+    "a sparse file of 5 MiB": (
+        ["propagate", "{tmp}/big.toml", "--out", "{tmp}/out.csv"],
+        "invalid scenario {tmp}/big.toml (1 problem):\n  scenario file: 5242880 bytes, larger "
+        "than 1048576 characters (not read)",
+    ),
+    "a directory for a preset": (
+        ["propagate", "folder", "--out", "{tmp}/out.csv"],
+        "invalid scenario folder (1 problem):\n  scenario file: is a directory, not a file",
+    ),
+    "a sweep whose base is /dev/zero": (
+        ["sweep", "{tmp}/zero_base.toml", "--out", "{tmp}/r.parquet", "--dry-run"],
+        "invalid sweep {tmp}/zero_base.toml (1 problem):\n  base (/dev/zero): scenario file: "
+        "is a device, not a regular file; give a .toml file",
+    ),
+    "--max-steps 1e30": (
+        ["propagate", "seed_torque_free", "--out", "{tmp}/out.csv", "--max-steps", "1" + "0" * 30],
+        "argument --max-steps: must be at most 1000000000000, got 1"
+        + "0" * 30
+        + " (see 'attitude propagate --help')",
+    ),
+    "full-width digits": (
+        ["propagate", "seed_torque_free", "--out", "{tmp}/out.csv", "--duration", "１００"],
+        "argument --duration: not a number: '１００' (write it with the ASCII digits 0-9, without "
+        "'_') (see 'attitude propagate --help')",
+    ),
+    "1_000": (
+        ["propagate", "seed_torque_free", "--out", "{tmp}/out.csv", "--max-steps", "1_000"],
+        "argument --max-steps: not a whole number: '1_000' (write it with the ASCII digits 0-9, "
+        "without '_') (see 'attitude propagate --help')",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(_CLI_CASES))
+def test_invariant_bad_file_or_number_ends_in_one_message(case, tmp_path):
+    # issue 19: each of these ended in a traceback, read without limit, blocked on the FIFO or
+    # was accepted as another number; now exit 2 with the message, at once, nothing written.
+    argv, expected = _CLI_CASES[case]
+    os.mkfifo(tmp_path / "fifo.toml")
+    (tmp_path / "folder").mkdir()
+    with open(tmp_path / "big.toml", "wb") as f:
+        f.truncate(5 << 20)
+    (tmp_path / "zero_base.toml").write_text('base = "/dev/zero"\n', encoding="utf-8")
+    before = sorted(os.listdir(tmp_path))
+    cmd = [sys.executable, "-m", "attitude_lab", *(a.format(tmp=tmp_path) for a in argv)]
+    start = time.monotonic()
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, env=_env(), cwd=tmp_path, timeout=120
+    )
+    assert time.monotonic() - start < REFUSED_AT_ONCE_S + 10.0  # + the interpreter's start-up
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == f"attitude: error: {expected.format(tmp=tmp_path)}\n"
+    assert proc.stdout == "" and sorted(os.listdir(tmp_path)) == before
+
+
+def test_cross_cli_max_steps_limit_is_the_librarys():
+    from attitude_lab.propagation.core.limits import MAX_STEPS_LIMIT as LIBRARY_LIMIT
+
+    from attitude_lab.cli.main import MAX_STEPS_LIMIT
+
+    assert MAX_STEPS_LIMIT == LIBRARY_LIMIT
 
 
 # --------------------------------------------------------------------------------------------

@@ -27,15 +27,18 @@ method's own model lives in its entry of :mod:`propagation.methods.registry`, an
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "DEFAULT_MAX_STEPS",
     "DEFAULT_MAX_STEPS_PYTHON",
+    "MAX_RTOL",
+    "MAX_STEPS_LIMIT",
     "CancelToken",
     "Cost",
     "PropagationCancelled",
@@ -46,6 +49,7 @@ __all__ = [
     "check_max_steps",
     "finish_estimate",
     "float_option",
+    "guarded_rhs",
     "limit_message",
     "product",
     "resolve_max_steps",
@@ -58,6 +62,13 @@ __all__ = [
 DEFAULT_MAX_STEPS = 20_000_000
 #: Default step budget where scipy steps in Python.
 DEFAULT_MAX_STEPS_PYTHON = 200_000
+#: The largest ``max_steps`` accepted: a trillion steps is weeks of compute for the fastest
+#: kernel, and the compiled kernels count in 64-bit integers.
+MAX_STEPS_LIMIT = 10**12
+
+#: Largest rtol accepted: beyond a tenth the error control no longer controls anything (a step
+#: is accepted whatever it does), and a diverging run then ends in an obscure step-size failure.
+MAX_RTOL = 0.1
 
 #: What the user can change, quoted in every :class:`WorkLimitExceeded` message.
 ADVICE = "shorten the duration, lower the rates or torque, loosen rtol/atol, or raise max_steps"
@@ -84,15 +95,20 @@ def check_cancel(cancel: CancelToken | None) -> None:
 
 
 def resolve_max_steps(max_steps: Any, *, default: int = DEFAULT_MAX_STEPS) -> int:
-    """``max_steps`` as a positive ``int`` (``None``: ``default``); ``ValueError`` otherwise."""
+    """``max_steps`` as an ``int`` in ``[1, MAX_STEPS_LIMIT]`` (``None``: ``default``);
+    ``ValueError`` otherwise."""
     if max_steps is None:
         return int(default)
+    if isinstance(max_steps, np.integer):  # a numpy count is as good as an int
+        max_steps = int(max_steps)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int | float):
         raise ValueError(f"max_steps must be a positive whole number or None; got {max_steps!r}")
     if isinstance(max_steps, float) and not (math.isfinite(max_steps) and max_steps.is_integer()):
         raise ValueError(f"max_steps must be a positive whole number or None; got {max_steps!r}")
     if max_steps < 1:
         raise ValueError(f"max_steps must be a positive whole number or None; got {max_steps!r}")
+    if max_steps > MAX_STEPS_LIMIT:
+        raise ValueError(f"max_steps must be at most {MAX_STEPS_LIMIT:.0e}; got {max_steps:.3g}")
     return int(max_steps)
 
 
@@ -112,6 +128,56 @@ def check_max_steps(method: str, what: str, value: float, max_steps: int) -> Non
         whole = math.isfinite(value) and abs(value) < 1e15
         shown = f"{int(value)}" if whole else f"{value:.3g}"
         raise WorkLimitExceeded(limit_message(method, max_steps, f"{shown} {what}"))
+
+
+def guarded_rhs(
+    fun: Callable[[float, NDArray[np.float64]], NDArray[np.float64]],
+    *,
+    method: str,
+    max_steps: int,
+    stages: int,
+    t_end: float,
+    cancel: CancelToken | None,
+    state: str = "[q, omega_B]",
+) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
+    """``fun`` for a scipy solver, bounded and checked at every evaluation.
+
+    scipy's step-rejection loop runs inside one ``step()``: a NaN derivative gives a NaN error
+    norm, the step size becomes NaN, no comparison with the minimum step ever fails, and the
+    loop never returns to a step counter. So the right-hand side itself checks ``cancel``
+    (:class:`PropagationCancelled`), counts evaluations against ``max_steps * (stages + 4)``
+    (the stages of a step, the dense output and the initial-step guess;
+    :class:`WorkLimitExceeded`) and refuses a non-finite derivative at once with a
+    ``ValueError`` naming the state and the time.
+    """
+    max_fev = max_steps * (stages + 4) + 8
+    count = 0
+
+    def rhs(t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        nonlocal count
+        count += 1
+        if count > max_fev:
+            raise WorkLimitExceeded(
+                limit_message(
+                    method,
+                    max_steps,
+                    f"{count} right-hand-side evaluations (about {count // stages} steps) "
+                    f"reached at t = {float(t):.6g} s of {t_end:.6g} s",
+                )
+            )
+        if cancel is not None and cancel.is_set():
+            raise PropagationCancelled("propagation cancelled")
+        dx = fun(t, x)
+        # math.isfinite on Python floats: a fraction of np.isfinite's cost on 7 numbers
+        if not all(map(math.isfinite, np.asarray(dx).ravel().tolist())):
+            raise ValueError(
+                f"{method}: the derivative of {state} is not finite at t = {float(t):.6g} s "
+                f"(largest state component {float(np.max(np.abs(x))):.3g}): the rates or the "
+                "torque overflow; check omega0_B, torque_B and the inertia"
+            )
+        return dx
+
+    return rhs
 
 
 # --------------------------------------------------------------------------------------------

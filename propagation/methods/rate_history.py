@@ -18,10 +18,12 @@ import numpy as np
 from attitude_lab.propagation.core.dynamics import euler_rhs_function, fast_state_rhs
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS_PYTHON,
+    MAX_RTOL,
     CancelToken,
     WorkInputs,
     WorkLimitExceeded,
     check_cancel,
+    guarded_rhs,
     limit_message,
     resolve_max_steps,
     rk_steps,
@@ -73,6 +75,8 @@ def rate_history(
     if not np.isfinite(rtol) or rtol < RTOL_MIN:
         # scipy would warn and silently clip a smaller rtol; refuse it, as "rk45" does.
         raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
+    if rtol > MAX_RTOL:
+        raise ValueError(f"rtol must be in [{RTOL_MIN:.3g} (100 eps), {MAX_RTOL:g}]; got {rtol}")
     w0 = np.asarray(problem.omega0_B, dtype=float)
     atol = default_atol(rtol, w0) if atol is None else _as_number(atol, "atol")
     if not np.isfinite(atol) or atol <= 0.0:
@@ -97,7 +101,17 @@ def rate_history(
     # an rk45 run leaves both unimported (start-up, tests/test_startup.py)
     from scipy.integrate import DOP853
 
-    solver = DOP853(fun, t0, x0, t1, rtol=rtol, atol=atol)
+    # the loop below checks between steps; inside one step only the RHS can stop scipy
+    rhs = guarded_rhs(
+        fun,
+        method="slewing rate history (DOP853)",
+        max_steps=limit,
+        stages=12,
+        t_end=t1,
+        cancel=cancel,
+        state="[q, omega_B]" if callable(torque) else "omega_B",
+    )
+    solver = DOP853(rhs, t0, x0, t1, rtol=rtol, atol=atol)
     times = [t0]
     interpolants: list[Any] = []
     while solver.status == "running":

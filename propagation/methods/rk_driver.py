@@ -43,9 +43,11 @@ from attitude_lab.propagation.core.dynamics import fast_state_rhs
 from attitude_lab.propagation.core.jit import njit
 from attitude_lab.propagation.core.limits import (
     DEFAULT_MAX_STEPS_PYTHON,
+    MAX_RTOL,
     CancelToken,
     WorkLimitExceeded,
     check_cancel,
+    guarded_rhs,
     limit_message,
     resolve_max_steps,
 )
@@ -350,6 +352,8 @@ def check_tolerances(rtol: float, atol: float, max_step: float) -> tuple[float, 
     max_step = _as_float(max_step, "max_step")
     if not np.isfinite(rtol) or rtol < RTOL_MIN:
         raise ValueError(f"rtol must be a finite number >= {RTOL_MIN:.3g} (100 eps); got {rtol}")
+    if rtol > MAX_RTOL:
+        raise ValueError(f"rtol must be in [{RTOL_MIN:.3g} (100 eps), {MAX_RTOL:g}]; got {rtol}")
     if not np.isfinite(atol) or atol <= 0.0:
         raise ValueError(f"atol must be a positive finite number; got {atol}")
     if np.isnan(max_step) or max_step <= 0.0:
@@ -628,8 +632,18 @@ def solve_scipy(
     options: dict[str, Any] = {"rtol": rtol, "atol": atol, "max_step": max_step}
     if first_step:
         options["first_step"] = first_step
-    sol = solve_ivp(
+    stages = _counting_solver(scipy_method).fev_per_step
+    # the step counter below runs between steps; inside one step only the RHS can stop scipy
+    rhs = guarded_rhs(
         fun,
+        method=method_name,
+        max_steps=max_steps,
+        stages=stages,
+        t_end=float(t[-1]),
+        cancel=cancel,
+    )
+    sol = solve_ivp(
+        rhs,
         (float(t[0]), float(t[-1])),
         initial_state(problem),
         method=_counting_solver(scipy_method),
