@@ -36,7 +36,9 @@ def _bodies(n: int, seed: int = 7) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
     inertia[:, 0, 0] *= 1.0 + 0.02 * rng.standard_normal(n)
     omega = SEED_OMEGA0 * (1.0 + 0.05 * rng.standard_normal((n, 3)))
-    q = SEED_Q0 + 0.05 * rng.standard_normal((n, 4))  # not unit: normalised as propagate does
+    q = SEED_Q0 + 0.05 * rng.standard_normal((n, 4))
+    # Norms within the 1e-2 that propagate accepts, not exactly 1: normalised as it does.
+    q *= ((1.0 + 0.004 * rng.uniform(-1.0, 1.0, n)) / np.linalg.norm(q, axis=1))[:, None]
     return inertia, omega, q
 
 

@@ -74,7 +74,7 @@ def test_invariant_bad_value_typed_in_the_panel_is_refused_visibly(viewer, case)
             timeout=60,
             what="the refusal",
         )
-        assert rule in client.status, client.status
+        assert rule in client.status_shown, client.status
         await client.close()
 
     run(go())
