@@ -134,6 +134,11 @@ BENCHMARKS: tuple[Benchmark, ...] = (
         "30 raw clients + 3 abusive ones on one `attitude view`",
         quick=("--seconds", "20", "--clients", "10", "--abusers", "1"),
     ),
+    Benchmark(
+        "bench_flood.py",
+        "other tabs' poses/s while one tab sends 5 000 messages/s, against no flood",
+        quick=("--seconds", "8", "--watchers", "2"),
+    ),
 )
 
 TABLE_HEADER = re.compile(r"(?:^|\s)x [A-Za-z]")

@@ -35,3 +35,14 @@ SHUTDOWN_S = 6.0
 #: A hopeless run (~1e12 steps, hours) is refused from the work estimate before it steps.
 #: The bound only has to separate "at once" from "hours".
 REFUSED_AT_ONCE_S = 5.0
+
+#: Issue 19.4: other tabs keep their poses while one tab sends 5 000 messages/s. The app sends
+#: 40 poses/s; the issue's bar for the benchmark (benchmarks/bench_flood.py) is 25. The test
+#: asserts a floor of 10 for the parallel suite on two cores (the flooding client runs on the
+#: same machine); without the rate limit the other tab fell to 1-2 poses/s.
+FLOOD_OTHER_TAB_POSES_PER_S = 10.0
+
+#: Issue 19.4: a tab that keeps flooding is closed after viewer.server.ratelimit's
+#: FLOOD_DISCONNECT_S (5 s) over its budget; asserted with a margin for a loaded machine
+#: (never closed without the limit).
+FLOOD_CLOSED_S = 15.0

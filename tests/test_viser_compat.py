@@ -97,7 +97,13 @@ def test_invariant_every_hook_is_declared_with_its_fallback():
         kinds.setdefault(internal.hook, set()).add(internal.kind)
     assert all(len(k) == 1 for k in kinds.values()), f"a hook with two kinds: {kinds}"
     security_hooks = {h for h, k in kinds.items() if Kind.SECURITY in k}
-    assert security_hooks == {"http_guard", "message_guard", "upload_cap", "share_guard"}
+    assert security_hooks == {
+        "http_guard",
+        "message_guard",
+        "upload_cap",
+        "share_guard",
+        "message_gate",
+    }
 
 
 def test_cross_the_live_server_has_what_the_probes_read(fresh_hooks):
@@ -133,7 +139,7 @@ def test_cross_the_live_server_has_what_the_probes_read(fresh_hooks):
 # ---- a missing security hook stops the server (fail closed) ----------------------------------
 
 
-@pytest.mark.parametrize("hook", ["message_guard", "http_guard", "upload_cap"])
+@pytest.mark.parametrize("hook", ["message_guard", "http_guard", "upload_cap", "message_gate"])
 def test_invariant_a_missing_security_hook_stops_the_start_naming_the_versions(
     monkeypatch, fresh_hooks, hook
 ):
@@ -164,6 +170,25 @@ def test_invariant_a_guard_that_never_ran_stops_the_built_server(monkeypatch, fr
         app.start()
     assert app.server is None
     assert not _port_serves(port)
+
+
+def test_invariant_a_consumer_of_another_shape_refuses_the_message_gate(monkeypatch):
+    """viser's frame consumer changed (another signature) or was never replaced by the gate:
+    the gate refuses to install and a built server is refused (fail closed)."""
+    import viser.infra._infra as infra
+
+    async def other(websocket, handle):  # a consumer the gate cannot stand in for
+        return None
+
+    monkeypatch.setattr(infra, "_message_consumer", other)
+    with pytest.raises(ViserCompatError, match="_message_consumer"):
+        viser_compat.install_message_gate(lambda *args: None)
+    assert not viser_compat.message_gate_installed()
+    server = SimpleNamespace(
+        gui=SimpleNamespace(_gui_input_handle_from_uuid={}, _current_file_upload_states={})
+    )
+    with pytest.raises(ViserCompatError, match="not the message gate"):
+        viser_compat.check_server(server, viser_compat.ServeRecord(wrapped=1))
 
 
 def test_invariant_a_tab_without_the_message_registry_is_refused():

@@ -8,7 +8,9 @@ benchmarks/bench_viewer.py; these names are stable)::
                      allow_origins=(), memory_budget=budget.SERVER_MEMORY_BUDGET,
                      lecturer=False, on_lecturer_link=None,  # viewer/server/broadcast.py
                      compute_processes=True,  # computes in worker processes (compute_pool)
-                     share=False)  # viser's public share tunnel (--share); off: refused
+                     share=False,  # viser's public share tunnel (--share); off: refused
+                     max_tabs_per_address=32,  # viewer/server/ratelimit.py (429 beyond)
+                     max_render=(1280, 720))  # largest render asked: sets websocket max_size
         def start(self) -> None      # non-blocking: server + loop thread running
         def stop(self) -> None
         url: str                     # "http://127.0.0.1:PORT"
@@ -35,7 +37,8 @@ benchmarks/bench_viewer.py; these names are stable)::
         viewer.panels.gui.LABELS)
         status_text: str             # current message, e.g. the refusal of bad input
 
-    serve(scenario=None, *, host="127.0.0.1", port=8080, allow_origins=()) -> None
+    serve(scenario=None, *, host="127.0.0.1", port=8080, allow_origins=(), lecturer=False,
+          share=False, max_tabs_per_address=32) -> None
         # prints "Attitude Lab running at http://HOST:PORT" and blocks until Ctrl-C or SIGTERM
 
 The server binds 127.0.0.1 unless told otherwise. A busy port raises :class:`PortInUseError`,
@@ -85,7 +88,7 @@ from attitude_lab.viewer.compute import budget
 from attitude_lab.viewer.compute.allocator import configure_allocator, release_free_memory
 from attitude_lab.viewer.compute.pool import ComputePool
 from attitude_lab.viewer.scene.views import SpacecraftModel, load_spacecraft_model
-from attitude_lab.viewer.server import loopsafe, viser_compat
+from attitude_lab.viewer.server import loopsafe, ratelimit, viser_compat
 from attitude_lab.viewer.server.broadcast import (
     BroadcastHub,
     connection_path,
@@ -93,10 +96,12 @@ from attitude_lab.viewer.server.broadcast import (
     serve_lecturer_pages,
 )
 from attitude_lab.viewer.server.security import (
+    DEFAULT_MAX_RENDER,
     OriginPolicy,
     guard_client_messages,
     guard_server_messages,
     guarded_websockets,
+    ws_max_bytes,
 )
 from attitude_lab.viewer.tab.session import Session
 
@@ -197,7 +202,16 @@ class ViewerApp:
         on_lecturer_link: Callable[[str], None] | None = None,
         compute_processes: bool = True,
         share: bool = False,
+        max_tabs_per_address: int = ratelimit.MAX_TABS_PER_ADDRESS,
+        max_render: tuple[int, int] = DEFAULT_MAX_RENDER,
     ) -> None:
+        # max_tabs_per_address: websockets open at once from one client address (loopback
+        # too), one more is refused with 429 (viewer.server.ratelimit.TabCap).
+        self.tab_cap = ratelimit.TabCap(max_tabs_per_address)
+        # max_render: the largest render (width, height) [px] the app asks a tab for; the
+        # websocket max_size is just above its largest possible reply (security.ws_max_bytes).
+        self.max_render = (int(max_render[0]), int(max_render[1]))
+        self.max_message_bytes = ws_max_bytes(self.max_render)
         # share: the operator's --share: viser's public share tunnel is opened at start and
         # clients may ask for its URL; off, every client's ShareUrlRequest is refused
         # (viewer.server.security.guard_server_messages).
@@ -274,12 +288,18 @@ class ViewerApp:
         # Every viser internal the app relies on: a missing security hook stops here.
         viser_compat.check()
         loopsafe.install()  # viser's buffers are written from this app's threads
+        ratelimit.install()  # every frame a tab sends passes the rate limit first
         self._model = load_spacecraft_model()
         # Until the port is bound and viser_compat.check_server passed, every request is
         # refused (policy None).
         self._policy = None
         pages = serve_lecturer_pages() if self.broadcast else contextlib.nullcontext()
-        with pages, guarded_websockets(lambda: self._policy) as serve_record:
+        with (
+            pages,
+            guarded_websockets(
+                lambda: self._policy, max_size=self.max_message_bytes, admit=self.tab_cap.admit
+            ) as serve_record,
+        ):
             server = viser.ViserServer(
                 host=self.host, port=self.port, label="Attitude Lab", verbose=False
             )
@@ -372,7 +392,7 @@ class ViewerApp:
                 holder[0].refuse_input(f"{what}: {reason}")
 
         # Before the session builds its controls: no message reaches them unchecked.
-        guard_client_messages(client, on_refused=on_refused)
+        guard_client_messages(client, on_refused=on_refused, max_render=self.max_render)
         token = (
             presented_token(connection_path(self._server, client.client_id))
             if self.broadcast is not None
@@ -509,6 +529,7 @@ def serve(
     allow_origins: Iterable[str] = (),
     lecturer: bool = False,
     share: bool = False,
+    max_tabs_per_address: int = ratelimit.MAX_TABS_PER_ADDRESS,
 ) -> None:
     """Run the app until Ctrl-C or SIGTERM: prints ``Attitude Lab running at http://HOST:PORT``.
 
@@ -531,6 +552,7 @@ def serve(
         allow_origins=allow_origins,
         lecturer=lecturer,
         share=share,
+        max_tabs_per_address=max_tabs_per_address,
         on_lecturer_link=lambda link: print(
             f"The lecturer's tab closed; new lecturer link: {link}", flush=True
         ),

@@ -9,6 +9,7 @@ Usage (``attitude --help`` and ``attitude SUBCOMMAND --help`` say more)::
     attitude convert (--quaternion X Y Z W | --dcm C11 C12 ... C33 | --euler A1 A2 A3)
               [--sequence 123] [--to-sequence 321] [--radians] [--json]
     attitude view [SCENARIO_OR_PRESET] [--host 127.0.0.1] [--port 8080] [--lecturer] [--share]
+              [--max-tabs-per-address 32]
     attitude screenshot SCENARIO_OR_PRESET --time T --out shot.png [--width W] [--height H]
               [--view spacecraft|momentum|both|poinsot] [--caption]
     attitude export-html SCENARIO_OR_PRESET --out lesson.html [--fps 25] [--playback-s 20]
@@ -296,6 +297,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
             extra["lecturer"] = True
         if args.share:
             extra["share"] = True
+        if args.max_tabs_per_address is not None:
+            extra["max_tabs_per_address"] = args.max_tabs_per_address
         app.serve(scenario, host=args.host, port=args.port, **extra)
     except KeyboardInterrupt:
         return EXIT_OK
@@ -428,6 +431,16 @@ def _port(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"must be 0 .. 65535, got {port}")
     return port
+
+
+def _tab_count(text: str) -> int:
+    try:
+        count = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 1 <= count <= 100_000:
+        raise argparse.ArgumentTypeError(f"must be 1 .. 100000, got {count}")
+    return count
 
 
 def _origin(text: str) -> str:
@@ -612,6 +625,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="open viser's public share tunnel: a URL on viser's share host that anyone on "
         "the internet can open (expires after 24 hours). Off by default; then a tab's "
         "request for one is refused",
+    )
+    p.add_argument(
+        "--max-tabs-per-address",
+        type=_tab_count,
+        default=None,
+        metavar="N",
+        help="most tabs open at once from one client address, this computer's included "
+        "(default 32; a class behind one NAT address shares it); one more gets HTTP 429 "
+        "and a page saying so",
     )
     p.set_defaults(func=_cmd_view)
 

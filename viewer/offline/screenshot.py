@@ -169,9 +169,12 @@ def _silenced() -> Any:
         yield
 
 
-def _start_app(scenario: Scenario) -> Any:
+def _start_app(scenario: Scenario, *, width: int, height: int) -> Any:
     # Port 0: the OS picks a free port at bind time (no probe-then-bind race); app.port is it.
-    app = ViewerApp(scenario, host=_HOST, port=0, compute_processes=False)
+    # max_render: the websocket max_size must let this size's render reply through.
+    app = ViewerApp(
+        scenario, host=_HOST, port=0, compute_processes=False, max_render=(width, height)
+    )
     app.start()
     return app
 
@@ -231,7 +234,7 @@ def rendering_session(
     ``deadline`` (``time.monotonic()``) bounds the start-up and every frame (``TimeoutError``).
     ``attitude screenshot`` and ``attitude video`` (:mod:`viewer.offline.video`) both render here.
     """
-    app = _start_app(scenario)
+    app = _start_app(scenario, width=width, height=height)
     playwright = browser = None
     try:
         playwright = start_playwright()

@@ -81,6 +81,8 @@ __all__ = [
     "MAX_MESSAGE_CHARS",
     "MAX_PROBLEMS",
     "MAX_TEXT_CHARS",
+    "DEFAULT_MAX_RENDER",
+    "UPLOAD_PART_BYTES",
     "UPLOAD_MAX_BYTES",
     "OriginPolicy",
     "RateLimitedLog",
@@ -90,6 +92,8 @@ __all__ = [
     "guard_server_messages",
     "image_size",
     "render",
+    "render_reply_bytes",
+    "ws_max_bytes",
     "RenderRefused",
     "guarded_websockets",
     "normalize_origin",
@@ -349,10 +353,16 @@ _refusal_log = RateLimitedLog(log)
 PolicySource = OriginPolicy | Callable[[], OriginPolicy | None]
 
 
+#: ``admit(connection, request)``: why a request that passed the Host/Origin check is refused
+#: with 429 (e.g. viewer.server.ratelimit.TabCap.admit), or None.
+Admit = Callable[[Any, Any], str | None]
+
+
 def _guard_process_request(
-    policy: PolicySource, inner: Callable[..., Any] | None
+    policy: PolicySource, inner: Callable[..., Any] | None, admit: Admit | None = None
 ) -> Callable[..., Any]:
-    """A websockets ``process_request`` that applies ``policy`` before ``inner`` (viser's).
+    """A websockets ``process_request`` that applies ``policy``, then ``admit``, before
+    ``inner`` (viser's).
 
     ``policy`` may be a callable returning the current policy (None: refuse everything, e.g.
     while the bound port is not known yet).
@@ -366,10 +376,25 @@ def _guard_process_request(
             problem: str | None = "the server is starting"
         else:
             problem = current.request_problem(request.headers)
-        if problem is None:
-            return None
         peer = getattr(connection, "remote_address", None)
         peer_text = peer[0] if isinstance(peer, tuple) and peer else "?"
+        if problem is None and admit is not None:
+            try:
+                problem = admit(connection, request)
+            except Exception:  # a check that cannot decide refuses (fail closed)
+                log.debug("request admission failed", exc_info=True)
+                problem = "the server could not check this request"
+            if problem is not None:
+                _refusal_log.log(
+                    logging.WARNING,
+                    ("429", peer_text),
+                    f"refused {request.path[:100]!r} from {peer_text} with 429: {problem}",
+                )
+                return connection.respond(
+                    http.HTTPStatus.TOO_MANY_REQUESTS, f"Too Many Requests: {problem}\n"
+                )
+        if problem is None:
+            return None
         _refusal_log.log(
             logging.WARNING,
             ("403", problem),
@@ -395,20 +420,63 @@ def _guard_process_request(
 
 
 @contextlib.contextmanager
-def guarded_websockets(policy: PolicySource) -> Iterator[ServeRecord]:
+def guarded_websockets(
+    policy: PolicySource, *, max_size: int = WS_MAX_BYTES, admit: Admit | None = None
+) -> Iterator[ServeRecord]:
     """While active, websockets servers started in this process apply ``policy``.
 
     Wrap the construction of a ``viser.ViserServer`` in it: viser starts its websockets server
     (from its own thread) before the constructor returns, and its ``process_request`` is
-    wrapped by :func:`_guard_process_request`; the websocket message size is capped at
-    :data:`viewer.server.viser_compat.WS_MAX_BYTES`. The hook is viser_compat's
-    :func:`~viewer.server.viser_compat.wrapped_serve`; the record it yields tells
-    :func:`~viewer.server.viser_compat.check_server` whether the guard really ran.
+    wrapped by :func:`_guard_process_request` (``admit``: a further check, refused with 429);
+    the websocket message size is capped at ``max_size`` [bytes] (the app passes
+    :func:`ws_max_bytes`; at most :data:`viewer.server.viser_compat.WS_MAX_BYTES`, viser's
+    own). The hook is viser_compat's :func:`~viewer.server.viser_compat.wrapped_serve`; the
+    record it yields tells :func:`~viewer.server.viser_compat.check_server` whether the
+    guard really ran.
     """
     with wrapped_serve(
-        lambda inner: _guard_process_request(policy, inner), max_size=WS_MAX_BYTES
+        lambda inner: _guard_process_request(policy, inner, admit),
+        max_size=min(int(max_size), WS_MAX_BYTES),
     ) as record:
         yield record
+
+
+# --------------------------------------------------------------------------------------------
+# The largest message a tab may send
+# --------------------------------------------------------------------------------------------
+
+#: Size of one upload part viser's page sends [bytes] (``chunkSize`` in its
+#: client/src/components/UploadButton.tsx; tests/raw_viser_client.py sends the same).
+UPLOAD_PART_BYTES = 512 * 1024
+#: Everything of one client message besides its payload [bytes]: msgpack framing, the type
+#: name, uuids and a file name (a generous bound).
+MESSAGE_OVERHEAD_BYTES = 64 * 1024
+#: The largest render the app asks a tab for in a classroom: the screenshot export, width x
+#: height [px] (the video export asks 640 x 360; ``attitude screenshot`` and ``attitude
+#: video`` start their own server for the size they render).
+DEFAULT_MAX_RENDER = (1280, 720)
+
+
+def render_reply_bytes(width: int, height: int) -> int:
+    """The largest render reply [bytes] that :func:`render` accepts for ``width`` x ``height``:
+    a PNG of the largest size the render check accepts (:data:`RENDER_SIZE_TOLERANCE` per
+    side), RGBA, that did not compress at all (stored deflate blocks: one filter byte per row,
+    5 bytes per 64 KiB block, 12 bytes per IDAT chunk of >= 8 KiB: < 0.2 %, bounded here by
+    1 %). A JPEG of the same size is smaller (3 channels at viser's quality 80)."""
+    w = math.ceil(int(width) * RENDER_SIZE_TOLERANCE)
+    h = math.ceil(int(height) * RENDER_SIZE_TOLERANCE)
+    return math.ceil(h * (1 + 4 * w) * 1.01) + 4096
+
+
+def ws_max_bytes(max_render: tuple[int, int] = DEFAULT_MAX_RENDER) -> int:
+    """The websocket ``max_size`` [bytes] of a server whose largest render is ``max_render``
+    (width, height): just above its largest legitimate client message, a render reply
+    (:func:`render_reply_bytes`) or an upload part (:data:`UPLOAD_PART_BYTES`), and never
+    above viser's own :data:`~viewer.server.viser_compat.WS_MAX_BYTES` (a render above about
+    3 600 x 3 600 px that did not compress could exceed that, as before). A larger frame
+    closes the connection (websocket code 1009) before it is buffered."""
+    largest = max(render_reply_bytes(*max_render), UPLOAD_PART_BYTES)
+    return min(largest + MESSAGE_OVERHEAD_BYTES, WS_MAX_BYTES)
 
 
 # --------------------------------------------------------------------------------------------
@@ -474,8 +542,10 @@ class _ClientGuard:
         client: Any,
         on_refused: Callable[[str, str], None],
         upload_max_bytes: int,
+        max_render: tuple[int, int] | None = None,
     ) -> None:
         self.client = client
+        self.max_render = max_render
         self.client_id = client.client_id
         self.on_refused = on_refused
         self.upload_max_bytes = int(upload_max_bytes)
@@ -604,15 +674,19 @@ def guard_client_messages(
     *,
     on_refused: Callable[[str, str], None],
     upload_max_bytes: int = UPLOAD_MAX_BYTES,
+    max_render: tuple[int, int] | None = None,
 ) -> _ClientGuard:
     """Check one tab's incoming GUI and upload messages before viser's handlers see them.
 
     ``client`` is a viser ``ClientHandle``; ``on_refused(what, reason)`` is told of every
-    refusal (e.g. to show it in the tab). The checks are put in front of viser's handlers by
+    refusal (e.g. to show it in the tab); ``max_render`` (width, height) [px] is the largest
+    render the server's websocket ``max_size`` was sized for (:func:`ws_max_bytes`):
+    :func:`render` refuses to ask for a larger one. The checks are put in front of viser's
+    handlers by
     :func:`viewer.server.viser_compat.wrap_client_handlers`, which raises
     ``ViserCompatError`` (and the tab gets no session) rather than leave them unguarded.
     """
-    guard = _ClientGuard(client, on_refused, upload_max_bytes)
+    guard = _ClientGuard(client, on_refused, upload_max_bytes, max_render)
     wrap_client_handlers(
         client,
         {
@@ -643,6 +717,13 @@ def render(client: Any, *, height: int, width: int, **kwargs: Any) -> Any:
     guard = _GUARDS.get(id(client))
     if guard is None or guard.client is not client:
         return client.get_render(height=height, width=width, **kwargs)
+    limit = guard.max_render
+    if limit is not None and (int(width) > limit[0] or int(height) > limit[1]):
+        raise RenderRefused(
+            f"a render of {width} x {height} px is larger than this server's largest, "
+            f"{limit[0]} x {limit[1]} (its websocket message cap is sized for that: "
+            "ViewerApp(max_render=...))"
+        )
     with guard.expecting_render(height, width) as refused:
         try:
             return client.get_render(height=height, width=width, **kwargs)

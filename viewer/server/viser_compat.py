@@ -51,6 +51,7 @@ __all__ = [
     "ViserCompatError",
     "check",
     "check_server",
+    "coalesce_key",
     "connection_closed",
     "connection_path",
     "enabled",
@@ -59,6 +60,8 @@ __all__ = [
     "gui_input_handle",
     "guard_render_replies",
     "install_loopsafe",
+    "install_message_gate",
+    "message_gate_installed",
     "missing",
     "one_wakeup",
     "set_position",
@@ -157,6 +160,13 @@ def _fields(module: str, cls: str, *names: str) -> bool:
 def _has(module: str, cls: str, *names: str) -> bool:
     obj = _attr(module, cls)
     return obj is not None and all(hasattr(obj, n) for n in names)
+
+
+def _params(fn: Any) -> tuple[str, ...]:
+    try:
+        return tuple(inspect.signature(fn).parameters)
+    except (TypeError, ValueError):
+        return ()
 
 
 def _serve_takes(*params: str) -> bool:
@@ -308,6 +318,35 @@ INTERNALS: tuple[Internal, ...] = (
         attrs=("ShareUrlRequest", "ShareUrlDisconnect"),
     ),
     Internal(
+        "viser.infra._infra._message_consumer(websocket, handle_message, message_class), "
+        "looked up by WebsockServer._background_worker's ws_handler for each connection",
+        "message_gate",
+        _S,
+        "viewer/server/ratelimit.py gate (installed by install_message_gate)",
+        "every frame a tab sends passes the per-connection rate limit, the coalescing of "
+        "control values and the malformed-frame check before viser deserialises or "
+        "dispatches it (viser has no hook between the socket and its handlers)",
+        lambda: (
+            _params(_attr(_INFRA, "_message_consumer"))
+            == ("websocket", "handle_message", "message_class")
+            and _reads(
+                _INFRA,
+                "WebsockServer._background_worker",
+                "_message_consumer(connection, handle_incoming, message_class)",
+            )
+        ),
+        attrs=("_message_consumer",),
+    ),
+    Internal(
+        "viser._messages.GuiUpdateMessage (uuid, updates), coalesced by the gate",
+        "message_gate",
+        _S,
+        "viewer/server/ratelimit.py gate (coalesce_key)",
+        "a control's pending value updates are coalesced to the newest before dispatch",
+        lambda: _fields(_MSGS, "GuiUpdateMessage", "uuid", "updates"),
+        attrs=("_messages", "GuiUpdateMessage"),
+    ),
+    Internal(
         "viser._messages.GetRenderResponseMessage (payload, render_uuid); ClientHandle."
         "get_render registers its handler after the guard's and treats an empty payload as "
         "a failed capture",
@@ -452,6 +491,7 @@ HOOKS: Mapping[str, str] = {
     "message_guard": "refuses to start",
     "upload_cap": "refuses to start",
     "share_guard": "refuses to start",
+    "message_gate": "refuses to start",
     "loopsafe_event": "keeps viser's asyncio.Event (a rare 'deque mutated' error under load)",
     "one_wakeup": "wakes viser's event loop once per tab and frame",
     "connection_state": "writes to a closing tab until its disconnect callback runs",
@@ -561,6 +601,8 @@ def check_server(server: Any, serve: ServeRecord) -> None:
         problems.append("GuiApi._gui_input_handle_from_uuid on the server's GuiApi")
     if not isinstance(getattr(server.gui, "_current_file_upload_states", None), dict):
         problems.append("GuiApi._current_file_upload_states on the server's GuiApi")
+    if not message_gate_installed():
+        problems.append("viser.infra._infra._message_consumer is not the message gate")
     if problems:
         raise _refuse(problems)
     live = getattr(getattr(server, "_websock_server", None), "_live_connections", None)
@@ -781,6 +823,66 @@ def forget_upload(client: Any, transfer_uuid: Any) -> None:
     if not isinstance(states, dict):
         raise _refuse(["GuiApi._current_file_upload_states on a live tab"])
     states.pop(transfer_uuid, None)
+
+
+# --------------------------------------------------------------------------------------------
+# message_gate: every frame a tab sends, before viser deserialises it (security)
+# --------------------------------------------------------------------------------------------
+
+#: ``gate(connection, receive, deserialize, dispatch)``: awaits ``receive()`` for each frame,
+#: ``deserialize(raw)`` makes viser's message of it and ``dispatch(message)`` hands it to viser's
+#: handlers; the gate returns once it closed the connection (viewer/server/ratelimit.py).
+Gate = Callable[[Any, Callable[[], Any], Callable[[bytes], Any], Callable[[Any], None]], Any]
+
+_gate: list[Gate] = []  # the installed gate (one per process: viser's consumer is global)
+
+
+def install_message_gate(gate: Gate) -> None:
+    """Route the incoming frames of every viser connection opened from now on through ``gate``.
+
+    Internal: ``viser.infra._infra._message_consumer``, which viser's connection handler looks
+    up for each connection; it is replaced by one that runs ``gate``. Idempotent (a second
+    call replaces the gate). ``ViserCompatError`` if the consumer is not as declared (fail
+    closed: the server does not start).
+    """
+    infra = _module(_INFRA)
+    original = getattr(infra, "_message_consumer", None)
+    if original is None or not (
+        getattr(original, "_attitude_lab_gate", False)
+        or _params(original) == ("websocket", "handle_message", "message_class")
+    ):
+        raise _refuse(["viser.infra._infra._message_consumer(websocket, handle_message, ...)"])
+    _gate[:] = [gate]
+    if getattr(original, "_attitude_lab_gate", False):
+        return
+
+    async def _gated_consumer(websocket: Any, handle_message: Any, message_class: Any) -> None:
+        await _gate[0](websocket, websocket.recv, message_class.deserialize, handle_message)
+        # The gate closed the connection: recv raises ConnectionClosed, which ends viser's
+        # handler as a client's own close does (its teardown and disconnect callbacks run).
+        await websocket.recv()
+
+    _gated_consumer._attitude_lab_gate = True  # type: ignore[attr-defined]
+    infra._message_consumer = _gated_consumer
+
+
+def message_gate_installed() -> bool:
+    """Whether viser's consumer is the gate's (``check_server`` refuses a server without)."""
+    consumer = getattr(_module(_INFRA), "_message_consumer", None)
+    return bool(getattr(consumer, "_attitude_lab_gate", False)) and bool(_gate)
+
+
+def coalesce_key(message: Any) -> tuple[Any, ...] | None:
+    """The key under which pending messages like ``message`` are coalesced to the newest, or
+    None: a control's value update (``GuiUpdateMessage``) by its uuid and the fields it sets;
+    nothing else (an upload's parts, a click on the scene are each needed).
+    Internal: ``viser._messages.GuiUpdateMessage``."""
+    cls = getattr(_module(_MSGS), "GuiUpdateMessage", None)
+    if cls is None or type(message) is not cls:
+        return None
+    updates = message.updates
+    fields = tuple(sorted(map(str, updates))) if isinstance(updates, dict) else ()
+    return ("value", str(message.uuid), fields)
 
 
 # --------------------------------------------------------------------------------------------

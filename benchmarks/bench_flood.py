@@ -1,0 +1,126 @@
+"""Other tabs' pose rate while one tab floods the server with control changes (issue 19.4).
+
+Run: ``.venv/bin/python benchmarks/bench_flood.py [--seconds 15] [--watchers 3] [--rate 5000]``.
+
+One ``attitude view`` process (tests/server_process.py); ``--watchers`` raw viser clients
+(tests/raw_viser_client.py) count the poses they receive. First a same-run baseline without a
+flood, then one flooding tab, in a process of its own, sends ``--rate`` value updates of one
+slider per second; when the server closes it (viewer/server/ratelimit.py) it reconnects at once
+and goes on, as a persistent attacker would. Printed: poses/s per watcher in both phases and
+their ratio, the issue's bar (>= 25 poses/s during the flood), the messages sent and the
+flooding connections closed, the server's CPU, a new tab's time to ready right after the flood,
+and the load average.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import multiprocessing
+import time
+
+from _common import print_load
+from attitude_lab.viewer.panels.gui import LABELS
+from raw_viser_client import RawClient
+from server_process import ServerProcess
+
+#: The issue's bar: other tabs keep at least this many poses/s during the flood (of 40).
+BAR_POSES_PER_S = 25.0
+
+
+async def _flood(url: str, rate: float, seconds: float, out: multiprocessing.Queue) -> None:
+    import msgspec
+
+    sent = closed = 0
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        client = await RawClient(url).connect()
+        await client.wait_ready(timeout=120.0)
+        uid = client.uuid_of[LABELS["speed"]]
+        start, n = time.perf_counter(), 0
+        try:
+            while (now := time.perf_counter()) < end and not client.closed.is_set():
+                due = int((now - start) * rate)
+                while n < due:
+                    value = 1.0 + (n % 5) * 0.25
+                    message = {"type": "GuiUpdateMessage", "uuid": uid, "updates": {"value": value}}
+                    await client.ws.send(msgspec.msgpack.encode(message))
+                    n += 1
+                await asyncio.sleep(0.002)
+        except Exception:  # noqa: BLE001 - the server closed the connection mid-send
+            pass
+        sent += n
+        if client.closed.is_set():
+            closed += 1
+        else:
+            await client.close()
+    out.put((sent, closed))
+
+
+def _flood_process(url: str, rate: float, seconds: float, out: multiprocessing.Queue) -> None:
+    asyncio.run(_flood(url, rate, seconds, out))
+
+
+async def _watch(url: str, watchers: int, seconds: float, rate: float) -> None:
+    clients = [await RawClient(url).connect() for _ in range(watchers)]
+    for c in clients:
+        await c.wait_ready(timeout=120.0)
+    await asyncio.sleep(2.0)  # the first trajectories are shown
+
+    async def phase() -> list[float]:
+        before = [c.poses for c in clients]
+        t0 = time.perf_counter()
+        await asyncio.sleep(seconds)
+        dt = time.perf_counter() - t0
+        return [(c.poses - b) / dt for c, b in zip(clients, before, strict=True)]
+
+    base = await phase()
+    spawn = multiprocessing.get_context("spawn")  # a fresh interpreter, no inherited loop
+    queue: multiprocessing.Queue = spawn.Queue()
+    flooder = spawn.Process(
+        target=_flood_process, args=(url, rate, seconds + 3.0, queue), daemon=True
+    )
+    flooder.start()
+    await asyncio.sleep(3.0)  # the flooder connects and starts
+    flood = await phase()
+    sent, closed = await asyncio.get_running_loop().run_in_executor(None, queue.get)
+    flooder.join(timeout=10.0)
+    t0 = time.perf_counter()
+    newcomer = await RawClient(url).connect()
+    await newcomer.wait_ready(timeout=120.0)
+    ready_s = time.perf_counter() - t0
+    low = min(flood)
+    print(f"watchers: {watchers}; phases of {seconds:g} s")
+    print(f"baseline (no flood): {', '.join(f'{r:.1f}' for r in base)} poses/s")
+    print(
+        f"flood ({rate:g} msgs/s): {', '.join(f'{r:.1f}' for r in flood)} poses/s; "
+        f"lowest {low:.1f} / base {min(base):.1f} = ratio {low / max(min(base), 1e-9):.2f}; "
+        f"bar {BAR_POSES_PER_S:g} poses/s: {'met' if low >= BAR_POSES_PER_S else 'NOT met'}"
+    )
+    print(f"flooder: {sent} messages sent, {closed} connections closed by the server")
+    print(f"a new tab right after the flood: ready in {ready_s:.2f} s")
+    for c in [*clients, newcomer]:
+        await c.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=15.0, help="length of each phase [s]")
+    parser.add_argument("--watchers", type=int, default=3, help="tabs that count their poses")
+    parser.add_argument("--rate", type=float, default=5000.0, help="flood messages per second")
+    args = parser.parse_args()
+    print_load()
+    server = ServerProcess()
+    try:
+        cpu0 = server.cpu_s()
+        t0 = time.perf_counter()
+        asyncio.run(_watch(server.url, args.watchers, args.seconds, args.rate))
+        cpu = server.cpu_s() - cpu0
+        print(f"server CPU: {cpu:.1f} s in {time.perf_counter() - t0:.1f} s of wall time")
+    finally:
+        server.stop()
+    print_load("at end")
+
+
+if __name__ == "__main__":
+    main()
