@@ -149,7 +149,9 @@ def main() -> int:
     print_load()
     if args.loop_figures:
         os.environ["ATTITUDE_LOG_LEVEL"] = "DEBUG"  # the server inherits it
-    server = ServerProcess()
+    # every client is on this machine's one address: room for all of them under the tab cap
+    # (viewer/server/ratelimit.py; the default, 32, is below 30 clients + 3 abusers + 1)
+    server = ServerProcess("--max-tabs-per-address", str(max(32, args.clients + args.abusers + 2)))
     log_lines: list[str] = []
 
     def drain() -> None:

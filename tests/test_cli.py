@@ -730,3 +730,17 @@ def test_invariant_view_share_is_off_unless_asked(monkeypatch, capsys):
     assert run_cli(["view"], capsys)[0] == 0
     assert run_cli(["view", "--share"], capsys)[0] == 0
     assert not calls[0].get("share", False) and calls[1]["share"] is True
+
+
+def test_invariant_view_max_tabs_per_address_is_passed_and_checked(monkeypatch, capsys):
+    calls = []
+    app = types.ModuleType("attitude_lab.viewer.app")
+    app.PortInUseError = _PortInUse
+    app.serve = lambda scenario, **kwargs: calls.append(kwargs)
+    monkeypatch.setitem(sys.modules, "attitude_lab.viewer.app", app)
+    assert run_cli(["view", "--max-tabs-per-address", "60"], capsys)[0] == 0
+    assert calls[0]["max_tabs_per_address"] == 60
+    for bad in ("0", "-3", "two", "1.5"):
+        rc, _out, err = run_cli(["view", "--max-tabs-per-address", bad], capsys)
+        assert rc == 2 and "--max-tabs-per-address" in err, err
+    assert len(calls) == 1
