@@ -1,6 +1,7 @@
 """Other tabs' pose rate while one tab floods the server with control changes (issue 19.4).
 
-Run: ``.venv/bin/python benchmarks/bench_flood.py [--seconds 15] [--watchers 3] [--rate 5000]``.
+Run: ``.venv/bin/python benchmarks/bench_flood.py [--seconds 15] [--watchers 3] [--rate 5000]
+[--control speed|rate]``.
 
 One ``attitude view`` process (tests/server_process.py); ``--watchers`` raw viser clients
 (tests/raw_viser_client.py) count the poses they receive. First a same-run baseline without a
@@ -8,8 +9,8 @@ flood, then one flooding tab, in a process of its own, sends ``--rate`` value up
 slider per second; when the server closes it (viewer/server/ratelimit.py) it reconnects at once
 and goes on, as a persistent attacker would. Printed: poses/s per watcher in both phases and
 their ratio, the issue's bar (>= 25 poses/s during the flood), the messages sent and the
-flooding connections closed, the server's CPU, a new tab's time to ready right after the flood,
-and the load average.
+flooding connections closed, the time to the page's status line in each phase, the server's
+CPU, a new tab's time to ready right after the flood, and the load average.
 """
 
 from __future__ import annotations
@@ -21,14 +22,21 @@ import time
 
 from _common import print_load
 from attitude_lab.viewer.panels.gui import LABELS
-from raw_viser_client import RawClient
+from raw_viser_client import RawClient, http_status
 from server_process import ServerProcess
 
 #: The issue's bar: other tabs keep at least this many poses/s during the flood (of 40).
 BAR_POSES_PER_S = 25.0
 
 
-async def _flood(url: str, rate: float, seconds: float, out: multiprocessing.Queue) -> None:
+#: The controls a flood may change: the speed factor (a cheap callback) or ωx (each new value
+#: is a new compute).
+CONTROLS = {"speed": LABELS["speed"], "rate": LABELS["rates"][0]}
+
+
+async def _flood(
+    url: str, label: str, rate: float, seconds: float, out: multiprocessing.Queue
+) -> None:
     import msgspec
 
     sent = closed = 0
@@ -36,7 +44,7 @@ async def _flood(url: str, rate: float, seconds: float, out: multiprocessing.Que
     while time.perf_counter() < end:
         client = await RawClient(url).connect()
         await client.wait_ready(timeout=120.0)
-        uid = client.uuid_of[LABELS["speed"]]
+        uid = client.uuid_of[label]
         start, n = time.perf_counter(), 0
         try:
             while (now := time.perf_counter()) < end and not client.closed.is_set():
@@ -57,20 +65,33 @@ async def _flood(url: str, rate: float, seconds: float, out: multiprocessing.Que
     out.put((sent, closed))
 
 
-def _flood_process(url: str, rate: float, seconds: float, out: multiprocessing.Queue) -> None:
-    asyncio.run(_flood(url, rate, seconds, out))
+def _flood_process(
+    url: str, label: str, rate: float, seconds: float, out: multiprocessing.Queue
+) -> None:
+    asyncio.run(_flood(url, label, rate, seconds, out))
 
 
-async def _watch(url: str, watchers: int, seconds: float, rate: float) -> None:
+async def _watch(url: str, watchers: int, seconds: float, rate: float, label: str) -> None:
     clients = [await RawClient(url).connect() for _ in range(watchers)]
     for c in clients:
         await c.wait_ready(timeout=120.0)
     await asyncio.sleep(2.0)  # the first trajectories are shown
 
+    host, port = url.removeprefix("http://").split(":")
+
+    def page_s() -> float:  # the app's page (GET /): its status line
+        t0 = time.perf_counter()
+        http_status(host, int(port), {"Host": f"{host}:{port}"})
+        return time.perf_counter() - t0
+
+    pages: list[float] = []
+
     async def phase() -> list[float]:
         before = [c.poses for c in clients]
         t0 = time.perf_counter()
-        await asyncio.sleep(seconds)
+        await asyncio.sleep(seconds / 2)
+        pages.append(await asyncio.get_running_loop().run_in_executor(None, page_s))
+        await asyncio.sleep(max(0.0, seconds - (time.perf_counter() - t0)))
         dt = time.perf_counter() - t0
         return [(c.poses - b) / dt for c, b in zip(clients, before, strict=True)]
 
@@ -78,7 +99,7 @@ async def _watch(url: str, watchers: int, seconds: float, rate: float) -> None:
     spawn = multiprocessing.get_context("spawn")  # a fresh interpreter, no inherited loop
     queue: multiprocessing.Queue = spawn.Queue()
     flooder = spawn.Process(
-        target=_flood_process, args=(url, rate, seconds + 3.0, queue), daemon=True
+        target=_flood_process, args=(url, label, rate, seconds + 3.0, queue), daemon=True
     )
     flooder.start()
     await asyncio.sleep(3.0)  # the flooder connects and starts
@@ -90,7 +111,7 @@ async def _watch(url: str, watchers: int, seconds: float, rate: float) -> None:
     await newcomer.wait_ready(timeout=120.0)
     ready_s = time.perf_counter() - t0
     low = min(flood)
-    print(f"watchers: {watchers}; phases of {seconds:g} s")
+    print(f"watchers: {watchers}; phases of {seconds:g} s; the flood changes {label!r}")
     print(f"baseline (no flood): {', '.join(f'{r:.1f}' for r in base)} poses/s")
     print(
         f"flood ({rate:g} msgs/s): {', '.join(f'{r:.1f}' for r in flood)} poses/s; "
@@ -98,6 +119,10 @@ async def _watch(url: str, watchers: int, seconds: float, rate: float) -> None:
         f"bar {BAR_POSES_PER_S:g} poses/s: {'met' if low >= BAR_POSES_PER_S else 'NOT met'}"
     )
     print(f"flooder: {sent} messages sent, {closed} connections closed by the server")
+    print(
+        f"the page (GET /) mid-phase: {pages[1]:.3f} s during the flood / {pages[0]:.3f} s "
+        f"without = ratio {pages[1] / max(pages[0], 1e-9):.1f}"
+    )
     print(f"a new tab right after the flood: ready in {ready_s:.2f} s")
     for c in [*clients, newcomer]:
         await c.close()
@@ -108,13 +133,18 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=15.0, help="length of each phase [s]")
     parser.add_argument("--watchers", type=int, default=3, help="tabs that count their poses")
     parser.add_argument("--rate", type=float, default=5000.0, help="flood messages per second")
+    parser.add_argument(
+        "--control", choices=sorted(CONTROLS), default="speed", help="the control flooded"
+    )
     args = parser.parse_args()
     print_load()
     server = ServerProcess()
     try:
         cpu0 = server.cpu_s()
         t0 = time.perf_counter()
-        asyncio.run(_watch(server.url, args.watchers, args.seconds, args.rate))
+        asyncio.run(
+            _watch(server.url, args.watchers, args.seconds, args.rate, CONTROLS[args.control])
+        )
         cpu = server.cpu_s() - cpu0
         print(f"server CPU: {cpu:.1f} s in {time.perf_counter() - t0:.1f} s of wall time")
     finally:
