@@ -25,6 +25,8 @@ from attitude_lab.viewer.server.security import (
     DEFAULT_MAX_RENDER,
     RENDER_SIZE_TOLERANCE,
     UPLOAD_PART_BYTES,
+    RenderRefused,
+    render,
     render_reply_bytes,
     ws_max_bytes,
 )
@@ -260,3 +262,22 @@ def test_cross_the_size_cap_admits_an_incompressible_png_render():
     assert size <= render_reply_bytes(width, height) < ws_max_bytes()
     assert ws_max_bytes() > UPLOAD_PART_BYTES
     assert ws_max_bytes() < 50 * 2**20 / 4
+
+
+def test_invariant_a_render_larger_than_the_cap_is_sized_for_is_refused_before_asking(viewer):
+    """The websocket max_size is sized for the app's largest render: a larger one is refused
+    with the reason before the tab is asked (its reply could be cut off by the cap)."""
+
+    async def go() -> None:
+        before = set(viewer.sessions)
+        client = await RawClient(viewer.url).connect()
+        await client.wait_ready(timeout=60.0)
+        session = next(s for cid, s in viewer.sessions.items() if cid not in before)
+        width, height = viewer.max_render
+        with pytest.raises(RenderRefused, match=r"larger than this server's largest"):
+            await asyncio.to_thread(
+                render, session.client, height=height, width=width + 1, timeout=5.0
+            )
+        await client.close()
+
+    run(go())
