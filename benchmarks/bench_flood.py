@@ -1,7 +1,7 @@
 """Other tabs' pose rate while one tab floods the server with control changes (issue 19.4).
 
 Run: ``.venv/bin/python benchmarks/bench_flood.py [--seconds 15] [--watchers 3] [--rate 5000]
-[--control speed|rate]``.
+[--control speed|rate|camera]``.
 
 One ``attitude view`` process (tests/server_process.py); ``--watchers`` raw viser clients
 (tests/raw_viser_client.py) count the poses they receive. First a same-run baseline without a
@@ -29,9 +29,23 @@ from server_process import ServerProcess
 BAR_POSES_PER_S = 25.0
 
 
-#: The controls a flood may change: the speed factor (a cheap callback) or ωx (each new value
-#: is a new compute).
-CONTROLS = {"speed": LABELS["speed"], "rate": LABELS["rates"][0]}
+#: The controls a flood may change: the speed factor (a cheap callback), ωx (each new value
+#: is a new compute) or the camera.
+CONTROLS = {"speed": LABELS["speed"], "rate": LABELS["rates"][0], "camera": "camera"}
+#: ``--control camera``: the flood is of camera reports (ViewerCameraMessage), each its own.
+CAMERA = "camera"
+CAMERA_MESSAGE = {
+    "type": "ViewerCameraMessage",
+    "wxyz": [1.0, 0.0, 0.0, 0.0],
+    "position": [3.0, 3.0, 3.0],
+    "fov": 1.0,
+    "near": 0.01,
+    "far": 1000.0,
+    "image_height": 720,
+    "image_width": 1280,
+    "look_at": [0.0, 0.0, 0.0],
+    "up_direction": [0.0, 0.0, 1.0],
+}
 
 
 async def _flood(
@@ -44,14 +58,21 @@ async def _flood(
     while time.perf_counter() < end:
         client = await RawClient(url).connect()
         await client.wait_ready(timeout=120.0)
-        uid = client.uuid_of[label]
+        uid = client.uuid_of.get(label, "")
         start, n = time.perf_counter(), 0
         try:
             while (now := time.perf_counter()) < end and not client.closed.is_set():
                 due = int((now - start) * rate)
                 while n < due:
                     value = 1.0 + (n % 5) * 0.25
-                    message = {"type": "GuiUpdateMessage", "uuid": uid, "updates": {"value": value}}
+                    if label == CAMERA:  # a message of its own each time (not coalesced)
+                        message = {**CAMERA_MESSAGE, "fov": 0.5 + 0.1 * (n % 5)}
+                    else:
+                        message = {
+                            "type": "GuiUpdateMessage",
+                            "uuid": uid,
+                            "updates": {"value": value},
+                        }
                     await client.ws.send(msgspec.msgpack.encode(message))
                     n += 1
                 await asyncio.sleep(0.002)
