@@ -10,7 +10,9 @@ slider per second; when the server closes it (viewer/server/ratelimit.py) it rec
 and goes on, as a persistent attacker would. Printed: poses/s per watcher in both phases and
 their ratio, the issue's bar (>= 25 poses/s during the flood), the messages sent and the
 flooding connections closed, the time to the page's status line in each phase, the server's
-CPU, a new tab's time to ready right after the flood, and the load average.
+CPU, a new tab's time to ready right after the flood, and the load average. Then ``--tabs``
+tabs opened at once from 127.0.0.1 (issue 19.4: 200 of them made a new tab wait 89 s): how many
+the tab cap admitted, and a new tab's time to ready from another loopback address.
 """
 
 from __future__ import annotations
@@ -149,11 +151,40 @@ async def _watch(url: str, watchers: int, seconds: float, rate: float, label: st
         await c.close()
 
 
+async def _many_tabs(url: str, tabs: int) -> None:
+    """``tabs`` tabs opened at once from 127.0.0.1, then a new tab from 127.0.0.2 (another
+    client address): how many were admitted and how long the newcomer took to be ready."""
+    import websockets
+
+    t0 = time.perf_counter()
+    results = await asyncio.gather(
+        *(RawClient(url).connect(timeout=60.0) for _ in range(tabs)), return_exceptions=True
+    )
+    opened = [r for r in results if isinstance(r, RawClient)]
+    refused = [r for r in results if isinstance(r, websockets.InvalidStatus)]
+    statuses = sorted({r.response.status_code for r in refused})
+    spent = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    newcomer = await RawClient(url, local_host="127.0.0.2").connect()
+    await newcomer.wait_ready(timeout=300.0)
+    ready_s = time.perf_counter() - t1
+    print(
+        f"{tabs} tabs at once from one address: {len(opened)} admitted, {len(refused)} "
+        f"refused (HTTP {statuses}), {tabs - len(opened) - len(refused)} failed otherwise, "
+        f"in {spent:.1f} s; a new tab from another address ready in {ready_s:.2f} s"
+    )
+    for c in [*opened, newcomer]:
+        await c.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=15.0, help="length of each phase [s]")
     parser.add_argument("--watchers", type=int, default=3, help="tabs that count their poses")
     parser.add_argument("--rate", type=float, default=5000.0, help="flood messages per second")
+    parser.add_argument(
+        "--tabs", type=int, default=200, help="tabs opened at once from one address (0: skip)"
+    )
     parser.add_argument(
         "--control", choices=sorted(CONTROLS), default="speed", help="the control flooded"
     )
@@ -168,6 +199,8 @@ def main() -> None:
         )
         cpu = server.cpu_s() - cpu0
         print(f"server CPU: {cpu:.1f} s in {time.perf_counter() - t0:.1f} s of wall time")
+        if args.tabs > 0:
+            asyncio.run(_many_tabs(server.url, args.tabs))
     finally:
         server.stop()
     print_load("at end")

@@ -88,9 +88,14 @@ def decode_frame(raw: bytes, dctx: Any) -> list[dict[str, Any]]:
 class RawClient:
     """One viser client over a raw websocket (asyncio). See the module docstring."""
 
-    def __init__(self, url: str, *, origin: str | None = None) -> None:
+    def __init__(
+        self, url: str, *, origin: str | None = None, local_host: str | None = None
+    ) -> None:
         self.url = url.replace("http://", "ws://")
         self.origin = origin
+        # local_host: the client's own address, e.g. "127.0.0.2" (another loopback address:
+        # another client address for the server's per-address limits)
+        self.local_host = local_host
         self.ws: Any = None
         self.uuid_of: dict[str, str] = {}  # control label -> uuid
         self.kind_of: dict[str, str] = {}  # uuid -> message type ("GuiSliderMessage", ...)
@@ -117,6 +122,7 @@ class RawClient:
                 compression=None,
                 open_timeout=timeout,
                 close_timeout=1.0,
+                **({"local_addr": (self.local_host, 0)} if self.local_host else {}),
             ),
             timeout,
         )
