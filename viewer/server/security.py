@@ -15,7 +15,11 @@ websocket to ``127.0.0.1``; DNS rebinding reaches a local server by a foreign na
   only non-browser clients (scripts, the test clients) omit it, and those could forge any
   header anyway; the Host check still applies to them.
 
-Refusals are HTTP 403 with a one-line reason and one (rate-limited) log line. The checks hook
+Refusals are HTTP 403 with a one-line reason and one (rate-limited) log line. A request that
+passes may still be refused by the app's ``admit`` check with HTTP 429 (the tabs per client
+address, :mod:`viewer.server.ratelimit`). The websocket message size is capped just above the
+largest legitimate client message (:func:`ws_max_bytes`: a render reply or an upload part;
+5.9 MB for the app's default renders). The checks hook
 the ``process_request`` of the websockets server viser starts (:func:`guarded_websockets`),
 wrapping viser's own handler, which still serves the files.
 

@@ -6,8 +6,9 @@ checks that with an AST scan. Each internal is declared in :data:`INTERNALS` (na
 relies on it, what for, and its :class:`Kind`) with a probe against the installed packages, and
 :func:`check` runs every probe when the server starts (``ViewerApp.start``):
 
-* a missing **security** internal (the client message guard, the HTTP Host/Origin check and the
-  websocket ``max_size`` cap, the upload cap) raises :class:`ViserCompatError`, which names the
+* a missing **security** internal (the client message guard, the message gate that
+  rate-limits every connection, the HTTP Host/Origin check and the websocket ``max_size`` cap,
+  the upload cap) raises :class:`ViserCompatError`, which names the
   viser and websockets versions and the internal: the server does not start rather than serve
   unguarded (fail closed);
 * a missing **performance** internal (fast pose writes, the one-wake-up batching, the loop-safe
@@ -75,8 +76,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Largest websocket message a client may send [bytes]: viser 1.1's own 50 MiB (a rendered frame
-#: for ``client.get_render`` comes back in one message), enforced even if viser stops passing it
+#: Largest websocket message a client may ever send [bytes]: viser 1.1's own 50 MiB (a rendered
+#: frame for ``client.get_render`` comes back in one message; the app passes a smaller cap,
+#: viewer.server.security.ws_max_bytes), enforced even if viser stops passing it
 #: (websockets' default would then be 1 MiB and renders would fail; an unbounded size would
 #: let one client exhaust the server's memory).
 WS_MAX_BYTES = 50 * 1024 * 1024
