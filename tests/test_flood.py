@@ -216,8 +216,9 @@ def test_invariant_a_message_over_max_size_closes_the_connection_unbuffered():
         codes = run(go())
         growth = server.rss_mb() - rss0
     finally:
-        server.stop()
+        _, _, err, _ = server.stop()
     assert codes == [1009, 1009]
+    assert "Traceback" not in err
     assert growth < OVERSIZE_RSS_GROWTH_MB, f"{growth:.0f} MiB"
 
 
