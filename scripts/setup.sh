@@ -2,6 +2,7 @@
 # Create .venv and install Attitude Lab into it (editable), with the test extras if asked.
 #   scripts/setup.sh          # the app
 #   scripts/setup.sh test     # the app + test tools, and Debian's chromium for browser tests
+#   scripts/setup.sh tools    # only the venv, with pip and the build tools pyproject.toml asks for
 # Needs only Python >= 3.11 and, for the browser tests, the system package manager (apt-get).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,8 +30,23 @@ if [ ! -x .venv/bin/python ]; then
   fi
 fi
 
-.venv/bin/python -m pip install -q --upgrade pip
-if [ "${1:-}" = "test" ]; then
+# A fresh venv holds the setuptools its Python bundled (65.5 for 3.11): bring it, with pip, to
+# what pyproject.toml declares (the build system's requires, the test extras' setuptools), so the
+# environment the tests run in is the one the project declares, wheel build included.
+mapfile -t build_tools < <(.venv/bin/python - <<'PY'
+import re, tomllib
+with open("pyproject.toml", "rb") as fh:
+    project = tomllib.load(fh)
+wanted = list(project["build-system"]["requires"])
+extras = project["project"].get("optional-dependencies", {}).get("test", [])
+wanted += [r for r in extras if re.match(r"setuptools\b", r)]
+print("\n".join(wanted))
+PY
+)
+.venv/bin/python -m pip install -q --upgrade pip "${build_tools[@]}"
+if [ "${1:-}" = "tools" ]; then
+  exit 0
+elif [ "${1:-}" = "test" ]; then
   .venv/bin/python -m pip install -q -e ".[test]"
   if ! command -v chromium >/dev/null && [ ! -x /usr/bin/chromium ] && [ -z "${ATTITUDE_CHROMIUM:-}" ]; then
     if command -v apt-get >/dev/null; then

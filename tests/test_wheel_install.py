@@ -199,3 +199,33 @@ def test_cross_installed_attitude_presets_lists_every_preset_file(installed):
     listed = out.stdout
     missing = [name for name in expected if name not in listed]
     assert not missing, f"attitude presets did not list {missing}:\n{listed}"
+
+
+def _declared_setuptools_minimum() -> tuple[int, ...]:
+    """The highest ``setuptools>=N`` of pyproject.toml (build system and test extras)."""
+    import tomllib  # here: only this test reads the project file
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    wanted = list(project["build-system"]["requires"])
+    wanted += project["project"]["optional-dependencies"]["test"]
+    minimums = [_version_tuple(r.split(">=", 1)[1]) for r in wanted if r.startswith("setuptools>=")]
+    assert minimums, f"pyproject.toml declares no setuptools>=N: {wanted}"
+    return max(minimums)
+
+
+def test_cross_fresh_setup_venv_has_the_setuptools_pyproject_declares(tmp_path):
+    """Oracle: pyproject.toml's own requirement, against the setuptools of a venv that
+    ``scripts/setup.sh`` has just created (a fresh venv bundles an older one, 65.5 on 3.11)."""
+    (tmp_path / "scripts").mkdir()
+    shutil.copy2(ROOT / "scripts" / "setup.sh", tmp_path / "scripts" / "setup.sh")
+    shutil.copy2(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    env = _clean_env()
+    env["PYTHON"] = sys.executable
+    _run(["bash", "scripts/setup.sh", "tools"], cwd=tmp_path, env=env)
+    vpy = tmp_path / ".venv" / "bin" / "python"
+    got = _run(
+        [str(vpy), "-c", "from importlib import metadata; print(metadata.version('setuptools'))"],
+        cwd=tmp_path,
+        env=env,
+    ).stdout.strip()
+    assert _version_tuple(got) >= _declared_setuptools_minimum(), got
