@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from attitude_lab.propagation import propagate
+from attitude_lab.propagation.core.atomic import STALE_PART_S, DanglingSymlinkError
 from attitude_lab.propagation.core.dynamics import TorqueFunctionError
 from attitude_lab.propagation.io import atomic_write
 from attitude_lab.propagation.scenarios.scenario import (
@@ -27,6 +28,7 @@ from attitude_lab.propagation.scenarios.scenario import (
     load_scenario_text,
     preset_text,
 )
+from cli_helpers import run_cli
 from oracles import SEED_INERTIA, SEED_OMEGA0
 
 from attitude_lab.cli.main import main
@@ -286,3 +288,67 @@ def test_symlink_is_written_through(tmp_path):
     assert target.read_text() == "new"
     assert stat.S_IMODE(target.stat().st_mode) == 0o604
     assert sorted(p.name for p in target.parent.iterdir()) == ["real.csv"]
+
+
+def test_invariant_dangling_symlink_out_is_refused_naming_the_option(tmp_path, capsys):
+    """Oracle: the filesystem after the command: the link's missing target is never created
+    (it could point into another directory), and the message names the option and the rule."""
+    nowhere = tmp_path / "elsewhere" / "made.csv"
+    nowhere.parent.mkdir()
+    link = tmp_path / "link.csv"
+    link.symlink_to(nowhere)
+    rc, out, err = run_cli(["propagate", "seed_torque_free", "--out", link], capsys)
+    assert rc == 2 and out == ""
+    assert err == (
+        f"attitude: error: --out {link}: is a symlink to {nowhere}, which does not exist; "
+        "remove the link or name a file\n"
+    )
+    assert not nowhere.exists() and list(nowhere.parent.iterdir()) == []
+    # The library writer refuses it too (any caller, not only the CLI).
+    with pytest.raises(DanglingSymlinkError, match="which does not exist"):
+        atomic_write(link, lambda fh: fh.write("x"))
+    assert not nowhere.exists()
+
+
+def _start_writer(dest: Path) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER, str(dest)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
+    assert proc.stdout is not None and proc.stdout.readline() == "writing\n"
+    return proc
+
+
+def test_invariant_a_killed_writers_part_file_is_removed_by_the_next_write(tmp_path):
+    """Oracle: the directory listing. SIGKILL leaves the writer no chance to clean up; the next
+    write to the same path removes that file once it is older than the bound, and never the
+    file of a writer still running (however old it looks)."""
+    dest = tmp_path / "out.csv"
+    killed = _start_writer(dest)
+    (left,) = [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
+    killed.kill()
+    killed.communicate(timeout=10)
+    live = _start_writer(dest)
+    try:
+        (running,) = [p for p in tmp_path.iterdir() if p.name.endswith(".part") and p != left]
+        old = time.time() - STALE_PART_S - 60.0
+        for part in (left, running):
+            os.utime(part, (old, old))
+        (tmp_path / ".other.csv.1.abc.part").write_text("another file's")  # not out.csv's
+        atomic_write(dest, lambda fh: fh.write("new"))
+        assert dest.read_text() == "new"
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+            [".other.csv.1.abc.part", running.name, "out.csv"]
+        )
+        # A recent file of a dead writer is kept too (the bound).
+        os.utime(running)
+        live.kill()
+        live.communicate(timeout=10)
+        atomic_write(dest, lambda fh: fh.write("newer"))
+        assert running.exists()
+    finally:
+        live.kill()
+        live.communicate(timeout=10)

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 __all__ = [
     "EXIT_USAGE",
@@ -74,3 +76,19 @@ def usage_error(message: str) -> int:
     """Print ``attitude: error: message`` on stderr; return :data:`EXIT_USAGE`."""
     print(f"attitude: error: {message}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def dangling_symlink(path_text: str, option: str) -> str | None:
+    """The refusal of an output ``path_text`` that is a symlink to nothing, else None.
+
+    Writing through such a link would create a file wherever it points (another directory,
+    another user's name), which the command line never named; a link to an existing file is
+    written through (its target replaced atomically).
+    """
+    path = Path(path_text)
+    if path.is_symlink() and not path.exists():
+        return (
+            f"{option} {path_text}: is a symlink to {os.readlink(path)}, which does not exist; "
+            "remove the link or name a file"
+        )
+    return None

@@ -49,7 +49,11 @@ import numpy as np
 
 # Shared with the sweep subcommands (cli.sweep): the one-line error format and arg types.
 from attitude_lab.cli.args import CommandParser as _Parser
-from attitude_lab.cli.args import parse_or_status, usage_error  # status 2: every user error
+from attitude_lab.cli.args import (  # status 2: every user error
+    dangling_symlink,
+    parse_or_status,
+    usage_error,
+)
 from attitude_lab.cli.args import positive_float as _positive_float
 from attitude_lab.cli.args import positive_int as _positive_int
 
@@ -90,6 +94,9 @@ def _check_output(path_text: str, suffixes: tuple[str, ...], option: str) -> Pat
     path = Path(path_text)
     if path.suffix.lower() not in suffixes:
         raise CLIError(f"{option} {path_text}: the file name must end in {' or '.join(suffixes)}")
+    dangling = dangling_symlink(path_text, option)
+    if dangling is not None:
+        raise CLIError(dangling)
     if path.is_dir():
         raise CLIError(f"{option} {path_text}: is a directory, not a file name")
     parent = path.parent if str(path.parent) else Path(".")

@@ -25,6 +25,7 @@ from typing import TextIO
 
 from attitude_lab.cli.args import (
     CommandParser,
+    dangling_symlink,
     parse_or_status,
     positive_float,
     positive_int,
@@ -199,6 +200,9 @@ def main_sweep_plot(argv: Sequence[str] | None = None) -> int:
     args = parse_or_status(plot_parser(), argv)
     if isinstance(args, int):
         return args
+    dangling = dangling_symlink(args.out, "--out")
+    if dangling is not None:
+        return usage_error(dangling)
     # lazy: Dask, pyarrow and matplotlib load only when a sweep command runs
     import pyarrow as pa
 

@@ -6,24 +6,90 @@ file behind. :mod:`propagation.io` re-exports both functions.
 
 * Overwriting keeps the existing file's permission bits (a new file gets ``0666 & ~umask``).
 * A symlink is written through: the link stays and its target is replaced (atomically, with
-  the temporary file beside the target).
+  the temporary file beside the target). A dangling symlink is refused
+  (:class:`DanglingSymlinkError`): writing through it would create a file wherever the link
+  points, which the caller never named.
 * SIGTERM during the write (main thread) removes the temporary ``.part`` file before the
   process exits with status 143; Ctrl-C (``KeyboardInterrupt``) removes it too.
+* The temporary file is ``.<name>.<pid>.<random>.part``. A writer killed outright (SIGKILL, out
+  of memory, power loss) cannot remove it; the next write to the same path removes those whose
+  writer process is gone and that are older than :data:`STALE_PART_S`, never a live writer's.
 """
 
 from __future__ import annotations
 
+import glob
 import os
+import re
 import signal
 import stat
 import tempfile
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["atomic_path", "atomic_write"]
+__all__ = [
+    "STALE_PART_S",
+    "DanglingSymlinkError",
+    "atomic_path",
+    "atomic_write",
+    "remove_stale_parts",
+]
+
+#: Age beyond which a ``.part`` file of a process that no longer exists is removed [s]. The pid
+#: alone is not enough: on a filesystem shared between machines (or pid namespaces) the pid is
+#: another machine's, and pids are reused; a live writer touches its file far more often.
+STALE_PART_S = 15 * 60.0
+
+
+class DanglingSymlinkError(FileNotFoundError):
+    """The destination is a symlink whose target does not exist."""
+
+
+def _pid_gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False  # exists (another user's) or cannot tell: keep its file
+    try:  # a zombie has finished writing too
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state in ("Z", "X")
+
+
+def remove_stale_parts(dest: Path, *, older_than_s: float = STALE_PART_S) -> list[Path]:
+    """Remove the ``.part`` files a killed writer of ``dest`` left beside it; return them.
+
+    Only files named as :func:`atomic_path` names them (``.<name>.<pid>.<random>.part``) whose
+    pid is not a running process and whose last change is older than ``older_than_s``.
+    """
+    pattern = re.compile(re.escape(f".{dest.name}.") + r"(\d+)\.[A-Za-z0-9_]+\.part")
+    parent = dest.parent if str(dest.parent) else Path(".")
+    removed: list[Path] = []
+    now = time.time()
+    try:
+        candidates = list(parent.glob(f".{glob.escape(dest.name)}.*.part"))
+    except OSError:
+        return removed
+    for part in candidates:
+        m = pattern.fullmatch(part.name)
+        if m is None or int(m.group(1)) == os.getpid() or not _pid_gone(int(m.group(1))):
+            continue
+        try:
+            st = part.lstat()
+            if not stat.S_ISREG(st.st_mode) or now - st.st_mtime < older_than_s:
+                continue
+            part.unlink()
+        except OSError:
+            continue  # gone already, or not ours to remove
+        removed.append(part)
+    return removed
 
 
 @contextmanager
@@ -37,7 +103,13 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     dest = Path(path)
     if dest.is_symlink():
         # Write through the link (replacing the link itself would silently cut it).
-        dest = Path(os.path.realpath(dest))
+        target = Path(os.path.realpath(dest))
+        if not target.exists():
+            raise DanglingSymlinkError(
+                f"{path} is a symlink to {os.readlink(dest)}, which does not exist; "
+                "remove the link or point it at an existing file"
+            )
+        dest = target
     parent = dest.parent if str(dest.parent) else Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(f"output directory does not exist: {parent}")
@@ -47,8 +119,11 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         umask = os.umask(0)
         os.umask(umask)
         mode = 0o666 & ~umask  # what a plain open() would give a new file
+    remove_stale_parts(dest)
     with _sigterm_as_exit():
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".part", dir=parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{dest.name}.{os.getpid()}.", suffix=".part", dir=parent
+        )
         os.close(fd)
         tmp_path = Path(tmp)
         try:
