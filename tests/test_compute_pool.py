@@ -170,9 +170,22 @@ def test_invariant_light_compute_not_delayed_by_heavy_ones(pool, heavy):
     assert loaded < max(1.0, 10 * alone), (alone, loaded)
 
 
-def test_invariant_a_killed_worker_is_reported_and_replaced(pool, heavy):
-    job = _Background(pool, ComputeRequest(heavy), heavy=True)
-    pid = _wait_running(HEAVY_NICENESS)
+def _announced_pid(path: Path, timeout: float = 60.0) -> int:
+    """The pid a :class:`worker_probe.AnnounceThenRun` request wrote once its worker took it
+    (a worker killed before would not fail it: the request is submitted again)."""
+    deadline = time.monotonic() + timeout
+    while not (path.exists() and path.read_text()):
+        assert time.monotonic() < deadline, f"no worker took the request within {timeout} s"
+        time.sleep(0.01)
+    return int(path.read_text())
+
+
+def test_invariant_a_killed_worker_is_reported_and_replaced(pool, heavy, tmp_path):
+    announce, release = tmp_path / "pid", tmp_path / "release"
+    release.touch()
+    request = worker_probe.AnnounceThenRun(ComputeRequest(heavy), str(announce), str(release))
+    job = _Background(pool, request, heavy=True)
+    pid = _announced_pid(announce)
     os.kill(pid, signal.SIGKILL)
     outcome = job.join()
     assert isinstance(outcome, ComputeProcessError), outcome
@@ -180,6 +193,48 @@ def test_invariant_a_killed_worker_is_reported_and_replaced(pool, heavy):
     # The lane has a fresh pool: the next heavy-lane compute succeeds.
     p = pool.run(ComputeRequest(load_scenario("seed_torque_free")), heavy=True)
     assert len(p.trajectory) > 1
+
+
+def test_invariant_a_killed_worker_fails_only_its_own_request(tmp_path):
+    """Three requests on the three workers of a lane; one worker is killed (SIGKILL) while all
+    three hold theirs. Oracles: the process table (which pid held which request, written by
+    the request itself), and the same compute on the calling thread (the two others return
+    exactly its arrays, although concurrent.futures failed the whole pool)."""
+    # Niceness 0: the mechanism is the lane's, whatever its priority, and an idle-class lane
+    # could wait for minutes on a loaded machine.
+    three = ComputePool(light_workers=1, heavy_workers=3, heavy_niceness=0)
+    request = ComputeRequest(load_scenario("seed_torque_free").replace(duration=20.0))
+    release = tmp_path / "release"
+    announce = [tmp_path / f"pid{i}" for i in range(3)]
+    try:
+        jobs = [
+            _Background(
+                three, worker_probe.AnnounceThenRun(request, str(a), str(release)), heavy=True
+            )
+            for a in announce
+        ]
+        pids = [_announced_pid(a) for a in announce]
+        assert len(set(pids)) == 3, pids  # one request per worker
+        os.kill(pids[1], signal.SIGKILL)
+        time.sleep(0.2)  # the pool notices the death before the others may go on
+        release.touch()
+        outcomes = [j.join(120.0) for j in jobs]
+        assert isinstance(outcomes[1], ComputeProcessError), outcomes[1]
+        assert "stopped unexpectedly" in str(outcomes[1])
+        here = compute_prepared(request)
+        for got in (outcomes[0], outcomes[2]):
+            assert not isinstance(got, BaseException), got
+            for name in ("t", "q", "omega_B", "h_B"):
+                np.testing.assert_array_equal(
+                    getattr(got.trajectory, name), getattr(here.trajectory, name)
+                )
+        # Resubmitted on a fresh pool of the lane: new workers, the killed one not among them.
+        assert int(announce[0].read_text()) not in pids
+        # The lane was renewed once: its fresh pool still computes.
+        assert len(three.run(request, heavy=True).trajectory) > 1
+    finally:
+        release.touch()
+        three.close()
 
 
 def test_invariant_queued_compute_cancelled_before_it_starts(heavy):

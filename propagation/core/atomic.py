@@ -31,6 +31,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
+from attitude_lab.propagation.core.processes import process_gone
+
 __all__ = [
     "STALE_PART_S",
     "DanglingSymlinkError",
@@ -49,20 +51,6 @@ class DanglingSymlinkError(FileNotFoundError):
     """The destination is a symlink whose target does not exist."""
 
 
-def _pid_gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except OSError:
-        return False  # exists (another user's) or cannot tell: keep its file
-    try:  # a zombie has finished writing too
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state in ("Z", "X")
-
-
 def remove_stale_parts(dest: Path, *, older_than_s: float = STALE_PART_S) -> list[Path]:
     """Remove the ``.part`` files a killed writer of ``dest`` left beside it; return them.
 
@@ -79,7 +67,7 @@ def remove_stale_parts(dest: Path, *, older_than_s: float = STALE_PART_S) -> lis
         return removed
     for part in candidates:
         m = pattern.fullmatch(part.name)
-        if m is None or int(m.group(1)) == os.getpid() or not _pid_gone(int(m.group(1))):
+        if m is None or int(m.group(1)) == os.getpid() or not process_gone(int(m.group(1))):
             continue
         try:
             st = part.lstat()

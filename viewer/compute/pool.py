@@ -19,8 +19,12 @@ to
 * **warm workers**: processes are forked from a fork server that has imported and run the
   compiled kernels once (``viewer.compute.preload``), so a new worker starts warm;
 * **failures**: a worker that dies (killed, out of memory) is reported as a
-  :class:`ComputeProcessError` for that request, and the lane gets a fresh pool; a server
-  that dies takes its workers with it (each watches the server's pid).
+  :class:`ComputeProcessError` for its own request only. ``concurrent.futures`` fails every
+  request of the lane's pool when one of its workers dies (``BrokenProcessPool``) and stops
+  the others: the lane gets a fresh pool and each request that was not on the dead worker
+  (queued, or on a worker alive when the pool broke) is submitted again, once. Each worker
+  writes its pid into the request's slot as it takes it, so the pool knows which one was
+  lost. A server that dies takes its workers with it (each watches the server's pid).
 
 Results (a :class:`~viewer.compute.display.Prepared`, 1-10 MB for the presets) come back pickled.
 The waiting thread holds no GIL while it waits, so the tab's other machinery is unchanged:
@@ -55,10 +59,12 @@ from attitude_lab.propagation.core.limits import (
     WorkEstimate,
     check_cancel,
 )
+from attitude_lab.propagation.core.processes import process_gone
 from attitude_lab.propagation.scenarios.scenario import Scenario
 from attitude_lab.viewer.compute.allocator import configure_allocator, release_free_memory
 from attitude_lab.viewer.compute.budget import HEAVY_NICENESS
 from attitude_lab.viewer.compute.display import Prepared, prepare_display
+from attitude_lab.viewer.compute.executor_compat import manager_thread, pipe_readers
 from attitude_lab.viewer.compute.reference import compute_reference, start_reference
 
 __all__ = [
@@ -158,11 +164,23 @@ class ComputeProcessError(RuntimeError):
     """A worker process ended before answering (killed, out of memory)."""
 
 
+class _Resubmit(Exception):  # noqa: N818 - a signal between two methods, never raised out
+    """The request's pool broke while its own worker was alive: submit it again."""
+
+
+def _lost() -> ComputeProcessError:
+    return ComputeProcessError(
+        "the compute process stopped unexpectedly (out of memory or killed); "
+        "change a value to try again"
+    )
+
+
 # ---- worker side ---------------------------------------------------------------------------
 # A worker process holds the shared cancel flags it was started with: process state, set once
 # by the pool's initializer (never in the server process).
 _worker_flags: Any = None
 _worker_started: Any = None
+_worker_pids: Any = None
 _worker_trim: threading.Event | None = None
 
 
@@ -202,9 +220,9 @@ def _exit_with(server_pid: int) -> None:
     os._exit(0)
 
 
-def _init_worker(flags: Any, started: Any, niceness: int, server_pid: int) -> None:
-    global _worker_flags, _worker_started, _worker_trim
-    _worker_flags, _worker_started = flags, started
+def _init_worker(flags: Any, started: Any, pids: Any, niceness: int, server_pid: int) -> None:
+    global _worker_flags, _worker_started, _worker_pids, _worker_trim
+    _worker_flags, _worker_started, _worker_pids = flags, started, pids
     threading.Thread(target=_exit_with, args=(server_pid,), name="exit-with", daemon=True).start()
     # Ctrl-C in a terminal reaches the whole process group: the server stops its workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -235,6 +253,7 @@ def _trim_after_jobs(wanted: threading.Event) -> None:
 
 def _run_in_worker(job: PoolJob[Any], slot: int) -> Any:
     token = _SharedFlag(_worker_flags, slot)
+    _worker_pids[slot] = os.getpid()  # before started: the server reads it once started is set
     _worker_started[slot] = 1  # before the check: a cancel not seen here was seen in the server
     try:
         check_cancel(token)
@@ -264,19 +283,20 @@ def _widen_pipes(pool: cf.ProcessPoolExecutor) -> None:
     except (OSError, ValueError):
         limit = 2**20
     size = min(PIPE_BYTES, limit)
-    for queue_name in ("_result_queue", "_call_queue"):
-        queue = getattr(pool, queue_name, None)
-        reader = getattr(queue, "_reader", None)
-        if reader is None:
-            continue
+    for reader in pipe_readers(pool):
         with contextlib.suppress(OSError, ValueError, AttributeError):
             fcntl.fcntl(reader.fileno(), set_size, size)
 
 
 class _Lane:
-    """One process pool (light or heavy), rebuilt when a worker dies."""
+    """One process pool (light or heavy), rebuilt when a worker dies.
 
-    def __init__(self, workers: int, niceness: int, flags: tuple[Any, Any], ctx: Any) -> None:
+    ``generation`` counts the pools: every request of a broken pool reports the break, and
+    only the first report of a generation renews the lane (a later one would throw away the
+    fresh pool and the requests already submitted to it again).
+    """
+
+    def __init__(self, workers: int, niceness: int, flags: tuple[Any, Any, Any], ctx: Any) -> None:
         self._workers = workers
         self._niceness = niceness
         self._flags = flags
@@ -284,6 +304,7 @@ class _Lane:
         self._lock = threading.Lock()
         self._closed = False
         self._manager: threading.Thread | None = None
+        self._generation = 0
         self._pool = self._new_pool()
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
@@ -296,24 +317,26 @@ class _Lane:
         _widen_pipes(pool)
         return pool
 
-    def submit(self, job: PoolJob[Any], slot: int) -> cf.Future[Any]:
+    def submit(self, job: PoolJob[Any], slot: int) -> tuple[cf.Future[Any], int]:
+        """Submit ``job``; the future and the generation of the pool that runs it."""
         with self._lock:
             if self._closed:
                 raise PropagationCancelled("the server is stopping")
             try:
-                return self._pool.submit(_run_in_worker, job, slot)
+                return self._pool.submit(_run_in_worker, job, slot), self._generation
             except BrokenProcessPool:
                 self._renew()
-                return self._pool.submit(_run_in_worker, job, slot)
+                return self._pool.submit(_run_in_worker, job, slot), self._generation
 
-    def broken(self) -> None:
-        """A worker died: the next submit gets a fresh pool."""
+    def broken(self, generation: int) -> None:
+        """A worker of pool ``generation`` died: the lane gets a fresh pool, once per break."""
         with self._lock:
-            if not self._closed:
+            if not self._closed and generation == self._generation:
                 self._renew()
 
     def _renew(self) -> None:  # lock held
         self._pool.shutdown(wait=False, cancel_futures=True)
+        self._generation += 1
         self._pool = self._new_pool()
 
     def flush(self) -> None:
@@ -338,7 +361,7 @@ class _Lane:
         with self._lock:
             self._closed = True
             # shutdown() forgets the manager thread: kept for join().
-            self._manager = getattr(self._pool, "_executor_manager_thread", None)
+            self._manager = manager_thread(self._pool)
             self._pool.shutdown(wait=False, cancel_futures=True)
 
     def join(self, timeout: float) -> None:
@@ -377,11 +400,14 @@ class ComputePool:
             ctx.set_forkserver_preload(["attitude_lab.viewer.compute.preload"])
         self._flags = ctx.RawArray("b", SLOTS)  # set: cancel this slot's request
         self._started = ctx.RawArray("b", SLOTS)  # set by the worker that takes the request
+        self._pids = ctx.RawArray("i", SLOTS)  # that worker's pid
         self._free = list(range(SLOTS - 1, -1, -1))
         self._lock = threading.Lock()
         self._lanes = {
-            "light": _Lane(light_workers, 0, (self._flags, self._started), ctx),
-            "heavy": _Lane(heavy_workers, heavy_niceness, (self._flags, self._started), ctx),
+            "light": _Lane(light_workers, 0, (self._flags, self._started, self._pids), ctx),
+            "heavy": _Lane(
+                heavy_workers, heavy_niceness, (self._flags, self._started, self._pids), ctx
+            ),
         }
 
     def warm(self) -> None:
@@ -397,17 +423,39 @@ class ComputePool:
         call then waits for the worker to stop (so a tab never has two computes running) and
         raises
         :class:`~propagation.core.limits.PropagationCancelled`. Errors the compute raised are
-        re-raised here; a worker that died raises :class:`ComputeProcessError`.
+        re-raised here; a worker that died raises :class:`ComputeProcessError` in the request
+        it had taken, and the lane's other requests are submitted again, once (module
+        docstring).
         """
         check_cancel(cancel)
         lane = self._lanes["heavy" if heavy else "light"]
+        try:
+            return self._run_once(lane, job, cancel)
+        except _Resubmit as first:
+            # Its pool broke under it, but its own worker was alive (or it had not started):
+            # once more on the lane's fresh pool, from the start.
+            check_cancel(cancel)
+            log.info("a compute worker died; a request of another worker is submitted again")
+            try:
+                return self._run_once(lane, job, cancel)
+            except _Resubmit as again:
+                raise _lost() from again.__cause__ or first.__cause__
+
+    def _run_once(self, lane: _Lane, job: PoolJob[R], cancel: CancelToken | None) -> R:
+        """One submission of :meth:`run`; raises :class:`_Resubmit` when the lane's pool broke
+        while the request's own worker was alive (or before any worker took it)."""
         slot = self._take_slot()
         self._flags[slot] = self._started[slot] = 0
+        self._pids[slot] = 0
         try:
-            fut: cf.Future[R] = lane.submit(job, slot)
+            fut, generation = lane.submit(job, slot)
         except BaseException:
             self._give_slot(slot)
             raise
+        # Whose worker died is decided as the break is reported, before the slot is reused:
+        # concurrent.futures fails the requests first and only then stops the live workers.
+        own_worker_lost: list[bool] = []
+        fut.add_done_callback(lambda f: own_worker_lost.append(self._worker_lost(f, slot)))
         # The slot is reused only once its worker is done with it.
         fut.add_done_callback(lambda _f: self._give_slot(slot))
         if getattr(job, "large_arguments", False):
@@ -436,11 +484,18 @@ class ComputePool:
         try:
             return fut.result()
         except BrokenProcessPool as exc:
-            lane.broken()
-            raise ComputeProcessError(
-                "the compute process stopped unexpectedly (out of memory or killed); "
-                "change a value to try again"
-            ) from exc
+            lane.broken(generation)
+            if any(own_worker_lost):
+                raise _lost() from exc
+            if cancel is not None and cancel.is_set():
+                raise PropagationCancelled("superseded while its lane restarted") from exc
+            raise _Resubmit from exc
+
+    def _worker_lost(self, fut: cf.Future[Any], slot: int) -> bool:
+        """``fut`` failed because the worker that had taken it died (not merely its pool)."""
+        if fut.cancelled() or not isinstance(fut.exception(), BrokenProcessPool):
+            return False
+        return bool(self._started[slot]) and process_gone(self._pids[slot])
 
     def close(self, *, wait_s: float = CLOSE_WAIT_S) -> None:
         """Cancel every running compute and stop the workers; returns once they have ended,

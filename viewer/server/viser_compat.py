@@ -411,25 +411,26 @@ INTERNALS: tuple[Internal, ...] = (
         "concurrent.futures.ProcessPoolExecutor._call_queue/_result_queue._reader",
         "pool_pipes",
         _P,
-        "viewer/compute/pool.py _enlarge_pipes (not routed here: the compute layer is below "
-        "the server layer; declared and probed here)",
+        "viewer/compute/executor_compat.py pipe_readers, for compute/pool.py _widen_pipes (not "
+        "routed here: the compute layer is below the server layer; declared and probed here)",
         "the result pipe is enlarged to 1 MiB (a result crosses it in 3 reads, not dozens)",
         _pool_queue_reader,
         attrs=("_call_queue", "_result_queue", "_reader"),
-        module="viewer/compute/pool.py",
+        module="viewer/compute/executor_compat.py",
     ),
     Internal(
         "concurrent.futures.ProcessPoolExecutor._executor_manager_thread",
         "pool_join",
         _P,
-        "viewer/compute/pool.py _Lane.close (not routed here, as above)",
+        "viewer/compute/executor_compat.py manager_thread, for compute/pool.py _Lane.close "
+        "(not routed here, as above)",
         "the closed pool's manager thread is joined (CPython gh-125451 at exit)",
         lambda: (
             "self._executor_manager_thread"
             in _source(_attr("concurrent.futures.process", "ProcessPoolExecutor"))
         ),
         attrs=("_executor_manager_thread",),
-        module="viewer/compute/pool.py",
+        module="viewer/compute/executor_compat.py",
     ),
     # ---- feature: one warning, the feature is off ------------------------------------------
     Internal(
