@@ -95,3 +95,27 @@ def test_invariant_killed_server_takes_its_compute_workers_with_it():
         assert _all_gone(workers, 5.0), [p for p in workers if _alive(p)]
     finally:
         server.kill()
+
+
+@pytest.mark.slow  # five server starts: ~30-90 s
+def test_invariant_idle_ctrl_c_stops_cleanly_without_the_watchdog():
+    """Ctrl-C of an idle server, also in its first seconds (the compute workers and their fork
+    server still starting). Oracles: the exit status and what the process printed: the
+    watchdog's line ("shutdown took longer than") means the clean stop did not finish in
+    time; "leaked semaphore" that the exit skipped multiprocessing's clean-up (the
+    watchdog's ``os._exit``); a traceback that a worker started after its server had gone."""
+    for delay in (0.0, 0.3, 1.0, 2.0, 4.0):
+        server = ServerProcess()
+        try:
+            time.sleep(delay)
+            server.proc.send_signal(signal.SIGINT)
+            status = server.proc.wait(timeout=30)
+            # The pipes close when the last child lets go (a fork server still preloading).
+            out, err = server.proc.communicate(timeout=120)
+        finally:
+            server.kill()
+        assert status == 0, (delay, err)
+        assert "Stopping Attitude Lab" in err, (delay, err)
+        assert "took longer than" not in err, (delay, err)
+        assert "leaked semaphore" not in err, (delay, err)
+        assert "Traceback" not in err + out, (delay, err)

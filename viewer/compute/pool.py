@@ -18,6 +18,10 @@ to
   and the worker's kernels check it between chunks (the propagation stops within ~0.1 s);
 * **warm workers**: processes are forked from a fork server that has imported and run the
   compiled kernels once (``viewer.compute.preload``), so a new worker starts warm;
+* **stopping**: :meth:`ComputePool.close` never waits for a worker being started (the first
+  ones wait for the fork server's preload, seconds on a loaded machine): a Ctrl-C in the
+  server's first seconds stops it at once (``viewer.compute.preload`` keeps the late worker
+  quiet);
 * **failures**: a worker that dies (killed, out of memory) is reported as a
   :class:`ComputeProcessError` for its own request only. ``concurrent.futures`` fails every
   request of the lane's pool when one of its workers dies (``BrokenProcessPool``) and stops
@@ -304,6 +308,7 @@ class _Lane:
         self._lock = threading.Lock()
         self._closed = False
         self._manager: threading.Thread | None = None
+        self._closer: threading.Thread | None = None
         self._generation = 0
         self._pool = self._new_pool()
 
@@ -323,10 +328,13 @@ class _Lane:
             if self._closed:
                 raise PropagationCancelled("the server is stopping")
             try:
-                return self._pool.submit(_run_in_worker, job, slot), self._generation
+                fut = self._pool.submit(_run_in_worker, job, slot)
             except BrokenProcessPool:
                 self._renew()
-                return self._pool.submit(_run_in_worker, job, slot), self._generation
+                fut = self._pool.submit(_run_in_worker, job, slot)
+            if self._closed:  # close() came while this submit started a worker
+                self._pool.shutdown(wait=False, cancel_futures=True)
+            return fut, self._generation
 
     def broken(self, generation: int) -> None:
         """A worker of pool ``generation`` died: the lane gets a fresh pool, once per break."""
@@ -352,17 +360,47 @@ class _Lane:
                     self._pool.submit(os.getpid)
 
     def warm(self) -> None:
-        """Start every worker now (each first job would otherwise wait for its process)."""
-        with self._lock:
-            futures = [self._pool.submit(os.getpid) for _ in range(self._workers)]
+        """Start every worker now (each first job would otherwise wait for its process).
+
+        Outside the lane's lock: the first worker waits for the fork server to start and
+        preload the kernels (seconds on a loaded machine), and a Ctrl-C meanwhile must not
+        wait for it (:meth:`close`).
+        """
+        futures = []
+        for _ in range(self._workers):
+            with self._lock:
+                if self._closed:
+                    break
+                pool = self._pool
+            try:
+                futures.append(pool.submit(os.getpid))
+            except (BrokenProcessPool, RuntimeError):  # closed or renewed meanwhile
+                break
         cf.wait(futures, timeout=60.0)
 
     def close(self) -> None:
-        with self._lock:
-            self._closed = True
+        """Stop the lane without waiting for a worker being started (see :meth:`join`).
+
+        ``concurrent.futures`` starts a worker inside ``submit`` holding the lock that
+        ``shutdown`` needs, and the first one waits for the fork server: so the shutdown runs
+        on a thread of its own, and the lane's lock is waited for only briefly.
+        """
+        self._closed = True  # seen by a submit or warm that holds the lock now
+        locked = self._lock.acquire(timeout=CLOSE_WAIT_S / 2)
+        try:
+            pool = self._pool
             # shutdown() forgets the manager thread: kept for join().
-            self._manager = manager_thread(self._pool)
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._manager = manager_thread(pool)
+        finally:
+            if locked:
+                self._lock.release()
+        self._closer = threading.Thread(
+            target=pool.shutdown,
+            kwargs={"wait": False, "cancel_futures": True},
+            name="compute-lane-close",
+            daemon=True,
+        )
+        self._closer.start()
 
     def join(self, timeout: float) -> None:
         """Wait up to ``timeout`` s for the closed pool's manager thread to end.
@@ -372,8 +410,11 @@ class _Lane:
         stderr; CPython gh-125451). The thread ends once its cancelled workers have returned,
         well within a second; at exit Python would wait for it anyway.
         """
+        deadline = time.monotonic() + timeout
+        if self._closer is not None:
+            self._closer.join(timeout)
         if self._manager is not None:
-            self._manager.join(timeout)
+            self._manager.join(max(0.0, deadline - time.monotonic()))
 
 
 class ComputePool:
