@@ -76,10 +76,16 @@ def descendants(pid: int) -> list[int]:
 class ServerProcess:
     """``python -m attitude_lab view --port PORT`` in its own process; stdout/stderr captured."""
 
-    def __init__(self, *args: str, port: int | None = None, timeout: float = 90.0) -> None:
+    def __init__(
+        self,
+        *args: str,
+        port: int | None = None,
+        timeout: float = 90.0,
+        env: dict[str, str] | None = None,
+    ) -> None:
         self.port = free_port() if port is None else port
         self.url = f"http://127.0.0.1:{self.port}"
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "attitude_lab", "view", "--port", str(self.port), *args],
             cwd=ROOT,

@@ -92,6 +92,7 @@ from attitude_lab.viewer.server.broadcast import (
     presented_token,
     serve_lecturer_pages,
 )
+from attitude_lab.viewer.server.lecturer_link import LinkFileError, LinkSink
 from attitude_lab.viewer.server.security import (
     OriginPolicy,
     guard_client_messages,
@@ -102,6 +103,7 @@ from attitude_lab.viewer.tab.session import Session
 
 __all__ = [
     "FRAME_RATE_HZ",
+    "LinkFileError",
     "PortInUseError",
     "PortPermissionError",
     "PortUnavailableError",
@@ -509,12 +511,16 @@ def serve(
     allow_origins: Iterable[str] = (),
     lecturer: bool = False,
     share: bool = False,
+    lecturer_link_file: str | None = None,
 ) -> None:
     """Run the app until Ctrl-C or SIGTERM: prints ``Attitude Lab running at http://HOST:PORT``.
 
     ``lecturer``: then prints the one-time lecturer link (:mod:`viewer.server.broadcast`) on the
     next
-    line, and a new one whenever the lecturer's tab closes; it is printed nowhere else.
+    line, and a new one whenever the lecturer's tab closes; it is printed nowhere else. When
+    stdout is not a terminal, or with ``lecturer_link_file`` (``--lecturer-link-file``), the
+    link goes to a file only the user can read and the line says where
+    (:mod:`viewer.server.lecturer_link`; ``"-"`` prints it anyway).
     ``share``: opens viser's public share tunnel (a URL reachable from the internet, printed
     by viser); without it no client can ask for one.
 
@@ -531,10 +537,9 @@ def serve(
         allow_origins=allow_origins,
         lecturer=lecturer,
         share=share,
-        on_lecturer_link=lambda link: print(
-            f"The lecturer's tab closed; new lecturer link: {link}", flush=True
-        ),
+        on_lecturer_link=lambda link: sinks[0].publish(link, new=True) if sinks else None,
     )
+    sinks: list[LinkSink] = []  # where the links go: chosen once the port is bound
     stopping = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -551,12 +556,11 @@ def serve(
     try:
         try:
             app.start()
+            if lecturer:
+                sinks.append(LinkSink(lecturer_link_file, port=app.port))
             print(f"Attitude Lab running at {app.url}", flush=True)
-            if app.lecturer_link is not None:
-                print(
-                    f"Lecturer link (claims the lecturer role once): {app.lecturer_link}",
-                    flush=True,
-                )
+            if app.lecturer_link is not None and sinks:
+                sinks[0].publish(app.lecturer_link)
             while True:
                 time.sleep(3600)
         except (KeyboardInterrupt, _Stop):
@@ -565,6 +569,8 @@ def serve(
             print("Stopping Attitude Lab", file=sys.stderr, flush=True)
         finally:
             stopping.set()
+            for sink in sinks:  # first: the link is dead once stopping, even if cut short
+                sink.close()
             app.stop()
     except (KeyboardInterrupt, _Stop):  # a signal landed inside stop(): it is done enough
         pass

@@ -294,18 +294,37 @@ def _cmd_view(args: argparse.Namespace) -> int:
     # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET
 
+    link_file = args.lecturer_link_file
+    if link_file is not None:
+        if not args.lecturer:
+            raise CLIError(f"--lecturer-link-file {link_file}: needs --lecturer")
+        if link_file != "-" and os.path.lexists(link_file):
+            raise CLIError(
+                f"--lecturer-link-file {link_file}: already exists; the link is written only "
+                "to a new file (remove it or name another)"
+            )
+        parent = Path(link_file).parent
+        if link_file != "-" and not parent.is_dir():
+            raise CLIError(
+                f"--lecturer-link-file {link_file}: the directory {parent} does not exist"
+            )
     scenario = _load(args.scenario or DEFAULT_PRESET)
     app = _import_optional("attitude_lab.viewer.app", "the viewer")
     busy = getattr(app, "PortInUseError", OSError)
+    link_error = getattr(app, "LinkFileError", CLIError)
     try:
         extra: dict[str, Any] = {"allow_origins": args.allow_origin} if args.allow_origin else {}
         if args.lecturer:
             extra["lecturer"] = True
+        if link_file is not None:
+            extra["lecturer_link_file"] = link_file
         if args.share:
             extra["share"] = True
         app.serve(scenario, host=args.host, port=args.port, **extra)
     except KeyboardInterrupt:
         return EXIT_OK
+    except link_error as exc:
+        raise CLIError(str(exc)) from exc
     except (busy, OSError) as exc:
         detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         own_message = busy is not OSError and isinstance(exc, busy)  # viewer.app's says it all
@@ -612,6 +631,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print a one-time lecturer link: the tab that opens it can broadcast its "
         "scenario, time and view to students' tabs (see docs/cli.md, Lecturer broadcast)",
+    )
+    p.add_argument(
+        "--lecturer-link-file",
+        metavar="PATH",
+        help="with --lecturer: write the link to PATH, a new file only you can read, instead "
+        "of printing it; '-' prints it even when stdout is not a terminal (by default a "
+        "redirected stdout gets the file's path, the file in your runtime directory)",
     )
     p.add_argument(
         "--share",
