@@ -90,7 +90,8 @@ def main() -> int:
     ap.add_argument("--clients", type=int, default=30, help="students (default 30)")
     args = ap.parse_args()
     print_load()
-    server = ServerProcess("--lecturer")
+    # stdout is a pipe: `-` asks for the link there anyway (docs/cli.md).
+    server = ServerProcess("--lecturer", "--lecturer-link-file", "-")
     assert server.proc.stdout is not None
     line = server.proc.stdout.readline()
     if not line.startswith("Lecturer link"):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import os
+import signal
 import stat
 from pathlib import Path
 
@@ -136,7 +137,11 @@ def test_invariant_redirected_server_writes_the_link_to_a_private_file(tmp_path)
         link = path.read_text().strip()
         assert link.startswith(f"{srv.url}/lecturer/") and len(link) > len(srv.url) + 20
     finally:
-        status, out, err, _ = srv.stop()
+        srv.proc.send_signal(signal.SIGINT)
+        status = srv.proc.wait(timeout=30)
+        # The pipes close when the last child lets go (a fork server still preloading).
+        out, err = srv.proc.communicate(timeout=120)
+        srv.kill()
     token = link.rsplit("/", 1)[1]
     assert token not in line + out + err, (out, err)
     assert status == 0, err

@@ -37,20 +37,25 @@ CLIP = {"x": 0, "y": 170, "width": 940, "height": 540}
 
 
 @pytest.fixture(scope="module")
-def server() -> Iterator[tuple[ServerProcess, str]]:
-    srv = ServerProcess("--lecturer")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServerProcess, str]]:
+    # stdout is a pipe: the link goes to a file of the test's own (docs/cli.md, where the
+    # lecturer link goes).
+    link_file = tmp_path_factory.mktemp("lecturer") / "link"
+    srv = ServerProcess("--lecturer", "--lecturer-link-file", str(link_file))
     try:
         line = srv.proc.stdout.readline() if srv.proc.stdout else ""
-        assert line.startswith("Lecturer link"), line
-        link = line.strip().rsplit(" ", 1)[1]
+        assert line.startswith(
+            f"Lecturer link (claims the lecturer role once) written to {link_file}"
+        )
+        link = link_file.read_text().strip()
         assert link.startswith(f"{srv.url}/lecturer/")
         yield srv, link
     finally:
         if srv.proc.poll() is None:
             status, out, err, _ = srv.stop()
             token = link.rsplit("/", 1)[1]
-            # The token was printed once (the link line, read above) and logged nowhere.
-            assert token not in out and token not in err, (out, err)
+            # The token was written once (the link file, read above) and printed nowhere.
+            assert token not in line + out and token not in err, (out, err)
             assert status == 0, err
 
 
