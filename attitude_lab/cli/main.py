@@ -51,8 +51,12 @@ import numpy as np
 # Shared with the sweep subcommands (cli.sweep): the one-line error format and arg types.
 from attitude_lab.cli.args import CommandParser as _Parser
 from attitude_lab.cli.args import bounded_int as _bounded_int
+from attitude_lab.cli.args import (  # status 2: every user error
+    dangling_symlink,
+    parse_or_status,
+    usage_error,
+)
 from attitude_lab.cli.args import number as _number
-from attitude_lab.cli.args import parse_or_status, usage_error  # status 2: every user error
 from attitude_lab.cli.args import positive_float as _positive_float
 from attitude_lab.cli.args import whole_number as _whole_number
 
@@ -96,6 +100,9 @@ def _check_output(path_text: str, suffixes: tuple[str, ...], option: str) -> Pat
     path = Path(path_text)
     if path.suffix.lower() not in suffixes:
         raise CLIError(f"{option} {path_text}: the file name must end in {' or '.join(suffixes)}")
+    dangling = dangling_symlink(path_text, option)
+    if dangling is not None:
+        raise CLIError(dangling)
     if path.is_dir():
         raise CLIError(f"{option} {path_text}: is a directory, not a file name")
     parent = path.parent if str(path.parent) else Path(".")
@@ -293,13 +300,30 @@ def _cmd_view(args: argparse.Namespace) -> int:
     # lazy: each subcommand imports only what it runs (start-up of `attitude`)
     from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET
 
+    link_file = args.lecturer_link_file
+    if link_file is not None:
+        if not args.lecturer:
+            raise CLIError(f"--lecturer-link-file {link_file}: needs --lecturer")
+        if link_file != "-" and os.path.lexists(link_file):
+            raise CLIError(
+                f"--lecturer-link-file {link_file}: already exists; the link is written only "
+                "to a new file (remove it or name another)"
+            )
+        parent = Path(link_file).parent
+        if link_file != "-" and not parent.is_dir():
+            raise CLIError(
+                f"--lecturer-link-file {link_file}: the directory {parent} does not exist"
+            )
     scenario = _load(args.scenario or DEFAULT_PRESET)
     app = _import_optional("attitude_lab.viewer.app", "the viewer")
     busy = getattr(app, "PortInUseError", OSError)
+    link_error = getattr(app, "LinkFileError", CLIError)
     try:
         extra: dict[str, Any] = {"allow_origins": args.allow_origin} if args.allow_origin else {}
         if args.lecturer:
             extra["lecturer"] = True
+        if link_file is not None:
+            extra["lecturer_link_file"] = link_file
         if args.share:
             extra["share"] = True
         if args.max_tabs_per_address is not None:
@@ -307,6 +331,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
         app.serve(scenario, host=args.host, port=args.port, **extra)
     except KeyboardInterrupt:
         return EXIT_OK
+    except link_error as exc:
+        raise CLIError(str(exc)) from exc
     except (busy, OSError) as exc:
         detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         own_message = busy is not OSError and isinstance(exc, busy)  # viewer.app's says it all
@@ -617,6 +643,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print a one-time lecturer link: the tab that opens it can broadcast its "
         "scenario, time and view to students' tabs (see docs/cli.md, Lecturer broadcast)",
+    )
+    p.add_argument(
+        "--lecturer-link-file",
+        metavar="PATH",
+        help="with --lecturer: write the link to PATH, a new file only you can read, instead "
+        "of printing it; '-' prints it even when stdout is not a terminal (by default a "
+        "redirected stdout gets the file's path, the file in your runtime directory)",
     )
     p.add_argument(
         "--share",
