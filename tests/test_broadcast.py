@@ -194,7 +194,7 @@ def _broadcast_and_follow(pair) -> None:
     student.tick(0.0)
     sgui[LABELS["follow"]].user_sets(True)
     student.tick(0.0)
-    assert student._broadcast.following
+    assert student.broadcast_link.following
 
 
 def test_invariant_follow_shows_the_lecturer_and_detach_restores_own(pair):
@@ -227,10 +227,10 @@ def test_invariant_follow_shows_the_lecturer_and_detach_restores_own(pair):
     assert follow.visible is True
     follow.user_sets(True)
     student.tick(0.0)
-    assert student._broadcast.following and hub.followers == 1
+    assert student.broadcast_link.following and hub.followers == 1
     lect_traj = lecturer.trajectory
     np.testing.assert_allclose(_pose(student), _expected_pose(lect_traj, 7.0), atol=1e-12)
-    assert student._broadcast._shown is lecturer.prepared  # the lecturer's, not a copy
+    assert student.broadcast_link._shown is lecturer.prepared  # the lecturer's, not a copy
 
     # A time change on the lecturer reaches the follower on its next tick.
     lecturer.set_time(12.5)
@@ -248,7 +248,7 @@ def test_invariant_follow_shows_the_lecturer_and_detach_restores_own(pair):
     # Detach: the student's own session, with the result computed while following.
     follow.user_sets(False)
     wait_shown(student)
-    assert not student._broadcast.following and hub.followers == 0
+    assert not student.broadcast_link.following and hub.followers == 0
     assert student.trajectory is not own_traj and student.trajectory is not lect_traj
     np.testing.assert_allclose(np.degrees(student.scenario.omega0_B), (6.0, 1.0, -2.0))
     assert student.clock.t == pytest.approx(3.0)
@@ -266,7 +266,7 @@ def test_invariant_broadcast_end_detaches_followers(pair):
     _broadcast_and_follow(pair)
     lgui[LABELS["broadcast"]].user_sets(False)
     student.tick(0.0)
-    assert not student._broadcast.following
+    assert not student.broadcast_link.following
     assert sgui[LABELS["follow"]].visible is False and sgui[LABELS["follow"]].value is False
     np.testing.assert_allclose(_pose(student), _expected_pose(student.trajectory, 2.0), atol=1e-12)
 
@@ -276,7 +276,7 @@ def test_invariant_lecturer_tab_closing_ends_broadcast(pair):
     _broadcast_and_follow(pair)
     lecturer.close()
     student.tick(0.0)
-    assert not student._broadcast.following and hub.lecturer is None
+    assert not student.broadcast_link.following and hub.lecturer is None
     assert hub.link(BASE) is not None  # a new lecturer link
 
 

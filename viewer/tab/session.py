@@ -2,7 +2,8 @@
 
 The logic lives in modules named after it: :mod:`viewer.compute.settings` (GUI values parsed
 into a scenario), :mod:`viewer.panels.controls` (a scenario shown in the controls, read back),
-:mod:`viewer.tab.compute` (requests and answers), :mod:`viewer.tab.playback` (the tick),
+:mod:`viewer.tab.compute` (requests and answers), :mod:`viewer.tab.display` (the setters
+and the loop's tick), :mod:`viewer.tab.playback` (the clock, the pose, display requests),
 :mod:`viewer.tab.wiring` (the controls' callbacks), :mod:`viewer.tab.exports` (the export
 runner), :mod:`viewer.tab.framing` (the camera), :mod:`viewer.tab.loading` (presets, uploads),
 :mod:`viewer.tab.refusals` and the panels' controllers, which see the tab through
@@ -26,7 +27,6 @@ it. A session no loop ticks (driven by hand, as in the unit tests) applies it at
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from concurrent.futures import Executor
@@ -40,7 +40,6 @@ from attitude_lab.viewer.compute.display import Prepared, format_diagnostics
 from attitude_lab.viewer.compute.playback import PlaybackClock
 from attitude_lab.viewer.compute.pool import ComputePool
 from attitude_lab.viewer.compute.text import escape_markdown
-from attitude_lab.viewer.panels import controls
 from attitude_lab.viewer.panels.exports import ExportsPanel
 from attitude_lab.viewer.panels.gui import GuiHandles, build_gui
 from attitude_lab.viewer.panels.lessons import LessonController
@@ -50,17 +49,14 @@ from attitude_lab.viewer.panels.readouts import ReadoutController
 from attitude_lab.viewer.panels.reference import ReferenceController
 from attitude_lab.viewer.panels.results_map import ResultsMap
 from attitude_lab.viewer.scene.views import (
-    CAMERA_FRAMES,
-    ELEMENTS,
-    VIEWS,
     SceneHandles,
     SpacecraftModel,
 )
 from attitude_lab.viewer.server.broadcast import BroadcastHub
-from attitude_lab.viewer.server.fastpose import connection_closed
 from attitude_lab.viewer.tab.broadcast_link import BroadcastLink
 from attitude_lab.viewer.tab.changes import TabChanges
 from attitude_lab.viewer.tab.compute import TabCompute
+from attitude_lab.viewer.tab.display import TabDisplay
 from attitude_lab.viewer.tab.exports import TabExports
 from attitude_lab.viewer.tab.framing import CameraFraming
 from attitude_lab.viewer.tab.loading import load_preset
@@ -71,9 +67,6 @@ from attitude_lab.viewer.tab.wiring import wire_controls
 __all__ = ["Session"]
 
 log = logging.getLogger(__name__)
-
-#: A compute running longer than this shows the progress bar [s].
-PROGRESS_AFTER_S = 0.15
 
 
 class Session:
@@ -137,7 +130,7 @@ class Session:
                 self, self.gui.extra.get("reference"), client.scene, model
             )
             # Lecturer's broadcast: panel, claim of a lecturer link, follow.
-            self._broadcast = BroadcastLink(self, broadcast, lecturer_token)
+            self.broadcast_link = BroadcastLink(self, broadcast, lecturer_token)
         self._readouts = ReadoutController(self.gui)  # Physics and Conventions readouts
         self._refusals = Refusals(client, self.gui.status, self._tab)
         # Presenter sizes, light/dark theme, polhode trail (viewer.panels.presentation).
@@ -152,8 +145,9 @@ class Session:
         )
         self.playback = TabPlayback(
             self, self.clock, readouts=self._readouts, reference=self._reference,
-            presentation=self.presentation, broadcast=self._broadcast,
+            presentation=self.presentation, broadcast=self.broadcast_link,
         )  # fmt: skip
+        self.display = TabDisplay(self, self.playback)  # the setters and the loop's tick
         self._changes.show(scenario)
         self._wire()
         self.exports_panel = ExportsPanel(self)  # AEM, lesson page and video buttons
@@ -220,41 +214,39 @@ class Session:
             with self._lock:
                 self._changes.show(self._changes.draft, changes=changes)
 
+    # Display setters (viewer.tab.display): validated, recorded, shown by the loop's tick.
+
     def set_time(self, t: float) -> None:
         """Pause playback and show simulation time ``t`` [s] (clamped to the run)."""
-        with self._lock:
-            self.playback.request_time(t)
-            self.playback.await_scene()
+        self.display.set_time(t)
 
     def set_view(self, view: str) -> None:
         """Show "spacecraft", "momentum", "both" or "poinsot"; move the camera to frame it."""
-        if view not in VIEWS:
-            raise ValueError(f"view must be one of {', '.join(VIEWS)}; got {view!r}")
-        with self._lock:
-            self.view = self.gui.view.value = view
-            self.playback.want_view = True
-            self.playback.await_scene()
+        self.display.set_view(view)
 
     def set_camera_frame(self, frame: str) -> None:
         """Camera frame "inertial", "body" (body looks fixed) or "momentum" (h_N along +z)."""
-        if frame not in CAMERA_FRAMES:
-            raise ValueError(
-                f"camera frame must be one of {', '.join(CAMERA_FRAMES)}; got {frame!r}"
-            )
-        with self._lock:
-            self.camera_frame = self.gui.camera_frame.value = frame
-            self.playback.want_view = True
-            self.playback.await_scene()
+        self.display.set_camera_frame(frame)
 
     def frame_view(self, *, aspect: float | None = None) -> None:
-        """Frame the views for renders of ``aspect`` (width / height) from now on, e.g. a
-        screenshot without the panel; ``None``: follow the browser's canvas again."""
-        if aspect is not None and not (math.isfinite(aspect) and aspect > 0):
-            raise ValueError(f"aspect must be a positive number; got {aspect!r}")
-        with self._lock:
-            self.framing.pinned_aspect = None if aspect is None else float(aspect)
-            self.playback.want_view = True
-            self.playback.await_scene()
+        """Frame the views for renders of ``aspect`` (width / height); ``None``: the canvas's."""
+        self.display.frame_view(aspect=aspect)
+
+    def set_playing(self, playing: bool) -> None:
+        """Start or pause the animation, as the Play/Pause button does."""
+        self.display.set_playing(playing)
+
+    def toggle_play(self) -> None:
+        """The Play/Pause button: from the start again once the end was reached."""
+        self.display.toggle_play()
+
+    def set_visible(self, key: str, visible: bool) -> None:
+        """Show or hide a scene element (a key of ``views.ELEMENTS``) and its checkbox."""
+        self.display.set_visible(key, visible)
+
+    def tick(self, now: float) -> None:
+        """The loop's tick (:meth:`viewer.tab.display.TabDisplay.tick`): never waits."""
+        self.display.tick(now)
 
     def wait_ready(self, timeout: float = 30.0) -> None:
         """Return once the newest settings are computed and the scene and plots show them
@@ -273,21 +265,6 @@ class Session:
                     )
                 self._ready.wait(min(remaining, 0.05))
 
-    def set_playing(self, playing: bool) -> None:
-        """Start or pause the animation, as the Play/Pause button does."""
-        with self._lock:
-            self.clock.playing = bool(playing)
-            controls.show_play_button(self.gui, playing=bool(playing))
-
-    def set_visible(self, key: str, visible: bool) -> None:
-        """Show or hide a scene element (a key of ``views.ELEMENTS``) and its checkbox."""
-        if key not in ELEMENTS:
-            raise ValueError(f"scene element must be one of {', '.join(ELEMENTS)}; got {key!r}")
-        with self._lock:
-            controls.set_quiet(self.gui.display[key], bool(visible))
-            self.playback.want_visible[key] = bool(visible)
-            self.playback.await_scene()
-
     def close(self) -> None:
         """Stop this tab's work (the browser disconnected): cancel the running compute and
         export (they stop within ~0.1 s), return the tab's memory to the server's budget and
@@ -295,7 +272,7 @@ class Session:
         self._closed = True
         self._runner.close()
         self.exports.close()
-        self._broadcast.close()  # a lecturer's tab ends the broadcast
+        self.broadcast_link.close()  # a lecturer's tab ends the broadcast
         with self._lock:  # a results upload still loading sees the tab closed (hold_results)
             self.results_map.close()  # the sweep results go with the tab
         self._ledger.drop(self._tab)
@@ -384,7 +361,7 @@ class Session:
 
     def show_prepared(self, p: Prepared) -> None:
         """Put ``p`` on the scene, plots, readouts and status line (lock held)."""
-        if self._broadcast.hold(p):  # following the lecturer: shown when the tab detaches
+        if self.broadcast_link.hold(p):  # following the lecturer: shown when the tab detaches
             return
         traj, g = p.trajectory, self.gui
         with self.client.atomic():
@@ -401,33 +378,6 @@ class Session:
             self._changes.show_label()
             self.generation += 1
         self.client.flush()
-
-    # ---- per-frame work (loop thread) ------------------------------------------------------
-
-    def tick(self, now: float) -> None:
-        """Advance playback by the wall time since the last tick and send the pose.
-
-        Never waits: when this tab's lock is held (its result or a GUI change being applied),
-        the tick is skipped, so one tab's work never stalls the animation of the others; the
-        clock catches up on the next tick.
-        """
-        if not self._lock.acquire(blocking=False):
-            self.skipped_ticks += 1
-            return
-        try:
-            dt = self.playback.start_tick(now)
-            if self._closed or connection_closed(self.client):
-                return
-            if self._broadcast.tick(now):  # following: posed from the lecturer's frame
-                return
-            started = self.compute.started
-            if started is not None and now - started > PROGRESS_AFTER_S:
-                if not self.gui.progress.visible:
-                    self.gui.progress.visible = True
-                    self.gui.status.content = "Computing…"
-            self.playback.tick(dt)
-        finally:
-            self._lock.release()
 
     # ---- the panel's state and wiring ------------------------------------------------------
 
@@ -456,14 +406,6 @@ class Session:
         self.presentation.wire()
         self._reference.wire()
         self.lessons.wire()
-
-    def toggle_play(self) -> None:
-        """The Play/Pause button: from the start again once the end was reached."""
-        with self._lock:
-            if not self.clock.playing and self.clock.t >= self.clock.t_end:
-                self.clock.seek(self.clock.t_start)
-            self.set_playing(not self.clock.playing)
-            self.playback.last_tick = time.perf_counter()
 
     def _on_preset(self) -> None:
         """Load the preset the dropdown shows (its "edited from ..." entry is ignored)."""
