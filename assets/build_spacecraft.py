@@ -38,6 +38,8 @@ any version).
 
 from __future__ import annotations
 
+import json
+import struct
 import sys
 from pathlib import Path
 
@@ -80,7 +82,15 @@ WHITE = (235, 235, 235, 255)
 DARK_GREY = (70, 70, 75, 255)
 BLACK = (25, 25, 28, 255)
 
-__all__ = ["PART_NAMES", "build_parts", "build_scene", "documented_bounds", "main", "write_glb"]
+__all__ = [
+    "PART_NAMES",
+    "build_parts",
+    "build_scene",
+    "documented_bounds",
+    "main",
+    "with_matte_material",
+    "write_glb",
+]
 
 PART_NAMES = (
     "bus",
@@ -237,11 +247,47 @@ def documented_bounds() -> np.ndarray:
     return np.stack([lo, hi]) - com
 
 
+#: The one material every part uses: rough and non-metallic, so the vertex colours shade as
+#: diffuse surfaces. Without a material a glTF viewer applies the specification's default
+#: (metallic 1, roughness 1), which reflects only its surroundings: with the viewer's lighting
+#: (no environment map, viewer/scene/lighting.py) the parts away from the key light go black.
+MATTE = {
+    "name": "matte",
+    "pbrMetallicRoughness": {
+        "baseColorFactor": [1.0, 1.0, 1.0, 1.0],
+        "metallicFactor": 0.0,
+        "roughnessFactor": 0.8,
+    },
+}
+
+
+def with_matte_material(glb: bytes) -> bytes:
+    """``glb`` with :data:`MATTE` as the material of every primitive (the binary chunk as is).
+
+    A GLB is a 12-byte header, a JSON chunk padded with spaces to 4 bytes, then the binary
+    chunk (glTF 2.0 specification, section "GLB File Format Specification").
+    """
+    magic, version, _length = struct.unpack_from("<4sII", glb, 0)
+    json_len, json_type = struct.unpack_from("<I4s", glb, 12)
+    if magic != b"glTF" or version != 2 or json_type != b"JSON":
+        raise ValueError("not a glTF 2.0 binary with a leading JSON chunk")
+    doc = json.loads(glb[20 : 20 + json_len])
+    doc["materials"] = [MATTE]
+    for mesh in doc["meshes"]:
+        for primitive in mesh["primitives"]:
+            primitive["material"] = 0
+    text = json.dumps(doc, separators=(",", ":"), sort_keys=True).encode()
+    text += b" " * (-len(text) % 4)
+    rest = glb[20 + json_len :]
+    header = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(text) + len(rest))
+    return header + struct.pack("<I4s", len(text), b"JSON") + text + rest
+
+
 def write_glb(out: str | Path = DEFAULT_OUT) -> Path:
     """Export :func:`build_scene` as binary glTF to ``out``, atomically."""
     from attitude_lab.propagation.io import atomic_write
 
-    data = build_scene().export(file_type="glb")
+    data = with_matte_material(build_scene().export(file_type="glb"))
     return atomic_write(out, lambda fh: fh.write(data), binary=True)
 
 

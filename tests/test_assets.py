@@ -104,13 +104,32 @@ def test_cross_bus_inertia_matches_the_analytic_box(scene):
 def test_invariant_parts_carry_uniform_vertex_colours(build, scene):
     colours = {}
     for name, mesh in scene.geometry.items():
-        assert mesh.visual.kind == "vertex", name
-        vc = np.asarray(mesh.visual.vertex_colors)
+        # With a material trimesh keeps the COLOR_0 attribute beside it.
+        vc = np.asarray(mesh.visual.vertex_attributes["color"])
+        assert vc.shape == (len(mesh.vertices), 4), name
         assert (vc == vc[0]).all(), name
         colours[name] = tuple(vc[0])
     assert colours["bus"] == build.GOLD
     assert colours["solar_panel_+y"] == build.PANEL_BLUE
     assert colours["antenna_dish"] == build.WHITE
+
+
+def test_published_parts_are_matte_not_the_gltf_default_metal():
+    """glTF 2.0 sec. 3.9.2: a primitive without a material is metallic 1, roughness 1; with the
+    viewer's lighting (no environment map) metal shows only reflected highlights, so every
+    part must name a non-metallic material."""
+    import json
+    import struct
+
+    glb = GLB.read_bytes()
+    (json_len,) = struct.unpack_from("<I", glb, 12)
+    doc = json.loads(glb[20 : 20 + json_len])
+    for mesh in doc["meshes"]:
+        for primitive in mesh["primitives"]:
+            pbr = doc["materials"][primitive["material"]]["pbrMetallicRoughness"]
+            assert pbr["metallicFactor"] == 0.0, mesh["name"]
+            assert pbr["roughnessFactor"] >= 0.5, mesh["name"]
+            assert "COLOR_0" in primitive["attributes"], mesh["name"]
 
 
 def test_invariant_regenerating_reproduces_the_committed_geometry(build, scene, tmp_path):

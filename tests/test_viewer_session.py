@@ -116,6 +116,23 @@ def test_invariant_prepared_display_geometry_on_surfaces(seed):
     assert x.size <= 2000 and all(len(y) == x.size for v in ys.values() for y in v)
 
 
+def test_invariant_coarse_surfaces_leave_the_lifted_path_outside(seed):
+    """The meshes are coarse (issue 21: a software-rendered frame pays for every triangle) yet
+    inscribed, so no part of the path drawn on both surfaces is hidden inside a mesh: each
+    path vertex is outside each convex mesh, i.e. beyond the plane of at least one face."""
+    p = prepare_display(seed.replace(duration=400.0, step=0.1))
+    pts = p.geometry.path.reshape(-1, 3).astype(float)
+    for verts, faces in (p.geometry.ellipsoid, p.geometry.sphere):
+        assert 200 <= len(faces) <= 4000  # screen-sized: 6 240 before issue 21
+        tri = verts.astype(float)[faces.astype(int)]
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        offset = np.einsum("fi,fi->f", normal, tri[:, 0])
+        assert np.all(offset > 0)  # outward-wound, origin inside
+        beyond = (pts @ normal.T - offset).max(axis=1)  # > 0: outside that face's plane
+        assert beyond.min() > 0.0
+
+
 def test_invariant_busy_port_raises_port_in_use():
     import socket
 

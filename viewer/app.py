@@ -84,6 +84,7 @@ from attitude_lab.propagation.scenarios.scenario import DEFAULT_PRESET, Scenario
 from attitude_lab.viewer.compute import budget
 from attitude_lab.viewer.compute.allocator import configure_allocator, release_free_memory
 from attitude_lab.viewer.compute.pool import ComputePool
+from attitude_lab.viewer.scene.lighting import configure_lighting
 from attitude_lab.viewer.scene.views import SpacecraftModel, load_spacecraft_model
 from attitude_lab.viewer.server import loopsafe, viser_compat
 from attitude_lab.viewer.server.broadcast import (
@@ -304,6 +305,7 @@ class ViewerApp:
             # viser's public API; blocks until the tunnel is up (viser prints the URL).
             threading.Thread(target=server.request_share_url, name="share-url", daemon=True).start()
         server.scene.set_up_direction("+z")
+        configure_lighting(server.scene)  # before any page loads (viewer.scene.lighting)
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
         # A tab that closes between two frames makes viser warn once per queued pose update;

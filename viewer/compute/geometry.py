@@ -23,6 +23,7 @@ __all__ = [
     "MOMENTUM_RADIUS",
     "PATH_LIFT",
     "PATH_POINTS",
+    "SURFACE_RESOLUTION",
     "DisplayGeometry",
     "prepare_geometry",
 ]
@@ -37,6 +38,14 @@ MARKER_FRACTION = 0.06
 MARKER_RADIUS_RANGE = (0.02, 0.12)
 #: Most points of the h_B path line (a 3D line needs no more to look smooth).
 PATH_POINTS = 3000
+#: Latitude bands and longitude segments of the ellipsoid and sphere meshes: 3 968 triangles
+#: each (6 240 before issue 21). A 5.6 deg chord sags 0.12 % of the radius, far under a pixel
+#: on the outline; what sets the count is where the two translucent surfaces cross near the
+#: polhode: they meet at a grazing angle there, so the sag moves the drawn crossing a lot, and
+#: at 1 520 triangles it showed as a jagged patch inside the path's loop. The mesh is inscribed
+#: (its vertices on the surface, its faces inside), so the lifted path (PATH_LIFT) is always
+#: outside it.
+SURFACE_RESOLUTION = (32, 64)
 #: The path is drawn 1.5 % outside its true radius so the translucent surfaces it lies on
 #: (it is their intersection) do not hide or tint it.
 PATH_LIFT = 1.015
@@ -68,7 +77,10 @@ def _segments(points: NDArray[np.float64]) -> NDArray[np.float32]:
 
 
 def prepare_geometry(
-    traj: Trajectory, *, mesh_resolution: tuple[int, int] = (40, 80), prescribed: bool = False
+    traj: Trajectory,
+    *,
+    mesh_resolution: tuple[int, int] = SURFACE_RESOLUTION,
+    prescribed: bool = False,
 ) -> DisplayGeometry:
     """Momentum-space geometry of ``traj`` (Vincenzi sec. 3): surfaces of the initial state.
 
