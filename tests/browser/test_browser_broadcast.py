@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from attitude_lab.viewer.panels.gui import LABELS as GUI_LABELS
 from attitude_lab.viewer.server.broadcast import LABELS
-from browser_helpers import VIEWPORT, type_value, wait_until
+from browser_helpers import type_value, wait_until
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from raw_viser_client import RawClient  # noqa: E402
@@ -31,9 +31,13 @@ from server_process import ServerProcess  # noqa: E402
 #: The longest module of the suite (three software-rendered tabs): 5-20 min.
 pytestmark = pytest.mark.slow
 MS = 180_000  # Playwright waits [ms]: generous, the machine is shared
-#: The canvas area compared between tabs: left of the docked panel, below the corner where
-#: Chromium's "software WebGL" notice may float (a DOM overlay, not the scene).
-CLIP = {"x": 0, "y": 170, "width": 940, "height": 540}
+#: The tabs' size: the test compares canvases between tabs, not a picture's detail, and a
+#: software-rendered frame costs its pixel count (56 % of the suite's 1280 x 720 here); still
+#: wider than viser's mobile layout (below 576 px), so the panel docks as in a classroom.
+VIEWPORT = {"width": 960, "height": 540}
+#: The canvas area compared between tabs: left of the docked panel (about 340 px wide), below
+#: the corner where Chromium's "software WebGL" notice may float (a DOM overlay, not the scene).
+CLIP = {"x": 0, "y": 170, "width": 600, "height": 360}
 
 
 @pytest.fixture(scope="module")
