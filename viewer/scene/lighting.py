@@ -22,8 +22,9 @@ from typing import Any
 
 __all__ = ["AMBIENT_INTENSITY", "configure_lighting"]
 
-#: Ambient light intensity (three.js units): the fill the environment map gave, so the faces
-#: turned from the key light keep about half their colour.
+#: Ambient light intensity (three.js units; a diffuse surface returns intensity / pi of it):
+#: the fill the environment map gave, so a face turned from the key light keeps about 40 % of
+#: its colour (chosen by comparing screenshots with viser's defaults).
 AMBIENT_INTENSITY = 1.2
 
 
