@@ -204,30 +204,35 @@ def main() -> None:
 
     parts = trimesh.load(io.BytesIO(load_spacecraft_model().glb), file_type="glb")
     geometry = prepare_geometry(propagate_scenario(load_scenario("seed_torque_free")))
+    # The raw pages first, in their own Playwright (one sync Playwright per thread at a time).
+    raw: dict[tuple[str, int, int], tuple[float, int]] = {}
     playwright = start_playwright()
     browser = launch_browser(playwright)
-    print(
-        f"{'view':11s} {'size':>9s} {'app first s':>11s} {'app ms':>9s} {'raw ms':>8s} "
-        f"{'app/raw':>8s} {'triangles':>9s}"
-    )
     try:
         for view in VIEWS:
             meshes = _raw_meshes(view, geometry, parts)
             triangles = sum(len(m["p"]) // 9 for m in meshes)
             for width, height in sizes:
-                mvp, _origin = _view_projection(
-                    view, width, height, "mom" if view == "momentum" else "sc"
-                )
-                raw_ms = _raw_frame_ms(browser, width, height, meshes, mvp, args.frames)
-                first, app_s = _app_frame_s(view, width, height, args.frames)
-                print(
-                    f"{view:11s} {f'{width}x{height}':>9s} {first:11.2f} {app_s * 1e3:9.0f} "
-                    f"{raw_ms:8.1f} {app_s * 1e3 / raw_ms:8.1f} {triangles:9d}",
-                    flush=True,
-                )
+                key = "mom" if view == "momentum" else "sc"
+                mvp, _origin = _view_projection(view, width, height, key)
+                ms = _raw_frame_ms(browser, width, height, meshes, mvp, args.frames)
+                raw[view, width, height] = ms, triangles
     finally:
         browser.close()
         playwright.stop()
+    print(
+        f"{'view':11s} {'size':>9s} {'app first s':>11s} {'app ms':>9s} {'raw ms':>8s} "
+        f"{'app/raw':>8s} {'triangles':>9s}"
+    )
+    for view in VIEWS:
+        for width, height in sizes:
+            raw_ms, triangles = raw[view, width, height]
+            first, app_s = _app_frame_s(view, width, height, args.frames)
+            print(
+                f"{view:11s} {f'{width}x{height}':>9s} {first:11.2f} {app_s * 1e3:9.0f} "
+                f"{raw_ms:8.1f} {app_s * 1e3 / raw_ms:8.1f} {triangles:9d}",
+                flush=True,
+            )
     print_load("at end")
 
 
