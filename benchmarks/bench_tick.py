@@ -33,9 +33,11 @@ sys.path.insert(0, str(ROOT))
 
 from _common import print_load  # noqa: E402  (this folder: the load line)
 from attitude_lab.viewer.app import ViewerApp  # noqa: E402
+from attitude_lab.viewer.panels import plots as plots_mod  # noqa: E402
 from attitude_lab.viewer.panels import readouts as readouts_mod  # noqa: E402
 from attitude_lab.viewer.scene import views as scene_mod  # noqa: E402
 from attitude_lab.viewer.server import fastpose  # noqa: E402
+from attitude_lab.viewer.tab import playback as playback_mod  # noqa: E402
 from attitude_lab.viewer.tab import session as session_mod  # noqa: E402
 from raw_viser_client import RawClient  # noqa: E402
 
@@ -78,7 +80,7 @@ class Meter:
 def public_setters() -> dict[str, Any]:
     """``fastpose`` functions replaced by viser's public setters (the baseline); the originals."""
     saved = {k: getattr(fastpose, k) for k in ("set_wxyz", "set_position", "set_prop")}
-    fastpose_targets = (scene_mod, session_mod)
+    fastpose_targets = (scene_mod, plots_mod)  # the modules that import fastpose's setters
 
     def set_wxyz(h: Any, v: Any) -> None:
         h.wxyz = tuple(v)
@@ -101,7 +103,7 @@ def public_setters() -> dict[str, Any]:
 
 
 def restore(saved: dict[str, Any]) -> None:
-    for mod in (scene_mod, session_mod):
+    for mod in (scene_mod, plots_mod):
         for k, f in saved.items():
             if hasattr(mod, k):
                 setattr(mod, k, f)
@@ -157,8 +159,8 @@ def main() -> int:
     print_load()
     meter = Meter()
     meter.wrap(session_mod.Session, "tick", "tick")
-    meter.wrap(session_mod.Session, "_show_time", "show_time")
-    meter.wrap(session_mod.Session, "_push_plots", "plots")
+    meter.wrap(playback_mod.TabPlayback, "show_time", "show_time")
+    meter.wrap(playback_mod.TabPlayback, "push_plots", "plots")
     meter.wrap(scene_mod.SceneHandles, "show_state", "show_state")
     meter.wrap(readouts_mod.ReadoutController, "show_time", "readouts")
     app = ViewerApp(port=0)
