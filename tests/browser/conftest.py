@@ -56,7 +56,9 @@ def app() -> Iterator[Any]:
     """The app (default scenario) on a free 127.0.0.1 port: port 0, the OS picks it."""
     from attitude_lab.viewer.app import ViewerApp
 
-    viewer_app = ViewerApp(port=0)
+    # The browser tests render whole canvases of windows up to 1600 x 1000 (the sizes looked
+    # at), beyond the classroom default of DEFAULT_MAX_RENDER: the server is sized for that.
+    viewer_app = ViewerApp(port=0, max_render=(1600, 1000))
     viewer_app.start()
     try:
         yield viewer_app

@@ -101,13 +101,17 @@ def _diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _settled_canvas(page: Any, *, timeout: float = 60.0) -> np.ndarray:
-    """The canvas once two shots 0.5 s apart agree (the scene finished updating)."""
+    """The canvas once three shots 0.5 s apart agree (the scene finished updating: a
+    software-rendered frame can take longer than 0.5 s, so two equal shots may straddle an
+    update still on its way)."""
     last = _canvas(page)
     deadline = time.monotonic() + timeout
+    agreed = 0
     while True:
         page.wait_for_timeout(500)
         now = _canvas(page)
-        if _diff(now, last) < 0.002:
+        agreed = agreed + 1 if _diff(now, last) < 0.002 else 0
+        if agreed >= 2:
             return now
         last = now
         if time.monotonic() > deadline:

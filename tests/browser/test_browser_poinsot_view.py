@@ -50,7 +50,6 @@ PARTS = {
     "polhode": ("red",),
     "cones": ("teal",),
     "omega": ("magenta",),
-    "h": ("orange",),
 }
 
 
@@ -174,7 +173,9 @@ def test_invariant_poinsot_view_shows_each_part_and_each_toggle_removes_it(poins
     # The contact point (a small dark ball) and the herpolhode (a small circle on the plane
     # here, below the ellipsoid and the body cone, so no longer red): the pixels that change
     # when each is hidden, while the other parts stay.
-    for key, least in (("contact", 60), ("herpolhode", 100)):
+    # h (a thin orange arrow along the plane's normal) likewise: under the matte lighting the
+    # red curves seen through the green surfaces blend into the orange hue band as well.
+    for key, least in (("contact", 60), ("herpolhode", 100), ("h", 60)):
         _toggle(session, page, key, False)
         try:
             without = _render(session, page)

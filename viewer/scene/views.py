@@ -91,9 +91,10 @@ TIP_RESOLUTION = 1e-4
 MOMENTUM_AXIS_LENGTH = 2.95
 INERTIAL_AXIS_LENGTH = 3.8
 BODY_AXIS_LENGTH = 2.2
-#: Radius [scene m] of a sphere holding the turning body: mesh (3.44 m), body axes, and the
-#: arrows (geometry.ARROW_LENGTH) with their labels.
-SPACECRAFT_RADIUS = 4.1
+#: Radius [scene m] of a sphere holding the turning body: mesh (3.44 m) and body axes. The
+#: arrows (geometry.ARROW_LENGTH, 3.9 m at their longest) may reach a little beyond it, as the
+#: inertial axes' tips (framed as points) do: framed for them, the body would be drawn smaller.
+SPACECRAFT_RADIUS = 3.5
 #: Gap [scene m] between an arrow's tip and its label.
 ARROW_LABEL_GAP = 0.2
 #: Camera direction (from the target to the camera).
@@ -614,6 +615,19 @@ class SceneHandles:
             else "Momentum space h_B / |h0| - body frame B, turned so h is up",
         )
         self._write_captions()
+
+    def show_run_readout(
+        self, traj: Any, t: float, omega_B: Sequence[float], h_B: Sequence[float]
+    ) -> None:
+        """:meth:`show_readout` of ``traj`` (a Trajectory) at ``t`` [s], the pose's ``omega_B``
+        [rad/s] and ``h_B`` [N m s]: ``T`` is the run's own (a dissipative run's is its rigid
+        rate's), interpolated at ``t``."""
+        self.show_readout(
+            t=float(t),
+            T=float(np.interp(t, traj.t, traj.T)),
+            h_norm=math.sqrt(sum(float(c) * float(c) for c in h_B)),
+            omega_deg_s=math.degrees(math.sqrt(sum(float(c) * float(c) for c in omega_B))),
+        )
 
     def show_readout(self, *, t: float, T: float, h_norm: float, omega_deg_s: float) -> None:  # noqa: N803
         """The on-canvas readout under each view's title (issue 20.4: readable on a projector

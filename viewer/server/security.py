@@ -738,7 +738,9 @@ def render(client: Any, *, height: int, width: int, **kwargs: Any) -> Any:
     if guard is None or guard.client is not client:
         return client.get_render(height=height, width=width, **kwargs)
     limit = guard.max_render
-    if limit is not None and (int(width) > limit[0] or int(height) > limit[1]):
+    # The reply's size is what the websocket cap bounds: a portrait 700 x 768 fits where the
+    # landscape 1280 x 720 does.
+    if limit is not None and render_reply_bytes(width, height) > render_reply_bytes(*limit):
         raise RenderRefused(
             f"a render of {width} x {height} px is larger than this server's largest, "
             f"{limit[0]} x {limit[1]} (its websocket message cap is sized for that: "

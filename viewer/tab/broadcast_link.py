@@ -257,4 +257,6 @@ class BroadcastLink:
             scene.show_state(
                 q=frame.q, omega_B=frame.omega_B, h_B=frame.h_B, camera_frame=frame.camera_frame
             )
+            # The on-canvas readout is the lecturer's too (its run, its time).
+            scene.show_run_readout(frame.prepared.trajectory, frame.t, frame.omega_B, frame.h_B)
         s.pose_updates += 1

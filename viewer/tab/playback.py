@@ -203,11 +203,7 @@ class TabPlayback:
                     w=omega_deg_s,
                     warning=Markdown(alias_warning(self.clock.speed, self._omega_max_deg_s)),
                 )
-                # The run's own T (a dissipative run's is its rigid rate's), at t.
-                T = float(np.interp(t, traj.t, traj.T))  # noqa: N806 - the physics symbol
-                tab.scene.show_readout(
-                    t=t, T=T, h_norm=float(np.linalg.norm(h)), omega_deg_s=omega_deg_s
-                )
+                tab.scene.show_run_readout(traj, t, omega, h)
             if force or now - self._last_cursor >= CURSOR_INTERVAL_S:
                 self._last_cursor = now
                 self.push_plots()
