@@ -1,4 +1,5 @@
-"""Time and peak memory to refuse the results-file bombs of issue 19.2, against a real file's load.
+"""Time and peak memory to refuse the upload bombs of issue 19 (results files, 19.2; scenario
+files, 19.1), each against a real file's load.
 
 Run: ``.venv/bin/python benchmarks/bench_upload_bombs.py [--repeat N] [--old]``.
 
@@ -10,6 +11,11 @@ same run, is the load of a legitimate 500-run results file (rows of a real ``att
 batch). Peaks are Python's (``tracemalloc``) plus pyarrow's (a proxy memory pool); the process's
 resident size can grow further. ``--old`` also measures the reader before the fix (the whole
 table decoded, every column as Python values): seconds and gigabytes per bomb.
+
+The scenario-file bombs (issue 19.1) go through ``load_scenario_text``, the path an upload, the
+CLI and a results map's click take: a key 20 000 levels deep (``a.a.a...a = 1``, 40 KB),
+arrays and inline tables 10 000 deep, 60 000 keys. Their baseline is the load of the seed
+preset's text; their peak is Python's (``tracemalloc``).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from _common import print_load, repeat_parser
+from attitude_lab.propagation.scenarios.scenario import load_scenario_text, preset_text
 from attitude_lab.sweeps.runner import output_schema, run_batch
 from attitude_lab.sweeps.spec import build_plan, load_sweep_text
 from attitude_lab.viewer.panels.results_map import parse_results
@@ -89,6 +96,50 @@ def bombs() -> dict[str, bytes]:
     }
 
 
+def toml_bombs() -> dict[str, str]:
+    """Scenario files of issue 19.1: each small, each costly to a parser without the screen."""
+    seed = preset_text("seed_torque_free")
+    return {
+        "key 20 000 levels deep (a.a...a = 1)": seed + "\n" + ".".join(["a"] * 20_000) + " = 1\n",
+        "arrays 10 000 deep": seed + "\nx = " + "[" * 10_000 + "]" * 10_000 + "\n",
+        "inline tables 10 000 deep": seed + "\nx = " + "{a = " * 10_000 + "1" + "}" * 10_000 + "\n",
+        "60 000 keys": seed + "\n[extra]\n" + "".join(f"k{i} = {i}\n" for i in range(60_000)),
+    }
+
+
+def toml_ended(text: str) -> str:
+    try:
+        load_scenario_text(text, source="bomb.toml")
+    except ValueError as exc:
+        return "refused: " + str(exc).splitlines()[0][:60]
+    return "loaded"
+
+
+def toml_section(repeat: int) -> None:
+    """The scenario-file bombs against the seed preset's load (time and Python's peak)."""
+    seed = preset_text("seed_torque_free")
+    rows = [("seed preset (baseline)", seed), *toml_bombs().items()]
+    base = 0.0
+    print(f"{'scenario file':38s} {'KB':>5s} {'ms':>8s} {'x base':>7s} {'MiB':>7s}  ended")
+    for name, text in rows:
+        best = float("inf")
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            ended = toml_ended(text)
+            best = min(best, time.perf_counter() - t0)
+        tracemalloc.start()
+        try:
+            toml_ended(text)
+            peak = tracemalloc.get_traced_memory()[1] / 2**20
+        finally:
+            tracemalloc.stop()
+        base = base or best
+        print(
+            f"{name:38s} {len(text) / 1e3:5.0f} {best * 1e3:8.1f} {best / base:7.1f} "
+            f"{peak:7.1f}  {ended}"
+        )
+
+
 def old_reader(data: bytes) -> object:
     """The reader before issue 19.2: the whole table decoded, every column as Python values."""
     table = pq.ParquetFile(pa.BufferReader(data)).read()
@@ -152,6 +203,8 @@ def main() -> None:
             s = seconds(old_reader, data, 1)
             mb, _ended_old = peak_mib(old_reader, data)
             print(f"{'  (before the fix)':38s} {'':5s} {s * 1e3:8.0f} {s / base:7.0f} {mb:7.0f}")
+    print()
+    toml_section(args.repeat)
     print_load("at end")
 
 

@@ -72,7 +72,8 @@ async def _flood(client: RawClient, uuid: str, *, rate: float, seconds: float) -
 
 def test_invariant_a_flooding_tab_keeps_other_tabs_animated_and_is_closed():
     """One tab sends 5 000 value updates/s: another tab keeps its poses; the flooder is closed
-    (1008) once it has been over its budget for FLOOD_DISCONNECT_S, with one log line."""
+    (1008) once it has been over its budget for FLOOD_DISCONNECT_S, with one log line; then
+    Ctrl-C stops the server cleanly (status 0, no watchdog, no leaked semaphore)."""
     server = ServerProcess()
     try:
 
@@ -95,7 +96,10 @@ def test_invariant_a_flooding_tab_keeps_other_tabs_animated_and_is_closed():
 
         rate, closed_after, sent, reason = run(go())
     finally:
-        _, _, err, _ = server.stop()
+        status, _, err, _ = server.stop(timeout=60.0)
+    # Issue 19 (low): after a flood, Ctrl-C hit the shutdown watchdog with a leaked semaphore.
+    assert status == 0, err[-2000:]
+    assert "took longer than" not in err and "leaked semaphore" not in err, err[-2000:]
     assert closed_after < FLOOD_CLOSED_S, f"the flooder was not closed ({sent} messages sent)"
     assert closed_after >= ratelimit.FLOOD_DISCONNECT_S
     assert reason.startswith("1008 too many messages"), reason
