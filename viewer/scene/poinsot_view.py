@@ -266,8 +266,15 @@ class PoinsotView:
             self.caption.text = f"{CAPTION}\n{d.note}"
             rim = float(np.linalg.norm(d.disc[0], axis=1).max())
             self.part_labels["invariable_plane"].position = (0.8 * rim, 0.0, 0.0)
-            self.part_labels["polhode"].position = floats3(d.polhode[0, 0].astype(float))
-            self.part_labels["herpolhode"].position = floats3(d.herpolhode[0, 0].astype(float))
+            # Each curve's label where the curves lie apart: the polhode's at its vertex
+            # farthest from where it starts (the contact point at t0), the herpolhode's at
+            # its vertex farthest from the plane's centre.
+            polhode = d.polhode.reshape(-1, 3).astype(float)
+            far = int(np.argmax(np.linalg.norm(polhode - polhode[0], axis=1)))
+            self.part_labels["polhode"].position = floats3(polhode[far])
+            herpolhode = d.herpolhode.reshape(-1, 3).astype(float)
+            out = int(np.argmax(np.linalg.norm(herpolhode[:, :2], axis=1)))
+            self.part_labels["herpolhode"].position = floats3(herpolhode[out])
         for key in self._visible:
             self._apply_visibility(key)
 
