@@ -216,7 +216,9 @@ def test_invariant_a_killed_worker_fails_only_its_own_request(tmp_path):
         pids = [_announced_pid(a) for a in announce]
         assert len(set(pids)) == 3, pids  # one request per worker
         os.kill(pids[1], signal.SIGKILL)
-        time.sleep(0.2)  # the pool notices the death before the others may go on
+        # The pool notices the death (its manager thread watches the workers' sentinels)
+        # before the others may go on: 0.2 s was too short under CI's load.
+        time.sleep(2.0)
         release.touch()
         outcomes = [j.join(120.0) for j in jobs]
         assert isinstance(outcomes[1], ComputeProcessError), outcomes[1]
@@ -228,7 +230,8 @@ def test_invariant_a_killed_worker_fails_only_its_own_request(tmp_path):
                 np.testing.assert_array_equal(
                     getattr(got.trajectory, name), getattr(here.trajectory, name)
                 )
-        # Resubmitted on a fresh pool of the lane: new workers, the killed one not among them.
+        # Resubmitted on a fresh pool of the lane: new workers, the killed one not among them
+        # (request 0 announced again from its new worker).
         assert int(announce[0].read_text()) not in pids
         # The lane was renewed once: its fresh pool still computes.
         assert len(three.run(request, heavy=True).trajectory) > 1

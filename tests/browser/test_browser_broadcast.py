@@ -169,7 +169,10 @@ def test_invariant_students_follow_the_lecturer_and_detach_to_their_own(tabs):
     for i, shot in enumerate(followed):
         same, other = _diff(shot, lect), _diff(own[i], lect)
         assert other > 0.01, f"own and lecturer canvases should differ ({other})"
-        assert same < 0.25 * other, (i, same, other)
+        # The scene labels are drawn a frame after the objects they follow, so a shot can
+        # differ by up to ~3 % of its pixels from the same scene; a tab that did not follow
+        # differs as much as its own canvas does (same ~ other).
+        assert same < 0.5 * other, (i, same, other)
 
     # Student 0 detaches: its own scenario and time are back; student 1 still follows.
     _checkbox(students[0], LABELS["follow"]).uncheck(force=True, timeout=MS)
@@ -186,7 +189,7 @@ def test_invariant_students_follow_the_lecturer_and_detach_to_their_own(tabs):
     )
     assert preset.locator("input:not([type='hidden'])").first.input_value() == "seed_torque_free"
     back = _settled_canvas(students[0])
-    assert _diff(back, own[0]) < 0.25 * _diff(back, lect), (_diff(back, own[0]), _diff(back, lect))
+    assert _diff(back, own[0]) < 0.5 * _diff(back, lect), (_diff(back, own[0]), _diff(back, lect))
     assert students[1].get_by_text("Following the lecturer", exact=False).count() >= 1
     students[1].get_by_text("dzhanibekov, t = 7.50 s", exact=False).first.wait_for(timeout=MS)
 
