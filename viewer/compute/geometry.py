@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +21,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "ARROW_LENGTH",
+    "point_beyond",
     "MARKER_RADIUS_RANGE",
     "MOMENTUM_RADIUS",
     "PATH_LIFT",
@@ -149,3 +152,12 @@ def prepare_geometry(
         prescribed=bool(prescribed),
         path_t=np.asarray(path_t, dtype=np.float64) if path_pts.shape[0] > 1 else None,
     )
+
+
+def point_beyond(tip: Sequence[float], gap: float) -> tuple[float, float, float]:
+    """The point ``gap`` [scene m] past ``tip`` (3,) along the segment from the origin: where
+    an arrow's label goes. The origin itself for a zero ``tip``. Plain floats (per frame)."""
+    x, y, z = (float(c) for c in tip)
+    n = math.sqrt(x * x + y * y + z * z)
+    k = 1.0 + gap / n if n > 0.0 else 0.0
+    return (x * k, y * k, z * k)

@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 from attitude_lab.viewer.compute.frames import wxyz_of
+from attitude_lab.viewer.compute.geometry import point_beyond
 from attitude_lab.viewer.compute.poinsot import (
     PoinsotDisplay,
     floats3,
@@ -67,6 +68,8 @@ CURVE_WIDTH_PX = 2.5
 
 log = logging.getLogger(__name__)
 CONTACT_RADIUS = 0.09
+#: Gap [scene m] between an arrow's tip and its label.
+LABEL_GAP = 0.25
 
 GREEN = (40, 170, 70)
 PLANE_GREY = (140, 140, 140)
@@ -288,8 +291,13 @@ class PoinsotView:
         self._set("contact", pose.contact, self.contact, "position")
         self.omega.points = np.array([[[0.0, 0.0, 0.0], pose.contact]], np.float32)
         self.h.points = np.array([[[0.0, 0.0, 0.0], pose.h_tip]], np.float32)
-        self._set("omega_label", _beyond(pose.contact), self.part_labels["omega"], "position")
-        self._set("h_label", _beyond(pose.h_tip), self.part_labels["h"], "position")
+        self._set(
+            "omega_label",
+            point_beyond(pose.contact, LABEL_GAP),
+            self.part_labels["omega"],
+            "position",
+        )
+        self._set("h_label", point_beyond(pose.h_tip, LABEL_GAP), self.part_labels["h"], "position")
         self._set("plane_at", pose.plane_centre, self.plane, "position")
         self._set("plane_q", pose.plane_xyzw, self.plane, "wxyz")
         if d.plane_moves:
@@ -308,15 +316,3 @@ class PoinsotView:
             node.wxyz = wxyz_of(value)
         else:
             node.position = value
-
-
-#: Gap [scene m] between an arrow's tip and its label.
-LABEL_GAP = 0.25
-
-
-def _beyond(tip: Sequence[float]) -> tuple[float, float, float]:
-    """The point :data:`LABEL_GAP` past ``tip`` along the arrow from the origin."""
-    x, y, z = (float(c) for c in tip)
-    n = (x * x + y * y + z * z) ** 0.5
-    k = 1.0 + LABEL_GAP / n if n > 0.0 else 0.0
-    return (x * k, y * k, z * k)

@@ -51,6 +51,7 @@ from attitude_lab.viewer.compute.geometry import (
     MARKER_RADIUS_RANGE,
     MOMENTUM_RADIUS,
     DisplayGeometry,
+    point_beyond,
 )
 from attitude_lab.viewer.compute.playback import rotate_vector
 from attitude_lab.viewer.compute.poinsot import hull_points
@@ -696,10 +697,10 @@ class SceneHandles:
         ws, hs = geom.omega_scale, geom.h_scale
         w_tip = (omega_N[0] * ws, omega_N[1] * ws, omega_N[2] * ws)
         if self._set_tip(self.omega, "omega", w_tip):
-            set_position(self.omega_label, _beyond(w_tip))
+            set_position(self.omega_label, point_beyond(w_tip, ARROW_LABEL_GAP))
         h_tip = (h_N[0] * hs, h_N[1] * hs, h_N[2] * hs)
         if self._set_tip(self.h, "h", h_tip):
-            set_position(self.h_label, _beyond(h_tip))
+            set_position(self.h_label, point_beyond(h_tip, ARROW_LABEL_GAP))
         if camera_frame == "momentum":
             self._set_wxyz(self.mom_body, "mom_body", quat_multiply(r_dn, q).tolist())
         else:
@@ -727,11 +728,3 @@ class SceneHandles:
         if self._last_pose.get(key) != value:
             self._last_pose[key] = value
             set_wxyz(node, wxyz_of(value))
-
-
-def _beyond(tip: Sequence[float]) -> tuple[float, float, float]:
-    """The point :data:`ARROW_LABEL_GAP` past an arrow's ``tip`` along it (its label's place)."""
-    x, y, z = (float(c) for c in tip)
-    n = math.sqrt(x * x + y * y + z * z)
-    k = 1.0 + ARROW_LABEL_GAP / n if n > 0.0 else 0.0
-    return (x * k, y * k, z * k)

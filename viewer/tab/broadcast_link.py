@@ -244,6 +244,9 @@ class BroadcastLink:
             readout = (frame.label, frame.t, frame.view)
             if readout != self._readout and now - self._last_readout >= READOUT_INTERVAL_S:
                 self._last_readout, self._readout = now, readout
+                # The on-canvas readout is the lecturer's too (its run, its time), at the
+                # note's rate, as a tab's own is at its time slider's.
+                scene.show_run_readout(p.trajectory, frame.t, frame.omega_B, frame.h_B)
                 self.note.content = md(
                     "**Following the lecturer**: {label}, t = {t:.2f} s, view {view}. Untick "
                     "**Follow lecturer** to get your own session back.",
@@ -257,6 +260,4 @@ class BroadcastLink:
             scene.show_state(
                 q=frame.q, omega_B=frame.omega_B, h_B=frame.h_B, camera_frame=frame.camera_frame
             )
-            # The on-canvas readout is the lecturer's too (its run, its time).
-            scene.show_run_readout(frame.prepared.trajectory, frame.t, frame.omega_B, frame.h_B)
         s.pose_updates += 1
